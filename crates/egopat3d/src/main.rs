@@ -1,1 +1,49 @@
-fn main() {}
+//! The `egopat3d` command line: one subcommand per pipeline stage.
+
+mod cmd;
+
+use clap::{Parser, Subcommand};
+
+/// Predict, online at every frame, the 3D point where a head-mounted camera wearer's hand is about to act.
+#[derive(Parser)]
+#[command(name = "egopat3d", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Inspect a released dataset: clips per split, lengths, ground truth.
+    Data(cmd::data::Args),
+    /// Write the synthetic egocentric benchmark in the v1 or v2 layout.
+    Synth(cmd::synth::Args),
+    /// Score result folders with the paper's protocol (or run the Random baseline and score it).
+    Eval(cmd::eval::Args),
+    /// End to end on built-in synthetic data: synth, caches, baseline(s), evaluation table and plot.
+    Demo(cmd::demo::Args),
+    /// Model facts: parameter counts of backbones and presets.
+    Model(cmd::model::Args),
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Data(a) => cmd::data::run(a),
+        Command::Synth(a) => cmd::synth::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
+        Command::Model(a) => cmd::model::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

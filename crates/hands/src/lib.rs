@@ -1,1 +1,24 @@
-//! placeholder
+//! MediaPipe Hands (the legacy CPU graph of mediapipe 0.10.21) in Rust, on MediaPipe's own .tflite models:
+//! palm detection, hand ROIs, the 21-landmark model and tracking, with mp.solutions.hands' options.
+
+pub mod anchors;
+pub mod detection;
+pub mod draw;
+pub mod engine;
+pub mod error;
+pub mod hand;
+pub mod hands;
+pub mod image_input;
+pub mod landmark;
+pub mod models;
+pub mod palm;
+pub mod rect;
+mod tflite;
+pub mod warp;
+
+pub use engine::Network;
+pub use error::HandsError;
+pub use hand::{Hand, Handedness, HandsJson};
+pub use hands::{Hands, HandsOptions};
+pub use image_input::{load_rgb, to_rgb};
+pub use models::{Complexity, ModelFiles, model_files, models_dir};

@@ -1,1 +1,14 @@
-//! placeholder
+//! The EgoPAT3Dv2 network (hand and fusion MLPs, LSTM or causal Transformer with a learned
+//! initial state, x/y/z/hand/time heads), its decoding, losses and post-processing.
+
+pub mod backbone;
+pub mod error;
+pub mod hand;
+pub mod head;
+pub mod loss;
+pub mod mlp;
+pub mod output;
+pub mod positional;
+pub mod post;
+pub mod temporal;
+pub mod model;

@@ -1,1 +1,21 @@
-//! placeholder
+//! Experiment configs and presets, training, checkpoints and testing of EgoPAT3Dv2.
+
+mod atomic;
+pub mod config;
+pub mod error;
+pub mod input;
+pub mod model_config;
+
+pub use error::{Result, TrainError};
+pub mod checkpoint;
+pub mod metrics;
+pub mod synthetic;
+pub mod trainer;
+
+pub use trainer::{TrainOptions, TrainRun, train};
+pub mod tester;
+
+pub use tester::{TestOptions, TestRun, test};
+
+#[cfg(test)]
+mod resume_tests;

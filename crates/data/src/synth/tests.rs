@@ -1,0 +1,324 @@
+//! Tests of the whole generator: layout, determinism, geometry of targets, odometry and landmarks.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use super::*;
+
+fn generate_into(dir: &Path, layout: Layout, seed: u64) -> SynthOutput {
+    let cfg = SynthConfig { preset: SynthPreset::Tiny, seed, layout, out_dir: dir.to_path_buf() };
+    generate(&cfg).unwrap_or_else(|e| panic!("generate failed: {e}"))
+}
+
+/// Tiny sets generated once per test process: (tempdir, output).
+fn tiny(layout: Layout) -> &'static (tempfile::TempDir, SynthOutput) {
+    static V1: OnceLock<(tempfile::TempDir, SynthOutput)> = OnceLock::new();
+    static V2: OnceLock<(tempfile::TempDir, SynthOutput)> = OnceLock::new();
+    let cell = if layout == Layout::V1 { &V1 } else { &V2 };
+    cell.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let out = generate_into(dir.path(), layout, 7);
+        (dir, out)
+    })
+}
+
+fn meta_file(out: &SynthOutput) -> hdf5::File {
+    let path = match &out.source {
+        DatasetSource::V1 { data } => data,
+        DatasetSource::V2 { annotations, .. } => annotations,
+    };
+    hdf5::File::open(path).expect("open annotation file")
+}
+
+fn frames_file(out: &SynthOutput) -> hdf5::File {
+    let path = match &out.source {
+        DatasetSource::V1 { data } => data,
+        DatasetSource::V2 { rgb, .. } => rgb,
+    };
+    hdf5::File::open(path).expect("open frames file")
+}
+
+fn mat(file: &hdf5::File, path: &str) -> [[f64; 4]; 4] {
+    let ds = file.dataset(path).expect(path);
+    assert!(ds.dtype().unwrap().is::<f64>(), "{path} not float64");
+    assert_eq!(ds.shape(), vec![4, 4], "{path}");
+    let v = ds.read_raw::<f64>().unwrap();
+    std::array::from_fn(|i| std::array::from_fn(|j| v[i * 4 + j]))
+}
+
+fn mul(a: &[[f64; 4]; 4], b: &[[f64; 4]; 4]) -> [[f64; 4]; 4] {
+    std::array::from_fn(|i| std::array::from_fn(|j| (0..4).map(|k| a[i][k] * b[k][j]).sum()))
+}
+
+/// Inverse of a rigid 4x4 (R^T, -R^T t), applied to a point.
+fn apply_rigid_inverse(m: &[[f64; 4]; 4], p: [f64; 3]) -> [f64; 3] {
+    let d = [p[0] - m[0][3], p[1] - m[1][3], p[2] - m[2][3]];
+    std::array::from_fn(|j| (0..3).map(|i| m[i][j] * d[i]).sum())
+}
+
+/// Every clip of the output: (split, scene, recording, s, e, target).
+fn clips(out: &SynthOutput) -> Vec<(String, String, String, usize, usize, [f64; 3])> {
+    let file = meta_file(out);
+    let mut all = Vec::new();
+    for r in &out.recordings {
+        let path = Layout::annotation_path(&r.split, &r.scene, &r.recording);
+        let ds = file.dataset(&path).expect(&path);
+        assert!(ds.dtype().unwrap().is::<f64>());
+        let shape = ds.shape();
+        assert_eq!((shape.len(), shape[1]), (2, 9), "{path}");
+        let v = ds.read_raw::<f64>().unwrap();
+        for row in v.chunks(9) {
+            let (s, m, e) = (row[0] as usize, row[1] as usize, row[2] as usize);
+            all.push((r.split.clone(), r.scene.clone(), r.recording.clone(), s, m, [row[3], row[4], row[5]]));
+            all.push((r.split.clone(), r.scene.clone(), r.recording.clone(), m, e, [row[6], row[7], row[8]]));
+        }
+    }
+    all
+}
+
+#[test]
+fn files_have_the_documented_paths_dtypes_and_shapes() {
+    for layout in [Layout::V1, Layout::V2] {
+        let (dir, out) = tiny(layout);
+        let frames = frames_file(out);
+        let meta = meta_file(out);
+        let (mut jpeg, mut png) = (0, 0);
+        for r in &out.recordings {
+            for f in 1..=r.frames {
+                let path = layout.color_path(&r.scene, &r.recording, f);
+                let ds = frames.dataset(&path).expect(&path);
+                assert!(ds.dtype().unwrap().is::<u8>() && ds.shape().len() == 1, "{path}");
+                let bytes = ds.read_raw::<u8>().unwrap();
+                match bytes[..4] {
+                    [0xFF, 0xD8, 0xFF, _] => jpeg += 1,
+                    [0x89, b'P', b'N', b'G'] => png += 1,
+                    _ => panic!("{path}: neither JPEG nor PNG"),
+                }
+                if f == 1 || f == r.frames {
+                    let img = image::load_from_memory(&bytes).unwrap();
+                    assert_eq!((img.width(), img.height()), (320, 180));
+                }
+            }
+            assert!(frames.dataset(&layout.color_path(&r.scene, &r.recording, r.frames + 1)).is_err());
+            assert!(frames.dataset(&layout.color_path(&r.scene, &r.recording, 0)).is_err());
+            for k in 0..r.frames {
+                mat(&meta, &layout.odometry_path(&r.scene, &r.recording, k));
+            }
+            assert!(meta.dataset(&layout.odometry_path(&r.scene, &r.recording, r.frames)).is_err());
+            if layout == Layout::V1 {
+                let imu = frames.dataset(&Layout::imu_path(&r.scene, &r.recording)).unwrap();
+                assert_eq!(imu.shape()[1], 7);
+                let rows = imu.read_raw::<f64>().unwrap();
+                assert_eq!(rows[0], 0.0);
+                assert_eq!(rows[rows.len() - 7], r.frames as f64);
+                for f in [1, r.frames] {
+                    for p in [Layout::pointxyz_path(&r.scene, &r.recording, f), Layout::pointcolor_path(&r.scene, &r.recording, f)] {
+                        let ds = frames.dataset(&p).expect(&p);
+                        assert_eq!(ds.shape(), vec![20 * 11, 3], "{p}");
+                    }
+                }
+            }
+            let lm = read_landmarks_sidecar(&out.landmarks, &r.scene, &r.recording).unwrap();
+            assert_eq!(lm.keys().copied().collect::<Vec<_>>(), (1..=r.frames).collect::<Vec<_>>());
+        }
+        assert!(jpeg > 10 * png && png > 0, "jpeg {jpeg} png {png}");
+        let splits: Vec<&String> = out.clips_per_split.keys().collect();
+        let want: &[&str] = match layout {
+            Layout::V1 => &["annotest", "annotest_unseen", "annotrain", "annovalidate"],
+            Layout::V2 => &["annotest", "annotest_unseen", "annotest_unseen_v1", "annotrain", "annovalidate"],
+        };
+        assert_eq!(splits, want);
+        // Nothing half-written is left behind.
+        let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        assert!(names.iter().all(|n| !n.contains("partial")), "{names:?}");
+        assert!(names.contains(&"synth.json".to_string()));
+    }
+}
+
+#[test]
+fn generation_is_deterministic_and_seeded() {
+    let (_, first) = tiny(Layout::V2);
+    let dir = tempfile::tempdir().unwrap();
+    let again = generate_into(dir.path(), Layout::V2, 7);
+    let files = |o: &SynthOutput| match &o.source {
+        DatasetSource::V2 { rgb, annotations } => vec![rgb.clone(), annotations.clone(), o.landmarks.clone()],
+        DatasetSource::V1 { data } => vec![data.clone(), o.landmarks.clone()],
+    };
+    for (a, b) in files(first).iter().zip(files(&again)) {
+        assert!(std::fs::read(a).unwrap() == std::fs::read(&b).unwrap(), "{} differs from {}", a.display(), b.display());
+    }
+    let other = tempfile::tempdir().unwrap();
+    let cfg = SynthConfig { preset: SynthPreset::Tiny, seed: 8, layout: Layout::V2, out_dir: other.path().to_path_buf() };
+    let p = cfg.preset.params();
+    let targets = |seed| {
+        let jobs = plan_jobs(&SynthConfig { seed, ..cfg.clone() }, &p);
+        jobs.iter().map(|j| annotation_rows(&j.plan)).collect::<Vec<_>>()
+    };
+    assert_ne!(targets(7), targets(8));
+}
+
+#[test]
+fn clips_follow_the_released_rules() {
+    let (_, out) = tiny(Layout::V1);
+    let all = clips(out);
+    assert!((36..=48).contains(&all.len()), "{} clips", all.len());
+    for (_, _, rec, s, e, _) in &all {
+        assert!((8..=115).contains(&(e - s)), "{rec} {s}..{e}");
+    }
+    assert!(all.iter().any(|c| c.0 == "annotrain" && c.4 - c.3 > TRAIN_MAX_FRAMES), "no over-long training clip");
+    assert!(all.iter().any(|c| c.5[2] == 0.0), "no unannotated clip");
+    let usable = all.iter().filter(|c| c.5[2] > 0.1 && !(c.0 == "annotrain" && c.4 - c.3 > TRAIN_MAX_FRAMES)).count();
+    assert_eq!(usable, out.usable_clips_per_split.values().sum::<usize>());
+    let seen_in_unseen = all.iter().any(|c| c.0.starts_with("annotest_unseen") && out.seen_scenes.contains(&c.1));
+    assert!(!seen_in_unseen);
+    // The target is not a function of clip index: first clips of different recordings point at different places.
+    let firsts: Vec<[f64; 3]> = out.recordings.iter().map(|r| all.iter().find(|c| c.2 == r.recording).unwrap().5).collect();
+    let mean_x = firsts.iter().map(|t| t[0]).sum::<f64>() / firsts.len() as f64;
+    let var_x = firsts.iter().map(|t| (t[0] - mean_x).powi(2)).sum::<f64>() / firsts.len() as f64;
+    assert!(var_x.sqrt() > 0.03, "targets barely vary: sd {}", var_x.sqrt());
+}
+
+#[test]
+fn odometry_is_rigid_and_chains_to_the_rendering_cameras() {
+    let (_, out) = tiny(Layout::V2);
+    let meta = meta_file(out);
+    let cfg = SynthConfig { preset: SynthPreset::Tiny, seed: 7, layout: Layout::V2, out_dir: out.manifest.clone() };
+    let jobs = plan_jobs(&cfg, &cfg.preset.params());
+    for (r, job) in out.recordings.iter().zip(&jobs) {
+        assert_eq!(r.recording, job.recording);
+        let odo: Vec<_> = (0..r.frames).map(|k| mat(&meta, &Layout::V2.odometry_path(&r.scene, &r.recording, k))).collect();
+        for m in &odo {
+            for i in 0..3 {
+                for j in 0..3 {
+                    let rtr: f64 = (0..3).map(|k| m[k][i] * m[k][j]).sum();
+                    assert!((rtr - f64::from(u8::from(i == j))).abs() < 1e-9);
+                }
+            }
+            assert_eq!(m[3], [0.0, 0.0, 0.0, 1.0]);
+        }
+        for (a, b) in job.plan.lines.iter().flat_map(|(a, b)| [(a.start, a.end), (b.start, b.end)]).zip(job.plan.lines.iter().flat_map(|(a, b)| [a.target, b.target])) {
+            let (s, e) = a;
+            let target = job.plan.poses[s].apply_inverse(b).to_array();
+            let mut o = odo[s];
+            for i in 0..e - s {
+                if i > 0 {
+                    o = mul(&o, &odo[s + i]);
+                }
+                // DATASET.md: P_i = O_i^-1 [x y z 1], in the camera of colour frame s+1+i.
+                let gt = apply_rigid_inverse(&o, target);
+                let direct = job.plan.poses[s + 1 + i].apply_inverse(b).to_array();
+                for c in 0..3 {
+                    assert!((gt[c] - direct[c]).abs() < 1e-9, "{} frame {}", r.recording, s + 1 + i);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_hand_stops_at_the_annotated_target() {
+    let (_, out) = tiny(Layout::V1);
+    let meta = meta_file(out);
+    let k = out.intrinsics;
+    let (mut checked, mut usable) = (0, 0);
+    for (_, scene, rec, s, e, target) in clips(out) {
+        if target[2] <= 0.0 {
+            continue;
+        }
+        usable += 1;
+        let mut o = mat(&meta, &Layout::V1.odometry_path(&scene, &rec, s));
+        for j in s + 1..e {
+            o = mul(&o, &mat(&meta, &Layout::V1.odometry_path(&scene, &rec, j)));
+        }
+        let last = apply_rigid_inverse(&o, target);
+        let [u, v] = k.project_normalized(last).expect("target in front of the camera");
+        assert!((0.0..=1.0).contains(&u) && (0.0..=1.0).contains(&v), "{rec} {s}..{e}: target at ({u}, {v})");
+        let lm = read_landmarks_sidecar(&out.landmarks, &scene, &rec).unwrap();
+        if let Some(Some(h)) = lm.get(&e) {
+            checked += 1;
+            let d = |j: usize| ((f64::from(h.xy[j][0]) - u).powi(2) + (f64::from(h.xy[j][1]) - v).powi(2)).sqrt();
+            assert!(d(8) < 1e-4, "{rec} {s}..{e}: fingertip {} from target", d(8));
+            assert!(d(5) < 0.15 && d(5) > 0.01, "{rec} {s}..{e}: index MCP {} from target", d(5));
+        }
+        // The hand has stopped two frames before the end.
+        if let (Some(Some(a)), Some(Some(b))) = (lm.get(&(e - 2)), lm.get(&e)) {
+            assert!((a.xy[8][0] - b.xy[8][0]).abs() < 2e-3 && (a.xy[8][1] - b.xy[8][1]).abs() < 2e-3);
+        }
+    }
+    assert!(checked * 10 >= usable * 7, "hand seen at the end of only {checked} of {usable} clips");
+    // Some frames have no hand (out of view, cropped, or missed).
+    let (_, scene, rec, ..) = &clips(out)[0];
+    let lm = read_landmarks_sidecar(&out.landmarks, scene, rec).unwrap();
+    assert!(lm.values().any(Option::is_none) && lm.values().any(Option::is_some));
+}
+
+#[test]
+fn a_rendered_frame_shows_the_scene_and_the_hand() {
+    let (_, out) = tiny(Layout::V1);
+    let frames = frames_file(out);
+    let all = clips(out);
+    let (_, scene, rec, _, e, _) = all.iter().find(|c| c.5[2] > 0.0).unwrap();
+    let bytes = frames.dataset(&Layout::V1.color_path(scene, rec, *e)).unwrap().read_raw::<u8>().unwrap();
+    let img = image::load_from_memory(&bytes).unwrap().to_rgb8();
+    let lm = read_landmarks_sidecar(&out.landmarks, scene, rec).unwrap();
+    if let Ok(dir) = std::env::var("EGOPAT3D_SYNTH_PREVIEW") {
+        img.save(Path::new(&dir).join("synth_frame.png")).unwrap();
+        println!("{scene} {rec} frame {e}: {:?}", lm.get(e));
+    }
+    // Many distinct colours (textured scene), and the image is neither black nor blown out.
+    let mut colours: Vec<[u8; 3]> = img.pixels().map(|p| [p[0] >> 3, p[1] >> 3, p[2] >> 3]).collect();
+    colours.sort_unstable();
+    colours.dedup();
+    assert!(colours.len() > 300, "{} colours", colours.len());
+    let mean: f64 = img.pixels().map(|p| f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2])).sum::<f64>() / (3.0 * 320.0 * 180.0);
+    assert!((50.0..220.0).contains(&mean), "mean brightness {mean}");
+}
+
+#[test]
+fn sidecar_errors_name_the_file_and_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("none.hdf5");
+    let e = read_landmarks_sidecar(&missing, "desk", "desk_1").unwrap_err().to_string();
+    assert!(e.contains("none.hdf5"), "{e}");
+    let bad = dir.path().join("bad.hdf5");
+    let w = H5Writer::create(&bad).unwrap();
+    w.write("landmarks/desk/desk_1/present", &[2], &[1u8, 0]).unwrap();
+    w.write("landmarks/desk/desk_1/xy", &[2, 21, 2], &[0f64; 84]).unwrap();
+    w.finish().unwrap();
+    let e = read_landmarks_sidecar(&bad, "desk", "desk_1").unwrap_err();
+    assert!(matches!(e, SynthError::Format { ref path, .. } if path == "landmarks/desk/desk_1/xy"), "{e}");
+    let e = read_landmarks_sidecar(&bad, "desk", "desk_2").unwrap_err().to_string();
+    assert!(e.contains("landmarks/desk/desk_2/present") && e.contains("bad.hdf5"), "{e}");
+    // An output folder that cannot be created is an error, not a panic.
+    let file = dir.path().join("file");
+    std::fs::write(&file, b"x").unwrap();
+    let cfg = SynthConfig { preset: SynthPreset::Tiny, seed: 1, layout: Layout::V1, out_dir: file.join("sub") };
+    assert!(matches!(generate(&cfg), Err(SynthError::Io { .. })));
+}
+
+#[test]
+fn tmp_profile() {
+    let cfg = SynthConfig { preset: SynthPreset::Tiny, seed: 7, layout: Layout::V1, out_dir: "/tmp".into() };
+    let p = cfg.preset.params();
+    let k = Intrinsics::KINECT_4K.scaled_to(p.width, p.height);
+    let jobs = plan_jobs(&cfg, &p);
+    let job = &jobs[0];
+    let t = std::time::Instant::now();
+    let mut frames = Vec::new();
+    for f in 1..=40 {
+        let state = job.plan.hand_states[f];
+        let shoulder = job.plan.head.shoulder();
+        let arm = job.plan.hand.pose(state.tip, state.tip - shoulder, state.pitch, job.plan.hand.roll, shoulder);
+        let mut dynamic = Vec::new();
+        job.plan.hand.solids(&arm, &mut dynamic);
+        frames.push(render::render(&job.plan.scene, &dynamic, &job.plan.poses[f], &k));
+    }
+    let r = t.elapsed();
+    let t = std::time::Instant::now();
+    for f in &frames { encode(f, false).unwrap(); }
+    let j = t.elapsed();
+    let t = std::time::Instant::now();
+    for f in &frames { encode(f, true).unwrap(); }
+    let pn = t.elapsed();
+    println!("render {:?}/frame jpeg {:?} png {:?}; total frames {}", r / 40, j / 40, pn / 40, jobs.iter().map(|j| j.plan.frames()).sum::<usize>());
+}

@@ -1,0 +1,40 @@
+//! Flags shared by several subcommands.
+
+use std::path::PathBuf;
+
+use egopat3d_data::DatasetSource;
+
+/// A dataset on the command line: `--data FILE` (v1) or `--rgb FILE --annotations FILE` (v2).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct DatasetArgs {
+    /// EgoPAT3D (v1) HDF5 file.
+    #[arg(long, conflicts_with_all = ["rgb", "annotations"])]
+    pub data: Option<PathBuf>,
+    /// EgoPAT3Dv2 RGB HDF5 file (with --annotations).
+    #[arg(long, requires = "annotations")]
+    pub rgb: Option<PathBuf>,
+    /// EgoPAT3Dv2 annotation/transformation HDF5 file (with --rgb).
+    #[arg(long, requires = "rgb")]
+    pub annotations: Option<PathBuf>,
+}
+
+impl DatasetArgs {
+    /// The dataset named, or None when no flag was given.
+    pub fn source(&self) -> Option<DatasetSource> {
+        match (&self.data, &self.rgb, &self.annotations) {
+            (Some(data), _, _) => Some(DatasetSource::V1 { data: data.clone() }),
+            (None, Some(rgb), Some(annotations)) => Some(DatasetSource::V2 {
+                rgb: rgb.clone(),
+                annotations: annotations.clone(),
+            }),
+            _ => None,
+        }
+    }
+
+    /// The dataset named, or an error saying which flags to give.
+    pub fn require(&self) -> anyhow::Result<DatasetSource> {
+        self.source().ok_or_else(|| {
+            anyhow::anyhow!("no dataset given: pass --data FILE (v1) or --rgb FILE --annotations FILE (v2)")
+        })
+    }
+}

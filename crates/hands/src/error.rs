@@ -1,0 +1,35 @@
+//! Errors of the hand stage.
+
+use std::path::PathBuf;
+
+/// What can go wrong finding, loading or running the MediaPipe models, or reading an image.
+#[derive(Debug, thiserror::Error)]
+pub enum HandsError {
+    /// A model file is not in the models directory.
+    #[error(
+        "MediaPipe model {file} not found in {dir}; fetch the models with `scripts/fetch-mediapipe-models.sh {dir}` \
+         (or point --models DIR / the config key `mediapipe_models` / EGOPAT3D_MEDIAPIPE_MODELS at them)"
+    )]
+    ModelMissing { dir: PathBuf, file: String },
+    /// A file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    /// The file is not a float TFLite model egopat3d can run.
+    #[error("{path} is not a usable TFLite model: {reason}")]
+    BadModel { path: PathBuf, reason: String },
+    /// The model loads but is not the kind expected (e.g. a palm model where a landmark model belongs).
+    #[error("{path} is not a {expected} model: {reason}")]
+    WrongModel { path: PathBuf, expected: &'static str, reason: String },
+    /// tract failed while running the model.
+    #[error("running {path} failed: {reason}")]
+    Inference { path: PathBuf, reason: String },
+    /// The model produced NaN or infinity (corrupt weights).
+    #[error("{path} produced non-finite values in output {output} (corrupt model file?)")]
+    NonFinite { path: PathBuf, output: usize },
+    /// The image has no pixels.
+    #[error("image is empty ({width}x{height})")]
+    EmptyImage { width: u32, height: u32 },
+    /// The image file could not be decoded.
+    #[error("cannot decode image {path}: {reason}")]
+    Image { path: PathBuf, reason: String },
+}

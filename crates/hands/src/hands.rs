@@ -1,0 +1,110 @@
+//! The legacy Hands graph (hand_landmark_tracking_cpu): palm detection, ROIs, landmarks, tracking.
+
+use image::RgbImage;
+
+use crate::error::HandsError;
+use crate::hand::Hand;
+use crate::landmark::LandmarkModel;
+use crate::models::{Complexity, ModelFiles};
+use crate::palm::PalmDetector;
+use crate::rect::{NormRect, associate};
+
+/// mp.solutions.hands.Hands' options, same names and defaults.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HandsOptions {
+    /// Run palm detection on every frame (no tracking).
+    pub static_image_mode: bool,
+    /// Most hands reported (num_hands).
+    pub max_num_hands: usize,
+    /// Lite (0) or full (1) models.
+    pub model_complexity: Complexity,
+    /// Palm score threshold.
+    pub min_detection_confidence: f32,
+    /// Hand presence threshold.
+    pub min_tracking_confidence: f32,
+}
+
+impl Default for HandsOptions {
+    fn default() -> Self {
+        HandsOptions {
+            static_image_mode: false,
+            max_num_hands: 2,
+            model_complexity: Complexity::Full,
+            min_detection_confidence: 0.5,
+            min_tracking_confidence: 0.5,
+        }
+    }
+}
+
+impl HandsOptions {
+    /// A string naming every option that changes the output, for cache keys:
+    /// `mediapipe:{lite|full}:{static|track}:{det}:{track}:{max}`.
+    pub fn params(&self) -> String {
+        format!(
+            "mediapipe:{}:{}:{}:{}:{}",
+            self.model_complexity.name(),
+            if self.static_image_mode { "static" } else { "track" },
+            self.min_detection_confidence,
+            self.min_tracking_confidence,
+            self.max_num_hands
+        )
+    }
+}
+
+/// MediaPipe Hands on a stream of frames (or single images with `static_image_mode`).
+pub struct Hands {
+    options: HandsOptions,
+    palm: PalmDetector,
+    landmark: LandmarkModel,
+    /// ROIs from the previous frame's landmarks (PreviousLoopbackCalculator).
+    previous: Vec<NormRect>,
+}
+
+impl Hands {
+    /// Loads both models of `files` (use [`crate::model_files`] to find them).
+    pub fn new(files: &ModelFiles, options: HandsOptions) -> Result<Hands, HandsError> {
+        Ok(Hands {
+            options,
+            palm: PalmDetector::load(&files.palm)?,
+            landmark: LandmarkModel::load(&files.landmark)?,
+            previous: Vec::new(),
+        })
+    }
+
+    /// The options in use.
+    pub fn options(&self) -> &HandsOptions {
+        &self.options
+    }
+
+    /// Forgets the tracked hands (start of a new recording).
+    pub fn reset(&mut self) {
+        self.previous.clear();
+    }
+
+    /// Processes the next frame; returns the hands found, in MediaPipe's order.
+    pub fn process(&mut self, image: &RgbImage) -> Result<Vec<Hand>, HandsError> {
+        if image.width() == 0 || image.height() == 0 {
+            return Err(HandsError::EmptyImage { width: image.width(), height: image.height() });
+        }
+        let o = self.options;
+        let size = (image.width(), image.height());
+        let previous = if o.static_image_mode { Vec::new() } else { std::mem::take(&mut self.previous) };
+        let rects = if previous.len() >= o.max_num_hands && !previous.is_empty() {
+            previous
+        } else {
+            let palms = self.palm.detect(image, o.min_detection_confidence)?;
+            let from_palms = palms.iter().take(o.max_num_hands).map(|d| NormRect::from_palm(d, size));
+            associate(from_palms.chain(previous))
+        };
+        let mut hands = Vec::new();
+        for rect in &rects {
+            if let Some(hand) = self.landmark.run(image, rect, o.min_tracking_confidence)? {
+                hands.push(hand);
+            }
+        }
+        if !o.static_image_mode {
+            self.previous = hands.iter().map(|h| NormRect::from_landmarks(&h.landmarks, size)).collect();
+        }
+        Ok(hands)
+    }
+}

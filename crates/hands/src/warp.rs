@@ -1,0 +1,259 @@
+//! OpenCV's rotated-rectangle crop as MediaPipe's ImageToTensorCalculator does it on the CPU:
+//! `boxPoints` -> `getPerspectiveTransform` -> `warpPerspective(INTER_LINEAR)` on uint8, then `/255`.
+//! The fixed-point arithmetic (1/32-pixel map, 15-bit weights) follows OpenCV's imgwarp.cpp.
+
+use image::RgbImage;
+
+/// A rotated rectangle in pixels, as `cv::RotatedRect` (rotation in radians, counter-clockwise in image axes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RotatedRect {
+    pub center_x: f32,
+    pub center_y: f32,
+    pub width: f32,
+    pub height: f32,
+    pub rotation: f32,
+}
+
+/// What pixels outside the image read as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Border {
+    /// `BORDER_CONSTANT` with value 0.
+    Zero,
+    /// `BORDER_REPLICATE`.
+    Replicate,
+}
+
+const INTER_BITS: i32 = 5;
+const INTER_TAB_SIZE: i32 = 1 << INTER_BITS;
+const COEF_BITS: i32 = 15;
+/// OpenCV's block width for the map computation (BLOCK_SZ*BLOCK_SZ/16).
+const BLOCK_W: usize = 64;
+
+impl RotatedRect {
+    /// `cv::RotatedRect::points` (float arithmetic): bottom-left, top-left, top-right, bottom-right.
+    pub fn box_points(&self) -> [[f32; 2]; 4] {
+        let angle = (self.rotation * 180.0 / std::f32::consts::PI) as f64 * std::f64::consts::PI / 180.0;
+        let b = angle.cos() as f32 * 0.5;
+        let a = angle.sin() as f32 * 0.5;
+        let (cx, cy, w, h) = (self.center_x, self.center_y, self.width, self.height);
+        let p0 = [cx - a * h - b * w, cy + b * h - a * w];
+        let p1 = [cx + a * h - b * w, cy - b * h - a * w];
+        [p0, p1, [2.0 * cx - p0[0], 2.0 * cy - p0[1]], [2.0 * cx - p1[0], 2.0 * cy - p1[1]]]
+    }
+}
+
+/// PadRoi with keep_aspect_ratio for a square tensor: grows `roi` to a square and returns the
+/// letterbox padding [left, top, right, bottom] (normalized to the tensor).
+pub fn pad_to_square(roi: &mut RotatedRect) -> [f32; 4] {
+    let tensor_ar = 1.0f32;
+    let roi_ar = roi.height / roi.width;
+    if tensor_ar > roi_ar {
+        roi.height = roi.width * tensor_ar;
+        let v = (1.0 - roi_ar / tensor_ar) / 2.0;
+        [0.0, v, 0.0, v]
+    } else {
+        roi.width = roi.height / tensor_ar;
+        let h = (1.0 - tensor_ar / roi_ar) / 2.0;
+        [h, 0.0, h, 0.0]
+    }
+}
+
+/// Solves `a x = b` in place as OpenCV's LU (partial pivoting); None when singular.
+fn solve_lu<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -> Option<()> {
+    for i in 0..N {
+        let k = (i..N).fold(i, |k, j| if a[j][i].abs() > a[k][i].abs() { j } else { k });
+        if a[k][i].abs() < f64::EPSILON * 100.0 {
+            return None;
+        }
+        if k != i {
+            a.swap(i, k);
+            b.swap(i, k);
+        }
+        let d = -1.0 / a[i][i];
+        for j in i + 1..N {
+            let alpha = a[j][i] * d;
+            for c in i + 1..N {
+                a[j][c] += alpha * a[i][c];
+            }
+            b[j] += alpha * b[i];
+        }
+        a[i][i] = -d;
+    }
+    for i in (0..N).rev() {
+        let s = (i + 1..N).fold(b[i], |s, c| s - a[i][c] * b[c]);
+        b[i] = s * a[i][i];
+    }
+    Some(())
+}
+
+/// `cv::getPerspectiveTransform(src, dst)` (DECOMP_LU), row-major 3x3.
+pub fn perspective_transform(src: &[[f32; 2]; 4], dst: &[[f32; 2]; 4]) -> Option<[f64; 9]> {
+    let mut a = [[0.0f64; 8]; 8];
+    let mut b = [0.0f64; 8];
+    for i in 0..4 {
+        let ([sx, sy], [dx, dy]) = (src[i], dst[i]);
+        a[i][0] = sx as f64;
+        a[i][1] = sy as f64;
+        a[i][2] = 1.0;
+        a[i + 4][3] = sx as f64;
+        a[i + 4][4] = sy as f64;
+        a[i + 4][5] = 1.0;
+        a[i][6] = (-sx * dx) as f64;
+        a[i][7] = (-sy * dx) as f64;
+        a[i + 4][6] = (-sx * dy) as f64;
+        a[i + 4][7] = (-sy * dy) as f64;
+        b[i] = dx as f64;
+        b[i + 4] = dy as f64;
+    }
+    solve_lu(&mut a, &mut b)?;
+    Some([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], 1.0])
+}
+
+/// `cv::invert` of a 3x3 matrix (OpenCV's closed form); None when singular.
+pub fn invert3(m: &[f64; 9]) -> Option<[f64; 9]> {
+    let s = |r: usize, c: usize| m[r * 3 + c];
+    let det = s(0, 0) * (s(1, 1) * s(2, 2) - s(1, 2) * s(2, 1)) - s(0, 1) * (s(1, 0) * s(2, 2) - s(1, 2) * s(2, 0))
+        + s(0, 2) * (s(1, 0) * s(2, 1) - s(1, 1) * s(2, 0));
+    if det == 0.0 {
+        return None;
+    }
+    let d = 1.0 / det;
+    Some([
+        (s(1, 1) * s(2, 2) - s(1, 2) * s(2, 1)) * d,
+        (s(0, 2) * s(2, 1) - s(0, 1) * s(2, 2)) * d,
+        (s(0, 1) * s(1, 2) - s(0, 2) * s(1, 1)) * d,
+        (s(1, 2) * s(2, 0) - s(1, 0) * s(2, 2)) * d,
+        (s(0, 0) * s(2, 2) - s(0, 2) * s(2, 0)) * d,
+        (s(0, 2) * s(1, 0) - s(0, 0) * s(1, 2)) * d,
+        (s(1, 0) * s(2, 1) - s(1, 1) * s(2, 0)) * d,
+        (s(0, 1) * s(2, 0) - s(0, 0) * s(2, 1)) * d,
+        (s(0, 0) * s(1, 1) - s(0, 1) * s(1, 0)) * d,
+    ])
+}
+
+/// `cv::saturate_cast<int>(double)`: round half to even, clamped.
+fn round_int(v: f64) -> i32 {
+    v.clamp(i32::MIN as f64, i32::MAX as f64).round_ties_even() as i32
+}
+
+/// Bilinear sample of one output pixel at integer source (sx, sy) with 1/32 fractions (fx, fy).
+fn sample(src: &RgbImage, sx: i32, sy: i32, fx: i32, fy: i32, border: Border) -> [u8; 3] {
+    let (w, h) = (src.width() as i32, src.height() as i32);
+    let weights = [(32 - fy) * (32 - fx), (32 - fy) * fx, fy * (32 - fx), fy * fx].map(|v| v * 32);
+    let inside = sx >= 0 && sx < w - 1 && sy >= 0 && sy < h - 1;
+    if !inside && border == Border::Zero && (sx >= w || sx + 1 < 0 || sy >= h || sy + 1 < 0) {
+        return [0; 3];
+    }
+    let tap = |x: i32, y: i32| -> Option<[u8; 3]> {
+        let (x, y) = match border {
+            Border::Replicate => (x.clamp(0, w - 1), y.clamp(0, h - 1)),
+            Border::Zero if x < 0 || x >= w || y < 0 || y >= h => return None,
+            Border::Zero => (x, y),
+        };
+        Some(src.get_pixel(x as u32, y as u32).0)
+    };
+    let taps = [tap(sx, sy), tap(sx + 1, sy), tap(sx, sy + 1), tap(sx + 1, sy + 1)];
+    let mut out = [0u8; 3];
+    for (k, o) in out.iter_mut().enumerate() {
+        let sum: i32 = taps.iter().zip(weights).map(|(t, wt)| t.map_or(0, |p| p[k] as i32) * wt).sum();
+        *o = ((sum + (1 << (COEF_BITS - 1))) >> COEF_BITS).clamp(0, 255) as u8;
+    }
+    out
+}
+
+/// `cv::warpPerspective(src, dst, M, (out_w, out_h), INTER_LINEAR, border)` with the forward map M
+/// (OpenCV inverts it); None when M is singular.
+pub fn warp_perspective(src: &RgbImage, m: &[f64; 9], out_w: usize, out_h: usize, border: Border) -> Option<Vec<u8>> {
+    let inv = invert3(m)?;
+    let mut out = vec![0u8; out_w * out_h * 3];
+    for y in 0..out_h {
+        for xb in (0..out_w).step_by(BLOCK_W) {
+            let yf = y as f64;
+            let x0 = inv[0] * xb as f64 + inv[1] * yf + inv[2];
+            let y0 = inv[3] * xb as f64 + inv[4] * yf + inv[5];
+            let w0 = inv[6] * xb as f64 + inv[7] * yf + inv[8];
+            for x1 in 0..BLOCK_W.min(out_w - xb) {
+                let w = w0 + inv[6] * x1 as f64;
+                let w = if w != 0.0 { INTER_TAB_SIZE as f64 / w } else { 0.0 };
+                let fx = round_int((x0 + inv[0] * x1 as f64) * w);
+                let fy = round_int((y0 + inv[3] * x1 as f64) * w);
+                let sx = (fx >> INTER_BITS).clamp(i16::MIN as i32, i16::MAX as i32);
+                let sy = (fy >> INTER_BITS).clamp(i16::MIN as i32, i16::MAX as i32);
+                let px = sample(src, sx, sy, fx & (INTER_TAB_SIZE - 1), fy & (INTER_TAB_SIZE - 1), border);
+                let o = (y * out_w + xb + x1) * 3;
+                out[o..o + 3].copy_from_slice(&px);
+            }
+        }
+    }
+    Some(out)
+}
+
+/// MediaPipe's ImageToTensor (OpenCV path): the rotated `roi` (pixels) cut out to `size` x `size`,
+/// as NHWC floats in [0, 1] (uint8 warp, then `convertTo(scale 1/255)`). None for a degenerate ROI.
+pub fn crop_to_tensor(src: &RgbImage, roi: &RotatedRect, size: usize, border: Border) -> Option<Vec<f32>> {
+    let s = size as f32;
+    let dst = [[0.0, s], [0.0, 0.0], [s, 0.0], [s, s]];
+    let m = perspective_transform(&roi.box_points(), &dst)?;
+    let pixels = warp_perspective(src, &m, size, size, border)?;
+    let scale = (1.0f64 / 255.0) as f32;
+    Some(pixels.into_iter().map(|v| v as f32 * scale).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn gradient(w: u32, h: u32) -> RgbImage {
+        RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 7 % 256) as u8, (y * 5 % 256) as u8, ((x + y) % 256) as u8]))
+    }
+
+    #[test]
+    fn identity_crop_copies_pixels() {
+        let img = gradient(16, 16);
+        let roi = RotatedRect { center_x: 8.0, center_y: 8.0, width: 16.0, height: 16.0, rotation: 0.0 };
+        let t = crop_to_tensor(&img, &roi, 16, Border::Zero).unwrap();
+        for (i, p) in img.pixels().enumerate() {
+            for k in 0..3 {
+                assert_eq!((t[i * 3 + k] * 255.0).round() as u8, p.0[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn half_pixel_shift_averages_with_opencv_rounding() {
+        // Sampling at x + 0.5: weights 16384/16384, (a + b + 1) >> 1 with OpenCV's rounding.
+        let img = RgbImage::from_fn(4, 1, |x, _| image::Rgb([[10, 11, 200, 255][x as usize], 0, 0]));
+        let m = [1.0, 0.0, -0.5, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        let out = warp_perspective(&img, &m, 4, 1, Border::Replicate).unwrap();
+        let reds: Vec<u8> = out.chunks(3).map(|p| p[0]).collect();
+        assert_eq!(reds, vec![11, 106, 228, 255]);
+        let out = warp_perspective(&img, &m, 4, 1, Border::Zero).unwrap();
+        assert_eq!(out.chunks(3).map(|p| p[0]).collect::<Vec<_>>(), vec![11, 106, 228, 128]);
+    }
+
+    #[test]
+    fn rotated_box_points_and_quarter_turn() {
+        let roi = RotatedRect { center_x: 2.0, center_y: 2.0, width: 4.0, height: 4.0, rotation: std::f32::consts::FRAC_PI_2 };
+        let p = roi.box_points();
+        // 90°: the "bottom-left" corner moves to the top-left of the image.
+        assert!((p[0][0] - 0.0).abs() < 1e-5 && (p[0][1] - 0.0).abs() < 1e-5, "{p:?}");
+        let img = gradient(4, 4);
+        let t = crop_to_tensor(&img, &roi, 4, Border::Replicate).unwrap();
+        // Corners map as src (0,0) -> dst (0,4), src (4,0) -> dst (0,0): dst (x, y) reads src (4 - y, x),
+        // column 4 being replicated column 3.
+        let at = |x: usize, y: usize, k: usize| (t[(y * 4 + x) * 3 + k] * 255.0).round() as u8;
+        for y in 0..4u32 {
+            for x in 0..4u32 {
+                let src = img.get_pixel((4 - y).min(3), x).0;
+                assert_eq!(at(x as usize, y as usize, 0), src[0], "({x},{y})");
+                assert_eq!(at(x as usize, y as usize, 1), src[1], "({x},{y})");
+            }
+        }
+    }
+
+    #[test]
+    fn singular_transform_is_none() {
+        let roi = RotatedRect { center_x: 2.0, center_y: 2.0, width: 0.0, height: 0.0, rotation: 0.0 };
+        assert!(crop_to_tensor(&gradient(4, 4), &roi, 4, Border::Zero).is_none());
+    }
+}

@@ -1,0 +1,301 @@
+//! The EgoPAT3Dv2 network (config section `[model]`), in the reference's module layout:
+//! `rgb_backbone -> v_t`; `hand(LM_t) -> h_t`; `fine(v_t ++ h_t) -> u_t`; `temporalnet(u_1..u_t) -> o_t`
+//! with the LSTM's state at t = 1 from `initiala{1,2}(u_1)` (cells) and `contin{1,2}(u_1)` (hidden);
+//! `x, y, z, time (o_t)` and `handx, handy (v_t)`.
+
+use burn::nn::LstmState;
+use burn::prelude::*;
+
+use crate::backbone::{Backbone, BackboneConfig, BackboneName};
+use crate::error::{ModelError, check_shape};
+use crate::hand::LANDMARK_FEATURES;
+use crate::head::{HeadConfig, Heads};
+use crate::mlp::{Mlp, MlpConfig};
+use crate::output::{ClipOutput, StepOutput};
+use crate::positional;
+use crate::temporal::{
+    LSTM_LAYERS, StackedLstmConfig, Temporal, TemporalNet, TemporalState, TransformerConfig,
+};
+
+/// Config section `[model]`: the architecture. G comes from `[head]`.
+#[derive(Config, Debug)]
+pub struct ModelConfig {
+    /// Image backbone (`model.backbone`), its classifier replaced by Linear(-> width).
+    #[config(default = "BackboneName::ConvnextTiny")]
+    pub backbone: BackboneName,
+    /// D, the feature width (`model.width`; 1024 in the paper, smaller for CPU-scale runs).
+    #[config(default = 1024)]
+    pub width: usize,
+    /// Whether the hand landmarks are an input (`model.hand_input`); without, u_t = v_t.
+    #[config(default = true)]
+    pub hand_input: bool,
+    /// LSTM or causal Transformer (`model.temporal`).
+    #[config(default = "Temporal::Lstm")]
+    pub temporal: Temporal,
+    /// Add the sinusoidal frame-index encoding to u_t (`model.positional_encoding`; the
+    /// reference's Transformer always adds it, its LSTM only when configured).
+    #[config(default = false)]
+    pub positional_encoding: bool,
+    /// Which heads exist (`model.heads`): "twr" (x, y, z) or "all" (+ hand-x, hand-y, time).
+    #[config(default = "Heads::All")]
+    pub heads: Heads,
+    /// The Transformer variant's shape (`model.transformer.*`).
+    #[config(default = "TransformerConfig::new()")]
+    pub transformer: TransformerConfig,
+}
+
+/// The network. Field names are the reference `Baseline_RGB`'s state_dict prefixes.
+#[derive(Module, Debug)]
+pub struct Egopat3dNet {
+    /// psi: image -> v_t [B, D].
+    pub rgb_backbone: Backbone,
+    /// phi: landmarks -> h_t, Linear(42 -> 2D), BN, ReLU, Linear(2D -> D); absent without hand input.
+    pub hand: Option<Mlp>,
+    /// Fusion: v_t ++ h_t -> u_t, Linear(2D -> D), BN, ReLU, Linear(D -> D); absent without hand input.
+    pub fine: Option<Mlp>,
+    /// The temporal model.
+    pub temporalnet: TemporalNet,
+    /// MLP_c1: u_1 -> cell state of LSTM layer 0, Linear(D -> 2D), BN, ReLU, Linear(2D -> D).
+    pub initiala1: Mlp,
+    /// MLP_c2: u_1 -> cell state of LSTM layer 1.
+    pub initiala2: Mlp,
+    /// MLP_h1: u_1 -> hidden state of LSTM layer 0, Linear(D -> 3D), BN, ReLU, Linear(3D -> D).
+    pub contin1: Mlp,
+    /// MLP_h2: u_1 -> hidden state of LSTM layer 1.
+    pub contin2: Mlp,
+    /// x head on o_t, Linear(D -> 5D), BN, ReLU, Linear(5D -> G).
+    pub x: Mlp,
+    /// y head on o_t.
+    pub y: Mlp,
+    /// z head on o_t.
+    pub z: Mlp,
+    /// hand-x head on v_t (Hand Position Loss).
+    pub handx: Option<Mlp>,
+    /// hand-y head on v_t.
+    pub handy: Option<Mlp>,
+    /// time head on o_t (Time Loss).
+    pub time: Option<Mlp>,
+    /// Whether u_t gets the sinusoidal encoding of t.
+    pub positional_encoding: bool,
+    /// D.
+    pub width: usize,
+}
+
+/// What streaming carries between frames.
+#[derive(Debug, Clone)]
+pub struct StreamState {
+    /// Index (0-based) of the next frame.
+    pub frame: usize,
+    /// The temporal model's memory.
+    pub temporal: TemporalState,
+}
+
+/// Per-frame features before the temporal model.
+struct Features {
+    /// v_t, [B, T, D].
+    visual: Tensor<3>,
+    /// u_t (with the positional encoding when configured), [B, T, D].
+    fused: Tensor<3>,
+}
+
+impl ModelConfig {
+    /// Checks the widths (D > 0; even with the positional encoding; divisible by the attention heads).
+    pub fn validate(&self, head: &HeadConfig) -> Result<(), ModelError> {
+        head.validate()?;
+        if self.width == 0 {
+            return Err(ModelError::Config {
+                key: "model.width",
+                reason: "need a positive width".into(),
+            });
+        }
+        if self.positional_encoding {
+            positional::check_width(self.width)?;
+        }
+        let t = &self.transformer;
+        if self.temporal == Temporal::Transformer
+            && (t.n_heads == 0 || self.width % t.n_heads != 0)
+        {
+            return Err(ModelError::Config {
+                key: "model.transformer.n_heads",
+                reason: format!(
+                    "{} heads do not divide model.width = {}",
+                    t.n_heads, self.width
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// The backbone this model uses (classifier replaced by Linear(-> D)).
+    pub fn backbone_config(&self) -> BackboneConfig {
+        BackboneConfig::new(self.backbone, self.width, false)
+    }
+
+    /// Builds the network with G = `head.bins` (parameters are allocated lazily, on first use).
+    pub fn init(&self, head: &HeadConfig, device: &Device) -> Result<Egopat3dNet, ModelError> {
+        self.validate(head)?;
+        let d = self.width;
+        let mlp = |d_input, d_hidden, d_output| MlpConfig::new(d_input, d_hidden, d_output).init(device);
+        let head_mlp = || mlp(d, 5 * d, head.bins);
+        let aux = || self.heads.auxiliary().then(head_mlp);
+        Ok(Egopat3dNet {
+            rgb_backbone: self.backbone_config().init(device),
+            hand: self.hand_input.then(|| mlp(LANDMARK_FEATURES, 2 * d, d)),
+            fine: self.hand_input.then(|| mlp(2 * d, d, d)),
+            temporalnet: match self.temporal {
+                Temporal::Lstm => TemporalNet::Lstm(StackedLstmConfig::new(d).init(device)),
+                Temporal::Transformer => {
+                    TemporalNet::Transformer(self.transformer.init(d, device))
+                }
+            },
+            initiala1: mlp(d, 2 * d, d),
+            initiala2: mlp(d, 2 * d, d),
+            contin1: mlp(d, 3 * d, d),
+            contin2: mlp(d, 3 * d, d),
+            x: head_mlp(),
+            y: head_mlp(),
+            z: head_mlp(),
+            handx: aux(),
+            handy: aux(),
+            time: aux(),
+            positional_encoding: self.positional_encoding,
+            width: d,
+        })
+    }
+}
+
+impl Egopat3dNet {
+    /// Whole clip: images [B, T, 3, H, W] and landmark vectors [B, T, 42] -> head scores [B, T, G].
+    /// `heads = Twr` skips the hand and time heads (not needed at inference).
+    pub fn forward_clip(
+        &self,
+        images: Tensor<5>,
+        landmarks: Tensor<3>,
+        heads: Heads,
+    ) -> Result<ClipOutput, ModelError> {
+        let [batch, frames, _, _, _] = images.dims();
+        check_shape("images", &images.dims(), &[None, None, Some(3), None, None], "[B, T, 3, H, W]")?;
+        check_shape("landmarks", &landmarks.dims(), &[Some(batch), Some(frames), Some(LANDMARK_FEATURES)], "[B, T, 42] (B, T as the images)")?;
+        if frames == 0 {
+            return Err(ModelError::Shape { what: "images", expected: "at least one frame".into(), got: images.dims().to_vec() });
+        }
+        let visual = Tensor::stack(
+            images
+                .iter_dim(1)
+                .map(|frame| self.rgb_backbone.forward(frame.squeeze_dim(1)))
+                .collect(),
+            1,
+        );
+        let features = self.fuse_clip(visual, landmarks, 0);
+        let temporal = match &self.temporalnet {
+            TemporalNet::Lstm(lstm) => {
+                let first = features.fused.clone().narrow(1, 0, 1).squeeze_dim(1);
+                lstm.forward(features.fused.clone(), self.initial_state(first)).0
+            }
+            TemporalNet::Transformer(transformer) => transformer.forward(features.fused.clone()),
+        };
+        let aux = |head: &Option<Mlp>, input: &Tensor<3>| {
+            heads
+                .auxiliary()
+                .then(|| head.as_ref().map(|h| h.forward_frames(input.clone())))
+                .flatten()
+        };
+        Ok(ClipOutput {
+            x: self.x.forward_frames(temporal.clone()),
+            y: self.y.forward_frames(temporal.clone()),
+            z: self.z.forward_frames(temporal.clone()),
+            hand_x: aux(&self.handx, &features.visual),
+            hand_y: aux(&self.handy, &features.visual),
+            time: aux(&self.time, &temporal),
+        })
+    }
+
+    /// One streamed frame: image [B, 3, H, W] and landmark vector [B, 42], with the state of the
+    /// previous frame (`None` at the first frame) -> new state and head scores [B, G].
+    /// The same computation as [`Egopat3dNet::forward_clip`] frame by frame.
+    pub fn step(
+        &self,
+        state: Option<StreamState>,
+        image: Tensor<4>,
+        landmarks: Tensor<2>,
+        heads: Heads,
+    ) -> Result<(StreamState, StepOutput), ModelError> {
+        let [batch, _, _, _] = image.dims();
+        check_shape("image", &image.dims(), &[None, Some(3), None, None], "[B, 3, H, W]")?;
+        check_shape("landmarks", &landmarks.dims(), &[Some(batch), Some(LANDMARK_FEATURES)], "[B, 42] (B as the image)")?;
+        let frame = state.as_ref().map_or(0, |s| s.frame);
+        let visual = self.rgb_backbone.forward(image).unsqueeze_dim(1);
+        let features = self.fuse_clip(visual, landmarks.unsqueeze_dim(1), frame);
+        let (visual, fused) = (features.visual.squeeze_dim::<2>(1), features.fused);
+        let (temporal, memory) = match (&self.temporalnet, state.map(|s| s.temporal)) {
+            (TemporalNet::Lstm(lstm), previous) => {
+                let states = match previous {
+                    Some(TemporalState::Lstm(states)) => states,
+                    _ => self.initial_state(fused.clone().squeeze_dim(1)),
+                };
+                let (output, states) = lstm.forward(fused, states);
+                (output.squeeze_dim::<2>(1), TemporalState::Lstm(states))
+            }
+            (TemporalNet::Transformer(transformer), previous) => {
+                let history = match previous {
+                    Some(TemporalState::Transformer(history)) => Tensor::cat(vec![history, fused], 1),
+                    _ => fused,
+                };
+                let [_, seen, _] = history.dims();
+                let output = transformer.forward(history.clone()).narrow(1, seen - 1, 1);
+                (output.squeeze_dim::<2>(1), TemporalState::Transformer(history))
+            }
+        };
+        let aux = |head: &Option<Mlp>, input: &Tensor<2>| {
+            heads
+                .auxiliary()
+                .then(|| head.as_ref().map(|h| h.forward(input.clone())))
+                .flatten()
+        };
+        let output = StepOutput {
+            x: self.x.forward(temporal.clone()),
+            y: self.y.forward(temporal.clone()),
+            z: self.z.forward(temporal.clone()),
+            hand_x: aux(&self.handx, &visual),
+            hand_y: aux(&self.handy, &visual),
+            time: aux(&self.time, &temporal),
+        };
+        let state = StreamState { frame: frame + 1, temporal: memory };
+        Ok((state, output))
+    }
+
+    /// The LSTM state at t = 1 from u_1 [B, D]: layer k gets (cell, hidden) =
+    /// (initiala{k}(u_1), contin{k}(u_1)).
+    pub fn initial_state(&self, first: Tensor<2>) -> Vec<LstmState<2>> {
+        let cells = [&self.initiala1, &self.initiala2];
+        let hiddens = [&self.contin1, &self.contin2];
+        debug_assert_eq!(cells.len(), LSTM_LAYERS);
+        cells
+            .iter()
+            .zip(hiddens)
+            .map(|(c, h)| LstmState::new(c.forward(first.clone()), h.forward(first.clone())))
+            .collect()
+    }
+
+    /// v [B, T, D] and landmarks [B, T, 42] of frames `start..` -> (v, u).
+    fn fuse_clip(&self, visual: Tensor<3>, landmarks: Tensor<3>, start: usize) -> Features {
+        let fused = match (&self.hand, &self.fine) {
+            (Some(hand), Some(fine)) => {
+                let h = hand.forward_frames(landmarks);
+                fine.forward_frames(Tensor::cat(vec![visual.clone(), h], 2))
+            }
+            _ => visual.clone(),
+        };
+        let fused = if self.positional_encoding {
+            let [_, frames, width] = fused.dims();
+            let pe = positional::encoding(start, frames, width, &fused.device());
+            fused + pe.unsqueeze_dim(0)
+        } else {
+            fused
+        };
+        Features { visual, fused }
+    }
+}
+
+#[cfg(test)]
+mod tests;

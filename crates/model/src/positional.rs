@@ -1,0 +1,35 @@
+//! Sinusoidal positional encoding of the frame index (the reference's `PositionalEncoding`).
+
+use burn::prelude::*;
+
+use crate::error::ModelError;
+
+/// pe[t, 2i] = sin(t w_i), pe[t, 2i+1] = cos(t w_i), w_i = exp(-2i ln(10000) / D), computed in f32
+/// as torch does. Positions past the reference's table of 100 use the same formula.
+pub fn encoding(start: usize, frames: usize, width: usize, device: &Device) -> Tensor<2> {
+    let mut data = vec![0.0f32; frames * width];
+    let scale = (-(10000.0f64).ln() / width as f64) as f32;
+    for t in 0..frames {
+        let position = (start + t) as f32;
+        for i in (0..width).step_by(2) {
+            let rate = (i as f32 * scale).exp();
+            let angle = position * rate;
+            data[t * width + i] = angle.sin();
+            if i + 1 < width {
+                data[t * width + i + 1] = angle.cos();
+            }
+        }
+    }
+    Tensor::from_data(TensorData::new(data, [frames, width]), device)
+}
+
+/// The encoding needs pairs of features.
+pub(crate) fn check_width(width: usize) -> Result<(), ModelError> {
+    if width % 2 == 1 {
+        return Err(ModelError::Config {
+            key: "model.positional_encoding",
+            reason: format!("the sinusoidal encoding needs an even model.width, got {width}"),
+        });
+    }
+    Ok(())
+}

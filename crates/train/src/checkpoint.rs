@@ -1,0 +1,170 @@
+//! Checkpoints: one folder per finished epoch, `checkpoints/epoch-NNN/` holding the model
+//! (`model.bpk`, with BatchNorm statistics and parameter ids), the optimizer state
+//! (`optimizer.bpk`), the training state (`state.json`: epochs done, metrics so far) and the
+//! resolved config. A folder is written under a temp name and renamed into place, so a folder
+//! with the final name is always complete; older epochs are removed after the rename.
+//!
+//! Learning-rate schedule and every random draw are functions of (seed, epoch, step), so these
+//! files are all a run needs to continue bit-identically.
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::optim::ModuleOptimizer;
+use burn::store::{BurnpackStore, ModuleSnapshot};
+use serde::{Deserialize, Serialize};
+
+use crate::config::ExperimentConfig;
+use crate::error::{Result, TrainError, io};
+use crate::metrics::EpochMetrics;
+
+/// The model file inside a checkpoint folder.
+pub const MODEL_FILE: &str = "model.bpk";
+/// The optimizer file inside a checkpoint folder.
+pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
+/// The training-state file inside a checkpoint folder.
+pub const STATE_FILE: &str = "state.json";
+/// Sub-folder of a run holding its checkpoints.
+pub const CHECKPOINTS: &str = "checkpoints";
+
+/// What a checkpoint records beside the tensors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Epochs finished (the next epoch to run, 0-based).
+    pub epochs_done: usize,
+    /// Optimizer steps taken.
+    pub steps: usize,
+    /// The run's seed.
+    pub seed: u64,
+    /// The metrics of every finished epoch.
+    pub metrics: Vec<EpochMetrics>,
+}
+
+/// The folder of epoch `epoch`'s checkpoint (1-based) in run folder `run`.
+pub fn epoch_dir(run: &Path, epoch: usize) -> PathBuf {
+    run.join(CHECKPOINTS).join(format!("epoch-{epoch:03}"))
+}
+
+/// The newest complete checkpoint folder of a run, if any.
+pub fn latest(run: &Path) -> Result<Option<PathBuf>> {
+    let dir = run.join(CHECKPOINTS);
+    if !dir.is_dir() {
+        return Ok(None);
+    }
+    let mut best: Option<(usize, PathBuf)> = None;
+    for entry in std::fs::read_dir(&dir).map_err(io(&dir, "listing checkpoints"))? {
+        let entry = entry.map_err(io(&dir, "listing checkpoints"))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if let Some(n) = name.strip_prefix("epoch-").and_then(|n| n.parse::<usize>().ok())
+            && best.as_ref().is_none_or(|(b, _)| n > *b)
+        {
+            best = Some((n, entry.path()));
+        }
+    }
+    Ok(best.map(|(_, p)| p))
+}
+
+/// A checkpoint folder given on the command line: the folder itself, its `model.bpk`, or a run
+/// folder (its newest checkpoint).
+pub fn locate(path: &Path) -> Result<PathBuf> {
+    let bad = |message: &str| TrainError::Checkpoint {
+        path: path.to_path_buf(),
+        message: message.to_string(),
+    };
+    if path.is_file() {
+        return path.parent().map(Path::to_path_buf).ok_or_else(|| bad("has no parent folder"));
+    }
+    if path.join(MODEL_FILE).is_file() {
+        return Ok(path.to_path_buf());
+    }
+    if !path.exists() {
+        return Err(bad("does not exist"));
+    }
+    latest(path)?.ok_or_else(|| bad("is neither a checkpoint folder (with model.bpk) nor a run folder with checkpoints/"))
+}
+
+/// Writes epoch `state.epochs_done`'s checkpoint atomically and removes older ones.
+pub fn save<M: Module>(
+    run: &Path,
+    model: &M,
+    optimizer: &ModuleOptimizer,
+    state: &TrainState,
+    config: &ExperimentConfig,
+) -> Result<PathBuf> {
+    let target = epoch_dir(run, state.epochs_done);
+    let tmp = crate::atomic::temp_path(&target);
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(io(&tmp, "removing a stale temp checkpoint"))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(io(&tmp, "creating a checkpoint folder"))?;
+    let written = (|| {
+        let mut store = BurnpackStore::from_file(tmp.join(MODEL_FILE)).overwrite(true);
+        model.save_into(&mut store).map_err(|e| TrainError::Checkpoint {
+            path: tmp.join(MODEL_FILE),
+            message: format!("writing the model: {e}"),
+        })?;
+        optimizer.save(tmp.join(OPTIMIZER_FILE)).map_err(|e| TrainError::Checkpoint {
+            path: tmp.join(OPTIMIZER_FILE),
+            message: format!("writing the optimizer state: {e}"),
+        })?;
+        let json = serde_json::to_vec_pretty(state).map_err(|e| TrainError::Checkpoint {
+            path: tmp.join(STATE_FILE),
+            message: e.to_string(),
+        })?;
+        std::fs::write(tmp.join(STATE_FILE), json).map_err(io(tmp.join(STATE_FILE), "writing"))?;
+        config.save_beside(&tmp)?;
+        if target.exists() {
+            std::fs::remove_dir_all(&target).map_err(io(&target, "replacing a checkpoint"))?;
+        }
+        std::fs::rename(&tmp, &target).map_err(io(&target, "renaming the checkpoint into place"))
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    for epoch in 1..state.epochs_done {
+        let old = epoch_dir(run, epoch);
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(io(&old, "removing an older checkpoint"))?;
+        }
+    }
+    Ok(target)
+}
+
+/// Loads a checkpoint's model weights into `model` (built from the same config).
+pub fn load_model<M: Module>(dir: &Path, mut model: M) -> Result<M> {
+    let file = dir.join(MODEL_FILE);
+    if !file.is_file() {
+        return Err(TrainError::Checkpoint {
+            path: file,
+            message: "missing".into(),
+        });
+    }
+    let mut store = BurnpackStore::from_file(&file);
+    model.load_from(&mut store).map_err(|e| TrainError::Checkpoint {
+        path: file.clone(),
+        message: format!("does not fit the model of this config: {e}"),
+    })?;
+    Ok(model)
+}
+
+/// Loads a checkpoint's optimizer state and training state.
+pub fn load_training(dir: &Path, optimizer: ModuleOptimizer) -> Result<(ModuleOptimizer, TrainState)> {
+    let file = dir.join(OPTIMIZER_FILE);
+    let optimizer = optimizer.load(&file).map_err(|e| TrainError::Checkpoint {
+        path: file.clone(),
+        message: format!("reading the optimizer state: {e}"),
+    })?;
+    let file = dir.join(STATE_FILE);
+    let text = std::fs::read(&file).map_err(io(&file, "reading the training state"))?;
+    let state = serde_json::from_slice(&text).map_err(|e| TrainError::Checkpoint {
+        path: file,
+        message: format!("not a training state: {e}"),
+    })?;
+    Ok((optimizer, state))
+}
+
+/// The config saved in a checkpoint folder.
+pub fn saved_config(dir: &Path) -> Result<ExperimentConfig> {
+    Ok(ExperimentConfig::load(&dir.join(crate::config::SAVED_CONFIG))?)
+}

@@ -1,0 +1,239 @@
+//! The experiment config: one struct per section of `presets/egopat3dv2.toml`.
+//!
+//! Every section denies unknown fields, so a typo in a file or in `--set` is an error that names
+//! the key; every field is required, so a standalone file must be complete (the presets are).
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+pub use egopat3d_model::hand::LandmarkPairs;
+pub use egopat3d_model::post::Distance;
+pub use egopat3d_model::temporal::Temporal;
+
+/// One resolved experiment: dataset, input, hand landmarks, network, heads, losses,
+/// post-processing and training protocol.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Dataset files and split names.
+    pub data: DataConfig,
+    /// Frame size and normalization.
+    pub input: InputConfig,
+    /// Where hand landmarks come from and how they become features.
+    pub hand: HandConfig,
+    /// Backbone, width, hand branch and temporal model.
+    pub model: ModelSection,
+    /// Decoding of the bin heads.
+    pub head: HeadSection,
+    /// Which loss terms (and so which extra heads) are used.
+    pub loss: LossSection,
+    /// Hand-guided post-processing at inference.
+    pub post: PostSection,
+    /// Optimizer, schedule, batching and seed.
+    pub train: TrainSection,
+}
+
+/// `[data]`: the dataset (usually given on the command line instead) and split names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// EgoPAT3D (v1) HDF5 file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data: Option<PathBuf>,
+    /// EgoPAT3Dv2 RGB HDF5 file (with `annotations`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rgb: Option<PathBuf>,
+    /// EgoPAT3Dv2 annotation/transformation HDF5 file (with `rgb`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub annotations: Option<PathBuf>,
+    /// Directory of the frame and landmark caches (default: `cache/` beside the output).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cache_dir: Option<PathBuf>,
+    /// Split the model is trained on.
+    pub train_split: String,
+    /// Split the validation loss is computed on.
+    pub val_split: String,
+}
+
+/// `[input]`: what the backbone sees.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputConfig {
+    /// Frames are resized to `size` x `size` (aspect not kept, as the reference).
+    pub size: usize,
+    /// Pixel normalization.
+    pub normalize: Normalize,
+}
+
+/// Pixel normalization of the input frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Normalize {
+    /// (x / 255 - mean) / std with ImageNet's mean and std.
+    Imagenet,
+    /// Raw 0..255 floats (reference quirk).
+    None,
+}
+
+/// `[hand]`: the landmark source and the hand features.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandConfig {
+    /// Where the landmarks come from.
+    pub source: HandSource,
+    /// Which landmark pass of the cache is read.
+    pub mode: HandMode,
+    /// How each landmark becomes two numbers of the 42-vector.
+    pub landmark_pairs: LandmarkPairs,
+    /// Landmark giving the 2D hand position (0..=20; reference 5, paper 8).
+    pub position_landmark: usize,
+}
+
+/// Where hand landmarks come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HandSource {
+    /// The landmark cache's MediaPipe entries of `hand.mode`.
+    Cache,
+    /// The landmark cache's entries written from the synthetic set's ground truth.
+    Synthetic,
+    /// No landmarks: all-zero features, the hand never seen.
+    None,
+}
+
+/// Which landmark pass of the cache is read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HandMode {
+    /// Video mode: tracking across frames.
+    Track,
+    /// A fresh detector per frame (reference).
+    Static,
+}
+
+/// `[model]`: the network's shape.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSection {
+    /// Backbone name as torchvision spells it (`convnext_tiny`, `resnet50`, ...).
+    pub backbone: String,
+    /// D, the feature width.
+    pub width: usize,
+    /// Whether the hand MLP and the fusion MLP are used.
+    pub hand_input: bool,
+    /// The temporal model.
+    pub temporal: Temporal,
+    /// Sinusoidal positional encoding of the temporal input.
+    pub positional_encoding: bool,
+}
+
+/// `[head]`: the bin heads' decoding.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeadSection {
+    /// G, the number of bins over [-1, 1].
+    pub bins: usize,
+    /// Relative threshold (of the max) below which bins are zeroed.
+    pub threshold: f64,
+}
+
+/// `[loss]`: the loss terms.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossSection {
+    /// L^Hand (adds the hand-x / hand-y heads).
+    pub hand: bool,
+    /// L^Time (adds the time head).
+    pub time: bool,
+    /// Weight of L^Hand.
+    pub hand_weight: f64,
+    /// Weight of L^Time.
+    pub time_weight: f64,
+}
+
+/// `[post]`: hand-guided post-processing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PostSection {
+    /// Whether post-processing runs at test time.
+    pub enabled: bool,
+    /// The hand displacement measure.
+    pub distance: Distance,
+    /// Frames before blending starts.
+    pub warmup: usize,
+    /// The reference's integer 4K pixel truncation and clamp typo.
+    pub integer_pixels: bool,
+    /// Camera intrinsics the predictions are projected with (default: the Azure Kinect at 4K).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intrinsics: Option<IntrinsicsSection>,
+}
+
+/// Pinhole intrinsics at a given image size.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntrinsicsSection {
+    /// Focal length x, pixels.
+    pub fx: f64,
+    /// Focal length y, pixels.
+    pub fy: f64,
+    /// Principal point x, pixels.
+    pub cx: f64,
+    /// Principal point y, pixels.
+    pub cy: f64,
+    /// Image width, pixels.
+    pub width: f64,
+    /// Image height, pixels.
+    pub height: f64,
+}
+
+/// `[train]`: the training protocol.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainSection {
+    /// Number of epochs.
+    pub epochs: usize,
+    /// Clips per optimizer step.
+    pub batch_size: usize,
+    /// Fixed clip window; longer train clips are dropped, shorter ones padded.
+    pub clip_frames: usize,
+    /// Initial learning rate.
+    pub lr: f64,
+    /// L2 weight decay added to the gradient (torch.optim.Adam, not AdamW).
+    pub weight_decay: f64,
+    /// Adam's (beta1, beta2).
+    pub betas: [f64; 2],
+    /// StepLR step, epochs.
+    pub step_size: usize,
+    /// StepLR factor.
+    pub gamma: f64,
+    /// Seed of initialization, shuffling and stochastic layers.
+    pub seed: u64,
+}
+
+impl HandConfig {
+    /// The landmark cache entry name (`params`) of this config, None when `hand.source = "none"`.
+    pub fn cache_params(&self) -> Option<String> {
+        match self.source {
+            HandSource::None => None,
+            HandSource::Synthetic => Some(SYNTHETIC_LANDMARKS.to_string()),
+            HandSource::Cache => Some(format!(
+                "mediapipe:full:{}:0.5:0.5",
+                match self.mode {
+                    HandMode::Track => "track",
+                    HandMode::Static => "static",
+                }
+            )),
+        }
+    }
+}
+
+/// Landmark cache entry name of the synthetic set's ground-truth landmarks.
+pub const SYNTHETIC_LANDMARKS: &str = "synthetic-gt";
+
+impl TrainSection {
+    /// The learning rate of a (0-based) epoch: StepLR stepped once per epoch.
+    pub fn lr_at(&self, epoch: usize) -> f64 {
+        self.lr * self.gamma.powi((epoch / self.step_size) as i32)
+    }
+}

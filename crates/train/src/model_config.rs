@@ -1,0 +1,77 @@
+//! Conversions from the experiment config into the model crate's config structs.
+
+use egopat3d_model::backbone::BackboneName;
+use egopat3d_model::hand::HandConfig;
+use egopat3d_model::model::ModelConfig;
+use egopat3d_model::head::{HeadConfig, Heads};
+use egopat3d_model::loss::{LossConfig, LossKind};
+use egopat3d_model::post::{Intrinsics, PostConfig};
+
+use crate::config::{ConfigError, ExperimentConfig};
+
+/// `[hand]` -> the model's landmark features and hand position.
+pub fn hand_config(c: &ExperimentConfig) -> HandConfig {
+    HandConfig::new()
+        .with_landmark_pairs(c.hand.landmark_pairs)
+        .with_position_landmark(c.hand.position_landmark)
+}
+
+/// `[head]` -> bins and threshold.
+pub fn head_config(c: &ExperimentConfig) -> HeadConfig {
+    HeadConfig::new().with_bins(c.head.bins).with_threshold(c.head.threshold)
+}
+
+/// Which heads the network needs: the auxiliary ones whenever a hand or time term is trained.
+pub fn heads(c: &ExperimentConfig) -> Heads {
+    if c.loss.hand || c.loss.time {
+        Heads::All
+    } else {
+        Heads::Twr
+    }
+}
+
+/// `[loss]` -> the model's loss: "Ori" without both new terms, else the full loss with the weight
+/// of a switched-off term set to 0 (the model's full loss has both terms).
+pub fn loss_config(c: &ExperimentConfig) -> LossConfig {
+    let l = &c.loss;
+    let kind = if l.hand || l.time { LossKind::Full } else { LossKind::Ori };
+    LossConfig::new()
+        .with_kind(kind)
+        .with_hand_weight(if l.hand { l.hand_weight } else { 0.0 })
+        .with_time_weight(if l.time { l.time_weight } else { 0.0 })
+}
+
+/// `[post]` -> post-processing (intrinsics default to the Azure Kinect at 4K).
+pub fn post_config(c: &ExperimentConfig) -> PostConfig {
+    let p = &c.post;
+    let intrinsics = p.intrinsics.map_or_else(Intrinsics::new, |k| {
+        Intrinsics::new()
+            .with_fx(k.fx)
+            .with_fy(k.fy)
+            .with_cx(k.cx)
+            .with_cy(k.cy)
+            .with_width(k.width)
+            .with_height(k.height)
+    });
+    PostConfig::new()
+        .with_enabled(p.enabled)
+        .with_distance(p.distance)
+        .with_warmup(p.warmup)
+        .with_integer_pixels(p.integer_pixels)
+        .with_intrinsics(intrinsics)
+}
+
+/// `[model]` (+ the heads the losses need) -> the network's architecture.
+pub fn model_config(c: &ExperimentConfig) -> Result<ModelConfig, ConfigError> {
+    let backbone = c.model.backbone.parse::<BackboneName>().map_err(|e| ConfigError::Invalid {
+        key: "model.backbone".into(),
+        message: e.to_string(),
+    })?;
+    Ok(ModelConfig::new()
+        .with_backbone(backbone)
+        .with_width(c.model.width)
+        .with_hand_input(c.model.hand_input)
+        .with_temporal(c.model.temporal)
+        .with_positional_encoding(c.model.positional_encoding)
+        .with_heads(heads(c)))
+}

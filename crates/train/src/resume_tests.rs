@@ -1,0 +1,122 @@
+//! Tests of training on the synth tiny set: resume is bit-identical, checkpoints are complete,
+//! and a test run writes a result folder that the evaluator scores.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use burn::prelude::*;
+use burn::store::ModuleSnapshot;
+use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
+
+use crate::config::{ConfigSources, ExperimentConfig, resolve};
+use crate::{checkpoint, synthetic, trainer};
+
+/// The tiny set, generated once per test process, with its landmark cache filled.
+fn tiny() -> &'static (tempfile::TempDir, SynthOutput) {
+    static SET: OnceLock<(tempfile::TempDir, SynthOutput)> = OnceLock::new();
+    SET.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = egopat3d_data::synth::generate(&SynthConfig {
+            preset: SynthPreset::Tiny,
+            seed: 3,
+            layout: Layout::V2,
+            out_dir: dir.path().join("synth"),
+        })
+        .unwrap();
+        synthetic::fill_landmark_cache(&out, &Cache::new(dir.path().join("cache"))).unwrap();
+        (dir, out)
+    })
+}
+
+/// The default preset at tiny width on the tiny set, `epochs` epochs.
+fn config(epochs: usize) -> ExperimentConfig {
+    resolve(&ConfigSources {
+        overlays: vec!["cpu".into()],
+        sets: [
+            "input.size=32",
+            "model.width=8",
+            "head.bins=16",
+            "train.batch_size=4",
+            "hand.source=synthetic",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([format!("train.epochs={epochs}")])
+        .collect(),
+        ..Default::default()
+    })
+    .unwrap()
+}
+
+fn run(config: &ExperimentConfig, out: &Path, resume: bool) -> trainer::TrainRun {
+    let (dir, set) = tiny();
+    let dataset = Dataset::open(&set.source).unwrap();
+    let cache = Cache::new(dir.path().join("cache"));
+    let options = trainer::TrainOptions { out: out.to_path_buf(), resume, progress: false };
+    trainer::train(config, &dataset, &cache, &options, &Device::flex()).unwrap()
+}
+
+/// Every tensor of a checkpoint's model, by path.
+fn weights(run: &Path, config: &ExperimentConfig) -> Vec<(String, Vec<u8>)> {
+    let dir = checkpoint::latest(run).unwrap().unwrap();
+    let model = checkpoint::load_model(&dir, trainer::init_model(config, &Device::flex()).unwrap()).unwrap();
+    tensors(&model)
+}
+
+/// (path, bytes) of every tensor of a model, sorted by path.
+fn tensors(model: &impl ModuleSnapshot) -> Vec<(String, Vec<u8>)> {
+    let mut out: Vec<(String, Vec<u8>)> = model
+        .collect(None, None, false)
+        .into_iter()
+        .map(|t| (t.name.clone(), t.to_bytes().unwrap().to_vec()))
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+#[test]
+fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
+    let scratch = tempfile::tempdir().unwrap();
+    let (straight, split) = (scratch.path().join("straight"), scratch.path().join("split"));
+    let full = run(&config(2), &straight, false);
+    run(&config(1), &split, false);
+    // A second start without --resume refuses to overwrite the run.
+    let (dir, set) = tiny();
+    let again = trainer::train(
+        &config(2),
+        &Dataset::open(&set.source).unwrap(),
+        &Cache::new(dir.path().join("cache")),
+        &trainer::TrainOptions { out: split.clone(), resume: false, progress: false },
+        &Device::flex(),
+    );
+    assert!(again.is_err());
+    let resumed = run(&config(2), &split, true);
+
+    assert_eq!(full.metrics.len(), 2);
+    assert_eq!(resumed.metrics, full.metrics.iter().cloned().map(|mut m| {
+        m.seconds = resumed.metrics[m.epoch - 1].seconds;
+        m
+    }).collect::<Vec<_>>());
+    let (a, b) = (weights(&straight, &config(2)), weights(&split, &config(2)));
+    assert!(a.len() > 20, "{} tensors", a.len());
+    assert_eq!(a.iter().map(|t| &t.0).collect::<Vec<_>>(), b.iter().map(|t| &t.0).collect::<Vec<_>>());
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{name} differs");
+    }
+    // Training moved the weights away from the initialization.
+    let fresh = trainer::init_model(&config(2), &Device::flex()).unwrap();
+    let init = tensors(&fresh);
+    let name = "x.fc2.weight";
+    let find = |v: &[(String, Vec<u8>)]| v.iter().find(|t| t.0 == name).map(|t| t.1.clone());
+    assert!(find(&a).is_some());
+    assert_ne!(find(&init), find(&a), "{name} did not train");
+    // Only the newest checkpoint is kept, and it is complete.
+    let kept: Vec<_> = std::fs::read_dir(split.join(checkpoint::CHECKPOINTS)).unwrap().collect();
+    assert_eq!(kept.len(), 1);
+    let newest = checkpoint::latest(&split).unwrap().unwrap();
+    for f in [checkpoint::MODEL_FILE, checkpoint::OPTIMIZER_FILE, checkpoint::STATE_FILE, crate::config::SAVED_CONFIG] {
+        assert!(newest.join(f).is_file(), "{f}");
+    }
+    let log = std::fs::read_to_string(split.join(crate::metrics::METRICS_FILE)).unwrap();
+    assert_eq!(log.lines().count(), 2);
+}

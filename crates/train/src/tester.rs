@@ -1,0 +1,130 @@
+//! Testing a checkpoint: every clip of a split at batch 1 (whole-clip forward, the same
+//! computation as streaming), optional post-processing, written as the authors' result folder.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::prelude::*;
+use egopat3d_data::{Cache, Dataset};
+use egopat3d_model::head::Heads;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::checkpoint;
+use crate::config::ExperimentConfig;
+use crate::error::{Result, TrainError, io};
+use crate::input::{ClipLoader, collate};
+use crate::model_config;
+use crate::trainer::init_model;
+
+/// What to test and where to write.
+#[derive(Debug, Clone)]
+pub struct TestOptions {
+    /// Checkpoint folder, its model.bpk, or a run folder.
+    pub checkpoint: PathBuf,
+    /// Split to predict.
+    pub split: String,
+    /// Result folder.
+    pub out: PathBuf,
+    /// Skip post-processing even if the config enables it.
+    pub no_post: bool,
+    /// Replace clip results already in `out`.
+    pub overwrite: bool,
+    /// Draw a progress bar.
+    pub progress: bool,
+}
+
+/// What a test run did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TestRun {
+    /// Clips predicted.
+    pub clips: usize,
+    /// Frames predicted.
+    pub frames: usize,
+    /// Frames per second of the network (loading, forward, decoding, post-processing).
+    pub frames_per_second: f64,
+}
+
+/// Predicts every clip of `options.split` with the checkpoint and writes the result folder.
+pub fn test(
+    config: &ExperimentConfig,
+    dataset: &Dataset,
+    cache: &Cache,
+    options: &TestOptions,
+    device: &Device,
+) -> Result<TestRun> {
+    let dir = checkpoint::locate(&options.checkpoint)?;
+    let model = checkpoint::load_model(&dir, init_model(config, device)?)?.valid();
+    let clips = dataset.clips(&options.split)?.clips;
+    if clips.is_empty() {
+        return Err(TrainError::EmptySplit { split: options.split.clone(), skipped: 0 });
+    }
+    prepare_out(&options.out, options.overwrite)?;
+    let decoder = model_config::head_config(config).decoder(device)?;
+    let mut post = model_config::post_config(config);
+    post.enabled &= !options.no_post;
+    let mut loader = ClipLoader::new(dataset, cache, config);
+    let bar = progress_bar(options.progress, clips.len() as u64);
+    let started = Instant::now();
+    let mut frames = 0;
+    for clip in &clips {
+        let sample = loader.load(clip)?;
+        let input = collate(&[&sample], 1, config.input.size, device);
+        let output = model.forward_clip(input.frames, input.landmarks, Heads::Twr)?;
+        let decoded = output.position(&decoder).into_data();
+        let values = decoded.try_to_vec::<f32>().map_err(|e| TrainError::Eval(format!("{e:?}")))?;
+        let points: Vec<[f64; 3]> = values
+            .chunks_exact(3)
+            .map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])])
+            .collect();
+        let hands: Vec<[f64; 2]> = sample.hand.iter().map(|h| [f64::from(h[0]), f64::from(h[1])]).collect();
+        let points = post.apply(&points, &hands);
+        egopat3d_eval::write_clip_result(
+            &options.out,
+            &clip.scene,
+            &clip.recording,
+            clip.start,
+            clip.end,
+            &points,
+            &sample.target,
+        )
+        .map_err(|e| TrainError::Eval(e.to_string()))?;
+        frames += sample.len;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    config.save_beside(&options.out)?;
+    Ok(TestRun {
+        clips: clips.len(),
+        frames,
+        frames_per_second: frames as f64 / seconds.max(1e-9),
+    })
+}
+
+/// Creates `out`; refuses one that already holds clip results unless `overwrite`.
+fn prepare_out(out: &Path, overwrite: bool) -> Result<()> {
+    if out.is_dir() && !overwrite && egopat3d_eval::list_clips(out).is_ok_and(|c| !c.is_empty()) {
+        return Err(TrainError::Io {
+            path: out.to_path_buf(),
+            action: "writing test results",
+            source: std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "the folder already holds clip results (remove it or choose another --out)",
+            ),
+        });
+    }
+    std::fs::create_dir_all(out).map_err(io(out, "creating the result folder"))
+}
+
+/// The test progress bar.
+fn progress_bar(visible: bool, clips: u64) -> ProgressBar {
+    if !visible {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(clips);
+    if let Ok(style) = ProgressStyle::with_template("testing [{bar:30}] {pos}/{len} clips, {per_sec}, ETA {eta}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
+}
