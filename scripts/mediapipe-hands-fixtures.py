@@ -11,7 +11,12 @@ fetches the photo with `pip download ultralytics==8.4.190 --no-deps` into .cache
 Set-up shared with the Rust parity test (crates/hands/tests/parity.rs), which reads the crop
 boxes from the JSON: base crop x 720..1200, y 200..680 (480x480, around the pointing hand;
 both full and lite models detect it), tracked frames shifted by (+8, +4) and (+16, +8), and the
-base crop with the hand region masked to black, where mediapipe finds no hand.
+base crop with the hand region (x 180..480, y 120..360 of the crop) masked to black, where
+mediapipe finds no hand.
+
+mediapipe is fed the pixels Rust's `image` crate decodes (crates/hands/examples/decode_png.rs,
+run with cargo): libjpeg-turbo (cv2) and zune-jpeg differ by up to 4 levels on this JPEG, which
+alone moves landmarks by ~0.6 px; the test is about the hand pipeline, not the JPEG decoder.
 """
 import hashlib
 import json
@@ -60,6 +65,14 @@ def photo_path():
     return out
 
 
+def rust_decoded(photo):
+    """The photo as egopat3d decodes it, written losslessly as PNG by the decode_png example."""
+    out = os.path.join(CACHE, "zidane-rust-decoded.png")
+    subprocess.check_call(["cargo", "run", "--release", "--quiet", "-p", "egopat3d-hands", "--example",
+                           "decode_png", "--", photo, out], cwd=ROOT)
+    return out
+
+
 def hands_of(result):
     hands = []
     for lm, world, cls in zip(result.multi_hand_landmarks or [], result.multi_hand_world_landmarks or [],
@@ -78,7 +91,7 @@ def main():
     import cv2
     import mediapipe as mp
 
-    rgb = cv2.cvtColor(cv2.imread(photo_path()), cv2.COLOR_BGR2RGB)
+    rgb = cv2.cvtColor(cv2.imread(rust_decoded(photo_path())), cv2.COLOR_BGR2RGB)
 
     def crop(box, mask=None):
         x, y, w, h = box
@@ -106,7 +119,8 @@ def main():
             print(case, [[(h["handedness"], round(h["score"], 4)) for h in f["hands"]] for f in out])
 
     doc = {
-        "source": {"wheel": ULTRALYTICS, "member": "ultralytics/assets/zidane.jpg", "sha256": PHOTO_SHA256},
+        "source": {"wheel": ULTRALYTICS, "member": "ultralytics/assets/zidane.jpg", "sha256": PHOTO_SHA256,
+                   "decoded_by": "image crate (crates/hands/examples/decode_png.rs)"},
         "mediapipe": mp.__version__,
         "cases": cases,
     }

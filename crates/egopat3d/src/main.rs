@@ -24,6 +24,14 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Model facts: parameter counts of backbones and presets.
     Model(cmd::model::Args),
+    /// Train a config (preset, file, overrides) with checkpoints each epoch; --resume continues.
+    Train(cmd::train::Args),
+    /// Predict a split with a checkpoint and write the result folder (authors' layout).
+    Test(cmd::test::Args),
+    /// Train (or reuse) and test configs over seeds and print the averaged Table I.
+    Table(cmd::table::Args),
+    /// MediaPipe Hands on one image: landmarks as text or JSON, optionally drawn.
+    Hands(cmd::hands::Args),
 }
 
 fn main() {
@@ -41,6 +49,10 @@ fn main() {
         Command::Eval(a) => cmd::eval::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Model(a) => cmd::model::run(a),
+        Command::Train(a) => cmd::train::run(a),
+        Command::Test(a) => cmd::test::run(a),
+        Command::Table(a) => cmd::table::run(a),
+        Command::Hands(a) => cmd::hands::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -2,8 +2,7 @@
 
 use std::path::Path;
 
-use egopat3d_data::synth::{SynthConfig, SynthPreset, generate};
-use egopat3d_data::{Clip, ClipPart, Dataset, Layout};
+use egopat3d_data::{Clip, ClipPart, Dataset, DatasetSource};
 use egopat3d_eval::{
     ClipSource, EvalError, LabelBox, RandomBaseline, evaluate_dir, list_clips, read_clip,
     run_random_baseline,
@@ -107,42 +106,74 @@ fn writes_every_test_clip_and_refuses_a_used_folder() {
     assert_ne!(std::fs::read_to_string(&clips[0].pred).unwrap(), first, "new seed, new points");
 }
 
-#[test]
-fn random_baseline_on_synthetic_hdf5() {
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = SynthConfig {
-        preset: SynthPreset::Tiny,
-        seed: 5,
-        layout: Layout::V2,
-        out_dir: dir.path().join("synth"),
-    };
-    let t = std::time::Instant::now();
-    let synth = generate(&cfg).unwrap();
-    eprintln!("synth {:?}", t.elapsed());
-    let data = Dataset::open(&synth.source).unwrap();
-    let out = dir.path().join("random_annotest");
-    let run = run_random_baseline(&data, "annotest", 0, &out, false).unwrap();
-    let test_clips = data.clips("annotest").unwrap().clips;
-    assert_eq!(run.clips, test_clips.len());
-    assert!(run.clips > 0);
-    let written = list_clips(&out).unwrap();
-    assert_eq!(written.len(), test_clips.len());
-    for c in &test_clips {
-        let files = written
-            .iter()
-            .find(|w| (&w.scene, &w.recording, w.start, w.end) == (&c.scene, &c.recording, c.start, c.end))
-            .unwrap_or_else(|| panic!("clip {c:?} not written"));
-        let (pred, gt) = read_clip(files).unwrap();
-        assert_eq!(gt, data.ground_truth(c).unwrap(), "gt round-trips bit for bit");
-        assert_eq!(pred.len(), c.len());
+/// Writes a v2 dataset (RGB file + annotation file) whose odometry steps are pure translations
+/// by (0, 0, 0.01), so that P_i^gt = target - (0, 0, 0.01 (i + 1)).
+fn write_v2(dir: &Path) -> DatasetSource {
+    let rgb = dir.join("RGB_dataset.hdf5");
+    let ann = dir.join("annotation_transformation.hdf5");
+    let (scene, rec_train, rec_test) = ("desk", "desk_1", "desk_2");
+    let f = hdf5::File::create(&rgb).unwrap();
+    for rec in [rec_train, rec_test] {
+        for frame in 1..=22 {
+            f.new_dataset::<u8>()
+                .shape([4])
+                .create(format!("color/{scene}/{rec}/{frame}").as_str())
+                .and_then(|d| d.write_raw(&[0xff, 0xd8, 0xff, 0xd9]))
+                .unwrap();
+        }
     }
-    eprintln!("run {:?}", t.elapsed());
-    let r = evaluate_dir(&out).unwrap();
-    eprintln!("eval {:?}", t.elapsed());
-    assert!(r.stages.iter().all(|s| s.is_finite() && *s > 0.0), "{r:?}");
-    assert!(out_is(&out, "random_annotest") && r.name == "random_annotest");
+    let f = hdf5::File::create(&ann).unwrap();
+    let step = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.01, 0.0, 0.0, 0.0, 1.0];
+    for rec in [rec_train, rec_test] {
+        for k in 0..22 {
+            f.new_dataset::<f64>()
+                .shape([4, 4])
+                .create(format!("transformation/{scene}/{rec}/{k}").as_str())
+                .and_then(|d| d.write_raw(&step))
+                .unwrap();
+        }
+    }
+    let lines = [
+        ("annotrain", rec_train, [0.0, 4.0, 6.0, 0.2, -0.1, 1.0, -0.3, 0.4, 2.0]),
+        ("annotest", rec_test, [0.0, 10.0, 22.0, 5.0, 5.0, 5.0, -5.0, -5.0, 3.0]),
+    ];
+    for (split, rec, row) in lines {
+        f.new_dataset::<f64>()
+            .shape([1, 9])
+            .create(format!("{split}/{scene}/{rec}").as_str())
+            .and_then(|d| d.write_raw(&row))
+            .unwrap();
+    }
+    DatasetSource::V2 { rgb, annotations: ann }
 }
 
-fn out_is(p: &Path, name: &str) -> bool {
-    p.file_name().is_some_and(|n| n == name)
+#[test]
+fn random_baseline_on_a_v2_hdf5_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = Dataset::open(&write_v2(dir.path())).unwrap();
+    let out = dir.path().join("random_annotest");
+    let run = run_random_baseline(&data, "annotest", 0, &out, false).unwrap();
+    // train clips: s=0..4 target (0.2, -0.1, 1.0) -> z 0.99 .. 0.96; m=4..6 target
+    // (-0.3, 0.4, 2.0) -> z 1.99, 1.98. Box by hand:
+    let (min, max) = ([-0.3, -0.1, 0.96], [0.2, 0.4, 1.99]);
+    for k in 0..3 {
+        assert!((run.bbox.min[k] - min[k]).abs() < 1e-12, "{:?}", run.bbox);
+        assert!((run.bbox.max[k] - max[k]).abs() < 1e-12, "{:?}", run.bbox);
+    }
+    assert_eq!(run.clips, 2);
+    let written = list_clips(&out).unwrap();
+    let names: Vec<_> = written.iter().map(|c| (c.recording.as_str(), c.start, c.end)).collect();
+    assert_eq!(names, vec![("desk_2", 0, 10), ("desk_2", 10, 22)]);
+    let (pred, gt) = read_clip(&written[1]).unwrap();
+    assert_eq!(pred.len(), 12);
+    for (i, g) in gt.iter().enumerate() {
+        let want = [-5.0, -5.0, 3.0 - 0.01 * (i + 1) as f64];
+        assert!((0..3).all(|k| (g[k] - want[k]).abs() < 1e-12), "row {i}: {g:?}");
+    }
+    assert!(pred.iter().all(|p| (0..3).all(|k| min[k] - 1e-12 <= p[k] && p[k] <= max[k] + 1e-12)));
+    // ground truth on disk is the reader's, bit for bit
+    assert_eq!(gt, data.ground_truth(&data.clips("annotest").unwrap().clips[1]).unwrap());
+    let r = evaluate_dir(&out).unwrap();
+    assert_eq!((r.recordings, r.clips, r.name.as_str()), (1, 2, "random_annotest"));
+    assert!(r.stages.iter().all(|s| s.is_finite() && *s > 100.0), "{r:?}");
 }

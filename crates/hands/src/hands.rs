@@ -37,16 +37,15 @@ impl Default for HandsOptions {
 }
 
 impl HandsOptions {
-    /// A string naming every option that changes the output, for cache keys:
-    /// `mediapipe:{lite|full}:{static|track}:{det}:{track}:{max}`.
+    /// The landmark-cache name of these options, as the trainer reads it:
+    /// `mediapipe:{lite|full}:{static|track}:{min_detection_confidence}:{min_tracking_confidence}`.
     pub fn params(&self) -> String {
         format!(
-            "mediapipe:{}:{}:{}:{}:{}",
+            "mediapipe:{}:{}:{}:{}",
             self.model_complexity.name(),
             if self.static_image_mode { "static" } else { "track" },
             self.min_detection_confidence,
             self.min_tracking_confidence,
-            self.max_num_hands
         )
     }
 }

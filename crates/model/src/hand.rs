@@ -94,3 +94,46 @@ impl HandConfig {
 pub fn hand_seen(position: [f64; 2]) -> bool {
     position[0] != 0.0 && position[1] != 0.0
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn landmarks() -> HandLandmarks {
+        let mut xy = [[0.0; 2]; LANDMARKS];
+        for (i, p) in xy.iter_mut().enumerate() {
+            *p = [i as f32 / 64.0, 0.5 + i as f32 / 64.0]; // exact in f32
+        }
+        HandLandmarks { xy, world: [[0.0; 3]; LANDMARKS], right: true, score: 0.9 }
+    }
+
+    #[test]
+    fn landmark_vector_is_xy_or_the_reference_xx() {
+        let hand = landmarks();
+        let xy = HandConfig::new().features(Some(&hand));
+        assert_eq!((xy[10], xy[11]), (5.0 / 64.0, 0.5 + 5.0 / 64.0));
+        let xx = HandConfig::new().with_landmark_pairs(LandmarkPairs::Xx).features(Some(&hand));
+        assert_eq!((xx[10], xx[11]), (5.0 / 64.0, 5.0 / 64.0));
+        assert_eq!(HandConfig::new().features(None), [0.0; LANDMARK_FEATURES]);
+    }
+
+    #[test]
+    fn hand_position_is_the_configured_landmark() {
+        let hand = landmarks();
+        assert_eq!(HandConfig::new().position(Some(&hand)), [5.0 / 64.0, 0.5 + 5.0 / 64.0]);
+        assert_eq!(HandConfig::new().with_position_landmark(8).position(Some(&hand)), [8.0 / 64.0, 0.5 + 8.0 / 64.0]);
+        assert_eq!(HandConfig::new().position(None), [0.0, 0.0]);
+        assert!(HandConfig::new().with_position_landmark(21).validate().is_err());
+        assert!(hand_seen([0.1, 0.2]) && !hand_seen([0.1, 0.0]) && !hand_seen([0.0, 0.2]));
+    }
+
+    #[test]
+    fn features_tensor_pads_with_zeros() {
+        let hand = landmarks();
+        let t = HandConfig::new().features_tensor(&[vec![Some(hand), None]], 3, &Device::default());
+        assert_eq!(t.dims(), [1, 3, LANDMARK_FEATURES]);
+        let v = t.into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(v[11], 0.5 + 5.0 / 64.0);
+        assert!(v[LANDMARK_FEATURES..].iter().all(|x| *x == 0.0));
+    }
+}

@@ -19,3 +19,5 @@ pub use tester::{TestOptions, TestRun, test};
 
 #[cfg(test)]
 mod resume_tests;
+pub mod demo;
+pub mod table;

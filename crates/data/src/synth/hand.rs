@@ -12,6 +12,8 @@ use super::texture::{Rgb, Texture};
 pub const N_JOINTS: usize = 21;
 /// The fingertip that touches the target.
 pub const TIP: usize = 8;
+/// `HandModel::solids` pushes the arm (upper arm, forearm) first, then the hand.
+pub const ARM_SOLIDS: usize = 2;
 /// Upper-arm and forearm lengths, metres.
 const UPPER_ARM: f64 = 0.31;
 const FOREARM: f64 = 0.27;

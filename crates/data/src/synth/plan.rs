@@ -99,7 +99,7 @@ impl RecordingPlan {
         let front = scene.focus.y - 0.25;
         let top = scene.table_top;
         let mut rest = rest_at(rng, front, top);
-        let mut states = vec![rest; rng.random_range(3..8) + 1];
+        let mut states = vec![rest; rng.random_range(3..6) + 1];
         let mut lines = Vec::with_capacity(spec.lines);
         let n_obj = scene.objects.len();
         for line in 0..spec.lines {
@@ -124,7 +124,7 @@ impl RecordingPlan {
                 from = to;
                 start += len;
             }
-            let gap = rng.random_range(6..16);
+            let gap = rng.random_range(5..11);
             let next_rest = rest_at(rng, front, top);
             push_motion(&mut states, from, next_rest, gap - 2, gap, 0.04);
             rest = next_rest;

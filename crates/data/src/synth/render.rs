@@ -1,11 +1,14 @@
 //! A small ray caster: primary rays binned by screen tiles, one point light with hard shadows.
 
 use super::geometry::{Pose, Vec3, v3};
+use super::hand::ARM_SOLIDS;
 use super::scene::{Room, Scene, SceneStyle, Solid};
 use super::shapes::{Hit, Ray};
 use super::texture::Rgb;
 use crate::intrinsics::Intrinsics;
 
+/// Shapes closer than this to the camera plane (metres) are not binned by projection.
+const NEAR: f64 = 0.01;
 /// Side of a square screen tile, pixels.
 const TILE: usize = 16;
 
@@ -34,23 +37,35 @@ fn ray_meets_sphere(ray: &Ray, c: Vec3, r: f64, t_max: f64) -> bool {
     oc.dot(oc) - along * along <= r * r
 }
 
-/// Screen-space pixel box of a bounding sphere (whole screen when it reaches the camera plane).
-fn screen_box(cam: &Pose, k: &Intrinsics, centre: Vec3, radius: f64) -> Option<[f64; 4]> {
+/// Screen-space pixel box of a sphere (whole screen when it reaches the camera plane).
+fn sphere_box(cam: &Pose, k: &Intrinsics, centre: Vec3, radius: f64) -> Option<[f64; 4]> {
     let c = cam.apply_inverse(centre);
-    let (w, h) = (f64::from(k.width), f64::from(k.height));
-    if c.z + radius <= 0.01 {
+    if c.z + radius <= NEAR {
         return None;
     }
-    if c.z - radius <= 0.01 {
-        return Some([0.0, 0.0, w, h]);
+    if c.z - radius <= NEAR {
+        return Some([f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY]);
     }
-    let z = c.z - radius;
-    let ex = |x: f64, f: f64, cc: f64| [(x - radius) / z, (x - radius) / (c.z + radius), (x + radius) / z, (x + radius) / (c.z + radius)].map(|q| f * q + cc);
-    let xs = ex(c.x, k.fx, k.cx);
-    let ys = ex(c.y, k.fy, k.cy);
-    let min = |a: [f64; 4]| a.into_iter().fold(f64::INFINITY, f64::min);
-    let max = |a: [f64; 4]| a.into_iter().fold(f64::NEG_INFINITY, f64::max);
-    Some([min(xs), min(ys), max(xs), max(ys)])
+    let (z0, z1) = (c.z - radius, c.z + radius);
+    let ext = |x: f64, f: f64, cc: f64| {
+        let lo = ((x - radius) / z0).min((x - radius) / z1);
+        let hi = ((x + radius) / z0).max((x + radius) / z1);
+        (f * lo + cc, f * hi + cc)
+    };
+    let (x0, x1) = ext(c.x, k.fx, k.cx);
+    let (y0, y1) = (ext(c.y, k.fy, k.cy).0, ext(c.y, k.fy, k.cy).1);
+    Some([x0, y0, x1, y1])
+}
+
+/// Screen-space pixel box of a shape: the union of the boxes of its hull spheres.
+fn screen_box(cam: &Pose, k: &Intrinsics, shape: &super::shapes::Shape) -> Option<[f64; 4]> {
+    let (spheres, n) = shape.hull_spheres();
+    let boxes: Vec<[f64; 4]> = spheres[..n].iter().filter_map(|&(c, r)| sphere_box(cam, k, c, r)).collect();
+    if boxes.len() < n {
+        // Part of the shape is behind the camera: keep it everywhere.
+        return Some([f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY]);
+    }
+    boxes.into_iter().reduce(|a, b| [a[0].min(b[0]), a[1].min(b[1]), a[2].max(b[2]), a[3].max(b[3])])
 }
 
 /// The room seen from inside: the hit on its walls, floor or ceiling and that surface's colour.
@@ -88,8 +103,7 @@ pub fn render(scene: &Scene, dynamic: &[Solid], cam: &Pose, k: &Intrinsics) -> F
     let (tw, th) = (w.div_ceil(TILE), h.div_ceil(TILE));
     let mut tiles: Vec<Vec<usize>> = vec![Vec::new(); tw * th];
     for (i, s) in solids.iter().enumerate() {
-        let (c, r) = s.shape.bounds();
-        let Some([x0, y0, x1, y1]) = screen_box(cam, k, c, r) else { continue };
+        let Some([x0, y0, x1, y1]) = screen_box(cam, k, &s.shape) else { continue };
         let tx = |x: f64| (x.max(0.0) as usize / TILE).min(tw - 1);
         let ty = |y: f64| (y.max(0.0) as usize / TILE).min(th - 1);
         if x1 < 0.0 || y1 < 0.0 || x0 >= w as f64 || y0 >= h as f64 {
@@ -120,7 +134,7 @@ pub fn render(scene: &Scene, dynamic: &[Solid], cam: &Pose, k: &Intrinsics) -> F
             let lit = shade(scene, &solids, &groups, p, hit.normal, ray.dir, colour, gloss);
             let o = (py * w + px) * 3;
             for c in 0..3 {
-                rgb[o + c] = (lit[c].clamp(0.0, 1.0) * 255.0).round() as u8;
+                rgb[o + c] = (lit[c].clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
             }
             depth[py * w + px] = (hit.t * dc.z / dc.norm()) as f32;
         }
@@ -128,14 +142,13 @@ pub fn render(scene: &Scene, dynamic: &[Solid], cam: &Pose, k: &Intrinsics) -> F
     Frame { width: w, height: h, rgb, depth }
 }
 
-/// Table (all its parts), each object, and the arm and hand as shadow-casting groups.
+/// The shadow casters: each object, the arm (the first `ARM_SOLIDS` dynamic solids) and the hand.
 fn shadow_groups(scene: &Scene, dynamic: &[Solid]) -> Vec<Group> {
-    let mut ranges: Vec<std::ops::Range<usize>> = Vec::new();
-    let first_object = scene.objects.first().copied().unwrap_or(scene.solids.len());
-    ranges.push(0..first_object);
-    ranges.extend(scene.objects.iter().map(|&i| i..i + 1));
+    let mut ranges: Vec<std::ops::Range<usize>> = scene.objects.iter().map(|&i| i..i + 1).collect();
     let n = scene.solids.len();
-    ranges.push(n..n + dynamic.len());
+    let arm = ARM_SOLIDS.min(dynamic.len());
+    ranges.push(n..n + arm);
+    ranges.push(n + arm..n + dynamic.len());
     let all: Vec<&Solid> = scene.solids.iter().chain(dynamic).collect();
     ranges
         .into_iter()

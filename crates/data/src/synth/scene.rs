@@ -96,7 +96,7 @@ fn random_object(rng: &mut impl Rng, x: f64, y: f64, top: f64) -> Shape {
     match rng.random_range(0..3) {
         0 => {
             let half = v3(rng.random_range(0.03..0.065), rng.random_range(0.03..0.065), rng.random_range(0.025..0.08));
-            Shape::Cuboid { centre: v3(x, y, top + half.z), half, yaw: rng.random_range(-0.8..0.8) }
+            Shape::cuboid(v3(x, y, top + half.z), half, rng.random_range(-0.8..0.8))
         }
         1 => Shape::Cylinder {
             base: v3(x, y, top),
@@ -120,22 +120,18 @@ impl Scene {
         let cx = rng.random_range(-0.1..0.1);
         let slab = 0.04;
         let mut solids = vec![Solid {
-            shape: Shape::Cuboid {
-                centre: v3(cx, front + depth / 2.0, top - slab / 2.0),
-                half: v3(width / 2.0, depth / 2.0, slab / 2.0),
-                yaw: 0.0,
-            },
+            shape: Shape::cuboid(v3(cx, front + depth / 2.0, top - slab / 2.0), v3(width / 2.0, depth / 2.0, slab / 2.0), 0.0),
             texture: style.table.clone(),
             gloss: 0.15,
         }];
         let leg_h = (top - slab) / 2.0;
         for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
             solids.push(Solid {
-                shape: Shape::Cuboid {
-                    centre: v3(cx + sx * (width / 2.0 - 0.05), front + depth / 2.0 + sy * (depth / 2.0 - 0.05), leg_h),
-                    half: v3(0.025, 0.025, leg_h),
-                    yaw: 0.0,
-                },
+                shape: Shape::cuboid(
+                    v3(cx + sx * (width / 2.0 - 0.05), front + depth / 2.0 + sy * (depth / 2.0 - 0.05), leg_h),
+                    v3(0.025, 0.025, leg_h),
+                    0.0,
+                ),
                 texture: Texture::Solid([0.25, 0.22, 0.2]),
                 gloss: 0.0,
             });
@@ -173,8 +169,7 @@ impl Scene {
     /// A random point on the top of object `k` (an index into `objects`) where a fingertip can rest.
     pub fn touch_point(&self, k: usize, rng: &mut impl Rng) -> Vec3 {
         match self.solids[self.objects[k]].shape {
-            Shape::Cuboid { centre, half, yaw } => {
-                let (s, c) = yaw.sin_cos();
+            Shape::Cuboid { centre, half, cos: c, sin: s } => {
                 let (u, v) = (rng.random_range(-0.5..0.5) * half.x, rng.random_range(-0.5..0.5) * half.y);
                 v3(centre.x + c * u - s * v, centre.y + s * u + c * v, centre.z + half.z)
             }

@@ -27,14 +27,14 @@ pub enum Shape {
     Sphere { centre: Vec3, radius: f64 },
     /// Segment a-b swept by a sphere of `radius`.
     Capsule { a: Vec3, b: Vec3, radius: f64 },
-    /// Box of centre and half extents, turned by `yaw` radians about the vertical (z) axis.
-    Cuboid { centre: Vec3, half: Vec3, yaw: f64 },
+    /// Box of centre and half extents, turned about the vertical (z) axis by the angle of cosine
+    /// `cos` and sine `sin` (build it with `Shape::cuboid`).
+    Cuboid { centre: Vec3, half: Vec3, cos: f64, sin: f64 },
     /// Vertical cylinder standing on `base` (its bottom centre), with a flat top.
     Cylinder { base: Vec3, radius: f64, height: f64 },
 }
 
-fn rotate_z(p: Vec3, yaw: f64) -> Vec3 {
-    let (s, c) = yaw.sin_cos();
+fn rotate_z(p: Vec3, c: f64, s: f64) -> Vec3 {
     v3(c * p.x - s * p.y, s * p.x + c * p.y, p.z)
 }
 
@@ -50,6 +50,12 @@ fn sphere_t(oc: Vec3, dir: Vec3, radius: f64) -> Option<f64> {
 }
 
 impl Shape {
+    /// A box of centre and half extents turned by `yaw` radians about the vertical axis.
+    pub fn cuboid(centre: Vec3, half: Vec3, yaw: f64) -> Shape {
+        let (sin, cos) = yaw.sin_cos();
+        Shape::Cuboid { centre, half, cos, sin }
+    }
+
     /// A bounding sphere (centre, radius).
     pub fn bounds(&self) -> (Vec3, f64) {
         match *self {
@@ -62,6 +68,36 @@ impl Shape {
         }
     }
 
+    /// Spheres (centre, radius) whose convex hull contains the shape; up to 8, the rest unused.
+    pub fn hull_spheres(&self) -> ([(Vec3, f64); 8], usize) {
+        let mut out = [(Vec3::default(), 0.0); 8];
+        let n = match *self {
+            Shape::Sphere { centre, radius } => {
+                out[0] = (centre, radius);
+                1
+            }
+            Shape::Capsule { a, b, radius } => {
+                out[0] = (a, radius);
+                out[1] = (b, radius);
+                2
+            }
+            Shape::Cuboid { centre, half, cos, sin } => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    let sign = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
+                    let corner = v3(sign(1) * half.x, sign(2) * half.y, sign(4) * half.z);
+                    *o = (centre + rotate_z(corner, cos, sin), 0.0);
+                }
+                8
+            }
+            Shape::Cylinder { base, radius, height } => {
+                out[0] = (base, radius);
+                out[1] = (base + v3(0.0, 0.0, height), radius);
+                2
+            }
+        };
+        (out, n)
+    }
+
     /// The nearest hit along `ray` with T_MIN < t < t_max.
     pub fn intersect(&self, ray: &Ray, t_max: f64) -> Option<Hit> {
         let hit = match *self {
@@ -71,7 +107,7 @@ impl Shape {
                 Some(Hit { t, normal: n, uv: (n.y.atan2(n.x) * radius, n.z * radius) })
             }
             Shape::Capsule { a, b, radius } => capsule(ray, a, b, radius),
-            Shape::Cuboid { centre, half, yaw } => cuboid(ray, centre, half, yaw),
+            Shape::Cuboid { centre, half, cos, sin } => cuboid(ray, centre, half, cos, sin),
             Shape::Cylinder { base, radius, height } => cylinder(ray, base, radius, height),
         }?;
         (hit.t < t_max).then_some(hit)
@@ -113,9 +149,9 @@ fn capsule(ray: &Ray, a: Vec3, b: Vec3, radius: f64) -> Option<Hit> {
     Some(Hit { t, normal, uv: (h, 0.0) })
 }
 
-fn cuboid(ray: &Ray, centre: Vec3, half: Vec3, yaw: f64) -> Option<Hit> {
-    let o = rotate_z(ray.origin - centre, -yaw);
-    let d = rotate_z(ray.dir, -yaw);
+fn cuboid(ray: &Ray, centre: Vec3, half: Vec3, cos: f64, sin: f64) -> Option<Hit> {
+    let o = rotate_z(ray.origin - centre, cos, -sin);
+    let d = rotate_z(ray.dir, cos, -sin);
     let (o, d, h) = (o.to_array(), d.to_array(), half.to_array());
     let (mut t0, mut t1, mut axis, mut sign) = (f64::NEG_INFINITY, f64::INFINITY, 0, 1.0);
     for i in 0..3 {
@@ -149,7 +185,7 @@ fn cuboid(ray: &Ray, centre: Vec3, half: Vec3, yaw: f64) -> Option<Hit> {
         1 => (p[0], p[2]),
         _ => (p[0], p[1]),
     };
-    Some(Hit { t: t0, normal: rotate_z(v3(n[0], n[1], n[2]), yaw), uv })
+    Some(Hit { t: t0, normal: rotate_z(v3(n[0], n[1], n[2]), cos, sin), uv })
 }
 
 fn cylinder(ray: &Ray, base: Vec3, radius: f64, height: f64) -> Option<Hit> {
@@ -197,7 +233,7 @@ mod tests {
         let c = Shape::Capsule { a: v3(-1.0, 0.0, 0.0), b: v3(1.0, 0.0, 0.0), radius: 0.1 };
         assert!((c.intersect(&down_ray(0.5, 0.0), 10.0).unwrap().t - 1.9).abs() < 1e-12);
         assert!((c.intersect(&down_ray(1.05, 0.0), 10.0).unwrap().t - (2.0 - (0.01f64 - 0.0025).sqrt())).abs() < 1e-9);
-        let b = Shape::Cuboid { centre: v3(0.0, 0.0, 0.0), half: v3(0.2, 0.1, 0.3), yaw: std::f64::consts::FRAC_PI_2 };
+        let b = Shape::cuboid(v3(0.0, 0.0, 0.0), v3(0.2, 0.1, 0.3), std::f64::consts::FRAC_PI_2);
         // Turned a quarter: its x extent is now 0.1.
         assert!(b.intersect(&down_ray(0.15, 0.0), 10.0).is_none());
         let hit = b.intersect(&down_ray(0.05, 0.15), 10.0).unwrap();

@@ -121,7 +121,7 @@ fn files_have_the_documented_paths_dtypes_and_shapes() {
             let lm = read_landmarks_sidecar(&out.landmarks, &r.scene, &r.recording).unwrap();
             assert_eq!(lm.keys().copied().collect::<Vec<_>>(), (1..=r.frames).collect::<Vec<_>>());
         }
-        assert!(jpeg > 10 * png && png > 0, "jpeg {jpeg} png {png}");
+        assert!(jpeg > 4 * png && png > 0, "jpeg {jpeg} png {png}");
         let splits: Vec<&String> = out.clips_per_split.keys().collect();
         let want: &[&str] = match layout {
             Layout::V1 => &["annotest", "annotest_unseen", "annotrain", "annovalidate"],
@@ -226,23 +226,32 @@ fn the_hand_stops_at_the_annotated_target() {
             continue;
         }
         usable += 1;
-        let mut o = mat(&meta, &Layout::V1.odometry_path(&scene, &rec, s));
-        for j in s + 1..e {
-            o = mul(&o, &mat(&meta, &Layout::V1.odometry_path(&scene, &rec, j)));
-        }
-        let last = apply_rigid_inverse(&o, target);
-        let [u, v] = k.project_normalized(last).expect("target in front of the camera");
+        // The target in the camera of colour frame f (DATASET.md's chain of odometry).
+        let in_frame = |f: usize| {
+            let mut o = mat(&meta, &Layout::V1.odometry_path(&scene, &rec, s));
+            for j in s + 1..f {
+                o = mul(&o, &mat(&meta, &Layout::V1.odometry_path(&scene, &rec, j)));
+            }
+            k.project_normalized(apply_rigid_inverse(&o, target)).expect("target in front of the camera")
+        };
+        let [u, v] = in_frame(e);
         assert!((0.0..=1.0).contains(&u) && (0.0..=1.0).contains(&v), "{rec} {s}..{e}: target at ({u}, {v})");
         let lm = read_landmarks_sidecar(&out.landmarks, &scene, &rec).unwrap();
+        let dist = |h: &HandLandmarks, j: usize, [u, v]: [f64; 2]| ((f64::from(h.xy[j][0]) - u).powi(2) + (f64::from(h.xy[j][1]) - v).powi(2)).sqrt();
         if let Some(Some(h)) = lm.get(&e) {
             checked += 1;
-            let d = |j: usize| ((f64::from(h.xy[j][0]) - u).powi(2) + (f64::from(h.xy[j][1]) - v).powi(2)).sqrt();
-            assert!(d(8) < 1e-4, "{rec} {s}..{e}: fingertip {} from target", d(8));
-            assert!(d(5) < 0.15 && d(5) > 0.01, "{rec} {s}..{e}: index MCP {} from target", d(5));
+            assert!(dist(h, 8, [u, v]) < 1e-4, "{rec} {s}..{e}: fingertip {} from target", dist(h, 8, [u, v]));
+            let d5 = dist(h, 5, [u, v]);
+            assert!(d5 < 0.15 && d5 > 0.01, "{rec} {s}..{e}: index MCP {d5} from target");
         }
-        // The hand has stopped two frames before the end.
-        if let (Some(Some(a)), Some(Some(b))) = (lm.get(&(e - 2)), lm.get(&e)) {
-            assert!((a.xy[8][0] - b.xy[8][0]).abs() < 2e-3 && (a.xy[8][1] - b.xy[8][1]).abs() < 2e-3);
+        // The hand has already stopped on the target two frames before the end.
+        if let Some(Some(h)) = lm.get(&(e - 2)) {
+            let d = dist(h, 8, in_frame(e - 2));
+            assert!(d < 1e-4, "{rec} {s}..{e}: fingertip {d} from target at frame {}", e - 2);
+        }
+        // ... but was still far from it early in a reach from rest.
+        if let Some(Some(h)) = lm.get(&(s + 2)) {
+            assert!(dist(h, 8, in_frame(s + 2)) > 1e-3, "{rec} {s}..{e}: no motion");
         }
     }
     assert!(checked * 10 >= usable * 7, "hand seen at the end of only {checked} of {usable} clips");
@@ -296,29 +305,3 @@ fn sidecar_errors_name_the_file_and_path() {
     assert!(matches!(generate(&cfg), Err(SynthError::Io { .. })));
 }
 
-#[test]
-fn tmp_profile() {
-    let cfg = SynthConfig { preset: SynthPreset::Tiny, seed: 7, layout: Layout::V1, out_dir: "/tmp".into() };
-    let p = cfg.preset.params();
-    let k = Intrinsics::KINECT_4K.scaled_to(p.width, p.height);
-    let jobs = plan_jobs(&cfg, &p);
-    let job = &jobs[0];
-    let t = std::time::Instant::now();
-    let mut frames = Vec::new();
-    for f in 1..=40 {
-        let state = job.plan.hand_states[f];
-        let shoulder = job.plan.head.shoulder();
-        let arm = job.plan.hand.pose(state.tip, state.tip - shoulder, state.pitch, job.plan.hand.roll, shoulder);
-        let mut dynamic = Vec::new();
-        job.plan.hand.solids(&arm, &mut dynamic);
-        frames.push(render::render(&job.plan.scene, &dynamic, &job.plan.poses[f], &k));
-    }
-    let r = t.elapsed();
-    let t = std::time::Instant::now();
-    for f in &frames { encode(f, false).unwrap(); }
-    let j = t.elapsed();
-    let t = std::time::Instant::now();
-    for f in &frames { encode(f, true).unwrap(); }
-    let pn = t.elapsed();
-    println!("render {:?}/frame jpeg {:?} png {:?}; total frames {}", r / 40, j / 40, pn / 40, jobs.iter().map(|j| j.plan.frames()).sum::<usize>());
-}

@@ -35,10 +35,16 @@ fn hash(ix: i64, iy: i64, seed: u32) -> f64 {
     (h >> 11) as f64 / (1u64 << 53) as f64
 }
 
+/// floor(x) as an integer, without a libm call.
+fn floor_i(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) > x { i - 1 } else { i }
+}
+
 /// Smooth 2-D value noise in [0, 1] with unit feature size.
 pub fn value_noise(x: f64, y: f64, seed: u32) -> f64 {
-    let (fx, fy) = (x.floor(), y.floor());
-    let (ix, iy) = (fx as i64, fy as i64);
+    let (ix, iy) = (floor_i(x), floor_i(y));
+    let (fx, fy) = (ix as f64, iy as f64);
     let s = |t: f64| t * t * (3.0 - 2.0 * t);
     let (tx, ty) = (s(x - fx), s(y - fy));
     let a = hash(ix, iy, seed) + (hash(ix + 1, iy, seed) - hash(ix, iy, seed)) * tx;
@@ -47,7 +53,13 @@ pub fn value_noise(x: f64, y: f64, seed: u32) -> f64 {
 }
 
 fn fractal_noise(x: f64, y: f64, seed: u32) -> f64 {
-    0.6 * value_noise(x, y, seed) + 0.3 * value_noise(2.1 * x, 2.1 * y, seed ^ 0x55) + 0.1 * value_noise(4.3 * x, 4.3 * y, seed ^ 0xAA)
+    0.7 * value_noise(x, y, seed) + 0.3 * value_noise(2.7 * x, 2.7 * y, seed ^ 0x55)
+}
+
+/// A smooth periodic wave of period 1 in [0, 1] (a smoothed triangle wave).
+fn wave(x: f64) -> f64 {
+    let t = 2.0 * (x - floor_i(x) as f64 - 0.5).abs();
+    t * t * (3.0 - 2.0 * t)
 }
 
 impl Texture {
@@ -56,17 +68,17 @@ impl Texture {
         match *self {
             Texture::Solid(c) => c,
             Texture::Checker { a, b, size } => {
-                let k = (u / size).floor() as i64 + (v / size).floor() as i64;
+                let k = floor_i(u / size) + floor_i(v / size);
                 if k.rem_euclid(2) == 0 { a } else { b }
             }
             Texture::Stripes { a, b, width, slant } => {
-                let k = ((u + v * slant) / width).floor() as i64;
+                let k = floor_i((u + v * slant) / width);
                 if k.rem_euclid(2) == 0 { a } else { b }
             }
             Texture::Noise { a, b, scale, seed } => mix(a, b, fractal_noise(u / scale, v / scale, seed)),
             Texture::Wood { a, b, scale, seed } => {
-                let w = v / scale + 3.0 * fractal_noise(u / (8.0 * scale), v / (2.0 * scale), seed);
-                mix(a, b, 0.5 + 0.5 * (w * std::f64::consts::TAU).sin())
+                let w = v / scale + 3.0 * value_noise(u / (8.0 * scale), v / (2.0 * scale), seed);
+                mix(a, b, wave(w))
             }
         }
     }

@@ -10,7 +10,7 @@ use burn::config::Config;
 use burn::module::{Initializer, Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
-use burn::tensor::activation::gelu_approximate as gelu;
+use burn::tensor::activation::gelu;
 use burn::tensor::{Device, Tensor};
 
 /// LayerNorm epsilon torchvision's ConvNeXt uses everywhere.
@@ -102,7 +102,13 @@ fn layer_norm(channels: usize, device: &Device) -> LayerNorm {
         .init(device)
 }
 
-fn conv(channels: [usize; 2], kernel: usize, stride: usize, groups: usize, device: &Device) -> Conv2d {
+fn conv(
+    channels: [usize; 2],
+    kernel: usize,
+    stride: usize,
+    groups: usize,
+    device: &Device,
+) -> Conv2d {
     let pad = (kernel - stride) / 2;
     let mut conv = Conv2dConfig::new(channels, [kernel, kernel])
         .with_stride([stride, stride])
@@ -210,7 +216,9 @@ impl CnBlock {
     /// `[B, C, H, W]` to `[B, C, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let branch = self.dwconv.forward(x.clone()).permute([0, 2, 3, 1]);
-        let branch = self.pwconv2.forward(gelu(self.pwconv1.forward(self.norm.forward(branch))));
+        let branch = self
+            .pwconv2
+            .forward(gelu(self.pwconv1.forward(self.norm.forward(branch))));
         let [dim, _, _] = self.layer_scale.dims();
         let branch = branch * self.layer_scale.val().reshape([1, 1, 1, dim]);
         self.stochastic_depth.forward(branch.permute([0, 3, 1, 2])) + x

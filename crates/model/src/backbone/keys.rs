@@ -71,7 +71,10 @@ pub fn torchvision_key_remap(name: BackboneName, prefix: &str) -> Vec<(String, S
     ];
     for stage in 0..4 {
         let feature = 2 * stage + 1;
-        rules.push(rule(format!(r"features\.{feature}\."), &format!("stages.{stage}.")));
+        rules.push(rule(
+            format!(r"features\.{feature}\."),
+            &format!("stages.{stage}."),
+        ));
     }
     for down in 0..3 {
         let feature = 2 * down + 2;
@@ -82,7 +85,12 @@ pub fn torchvision_key_remap(name: BackboneName, prefix: &str) -> Vec<(String, S
             ));
         }
     }
-    for (index, field) in [("0", "dwconv"), ("2", "norm"), ("3", "pwconv1"), ("5", "pwconv2")] {
+    for (index, field) in [
+        ("0", "dwconv"),
+        ("2", "norm"),
+        ("3", "pwconv1"),
+        ("5", "pwconv2"),
+    ] {
         rules.push((
             format!(r"{p}(stages\.\d\.\d+)\.block\.{index}\."),
             format!("${{1}}${{2}}.{field}."),
@@ -115,7 +123,8 @@ struct KeyCollector {
 
 impl ModuleVisitor for KeyCollector {
     fn enter_module(&mut self, name: &str, container_type: &str) {
-        self.stack.push((name.to_string(), container_type.to_string()));
+        self.stack
+            .push((name.to_string(), container_type.to_string()));
     }
 
     fn exit_module(&mut self, _name: &str, _container_type: &str) {

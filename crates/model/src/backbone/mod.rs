@@ -64,7 +64,8 @@ impl BackboneConfig {
                 ConvNeXtConfig::new(dims, depths, num_outputs).with_stochastic_depth_prob(prob),
             )
         };
-        let resnet = |block, layers| Architecture::ResNet(ResNetConfig::new(block, layers, num_outputs));
+        let resnet =
+            |block, layers| Architecture::ResNet(ResNetConfig::new(block, layers, num_outputs));
         match self.name {
             BackboneName::ConvnextTiny => convnext([96, 192, 384, 768], [3, 3, 9, 3], 0.1),
             BackboneName::ConvnextSmall => convnext([96, 192, 384, 768], [3, 3, 27, 3], 0.4),

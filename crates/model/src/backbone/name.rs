@@ -81,7 +81,7 @@ impl BackboneName {
 
 impl fmt::Display for BackboneName {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
+        f.pad(self.as_str())
     }
 }
 

@@ -180,7 +180,13 @@ impl ResNetConfig {
         512 * self.block.expansion()
     }
 
-    fn block(&self, in_planes: usize, planes: usize, stride: usize, device: &Device) -> ResidualBlock {
+    fn block(
+        &self,
+        in_planes: usize,
+        planes: usize,
+        stride: usize,
+        device: &Device,
+    ) -> ResidualBlock {
         let out_planes = planes * self.block.expansion();
         let downsample = (stride != 1 || in_planes != out_planes).then(|| Downsample {
             conv: conv([in_planes, out_planes], 1, stride, device),

@@ -69,7 +69,11 @@ mod tests {
         let rows: Vec<&[f32]> = y.chunks(5).collect();
         for row in &rows {
             assert!(row.iter().all(|v| *v == row[0]), "row not uniform: {row:?}");
-            assert!(row[0] == 0.0 || (row[0] - 2.0).abs() < 1e-6, "bad scale {}", row[0]);
+            assert!(
+                row[0] == 0.0 || (row[0] - 2.0).abs() < 1e-6,
+                "bad scale {}",
+                row[0]
+            );
         }
         let dropped = rows.iter().filter(|r| r[0] == 0.0).count();
         assert!((10..=54).contains(&dropped), "dropped {dropped} of 64");

@@ -6,7 +6,7 @@
 use burn::nn::LstmState;
 use burn::prelude::*;
 
-use crate::backbone::{Backbone, BackboneConfig, BackboneName};
+use crate::backbone::{Backbone, BackboneConfig, BackboneName, keys};
 use crate::error::{ModelError, check_shape};
 use crate::hand::LANDMARK_FEATURES;
 use crate::head::{HeadConfig, Heads};
@@ -165,6 +165,12 @@ impl ModelConfig {
 }
 
 impl Egopat3dNet {
+    /// Trainable parameters as PyTorch counts them (`sum(p.numel() for p in m.parameters())`;
+    /// Burn's `num_params` also counts BatchNorm running statistics).
+    pub fn parameter_count(&self) -> usize {
+        keys::parameter_count(self)
+    }
+
     /// Whole clip: images [B, T, 3, H, W] and landmark vectors [B, T, 42] -> head scores [B, T, G].
     /// `heads = Twr` skips the hand and time heads (not needed at inference).
     pub fn forward_clip(

@@ -184,19 +184,20 @@ fn parameter_counts_match_the_reference_module() {
     for (backbone, hand_input, heads, want) in rows {
         let config = ModelConfig::new().with_backbone(backbone).with_hand_input(hand_input).with_heads(heads);
         let net = config.init(&HeadConfig::new(), &device).unwrap();
-        assert_eq!(net.num_params(), want, "{backbone} hand={hand_input} {heads:?}");
+        // Burn's num_params also counts BatchNorm running statistics (torch buffers); ConvNeXt has
+        // none of its own, so the difference is exactly the network's BatchNorm1d buffers.
+        if backbone == BackboneName::ConvnextTiny {
+            assert_eq!(net.num_params() - net.parameter_count(), 2 * batch_norm_features(&config));
+        }
+        assert_eq!(net.parameter_count(), want, "{backbone} hand={hand_input} {heads:?}");
     }
 }
 
-#[test]
-fn zz_print_parts() {
-    let device = Device::default();
-    let net = ModelConfig::new().init(&HeadConfig::new(), &device).unwrap();
-    println!("backbone {}", net.rgb_backbone.num_params());
-    println!("hand {}", net.hand.as_ref().unwrap().num_params());
-    println!("fine {}", net.fine.as_ref().unwrap().num_params());
-    println!("temporal {}", net.temporalnet.num_params());
-    println!("initiala1 {}", net.initiala1.num_params());
-    println!("contin1 {}", net.contin1.num_params());
-    println!("x {}", net.x.num_params());
+
+/// Features of every BatchNorm1d outside the backbone (their running mean and var are buffers).
+fn batch_norm_features(config: &ModelConfig) -> usize {
+    let d = config.width;
+    let hand = if config.hand_input { 2 * d + d } else { 0 };
+    let heads = if config.heads.auxiliary() { 6 } else { 3 };
+    hand + 2 * 2 * d + 2 * 3 * d + heads * 5 * d
 }

@@ -211,6 +211,30 @@ pub struct TrainSection {
     pub seed: u64,
 }
 
+impl DataConfig {
+    /// The dataset these keys name, if complete.
+    pub fn source(&self) -> Option<egopat3d_data::DatasetSource> {
+        use egopat3d_data::DatasetSource;
+        match (&self.data, &self.rgb, &self.annotations) {
+            (Some(data), _, _) => Some(DatasetSource::V1 { data: data.clone() }),
+            (None, Some(rgb), Some(annotations)) => Some(DatasetSource::V2 {
+                rgb: rgb.clone(),
+                annotations: annotations.clone(),
+            }),
+            _ => None,
+        }
+    }
+
+    /// Points the keys at `source` (replacing what was there).
+    pub fn set_source(&mut self, source: egopat3d_data::DatasetSource) {
+        use egopat3d_data::DatasetSource;
+        (self.data, self.rgb, self.annotations) = match source {
+            DatasetSource::V1 { data } => (Some(data), None, None),
+            DatasetSource::V2 { rgb, annotations } => (None, Some(rgb), Some(annotations)),
+        };
+    }
+}
+
 impl HandConfig {
     /// The landmark cache entry name (`params`) of this config, None when `hand.source = "none"`.
     pub fn cache_params(&self) -> Option<String> {

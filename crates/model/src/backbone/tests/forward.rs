@@ -14,11 +14,20 @@ fn images(shape: [usize; 4], device: &Device) -> Tensor<4> {
 
 fn img(t: &Tensor<4>) -> Img {
     let [_, c, h, w] = t.dims();
-    Img { c, h, w, v: values(t.clone()) }
+    Img {
+        c,
+        h,
+        w,
+        v: values(t.clone()),
+    }
 }
 
 fn ln(x: &[f64], norm: &LayerNorm) -> Vec<f64> {
-    let beta = norm.beta.as_ref().map(|b| values(b.val())).unwrap_or_default();
+    let beta = norm
+        .beta
+        .as_ref()
+        .map(|b| values(b.val()))
+        .unwrap_or_default();
     layer_norm(x, &values(norm.gamma.val()), &beta, 1e-6)
 }
 
@@ -38,21 +47,46 @@ fn bn(x: &Img, norm: &BatchNorm) -> Img {
 }
 
 fn fc(x: &[f64], layer: &Linear) -> Vec<f64> {
-    let bias = layer.bias.as_ref().map(|b| values(b.val())).unwrap_or_default();
+    let bias = layer
+        .bias
+        .as_ref()
+        .map(|b| values(b.val()))
+        .unwrap_or_default();
     linear(x, &values(layer.weight.val()), &bias)
 }
 
 /// torchvision's ConvNeXt.forward, written out with loops.
 fn naive_convnext(net: &ConvNeXt, x: &Img) -> Vec<f64> {
-    let stem = conv2d(x, &net.stem.conv.weight, net.stem.conv.bias.as_ref(), 4, 0, 1);
+    let stem = conv2d(
+        x,
+        &net.stem.conv.weight,
+        net.stem.conv.bias.as_ref(),
+        4,
+        0,
+        1,
+    );
     let mut x = ln2d(&stem, &net.stem.norm);
     for (i, stage) in net.stages.iter().enumerate() {
         if i > 0 {
             let down = &net.downsamples[i - 1];
-            x = conv2d(&ln2d(&x, &down.norm), &down.conv.weight, down.conv.bias.as_ref(), 2, 0, 1);
+            x = conv2d(
+                &ln2d(&x, &down.norm),
+                &down.conv.weight,
+                down.conv.bias.as_ref(),
+                2,
+                0,
+                1,
+            );
         }
         for block in stage {
-            let y = conv2d(&x, &block.dwconv.weight, block.dwconv.bias.as_ref(), 1, 3, x.c);
+            let y = conv2d(
+                &x,
+                &block.dwconv.weight,
+                block.dwconv.bias.as_ref(),
+                1,
+                3,
+                x.c,
+            );
             let scale = values(block.layer_scale.val());
             let y = y.map_pixels(|p| {
                 let hidden: Vec<f64> = fc(&ln(&p, &block.norm), &block.pwconv1)
@@ -72,22 +106,34 @@ fn naive_convnext(net: &ConvNeXt, x: &Img) -> Vec<f64> {
 fn naive_resnet(net: &ResNet, x: &Img) -> Vec<f64> {
     let x = bn(&conv2d(x, &net.conv1.weight, None, 2, 3, 1), &net.bn1).relu();
     let mut x = max_pool(&x, 3, 2, 1);
-    for block in [&net.layer1, &net.layer2, &net.layer3, &net.layer4].into_iter().flatten() {
+    for block in [&net.layer1, &net.layer2, &net.layer3, &net.layer4]
+        .into_iter()
+        .flatten()
+    {
         let (branch, downsample) = match block {
             ResidualBlock::Basic(b) => {
                 let stride = b.conv1.stride[0];
                 let y = bn(&conv2d(&x, &b.conv1.weight, None, stride, 1, 1), &b.bn1).relu();
-                (bn(&conv2d(&y, &b.conv2.weight, None, 1, 1, 1), &b.bn2), &b.downsample)
+                (
+                    bn(&conv2d(&y, &b.conv2.weight, None, 1, 1, 1), &b.bn2),
+                    &b.downsample,
+                )
             }
             ResidualBlock::Bottleneck(b) => {
                 let stride = b.conv2.stride[0];
                 let y = bn(&conv2d(&x, &b.conv1.weight, None, 1, 0, 1), &b.bn1).relu();
                 let y = bn(&conv2d(&y, &b.conv2.weight, None, stride, 1, 1), &b.bn2).relu();
-                (bn(&conv2d(&y, &b.conv3.weight, None, 1, 0, 1), &b.bn3), &b.downsample)
+                (
+                    bn(&conv2d(&y, &b.conv3.weight, None, 1, 0, 1), &b.bn3),
+                    &b.downsample,
+                )
             }
         };
         let shortcut = match downsample {
-            Some(d) => bn(&conv2d(&x, &d.conv.weight, None, d.conv.stride[0], 0, 1), &d.bn),
+            Some(d) => bn(
+                &conv2d(&x, &d.conv.weight, None, d.conv.stride[0], 0, 1),
+                &d.bn,
+            ),
             None => x.clone(),
         };
         x = branch.add(&shortcut).relu();
@@ -99,9 +145,13 @@ fn assert_close(ours: Tensor<2>, reference: &[f64]) {
     let ours = values(ours);
     assert_eq!(ours.len(), reference.len());
     let scale = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let max_diff = ours.iter().zip(reference).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    let max_diff = ours
+        .iter()
+        .zip(reference)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
     assert!(
-        max_diff <= 1e-4 * scale.max(1.0),
+        // f32 vs f64 round-off is ~1e-6 relative here; tanh-GELU instead of erf-GELU is ~1e-5.
+        max_diff <= 5e-6 * scale.max(1.0),
         "max |ours - reference| = {max_diff:e} at output scale {scale:e}"
     );
 }
@@ -147,7 +197,10 @@ fn output_shapes() {
         let out = backbone.forward(images(shape, &device));
         assert_eq!(out.dims(), [shape[0], out_dim], "{name} on {shape:?}");
         let out: Vec<f32> = out.into_data().try_to_vec().unwrap();
-        assert!(out.iter().all(|v| v.is_finite()), "{name}: non-finite output");
+        assert!(
+            out.iter().all(|v| v.is_finite()),
+            "{name}: non-finite output"
+        );
     }
 }
 
@@ -191,7 +244,13 @@ fn stochastic_depth_grows_linearly_like_torchvision() {
     let Backbone::ConvNeXt(custom) = custom else {
         panic!("convnext_tiny is a ConvNeXt");
     };
-    assert!(custom.stages.iter().flatten().all(|b| b.stochastic_depth.prob == 0.0));
+    assert!(
+        custom
+            .stages
+            .iter()
+            .flatten()
+            .all(|b| b.stochastic_depth.prob == 0.0)
+    );
 }
 
 #[test]
@@ -208,7 +267,11 @@ fn eval_forward_is_deterministic_and_train_mode_drops_paths() {
     let autodiff = device.clone().autodiff();
     let train = backbone.fork(&autodiff);
     let x_train = Tensor::<4>::from_data(x.to_data(), &autodiff);
-    let runs: Vec<Vec<f64>> = (0..4).map(|_| values(train.forward(x_train.clone()))).collect();
-    assert!(runs.iter().any(|r| r != &a), "stochastic depth never dropped a path");
+    let runs: Vec<Vec<f64>> = (0..4)
+        .map(|_| values(train.forward(x_train.clone())))
+        .collect();
+    assert!(
+        runs.iter().any(|r| r != &a),
+        "stochastic depth never dropped a path"
+    );
 }
-

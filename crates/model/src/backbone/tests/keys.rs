@@ -11,7 +11,10 @@ use std::collections::BTreeMap;
 type Keys = BTreeMap<String, Vec<usize>>;
 
 fn insert(keys: &mut Keys, name: String, shape: &[usize]) {
-    assert!(keys.insert(name.clone(), shape.to_vec()).is_none(), "duplicate {name}");
+    assert!(
+        keys.insert(name.clone(), shape.to_vec()).is_none(),
+        "duplicate {name}"
+    );
 }
 
 /// `torchvision.models.convnext.ConvNeXt(...).state_dict()` keys and shapes.
@@ -39,7 +42,11 @@ fn torchvision_convnext(dims: [usize; 4], depths: [usize; 4]) -> Keys {
         }
         if i < 3 {
             norm(&mut k, &format!("features.{}.0", f + 1), c);
-            insert(&mut k, format!("features.{}.1.weight", f + 1), &[dims[i + 1], c, 2, 2]);
+            insert(
+                &mut k,
+                format!("features.{}.1.weight", f + 1),
+                &[dims[i + 1], c, 2, 2],
+            );
             insert(&mut k, format!("features.{}.1.bias", f + 1), &[dims[i + 1]]);
         }
     }
@@ -67,7 +74,11 @@ fn torchvision_resnet(bottleneck: bool, layers: [usize; 4]) -> Keys {
             let p = format!("layer{}.{j}", l + 1);
             let out = planes * expansion;
             let convs: Vec<[usize; 4]> = if bottleneck {
-                vec![[planes, inplanes, 1, 1], [planes, planes, 3, 3], [out, planes, 1, 1]]
+                vec![
+                    [planes, inplanes, 1, 1],
+                    [planes, planes, 3, 3],
+                    [out, planes, 1, 1],
+                ]
             } else {
                 vec![[planes, inplanes, 3, 3], [planes, planes, 3, 3]]
             };
@@ -77,7 +88,11 @@ fn torchvision_resnet(bottleneck: bool, layers: [usize; 4]) -> Keys {
             }
             let stride = if j == 0 && l > 0 { 2 } else { 1 };
             if stride != 1 || inplanes != out {
-                insert(&mut k, format!("{p}.downsample.0.weight"), &[out, inplanes, 1, 1]);
+                insert(
+                    &mut k,
+                    format!("{p}.downsample.0.weight"),
+                    &[out, inplanes, 1, 1],
+                );
                 bn(&mut k, &format!("{p}.downsample.1"), out);
             }
             inplanes = out;
@@ -163,7 +178,12 @@ fn remap_works_under_a_module_prefix() {
 #[test]
 fn remap_leaves_other_modules_alone() {
     let rules = compiled(BackboneName::ConvnextTiny, "rgb_backbone.");
-    for key in ["hand.0.weight", "x.3.bias", "fine.features.0.0.weight", "classifier.2.weight"] {
+    for key in [
+        "hand.0.weight",
+        "x.3.bias",
+        "fine.features.0.0.weight",
+        "classifier.2.weight",
+    ] {
         assert_eq!(remap(&rules, key), key);
     }
     let rules = compiled(BackboneName::Resnet50, "rgb_backbone.");
@@ -191,6 +211,9 @@ fn ours_are_named_as_documented() {
         "norm.bias",
         "head.weight",
     ] {
-        assert!(keys.iter().any(|k| k == expected), "{expected} not in {keys:?}");
+        assert!(
+            keys.iter().any(|k| k == expected),
+            "{expected} not in {keys:?}"
+        );
     }
 }

@@ -15,7 +15,12 @@ pub struct Img {
 
 impl Img {
     pub fn zeros(c: usize, h: usize, w: usize) -> Self {
-        Img { c, h, w, v: vec![0.0; c * h * w] }
+        Img {
+            c,
+            h,
+            w,
+            v: vec![0.0; c * h * w],
+        }
     }
 
     pub fn at(&self, c: usize, y: usize, x: usize) -> f64 {
@@ -52,26 +57,46 @@ impl Img {
     }
 
     pub fn relu(&self) -> Img {
-        Img { v: self.v.iter().map(|a| a.max(0.0)).collect(), ..*self }
+        Img {
+            v: self.v.iter().map(|a| a.max(0.0)).collect(),
+            ..*self
+        }
     }
 
     /// Global average pool to C values.
     pub fn mean_pool(&self) -> Vec<f64> {
         let n = (self.h * self.w) as f64;
-        self.v.chunks(self.h * self.w).map(|plane| plane.iter().sum::<f64>() / n).collect()
+        self.v
+            .chunks(self.h * self.w)
+            .map(|plane| plane.iter().sum::<f64>() / n)
+            .collect()
     }
 }
 
 /// Values of a tensor as f64.
 pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f64> {
-    t.into_data().try_to_vec::<f32>().unwrap().into_iter().map(f64::from).collect()
+    t.into_data()
+        .try_to_vec::<f32>()
+        .unwrap()
+        .into_iter()
+        .map(f64::from)
+        .collect()
 }
 
 /// Cross-correlation like `torch.nn.functional.conv2d`; `weight` is `[O, C/groups, K, K]`.
-pub fn conv2d(x: &Img, weight: &Param<Tensor<4>>, bias: Option<&Param<Tensor<1>>>, stride: usize, pad: usize, groups: usize) -> Img {
+pub fn conv2d(
+    x: &Img,
+    weight: &Param<Tensor<4>>,
+    bias: Option<&Param<Tensor<1>>>,
+    stride: usize,
+    pad: usize,
+    groups: usize,
+) -> Img {
     let [o, cg, k, _] = weight.dims();
     let w = values(weight.val());
-    let b = bias.map(|b| values(b.val())).unwrap_or_else(|| vec![0.0; o]);
+    let b = bias
+        .map(|b| values(b.val()))
+        .unwrap_or_else(|| vec![0.0; o]);
     let oh = (x.h + 2 * pad - k) / stride + 1;
     let ow = (x.w + 2 * pad - k) / stride + 1;
     let og = o / groups;
@@ -138,7 +163,14 @@ pub fn layer_norm(v: &[f64], gamma: &[f64], beta: &[f64], eps: f64) -> Vec<f64> 
 }
 
 /// BatchNorm2d in eval mode.
-pub fn batch_norm(x: &Img, gamma: &[f64], beta: &[f64], mean: &[f64], var: &[f64], eps: f64) -> Img {
+pub fn batch_norm(
+    x: &Img,
+    gamma: &[f64],
+    beta: &[f64],
+    mean: &[f64],
+    var: &[f64],
+    eps: f64,
+) -> Img {
     x.map_pixels(|p| {
         p.iter()
             .enumerate()
@@ -151,7 +183,13 @@ pub fn batch_norm(x: &Img, gamma: &[f64], beta: &[f64], mean: &[f64], var: &[f64
 pub fn linear(v: &[f64], weight: &[f64], bias: &[f64]) -> Vec<f64> {
     let out = bias.len();
     (0..out)
-        .map(|o| bias[o] + v.iter().enumerate().map(|(i, a)| a * weight[i * out + o]).sum::<f64>())
+        .map(|o| {
+            bias[o]
+                + v.iter()
+                    .enumerate()
+                    .map(|(i, a)| a * weight[i * out + o])
+                    .sum::<f64>()
+        })
         .collect()
 }
 

@@ -43,7 +43,10 @@ fn classifier_counts_equal_torchvision() {
         let backbone = BackboneConfig::new(name, 1024, true).init(&device);
         assert_eq!(backbone.parameter_count(), expected, "{name}");
         let burn_count = backbone.num_params() - running_stats(&backbone);
-        assert_eq!(burn_count, expected, "{name}: Burn's num_params less running stats");
+        assert_eq!(
+            burn_count, expected,
+            "{name}: Burn's num_params less running stats"
+        );
     }
 }
 

@@ -1,0 +1,63 @@
+//! `egopat3d test`: predict a split with a checkpoint and write the result folder.
+
+use std::path::PathBuf;
+
+use burn::tensor::Device;
+use egopat3d_train::{TestOptions, test};
+
+use super::common::DatasetArgs;
+use super::train::{ConfigArgs, open_data};
+
+/// Flags of `egopat3d test`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
+    /// Checkpoint folder, its model.bpk, or a run folder (its newest checkpoint).
+    #[arg(long, required_unless_present = "print_config")]
+    pub checkpoint: Option<PathBuf>,
+    /// Split to predict (annotest, annotest_unseen, ...).
+    #[arg(long, default_value = "annotest")]
+    pub split: String,
+    /// Result folder ({scene}/{recording}/{start}-{end}.txt, as the authors' test_DDP.py writes).
+    #[arg(long, required_unless_present = "print_config")]
+    pub out: Option<PathBuf>,
+    /// Skip post-processing.
+    #[arg(long)]
+    pub no_post: bool,
+    /// Replace clip results already in --out.
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+/// Runs `egopat3d test`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = args.config.resolve(&args.dataset)?;
+    if args.config.print_config {
+        print!("{}", config.to_toml());
+        return Ok(());
+    }
+    let (Some(checkpoint), Some(out)) = (args.checkpoint, args.out) else {
+        anyhow::bail!("--checkpoint and --out are required");
+    };
+    let (dataset, cache) = open_data(&config)?;
+    let options = TestOptions {
+        checkpoint,
+        split: args.split,
+        out: out.clone(),
+        no_post: args.no_post,
+        overwrite: args.overwrite,
+        progress: true,
+    };
+    let run = test(&config, &dataset, &cache, &options, &Device::flex())?;
+    println!(
+        "{} clips, {} frames, {:.1} frames/s; results in {}",
+        run.clips,
+        run.frames,
+        run.frames_per_second,
+        out.display()
+    );
+    Ok(())
+}

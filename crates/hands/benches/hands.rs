@@ -1,0 +1,128 @@
+//! Speed of the hand stage on this CPU, one thread: the palm and landmark models alone, and the
+//! whole graph per frame (static = palm + landmark, tracking = landmark only once a hand is held),
+//! on 30 shifted 480x480 crops of zidane.jpg. When a Python venv with mediapipe 0.10.21 is given
+//! ($EGOPAT3D_MEDIAPIPE_VENV, default .cache/mediapipe-venv if present), mp.solutions.hands runs on
+//! the same frames, pinned to one core, and its figures are printed alongside.
+//!
+//!     cargo bench -p egopat3d-hands --bench hands
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use egopat3d_hands::{Complexity, Hands, HandsOptions, Network, load_rgb, model_files};
+use image::RgbImage;
+
+const FRAMES: u32 = 30;
+const ROUNDS: usize = 3;
+
+fn median_ms(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn frames(photo: &Path) -> Vec<RgbImage> {
+    let img = load_rgb(photo).expect("photo");
+    (0..FRAMES).map(|i| image::imageops::crop_imm(&img, 720 + 2 * i, 200 + i, 480, 480).to_image()).collect()
+}
+
+fn time_model(path: &Path, kind: &'static str, shape: [usize; 4], outs: &[usize]) -> f64 {
+    let mut net = Network::load(path, kind, shape, outs).expect("model");
+    let input: Vec<f32> = (0..shape.iter().product::<usize>()).map(|i| (i % 255) as f32 / 255.0).collect();
+    net.run(input.clone()).expect("warm-up");
+    median_ms((0..20).map(|_| {
+        let t = Instant::now();
+        net.run(input.clone()).expect("run");
+        t.elapsed().as_secs_f64() * 1e3
+    }).collect())
+}
+
+fn time_graph(models: &Path, complexity: Complexity, static_image_mode: bool, frames: &[RgbImage]) -> (f64, usize) {
+    let options = HandsOptions { static_image_mode, model_complexity: complexity, ..Default::default() };
+    let mut hands = Hands::new(&model_files(models, complexity).expect("models"), options).expect("load");
+    let mut times = Vec::new();
+    let mut found = 0;
+    for _ in 0..ROUNDS {
+        hands.reset();
+        for f in frames {
+            let t = Instant::now();
+            found += hands.process(f).expect("process").len();
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    (median_ms(times), found / ROUNDS)
+}
+
+const PYTHON: &str = r#"
+import sys, time, glob, json, cv2, statistics, mediapipe as mp
+frames = [cv2.cvtColor(cv2.imread(f), cv2.COLOR_BGR2RGB) for f in sorted(glob.glob(sys.argv[1] + "/*.png"))]
+out = {}
+for c in (1, 0):
+    for static in (True, False):
+        with mp.solutions.hands.Hands(static_image_mode=static, model_complexity=c) as h:
+            h.process(frames[0])
+            times, found = [], 0
+            for _ in range(int(sys.argv[2])):
+                with mp.solutions.hands.Hands(static_image_mode=static, model_complexity=c) as h2:
+                    for f in frames:
+                        t = time.perf_counter(); r = h2.process(f); times.append((time.perf_counter() - t) * 1e3)
+                        found += len(r.multi_hand_landmarks or [])
+        out[f"{c}:{static}"] = [statistics.median(times), found // int(sys.argv[2])]
+print(json.dumps(out))
+"#;
+
+fn python_venv() -> Option<PathBuf> {
+    let venv = std::env::var_os("EGOPAT3D_MEDIAPIPE_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| common::repo().join(".cache/mediapipe-venv"));
+    venv.join("bin/python").exists().then_some(venv)
+}
+
+fn run_python(venv: &Path, frames: &[RgbImage]) -> Option<serde_json::Value> {
+    let dir = tempfile::tempdir().ok()?;
+    for (i, f) in frames.iter().enumerate() {
+        f.save(dir.path().join(format!("{i:03}.png"))).ok()?;
+    }
+    let python = venv.join("bin/python");
+    let mut cmd = if Command::new("taskset").arg("--version").output().is_ok() {
+        let mut c = Command::new("taskset");
+        c.arg("-c").arg("0").arg(&python);
+        c
+    } else {
+        Command::new(&python)
+    };
+    let out = cmd.arg("-c").arg(PYTHON).arg(dir.path()).arg(ROUNDS.to_string()).output().ok()?;
+    if !out.status.success() {
+        eprintln!("python mediapipe failed: {}", String::from_utf8_lossy(&out.stderr));
+        return None;
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(stdout.lines().last()?).ok()
+}
+
+fn main() {
+    let (models, photo) = common::setup();
+    let frames = frames(photo);
+    println!("egopat3d-hands on {} frames of 480x480 (tract-tflite, 1 thread), median ms", frames.len());
+    for c in [Complexity::Full, Complexity::Lite] {
+        let files = model_files(models, c).expect("models");
+        let palm = time_model(&files.palm, "palm", [1, 192, 192, 3], &[2016 * 18, 2016]);
+        let lm = time_model(&files.landmark, "landmark", [1, 224, 224, 3], &[63, 1, 1, 63]);
+        println!("  {:4} palm model {palm:6.2}   landmark model {lm:6.2}", c.name());
+    }
+    let python = python_venv().and_then(|v| run_python(&v, &frames));
+    for c in [Complexity::Full, Complexity::Lite] {
+        for static_mode in [true, false] {
+            let (ms, found) = time_graph(models, c, static_mode, &frames);
+            let mode = if static_mode { "static" } else { "track" };
+            let key = format!("{}:{}", if c == Complexity::Full { 1 } else { 0 }, if static_mode { "True" } else { "False" });
+            let py = python.as_ref().and_then(|p| p.get(&key)).map_or("python mediapipe: not run".to_string(), |v| {
+                format!("python mediapipe {:6.2} ms/frame ({} hands)", v[0].as_f64().unwrap_or(f64::NAN), v[1])
+            });
+            println!("  {:4} {mode:6} rust {ms:6.2} ms/frame ({found} hands)   {py}", c.name());
+        }
+    }
+}

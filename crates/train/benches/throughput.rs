@@ -1,0 +1,121 @@
+//! Throughput of the full-size default model (ConvNeXt-Tiny, D = 1024, G = 5120, 224x224) on
+//! this machine's CPU, per backend built (flex): training clips/s (fwd + bwd + Adam) and
+//! streaming inference frames/s at batch 1.
+//!
+//! Environment: BENCH_BATCH (8), BENCH_FRAMES (frames per training clip; 25 needs ~40 GB of
+//! activations, so the default is 2 and clips/s at 25 frames is extrapolated linearly in the
+//! frame count), BENCH_STEPS (training steps timed, 2), BENCH_INFER (frames streamed, 10),
+//! BENCH_PRESET (egopat3dv2), BENCH_SCALE (unset, or `cpu`).
+//! When EGOPAT3D_TORCH_PYTHON names a Python with torch + torchvision, the PyTorch reference
+//! (scripts/bench_reference.py) runs on the same shapes in the same process run.
+
+use std::time::Instant;
+
+use burn::optim::GradientsParams;
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use egopat3d_model::head::Heads;
+use egopat3d_model::loss::ClipTargets;
+use egopat3d_train::config::{ConfigSources, resolve};
+use egopat3d_train::{model_config, trainer};
+
+fn env(name: &str, default: usize) -> usize {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let (batch, frames, steps, infer) = (env("BENCH_BATCH", 8), env("BENCH_FRAMES", 2), env("BENCH_STEPS", 2), env("BENCH_INFER", 10));
+    let preset = std::env::var("BENCH_PRESET").unwrap_or_else(|_| "egopat3dv2".into());
+    let config = resolve(&ConfigSources {
+        preset: Some(preset.clone()),
+        overlays: std::env::var("BENCH_SCALE").into_iter().collect(),
+        ..Default::default()
+    })?;
+    let size = config.input.size;
+    println!(
+        "preset {preset}: backbone {}, D = {}, G = {}, input {size}x{size}; threads: {}",
+        config.model.backbone,
+        config.model.width,
+        config.head.bins,
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
+    for (backend, device) in [("flex", Device::flex())] {
+        let decoder = model_config::head_config(&config).decoder(&device)?;
+        // Training: batch x frames clips, full loss, one Adam step each.
+        let autodiff = device.clone().autodiff();
+        let mut model = trainer::init_model(&config, &autodiff)?;
+        let mut optim = trainer::optimizer(&config);
+        let loss = model_config::loss_config(&config);
+        let heads = model_config::heads(&config);
+        let mut times = Vec::new();
+        for step in 0..=steps {
+            let images = Tensor::<5>::random([batch, frames, 3, size, size], Distribution::Normal(0.0, 1.0), &autodiff);
+            let landmarks = Tensor::<3>::random([batch, frames, 42], Distribution::Uniform(0.0, 1.0), &autodiff);
+            let targets = ClipTargets {
+                xyz: Tensor::random([batch, frames, 3], Distribution::Uniform(-0.5, 0.5), &autodiff),
+                hand: Tensor::random([batch, frames, 2], Distribution::Uniform(0.1, 0.9), &autodiff),
+                lengths: vec![frames; batch],
+            };
+            let started = Instant::now();
+            let output = model.forward_clip(images, landmarks, heads)?;
+            let parts = loss.loss(&output, &targets, &decoder)?;
+            let grads = GradientsParams::from_grads(parts.total.backward(), &model);
+            model = optim.step(config.train.lr, model, grads);
+            device.sync()?;
+            let s = started.elapsed().as_secs_f64();
+            println!("  [{backend}] train step {step}{}: {s:.2} s", if step == 0 { " (warm-up, not counted)" } else { "" });
+            if step > 0 {
+                times.push(s);
+            }
+        }
+        let step_s = median(&mut times);
+        let clips_per_s = batch as f64 / step_s;
+        println!(
+            "[{backend}] training, batch {batch} x {frames} frames: {step_s:.2} s/step = {clips_per_s:.3} clips/s; \
+             extrapolated to 25-frame clips: {:.4} clips/s ({:.1} s per batch-8 step)",
+            clips_per_s * frames as f64 / 25.0,
+            step_s * 25.0 / frames as f64 * 8.0 / batch as f64
+        );
+        drop(optim);
+        // Inference: streaming, batch 1, x/y/z heads only.
+        let model = model.valid();
+        let mut state = None;
+        let mut times = Vec::new();
+        for t in 0..=infer {
+            let image = Tensor::<4>::random([1, 3, size, size], Distribution::Normal(0.0, 1.0), &device);
+            let landmarks = Tensor::<2>::random([1, 42], Distribution::Uniform(0.0, 1.0), &device);
+            let started = Instant::now();
+            let (next, output) = model.step(state, image, landmarks, Heads::Twr)?;
+            let _ = output.position(&decoder).into_data();
+            state = Some(next);
+            if t > 0 {
+                times.push(started.elapsed().as_secs_f64());
+            }
+        }
+        let frame_s = median(&mut times);
+        println!("[{backend}] inference, streaming batch 1: {:.1} ms/frame = {:.2} frames/s", frame_s * 1e3, 1.0 / frame_s);
+    }
+    reference(batch, frames, steps, infer, size);
+    Ok(())
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// Runs the PyTorch reference model on the same shapes when a torch Python is named.
+fn reference(batch: usize, frames: usize, steps: usize, infer: usize, size: usize) {
+    let Ok(python) = std::env::var("EGOPAT3D_TORCH_PYTHON") else {
+        println!("[torch] skipped: set EGOPAT3D_TORCH_PYTHON to a Python with torch + torchvision (scripts/bench-reference.sh makes one)");
+        return;
+    };
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scripts/bench_reference.py");
+    let status = std::process::Command::new(python)
+        .arg(script)
+        .args([batch, frames, steps, infer, size].map(|v| v.to_string()))
+        .status();
+    if let Err(e) = status {
+        println!("[torch] could not run {script}: {e}");
+    }
+}

@@ -1,0 +1,136 @@
+//! Table I runs: train (or reuse a finished run) and test each config for each seed, score
+//! each result folder with the paper's protocol, and average the rows over seeds.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use egopat3d_data::{Cache, Dataset};
+use egopat3d_eval::{EvalResult, evaluate_dir, overall};
+
+use crate::checkpoint;
+use crate::config::ExperimentConfig;
+use crate::error::{Result, TrainError};
+use crate::tester::{TestOptions, test};
+use crate::trainer::{TrainOptions, train};
+
+/// One row of the table: a name and its config (seed taken from the run, not the config).
+#[derive(Debug, Clone)]
+pub struct TableEntry {
+    /// Row name (preset name or config file stem).
+    pub name: String,
+    /// The resolved config.
+    pub config: ExperimentConfig,
+}
+
+/// Where the runs go and what is tested.
+#[derive(Debug, Clone)]
+pub struct TableOptions {
+    /// Root folder: `{root}/{name}/seed-{seed}/` per run.
+    pub root: PathBuf,
+    /// Seeds, each a separate training run.
+    pub seeds: Vec<u64>,
+    /// Split every run is tested on.
+    pub split: String,
+    /// Draw progress bars.
+    pub progress: bool,
+}
+
+/// The run folder of one (entry, seed).
+pub fn run_dir(root: &Path, name: &str, seed: u64) -> PathBuf {
+    root.join(name.replace(['/', '\\'], "_")).join(format!("seed-{seed}"))
+}
+
+/// Trains unless a finished checkpoint exists (an unfinished one is resumed), tests, scores.
+pub fn train_and_score(
+    config: &ExperimentConfig,
+    name: &str,
+    run: &Path,
+    split: &str,
+    dataset: &Dataset,
+    cache: &Cache,
+    progress: bool,
+    device: &Device,
+) -> Result<EvalResult> {
+    let finished = match checkpoint::latest(run)? {
+        Some(dir) => {
+            let (_, state) = checkpoint::load_training(&dir, crate::trainer::optimizer(config))?;
+            state.epochs_done >= config.train.epochs
+        }
+        None => false,
+    };
+    if finished {
+        tracing::info!("{name}: reusing the finished run in {}", run.display());
+    } else {
+        let options = TrainOptions { out: run.to_path_buf(), resume: true, progress };
+        train(config, dataset, cache, &options, device)?;
+    }
+    let out = run.join(format!("test-{split}"));
+    let options = TestOptions {
+        checkpoint: run.to_path_buf(),
+        split: split.to_string(),
+        out: out.clone(),
+        no_post: false,
+        overwrite: true,
+        progress,
+    };
+    let tested = test(config, dataset, cache, &options, device)?;
+    tracing::info!("{name}: tested {} clips, {:.1} frames/s", tested.clips, tested.frames_per_second);
+    let mut result = evaluate_dir(&out).map_err(|e| TrainError::Eval(e.to_string()))?;
+    result.name = name.to_string();
+    Ok(result)
+}
+
+/// Every entry for every seed; one averaged row per entry.
+pub fn run_table(
+    entries: &[TableEntry],
+    options: &TableOptions,
+    dataset: &Dataset,
+    cache: &Cache,
+    device: &Device,
+) -> Result<Vec<EvalResult>> {
+    let mut rows = Vec::new();
+    for entry in entries {
+        let mut per_seed = Vec::new();
+        for &seed in &options.seeds {
+            let mut config = entry.config.clone();
+            config.train.seed = seed;
+            let run = run_dir(&options.root, &entry.name, seed);
+            per_seed.push(train_and_score(&config, &entry.name, &run, &options.split, dataset, cache, options.progress, device)?);
+        }
+        rows.push(average(&entry.name, &per_seed));
+    }
+    Ok(rows)
+}
+
+/// The mean of rows (stage by stage; Overall recomputed from the mean stages).
+pub fn average(name: &str, rows: &[EvalResult]) -> EvalResult {
+    let n = rows.len().max(1) as f64;
+    let mut stages = [0.0; egopat3d_eval::STAGES];
+    for r in rows {
+        for (s, v) in stages.iter_mut().zip(r.stages) {
+            *s += v / n;
+        }
+    }
+    EvalResult {
+        name: name.to_string(),
+        overall: overall(&stages),
+        stages,
+        recordings: rows.first().map_or(0, |r| r.recordings),
+        clips: rows.first().map_or(0, |r| r.clips),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn average_recomputes_overall_from_mean_stages() {
+        let row = |v: f64| EvalResult { name: "x".into(), stages: [v; 10], overall: v, recordings: 2, clips: 3 };
+        let mean = average("m", &[row(10.0), row(20.0)]);
+        assert_eq!(mean.stages, [15.0; 10]);
+        // Weights linspace(2, 1, 10) on a constant row give that constant.
+        assert!((mean.overall - 15.0).abs() < 1e-12);
+        assert_eq!(mean.name, "m");
+    }
+}

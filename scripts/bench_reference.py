@@ -1,0 +1,86 @@
+"""PyTorch reference of the EgoPAT3Dv2 network (METHOD.md, the authors' Baseline_RGB layout),
+timed on the shapes the Rust bench uses: argv = batch frames steps infer size."""
+import statistics
+import sys
+import time
+
+import torch
+import torch.nn as nn
+import torchvision
+
+batch, frames, steps, infer, size = map(int, sys.argv[1:6])
+D, G = 1024, 5120
+torch.set_num_threads(torch.get_num_threads())
+
+
+def mlp(i, h, o):
+    return nn.Sequential(nn.Linear(i, h), nn.BatchNorm1d(h), nn.ReLU(), nn.Linear(h, o))
+
+
+class Baseline(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.rgb_backbone = torchvision.models.convnext_tiny()
+        self.rgb_backbone.classifier[2] = nn.Linear(768, D)
+        self.hand, self.fine = mlp(42, 2 * D, D), mlp(2 * D, D, D)
+        self.temporalnet = nn.LSTM(D, D, 2)
+        self.initiala1, self.initiala2 = mlp(D, 2 * D, D), mlp(D, 2 * D, D)
+        self.contin1, self.contin2 = mlp(D, 3 * D, D), mlp(D, 3 * D, D)
+        for name in ["x", "y", "z", "handx", "handy", "time"]:
+            setattr(self, name, mlp(D, 5 * D, G))
+
+    def step(self, image, lm, state):
+        v = self.rgb_backbone(image)
+        u = self.fine(torch.cat([v, self.hand(lm)], 1))
+        if state is None:
+            state = (torch.stack([self.contin1(u), self.contin2(u)]), torch.stack([self.initiala1(u), self.initiala2(u)]))
+        o, state = self.temporalnet(u.unsqueeze(0), state)
+        o = o.squeeze(0)
+        return [self.x(o), self.y(o), self.z(o), self.handx(v), self.handy(v), self.time(o)], state
+
+
+def decode(s, grid):
+    s = s / s.max(1, keepdim=True).values
+    s = s * (s >= 0.5)
+    return (s * grid).sum(1) / s.sum(1)
+
+
+model = Baseline()
+print(f"[torch {torch.__version__}] threads {torch.get_num_threads()}, parameters {sum(p.numel() for p in model.parameters()):,}")
+grid = torch.linspace(-1, 1, G)
+opt = torch.optim.Adam(model.parameters(), lr=1e-4, weight_decay=1e-5)
+times = []
+for step in range(steps + 1):
+    images = torch.randn(batch, frames, 3, size, size)
+    lms, gt = torch.rand(batch, frames, 42), torch.rand(batch, frames, 3) - 0.5
+    t0 = time.perf_counter()
+    state, loss = None, 0
+    for t in range(frames):
+        out, state = model.step(images[:, t], lms[:, t], state)
+        p = torch.stack([decode(s, grid) for s in out[:3]], 1)
+        loss = loss + (25 / frames) * (2 - t / frames) * ((p - gt[:, t]) ** 2).sum(1).mean()
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    if step > 0:
+        times.append(time.perf_counter() - t0)
+s = statistics.median(times)
+print(f"[torch] training, batch {batch} x {frames} frames: {s:.2f} s/step = {batch / s:.3f} clips/s; "
+      f"extrapolated to 25-frame clips: {batch / s * frames / 25:.4f} clips/s")
+model.eval()
+times = []
+with torch.no_grad():
+    state = None
+    for t in range(infer + 1):
+        image, lm = torch.randn(1, 3, size, size), torch.rand(1, 42)
+        t0 = time.perf_counter()
+        v = model.rgb_backbone(image)
+        u = model.fine(torch.cat([v, model.hand(lm)], 1))
+        if state is None:
+            state = (torch.stack([model.contin1(u), model.contin2(u)]), torch.stack([model.initiala1(u), model.initiala2(u)]))
+        o, state = model.temporalnet(u.unsqueeze(0), state)
+        p = [decode(h(o.squeeze(0)), grid) for h in (model.x, model.y, model.z)]
+        if t > 0:
+            times.append(time.perf_counter() - t0)
+s = statistics.median(times)
+print(f"[torch] inference, streaming batch 1: {s * 1e3:.1f} ms/frame = {1 / s:.2f} frames/s")
