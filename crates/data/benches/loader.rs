@@ -18,39 +18,62 @@ type Frame = (String, String, usize);
 fn rate(frames: &[Frame], mut load: impl FnMut(&Frame) -> usize) -> f64 {
     let t = Instant::now();
     let bytes: usize = frames.iter().map(&mut load).sum();
-    assert_eq!(bytes, frames.len() * (DEFAULT_FRAME_SIZE as usize).pow(2) * 3);
+    assert_eq!(
+        bytes,
+        frames.len() * (DEFAULT_FRAME_SIZE as usize).pow(2) * 3
+    );
     frames.len() as f64 / t.elapsed().as_secs_f64()
 }
 
 /// Prints raw, fill and cached rates for `frames` of `clips`.
 fn measure(label: &str, ds: &Dataset, clips: &[Clip], frames: &[Frame], cache_root: &Path) {
     let size = DEFAULT_FRAME_SIZE;
-    let raw = rate(frames, |(s, r, f)| ds.frame_rgb(s, r, *f, size).expect("raw frame").len());
+    let raw = rate(frames, |(s, r, f)| {
+        ds.frame_rgb(s, r, *f, size).expect("raw frame").len()
+    });
     let cache = Cache::new(cache_root);
     let t = Instant::now();
     cache.fill_frames(ds, clips, size).expect("fill");
     let fill_s = t.elapsed().as_secs_f64();
-    let mut recordings: Vec<(&str, &str)> = clips.iter().map(|c| (c.scene.as_str(), c.recording.as_str())).collect();
+    let mut recordings: Vec<(&str, &str)> = clips
+        .iter()
+        .map(|c| (c.scene.as_str(), c.recording.as_str()))
+        .collect();
     recordings.sort();
     recordings.dedup();
-    let filled: usize = recordings.iter().map(|(s, r)| ds.frame_count(s, r).expect("count")).sum();
+    let filled: usize = recordings
+        .iter()
+        .map(|(s, r)| ds.frame_count(s, r).expect("count"))
+        .sum();
     // A fresh cache object: every pack is opened and checked again, as in a new epoch/process.
     let warm = Cache::new(cache_root);
-    let cached = rate(frames, |(s, r, f)| warm.frame(ds, s, r, *f, size).expect("cached frame").len());
-    println!("{label}: {} frame reads ({} recordings, {filled} frames filled)", frames.len(), recordings.len());
+    let cached = rate(frames, |(s, r, f)| {
+        warm.frame(ds, s, r, *f, size).expect("cached frame").len()
+    });
+    println!(
+        "{label}: {} frame reads ({} recordings, {filled} frames filled)",
+        frames.len(),
+        recordings.len()
+    );
     println!("  raw HDF5 decode+resize : {raw:10.1} frames/s (1 thread)");
     println!(
         "  cache fill pass        : {:10.1} frames/s ({} threads, {fill_s:.2} s)",
         filled as f64 / fill_s,
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
-    println!("  from cache             : {cached:10.1} frames/s (1 thread), {:.1}x raw", cached / raw);
+    println!(
+        "  from cache             : {cached:10.1} frames/s (1 thread), {:.1}x raw",
+        cached / raw
+    );
 }
 
 fn clip_frames(clips: &[Clip]) -> Vec<Frame> {
     clips
         .iter()
-        .flat_map(|c| c.frames().map(move |f| (c.scene.clone(), c.recording.clone(), f)))
+        .flat_map(|c| {
+            c.frames()
+                .map(move |f| (c.scene.clone(), c.recording.clone(), f))
+        })
         .collect()
 }
 
@@ -63,10 +86,21 @@ fn synth_small(dir: &Path) {
         out_dir: dir.join("synth"),
     })
     .expect("synth small");
-    println!("synth small (v1, {}x{} frames): generated in {:.1} s", out.width, out.height, t.elapsed().as_secs_f64());
+    println!(
+        "synth small (v1, {}x{} frames): generated in {:.1} s",
+        out.width,
+        out.height,
+        t.elapsed().as_secs_f64()
+    );
     let ds = Dataset::open(&out.source).expect("open synth");
     let clips = ds.clips("annotrain").expect("clips").clips;
-    measure("synth small, annotrain epoch", &ds, &clips, &clip_frames(&clips), &dir.join("cache-small"));
+    measure(
+        "synth small, annotrain epoch",
+        &ds,
+        &clips,
+        &clip_frames(&clips),
+        &dir.join("cache-small"),
+    );
 }
 
 /// Writes `n` 3840x2160 JPEG frames (textured, quality 90) as one v1 recording.
@@ -95,7 +129,9 @@ fn write_4k(path: &Path, n: usize) -> DatasetSource {
             .and_then(|d| d.write_raw(&bytes))
             .expect("write frame");
     }
-    DatasetSource::V1 { data: path.to_path_buf() }
+    DatasetSource::V1 {
+        data: path.to_path_buf(),
+    }
 }
 
 fn four_k(dir: &Path) {
@@ -112,7 +148,13 @@ fn four_k(dir: &Path) {
         row: 0,
         part: ClipPart::A,
     };
-    measure("3840x2160 JPEG", &ds, std::slice::from_ref(&clip), &clip_frames(std::slice::from_ref(&clip)), &dir.join("cache-4k"));
+    measure(
+        "3840x2160 JPEG",
+        &ds,
+        std::slice::from_ref(&clip),
+        &clip_frames(std::slice::from_ref(&clip)),
+        &dir.join("cache-4k"),
+    );
 }
 
 fn main() {

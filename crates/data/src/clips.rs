@@ -111,7 +111,10 @@ impl fmt::Display for SkipReason {
         match self {
             SkipReason::NonFinite { column } => write!(f, "column {column} is NaN or infinite"),
             SkipReason::NotFrameIndex { column, value } => {
-                write!(f, "column {column} = {value} is not a frame index (whole number >= 0)")
+                write!(
+                    f,
+                    "column {column} = {value} is not a frame index (whole number >= 0)"
+                )
             }
             SkipReason::EndBeforeStart { start, end } => write!(f, "end {end} < start {start}"),
             SkipReason::Empty => write!(f, "no frames (end == start)"),
@@ -122,7 +125,10 @@ impl fmt::Display for SkipReason {
                 write!(f, "{frames} frames > {TRAIN_MAX_FRAMES} (training cap)")
             }
             SkipReason::BeyondRecording { what, index, path } => {
-                write!(f, "{what} {index} is not in the recording (`{path}` missing)")
+                write!(
+                    f,
+                    "{what} {index} is not in the recording (`{path}` missing)"
+                )
             }
         }
     }
@@ -143,8 +149,14 @@ impl Dataset {
             for recording in self.recordings(split, &scene)? {
                 let rows = self.annotations(split, &scene, &recording)?;
                 let extent = RecordingExtent {
-                    frames: self.frame_numbers(&scene, &recording)?.into_iter().collect(),
-                    odometry: self.odometry_indices(&scene, &recording)?.into_iter().collect(),
+                    frames: self
+                        .frame_numbers(&scene, &recording)?
+                        .into_iter()
+                        .collect(),
+                    odometry: self
+                        .odometry_indices(&scene, &recording)?
+                        .into_iter()
+                        .collect(),
                 };
                 for (row, values) in rows.iter().enumerate() {
                     for part in [ClipPart::A, ClipPart::B] {
@@ -192,7 +204,13 @@ impl Dataset {
             ClipPart::A => (0, 1, 3),
             ClipPart::B => (1, 2, 6),
         };
-        for column in [start_col, end_col, target_col, target_col + 1, target_col + 2] {
+        for column in [
+            start_col,
+            end_col,
+            target_col,
+            target_col + 1,
+            target_col + 2,
+        ] {
             if !values[column].is_finite() {
                 return Err(SkipReason::NonFinite { column });
             }
@@ -205,7 +223,11 @@ impl Dataset {
         if end == start {
             return Err(SkipReason::Empty);
         }
-        let target = [values[target_col], values[target_col + 1], values[target_col + 2]];
+        let target = [
+            values[target_col],
+            values[target_col + 1],
+            values[target_col + 2],
+        ];
         let threshold = self.layout().target_z_threshold();
         if target[2] <= threshold {
             return Err(SkipReason::TargetNotInFront {

@@ -28,9 +28,15 @@ impl Dataset {
             }
             DatasetSource::V2 { rgb, annotations } => {
                 let frames = H5::open(rgb, "an EgoPAT3Dv2 RGB HDF5 file")?;
-                frames.group("color", "v2 colour frames: color/{scene}/{recording}/{frame}")?;
+                frames.group(
+                    "color",
+                    "v2 colour frames: color/{scene}/{recording}/{frame}",
+                )?;
                 let meta = H5::open(annotations, "an EgoPAT3Dv2 annotation HDF5 file")?;
-                meta.group("transformation", "v2 odometry: transformation/{scene}/{recording}/{k}")?;
+                meta.group(
+                    "transformation",
+                    "v2 odometry: transformation/{scene}/{recording}/{k}",
+                )?;
                 (frames, meta)
             }
         };
@@ -87,9 +93,11 @@ impl Dataset {
     /// Annotation lines `[s, m, e, x1, y1, z1, x2, y2, z2]` of one recording, unvalidated.
     pub fn annotations(&self, split: &str, scene: &str, recording: &str) -> Result<Vec<[f64; 9]>> {
         let path = Layout::annotation_path(split, scene, recording);
-        let (data, _) = self
-            .meta
-            .read_floats(&path, Shape::Cols(9), "annotation lines [s, m, e, x1, y1, z1, x2, y2, z2]")?;
+        let (data, _) = self.meta.read_floats(
+            &path,
+            Shape::Cols(9),
+            "annotation lines [s, m, e, x1, y1, z1, x2, y2, z2]",
+        )?;
         Ok(data
             .chunks_exact(9)
             .map(|r| [r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]])
@@ -106,7 +114,9 @@ impl Dataset {
         let path = self.odometry_path(scene, recording, k);
         if !self.meta.has(&path) {
             let group = self.layout().odometry_group(scene, recording);
-            let count = self.meta.member_count(&group, "a recording's odometry matrices")?;
+            let count = self
+                .meta
+                .member_count(&group, "a recording's odometry matrices")?;
             return Err(DataError::BeyondRecording {
                 file: self.meta.path().to_path_buf(),
                 path,
@@ -115,9 +125,9 @@ impl Dataset {
                 available: format!("{count} odometry matrices in `{group}`"),
             });
         }
-        let (m, _) = self
-            .meta
-            .read_floats(&path, Shape::Fixed(&[4, 4]), "a 4x4 rigid transform")?;
+        let (m, _) =
+            self.meta
+                .read_floats(&path, Shape::Fixed(&[4, 4]), "a 4x4 rigid transform")?;
         if m.iter().any(|v| !v.is_finite()) {
             return Err(DataError::BadValue {
                 file: self.meta.path().to_path_buf(),
@@ -151,7 +161,9 @@ impl Dataset {
     /// decimal number are not frames and are left out).
     pub fn frame_numbers(&self, scene: &str, recording: &str) -> Result<Vec<usize>> {
         let group = self.layout().color_group(scene, recording);
-        let names = self.frames.member_names(&group, "a recording's colour frames")?;
+        let names = self
+            .frames
+            .member_names(&group, "a recording's colour frames")?;
         Ok(numbered(&names, ""))
     }
 
@@ -162,7 +174,9 @@ impl Dataset {
             Layout::V1 => "odometry",
             Layout::V2 => "",
         };
-        let names = self.meta.member_names(&group, "a recording's odometry matrices")?;
+        let names = self
+            .meta
+            .member_names(&group, "a recording's odometry matrices")?;
         Ok(numbered(&names, prefix))
     }
 
@@ -180,7 +194,8 @@ impl Dataset {
                 available: format!("{count} colour frames in `{group}`"),
             });
         }
-        self.frames.read_bytes(&path, "encoded JPEG/PNG bytes of one colour frame")
+        self.frames
+            .read_bytes(&path, "encoded JPEG/PNG bytes of one colour frame")
     }
 
     /// v1 only: the IMU rows `[frame, ax, ay, az, gx, gy, gz]` of a recording.

@@ -124,7 +124,9 @@ pub enum DataError {
         reason: String,
     },
     /// A colour frame or odometry index beyond what the recording holds.
-    #[error("{file}: `{path}` does not exist: {what} {index} is beyond the recording ({available})")]
+    #[error(
+        "{file}: `{path}` does not exist: {what} {index} is beyond the recording ({available})"
+    )]
     BeyondRecording {
         /// HDF5 file.
         file: PathBuf,

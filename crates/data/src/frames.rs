@@ -40,7 +40,13 @@ pub fn decode_resized(bytes: &[u8], size: u32) -> std::result::Result<Vec<u8>, S
 impl Dataset {
     /// Colour frame `frame` (1-based) decoded and resized to `size` x `size` RGB
     /// (`size * size * 3` bytes).
-    pub fn frame_rgb(&self, scene: &str, recording: &str, frame: usize, size: u32) -> Result<Vec<u8>> {
+    pub fn frame_rgb(
+        &self,
+        scene: &str,
+        recording: &str,
+        frame: usize,
+        size: u32,
+    ) -> Result<Vec<u8>> {
         if size == 0 {
             return Err(DataError::InvalidParameter {
                 name: "frame size",

@@ -36,11 +36,12 @@ pub fn solve4(m: &Mat4, b: [f64; 4]) -> Option<[f64; 4]> {
             return None;
         }
         a.swap(col, pivot);
-        for row in 0..4 {
-            if row != col {
-                let f = a[row][col] / a[col][col];
-                for k in col..5 {
-                    a[row][k] -= f * a[col][k];
+        let pivot_row = a[col];
+        for (r, row) in a.iter_mut().enumerate() {
+            if r != col {
+                let f = row[col] / pivot_row[col];
+                for (v, p) in row.iter_mut().zip(&pivot_row).skip(col) {
+                    *v -= f * p;
                 }
             }
         }
@@ -80,7 +81,10 @@ impl Dataset {
                 file: self.annotations_file().to_path_buf(),
                 path: crate::Layout::annotation_path(&clip.split, &clip.scene, &clip.recording),
                 row: clip.row,
-                reason: format!("clip {}..{} has no frames (expected end > start)", clip.start, clip.end),
+                reason: format!(
+                    "clip {}..{} has no frames (expected end > start)",
+                    clip.start, clip.end
+                ),
             });
         }
         let odometry = (clip.start..clip.end)

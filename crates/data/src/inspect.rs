@@ -83,12 +83,18 @@ impl SplitSummary {
         };
         let lens = index.clips.iter().map(Clip::len);
         let lengths = match (lens.clone().min(), lens.clone().max()) {
-            (Some(min), Some(max)) => {
-                Some((min, max, lens.sum::<usize>() as f64 / index.clips.len() as f64))
-            }
+            (Some(min), Some(max)) => Some((
+                min,
+                max,
+                lens.sum::<usize>() as f64 / index.clips.len() as f64,
+            )),
             _ => None,
         };
-        let mut recordings: Vec<_> = index.clips.iter().map(|c| (&c.scene, &c.recording)).collect();
+        let mut recordings: Vec<_> = index
+            .clips
+            .iter()
+            .map(|c| (&c.scene, &c.recording))
+            .collect();
         recordings.dedup();
         SplitSummary {
             split: split.to_string(),
@@ -117,7 +123,11 @@ impl fmt::Display for SplitSummary {
         let top = self.histogram.iter().map(|b| b.1).max().unwrap_or(0).max(1);
         for &(lo, count) in &self.histogram {
             let bar = "#".repeat((count * 40).div_ceil(top));
-            writeln!(f, "  {lo:>4}-{:<4} {count:>7} {bar}", lo + HISTOGRAM_BIN - 1)?;
+            writeln!(
+                f,
+                "  {lo:>4}-{:<4} {count:>7} {bar}",
+                lo + HISTOGRAM_BIN - 1
+            )?;
         }
         let mut kinds: BTreeMap<&str, usize> = BTreeMap::new();
         for s in &self.skipped {
@@ -134,7 +144,11 @@ impl fmt::Display for SplitSummary {
             )?;
         }
         if self.skipped.len() > SKIPPED_LISTED {
-            writeln!(f, "    ... and {} more", self.skipped.len() - SKIPPED_LISTED)?;
+            writeln!(
+                f,
+                "    ... and {} more",
+                self.skipped.len() - SKIPPED_LISTED
+            )?;
         }
         Ok(())
     }

@@ -46,7 +46,12 @@ impl Intrinsics {
 
     /// Pixel coordinates (u, v) of a camera-frame point, or None when it is not in front of the camera.
     pub fn project_pixels(&self, p: [f64; 3]) -> Option<[f64; 2]> {
-        (p[2] > 0.0).then(|| [self.fx * p[0] / p[2] + self.cx, self.fy * p[1] / p[2] + self.cy])
+        (p[2] > 0.0).then(|| {
+            [
+                self.fx * p[0] / p[2] + self.cx,
+                self.fy * p[1] / p[2] + self.cy,
+            ]
+        })
     }
 
     /// Normalized image coordinates ((fx x/z + cx)/W, (fy y/z + cy)/H), or None behind the camera.

@@ -54,7 +54,10 @@ impl Dataset {
             return Err(DataError::WrongShape {
                 file: self.annotations_file().to_path_buf(),
                 path: color_path,
-                expected: format!("({}, 3), one colour per point of pointxyz{frame}", xyz.len()),
+                expected: format!(
+                    "({}, 3), one colour per point of pointxyz{frame}",
+                    xyz.len()
+                ),
                 found: vec![color.len(), 3],
             });
         }

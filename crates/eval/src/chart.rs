@@ -89,6 +89,8 @@ fn draw(results: &[EvalResult], buf: &mut [u8], with_text: bool) -> std::result:
         .flat_map(|r| r.stages)
         .fold(0.0f64, f64::max)
         .max(1.0);
+    // room above the tallest bar for its value label and the legend (one line per folder)
+    let headroom = 1.12 + 0.06 * results.len() as f64;
     let mut builder = ChartBuilder::on(&root);
     builder.margin(20).x_label_area_size(50).y_label_area_size(70);
     if with_text {
@@ -98,7 +100,7 @@ fn draw(results: &[EvalResult], buf: &mut [u8], with_text: bool) -> std::result:
         );
     }
     let mut chart = builder
-        .build_cartesian_2d(0.0..STAGES as f64, 0.0..top * 1.18)
+        .build_cartesian_2d(0.0..STAGES as f64, 0.0..top * headroom)
         .map_err(|e| err(&e))?;
     let mut mesh = chart.configure_mesh();
     mesh.disable_x_mesh().x_labels(0);

@@ -27,8 +27,8 @@ impl ClipSource for Dataset {
     fn split_clips(&self, split: &str) -> Result<Vec<Clip>> {
         let index = self.clips(split)?;
         if !index.skipped.is_empty() {
-            tracing::warn!(
-                "{split}: {} clips skipped by the loader (see `egopat3d data inspect`)",
+            tracing::info!(
+                "{split}: {} clips not yielded by the loader (see `egopat3d data inspect`)",
                 index.skipped.len()
             );
         }

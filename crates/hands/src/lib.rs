@@ -12,6 +12,7 @@ pub mod image_input;
 pub mod landmark;
 pub mod models;
 pub mod palm;
+pub mod pass;
 pub mod rect;
 mod tflite;
 pub mod warp;

@@ -11,6 +11,9 @@ use burn::tensor::{Device, Distribution, Tensor};
 use egopat3d_model::backbone::{BackboneConfig, BackboneName};
 use std::time::Instant;
 
+/// A timed operation.
+type Op<'a> = Box<dyn Fn() + 'a>;
+
 /// Median wall time in ms of `iters` runs of `f` after `warmup` untimed runs.
 fn median_ms(warmup: usize, iters: usize, mut f: impl FnMut()) -> f64 {
     for _ in 0..warmup {
@@ -74,7 +77,7 @@ fn main() {
     let x = random([1, 96, 56, 56], &device);
     let x_last = x.clone().permute([0, 2, 3, 1]);
     let hidden = pw1.forward(x_last.clone());
-    let ops: [(&str, Box<dyn Fn()>); 6] = [
+    let ops: [(&str, Op); 6] = [
         (
             "depthwise conv 7x7 (96 groups)",
             Box::new(|| drop(dwconv.forward(x.clone()).into_data())),
@@ -102,6 +105,6 @@ fn main() {
     ];
     println!("convnext_tiny stage-1 block parts at [1, 96, 56, 56]:");
     for (label, op) in ops {
-        println!("  {label:<40} {:8.2} ms", median_ms(2, 9, || op()));
+        println!("  {label:<40} {:8.2} ms", median_ms(2, 9, op));
     }
 }

@@ -22,13 +22,17 @@ pub enum ModelError {
         got: Vec<usize>,
     },
     /// The loss needs a head the model was built without.
-    #[error("the full loss needs the {head} head, but the model was built with `model.heads = \"twr\"`")]
+    #[error(
+        "the full loss needs the {head} head, but the model was built with `model.heads = \"twr\"`"
+    )]
     MissingHead {
         /// The missing head.
         head: &'static str,
     },
     /// A clip length is zero or longer than the padded clip.
-    #[error("clip {index} of the batch has length {length}; expected 1..={padded} (the padded length)")]
+    #[error(
+        "clip {index} of the batch has length {length}; expected 1..={padded} (the padded length)"
+    )]
     Length {
         /// Index of the clip in the batch.
         index: usize,

@@ -80,7 +80,8 @@ impl HandConfig {
         for (b, clip) in clips.iter().enumerate() {
             for (t, hand) in clip.iter().take(padded).enumerate() {
                 let start = (b * padded + t) * LANDMARK_FEATURES;
-                data[start..start + LANDMARK_FEATURES].copy_from_slice(&self.features(hand.as_ref()));
+                data[start..start + LANDMARK_FEATURES]
+                    .copy_from_slice(&self.features(hand.as_ref()));
             }
         }
         Tensor::from_data(
@@ -104,7 +105,12 @@ mod tests {
         for (i, p) in xy.iter_mut().enumerate() {
             *p = [i as f32 / 64.0, 0.5 + i as f32 / 64.0]; // exact in f32
         }
-        HandLandmarks { xy, world: [[0.0; 3]; LANDMARKS], right: true, score: 0.9 }
+        HandLandmarks {
+            xy,
+            world: [[0.0; 3]; LANDMARKS],
+            right: true,
+            score: 0.9,
+        }
     }
 
     #[test]
@@ -112,7 +118,9 @@ mod tests {
         let hand = landmarks();
         let xy = HandConfig::new().features(Some(&hand));
         assert_eq!((xy[10], xy[11]), (5.0 / 64.0, 0.5 + 5.0 / 64.0));
-        let xx = HandConfig::new().with_landmark_pairs(LandmarkPairs::Xx).features(Some(&hand));
+        let xx = HandConfig::new()
+            .with_landmark_pairs(LandmarkPairs::Xx)
+            .features(Some(&hand));
         assert_eq!((xx[10], xx[11]), (5.0 / 64.0, 5.0 / 64.0));
         assert_eq!(HandConfig::new().features(None), [0.0; LANDMARK_FEATURES]);
     }
@@ -120,10 +128,23 @@ mod tests {
     #[test]
     fn hand_position_is_the_configured_landmark() {
         let hand = landmarks();
-        assert_eq!(HandConfig::new().position(Some(&hand)), [5.0 / 64.0, 0.5 + 5.0 / 64.0]);
-        assert_eq!(HandConfig::new().with_position_landmark(8).position(Some(&hand)), [8.0 / 64.0, 0.5 + 8.0 / 64.0]);
+        assert_eq!(
+            HandConfig::new().position(Some(&hand)),
+            [5.0 / 64.0, 0.5 + 5.0 / 64.0]
+        );
+        assert_eq!(
+            HandConfig::new()
+                .with_position_landmark(8)
+                .position(Some(&hand)),
+            [8.0 / 64.0, 0.5 + 8.0 / 64.0]
+        );
         assert_eq!(HandConfig::new().position(None), [0.0, 0.0]);
-        assert!(HandConfig::new().with_position_landmark(21).validate().is_err());
+        assert!(
+            HandConfig::new()
+                .with_position_landmark(21)
+                .validate()
+                .is_err()
+        );
         assert!(hand_seen([0.1, 0.2]) && !hand_seen([0.1, 0.0]) && !hand_seen([0.0, 0.2]));
     }
 

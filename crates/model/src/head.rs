@@ -123,9 +123,15 @@ mod tests {
 
     /// Independent f64 decoding straight from METHOD.md.
     fn decode_by_hand(s: &[f64]) -> f64 {
-        let g: Vec<f64> = (0..s.len()).map(|i| -1.0 + 2.0 * i as f64 / (s.len() - 1) as f64).collect();
+        let g: Vec<f64> = (0..s.len())
+            .map(|i| -1.0 + 2.0 * i as f64 / (s.len() - 1) as f64)
+            .collect();
         let max = s.iter().cloned().fold(f64::MIN, f64::max);
-        let kept: Vec<f64> = s.iter().map(|v| v / max).map(|r| if r < 0.5 { 0.0 } else { r }).collect();
+        let kept: Vec<f64> = s
+            .iter()
+            .map(|v| v / max)
+            .map(|r| if r < 0.5 { 0.0 } else { r })
+            .collect();
         kept.iter().zip(&g).map(|(k, g)| k * g).sum::<f64>() / kept.iter().sum::<f64>()
     }
 
@@ -142,8 +148,15 @@ mod tests {
         let device = Device::default();
         // Row 1: s' = [0.05, 0.25, 1, 0.75, 0.475]: bins 0 and 0.5 kept -> (0 + 0.75 * 0.5) / 1.75.
         // Row 2: s' = [0.5, 1, 0.25, 0, 0]: 0.5 is not below the threshold -> (-0.5 - 0.5) / 1.5.
-        let scores = Tensor::<3>::from_data([[[0.2, 1.0, 4.0, 3.0, 1.9], [2.0, 4.0, 1.0, 0.0, 0.0]]], &device);
-        let values = decoder(&device).decode(scores).into_data().try_to_vec::<f32>().unwrap();
+        let scores = Tensor::<3>::from_data(
+            [[[0.2, 1.0, 4.0, 3.0, 1.9], [2.0, 4.0, 1.0, 0.0, 0.0]]],
+            &device,
+        );
+        let values = decoder(&device)
+            .decode(scores)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         let expected = [0.375 / 1.75, -1.0 / 1.5];
         for (v, e) in values.iter().zip(expected) {
             assert!((*v as f64 - e).abs() < 1e-6, "{v} vs {e}");
@@ -153,7 +166,11 @@ mod tests {
     #[test]
     fn threshold_is_configurable() {
         let device = Device::default();
-        let decoder = HeadConfig::new().with_bins(G).with_threshold(0.2).decoder(&device).unwrap();
+        let decoder = HeadConfig::new()
+            .with_bins(G)
+            .with_threshold(0.2)
+            .decoder(&device)
+            .unwrap();
         // s' = [0.05, 0.25, 1, 0.75, 0.475]: now 0.25 and 0.475 are kept too.
         let scores = Tensor::<2>::from_data([[0.2, 1.0, 4.0, 3.0, 1.9]], &device);
         let v = decoder.decode_frame(scores).into_scalar::<f32>() as f64;
@@ -165,8 +182,18 @@ mod tests {
     fn bad_head_config_is_an_error() {
         let device = Device::default();
         assert!(HeadConfig::new().with_bins(1).decoder(&device).is_err());
-        assert!(HeadConfig::new().with_threshold(0.0).decoder(&device).is_err());
-        assert!(HeadConfig::new().with_threshold(f64::NAN).decoder(&device).is_err());
+        assert!(
+            HeadConfig::new()
+                .with_threshold(0.0)
+                .decoder(&device)
+                .is_err()
+        );
+        assert!(
+            HeadConfig::new()
+                .with_threshold(f64::NAN)
+                .decoder(&device)
+                .is_err()
+        );
     }
 
     #[test]
@@ -176,14 +203,23 @@ mod tests {
         let scores = Tensor::<2>::from_data([s], &device).require_grad();
         let value = decoder(&device).decode_frame(scores.clone());
         let grads = value.sum().backward();
-        let grad = scores.grad(&grads).unwrap().into_data().try_to_vec::<f32>().unwrap();
+        let grad = scores
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         let h = 1e-6;
         for i in 0..G {
             let (mut up, mut down) = (s, s);
             up[i] += h;
             down[i] -= h;
             let fd = (decode_by_hand(&up) - decode_by_hand(&down)) / (2.0 * h);
-            assert!((grad[i] as f64 - fd).abs() < 1e-4, "bin {i}: {} vs {fd}", grad[i]);
+            assert!(
+                (grad[i] as f64 - fd).abs() < 1e-4,
+                "bin {i}: {} vs {fd}",
+                grad[i]
+            );
         }
         // The kept bins move the value; the dropped ones (constant mask) do not.
         assert!(grad[2].abs() > 1e-3 && grad[3].abs() > 1e-3);

@@ -68,30 +68,70 @@ impl LossConfig {
         decoder: &Decoder,
     ) -> Result<LossParts, ModelError> {
         let [batch, frames, bins] = output.x.dims();
-        check_shape("target xyz", &targets.xyz.dims(), &[Some(batch), Some(frames), Some(3)], "[B, T, 3]")?;
-        check_shape("target hand", &targets.hand.dims(), &[Some(batch), Some(frames), Some(2)], "[B, T, 2]")?;
-        check_shape("lengths", &[targets.lengths.len()], &[Some(batch)], "one length per clip")?;
+        check_shape(
+            "target xyz",
+            &targets.xyz.dims(),
+            &[Some(batch), Some(frames), Some(3)],
+            "[B, T, 3]",
+        )?;
+        check_shape(
+            "target hand",
+            &targets.hand.dims(),
+            &[Some(batch), Some(frames), Some(2)],
+            "[B, T, 2]",
+        )?;
+        check_shape(
+            "lengths",
+            &[targets.lengths.len()],
+            &[Some(batch)],
+            "one length per clip",
+        )?;
         for (index, &length) in targets.lengths.iter().enumerate() {
             if length == 0 || length > frames {
-                return Err(ModelError::Length { index, length, padded: frames });
+                return Err(ModelError::Length {
+                    index,
+                    length,
+                    padded: frames,
+                });
             }
         }
         let device = output.x.device();
         let frame = FrameWeights::new(self.kind, &targets.lengths, frames, &device);
         // Padding frames get constant scores so their decoding is finite and carries no gradient.
-        let pad = frame.padding.clone().unsqueeze_dim::<3>(2).expand([batch, frames, bins]);
+        let pad = frame
+            .padding
+            .clone()
+            .unsqueeze_dim::<3>(2)
+            .expand([batch, frames, bins]);
         let mask = |s: &Tensor<3>| s.clone().mask_fill(pad.clone(), 1.0);
         let weighted = |term: Tensor<2>| (term * frame.weights.clone()).sum() / batch as f64;
 
-        let position = stack_decoded(decoder, [&mask(&output.x), &mask(&output.y), &mask(&output.z)]);
+        let position = stack_decoded(
+            decoder,
+            [&mask(&output.x), &mask(&output.y), &mask(&output.z)],
+        );
         let position = weighted(squared_distance(position, targets.xyz.clone()));
         if self.kind == LossKind::Ori {
-            return Ok(LossParts { total: position.clone(), position, time: None, hand: None });
+            return Ok(LossParts {
+                total: position.clone(),
+                position,
+                time: None,
+                hand: None,
+            });
         }
 
-        let time_scores = output.time.as_ref().ok_or(ModelError::MissingHead { head: "time" })?;
-        let hand_x = output.hand_x.as_ref().ok_or(ModelError::MissingHead { head: "hand-x" })?;
-        let hand_y = output.hand_y.as_ref().ok_or(ModelError::MissingHead { head: "hand-y" })?;
+        let time_scores = output
+            .time
+            .as_ref()
+            .ok_or(ModelError::MissingHead { head: "time" })?;
+        let hand_x = output
+            .hand_x
+            .as_ref()
+            .ok_or(ModelError::MissingHead { head: "hand-x" })?;
+        let hand_y = output
+            .hand_y
+            .as_ref()
+            .ok_or(ModelError::MissingHead { head: "hand-y" })?;
 
         let time = decoder.decode(mask(time_scores));
         let time = weighted((time - frame.time).powi_scalar(2));
@@ -104,7 +144,12 @@ impl LossConfig {
         let total = position.clone()
             + time.clone().mul_scalar(self.time_weight)
             + hand.clone().mul_scalar(self.hand_weight);
-        Ok(LossParts { total, position, time: Some(time), hand: Some(hand) })
+        Ok(LossParts {
+            total,
+            position,
+            time: Some(time),
+            hand: Some(hand),
+        })
     }
 }
 
@@ -206,7 +251,14 @@ mod tests {
             ],
             device,
         );
-        Case { output, targets: ClipTargets { xyz, hand, lengths: vec![3, 2] } }
+        Case {
+            output,
+            targets: ClipTargets {
+                xyz,
+                hand,
+                lengths: vec![3, 2],
+            },
+        }
     }
 
     /// The loss by hand from METHOD.md, with the decoded values read off the one-hot bins above.
@@ -236,7 +288,11 @@ mod tests {
                     LossKind::Full => {
                         let time = (g(*tb) - frac).powi(2);
                         let seen = ht[0] != 0.0 && ht[1] != 0.0;
-                        let hand = if seen { (g(h[0]) - ht[0]).powi(2) + (g(h[1]) - ht[1]).powi(2) } else { 0.0 };
+                        let hand = if seen {
+                            (g(h[0]) - ht[0]).powi(2) + (g(h[1]) - ht[1]).powi(2)
+                        } else {
+                            0.0
+                        };
                         25.0 / n * (2.0 - frac) * (pos + 0.1 * time + 0.1 * hand)
                     }
                 };
@@ -256,18 +312,30 @@ mod tests {
         let decoder = HeadConfig::new().with_bins(G).decoder(&device).unwrap();
         let parts = LossConfig::new().loss(&output, &targets, &decoder).unwrap();
         let want = expected(LossKind::Full);
-        assert!((scalar(&parts.total) - want).abs() < 1e-4 * want, "{} vs {want}", scalar(&parts.total));
-        let sum = scalar(&parts.position) + 0.1 * scalar(parts.time.as_ref().unwrap()) + 0.1 * scalar(parts.hand.as_ref().unwrap());
+        assert!(
+            (scalar(&parts.total) - want).abs() < 1e-4 * want,
+            "{} vs {want}",
+            scalar(&parts.total)
+        );
+        let sum = scalar(&parts.position)
+            + 0.1 * scalar(parts.time.as_ref().unwrap())
+            + 0.1 * scalar(parts.hand.as_ref().unwrap());
         assert!((sum - want).abs() < 1e-4 * want);
     }
 
     #[test]
     fn ori_loss_drops_time_hand_and_the_length_factor() {
         let device = Device::default();
-        let Case { mut output, targets } = case(&device);
+        let Case {
+            mut output,
+            targets,
+        } = case(&device);
         (output.hand_x, output.hand_y, output.time) = (None, None, None);
         let decoder = HeadConfig::new().with_bins(G).decoder(&device).unwrap();
-        let parts = LossConfig::new().with_kind(LossKind::Ori).loss(&output, &targets, &decoder).unwrap();
+        let parts = LossConfig::new()
+            .with_kind(LossKind::Ori)
+            .loss(&output, &targets, &decoder)
+            .unwrap();
         let want = expected(LossKind::Ori);
         assert!((scalar(&parts.total) - want).abs() < 1e-4 * want);
         assert!(parts.time.is_none() && parts.hand.is_none());
@@ -276,10 +344,15 @@ mod tests {
     #[test]
     fn padding_frames_get_no_gradient_and_no_nan() {
         let device = Device::default().autodiff();
-        let Case { mut output, targets } = case(&device);
+        let Case {
+            mut output,
+            targets,
+        } = case(&device);
         // Frame (0, 0) keeps two bins, so its value depends on the scores.
-        let bump = Tensor::<3>::zeros([2, 3, G], &device)
-            .slice_assign(s![0..1, 0..1, 3..4], Tensor::<3>::ones([1, 1, 1], &device).mul_scalar(0.7));
+        let bump = Tensor::<3>::zeros([2, 3, G], &device).slice_assign(
+            s![0..1, 0..1, 3..4],
+            Tensor::<3>::ones([1, 1, 1], &device).mul_scalar(0.7),
+        );
         output.x = (output.x + bump).require_grad();
         let decoder = HeadConfig::new().with_bins(G).decoder(&device).unwrap();
         let parts = LossConfig::new().loss(&output, &targets, &decoder).unwrap();
@@ -295,14 +368,25 @@ mod tests {
     #[test]
     fn bad_targets_are_errors() {
         let device = Device::default();
-        let Case { mut output, mut targets } = case(&device);
+        let Case {
+            mut output,
+            mut targets,
+        } = case(&device);
         let decoder = HeadConfig::new().with_bins(G).decoder(&device).unwrap();
         targets.lengths = vec![3, 4];
-        assert!(matches!(LossConfig::new().loss(&output, &targets, &decoder), Err(ModelError::Length { index: 1, .. })));
+        assert!(matches!(
+            LossConfig::new().loss(&output, &targets, &decoder),
+            Err(ModelError::Length { index: 1, .. })
+        ));
         targets.lengths = vec![3, 0];
         assert!(LossConfig::new().loss(&output, &targets, &decoder).is_err());
         targets.lengths = vec![3, 2];
         output.time = None;
-        assert_eq!(LossConfig::new().loss(&output, &targets, &decoder).unwrap_err(), ModelError::MissingHead { head: "time" });
+        assert_eq!(
+            LossConfig::new()
+                .loss(&output, &targets, &decoder)
+                .unwrap_err(),
+            ModelError::MissingHead { head: "time" }
+        );
     }
 }

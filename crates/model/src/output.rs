@@ -80,7 +80,10 @@ impl StepOutput {
 }
 
 /// Decodes each [B, T, G] score tensor and stacks the values as the last axis.
-pub(crate) fn stack_decoded<const N: usize>(decoder: &Decoder, heads: [&Tensor<3>; N]) -> Tensor<3> {
+pub(crate) fn stack_decoded<const N: usize>(
+    decoder: &Decoder,
+    heads: [&Tensor<3>; N],
+) -> Tensor<3> {
     Tensor::stack(
         heads.iter().map(|s| decoder.decode((*s).clone())).collect(),
         2,

@@ -41,9 +41,21 @@ mod tests {
     #[test]
     fn sinusoid_values_by_hand() {
         let width = 4;
-        let pe = encoding(2, 2, width, &Device::default()).into_data().try_to_vec::<f32>().unwrap();
+        let pe = encoding(2, 2, width, &Device::default())
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         // Positions 2 and 3; rates 1 and 10000^(-2/4) = 0.01.
-        let want = [2f64.sin(), 2f64.cos(), 0.02f64.sin(), 0.02f64.cos(), 3f64.sin(), 3f64.cos(), 0.03f64.sin(), 0.03f64.cos()];
+        let want = [
+            2f64.sin(),
+            2f64.cos(),
+            0.02f64.sin(),
+            0.02f64.cos(),
+            3f64.sin(),
+            3f64.cos(),
+            0.03f64.sin(),
+            0.03f64.cos(),
+        ];
         for (g, w) in pe.iter().zip(want) {
             assert!((*g as f64 - w).abs() < 1e-6, "{g} vs {w}");
         }

@@ -197,8 +197,24 @@ mod tests {
     /// Frames: 0 first hand; 1 moves 0.1 (before warm-up); 2 moves 0.05 (blend); 3 no hand;
     /// 4 hand again but none before; 5 moves 0.1 (= the max, r = 1); 6 off-image point, no hand.
     fn sequence() -> (Vec<[f64; 3]>, Vec<[f64; 2]>) {
-        let points = vec![[0.0, 0.0, 2.0], POINT, POINT, POINT, POINT, POINT, [1.5, 0.0, 2.0]];
-        let hands = vec![[0.5, 0.5], [0.6, 0.5], [0.65, 0.5], [0.0, 0.0], [0.7, 0.5], [0.7, 0.6], [0.0, 0.3]];
+        let points = vec![
+            [0.0, 0.0, 2.0],
+            POINT,
+            POINT,
+            POINT,
+            POINT,
+            POINT,
+            [1.5, 0.0, 2.0],
+        ];
+        let hands = vec![
+            [0.5, 0.5],
+            [0.6, 0.5],
+            [0.65, 0.5],
+            [0.0, 0.0],
+            [0.7, 0.5],
+            [0.7, 0.6],
+            [0.0, 0.3],
+        ];
         (points, hands)
     }
 
@@ -217,7 +233,15 @@ mod tests {
         // Frame 2: d = 0.05^2, m = 0.1^2, r = 0.25: u = 0.25 * 0.6 + 0.75 * 0.65 = 0.6375,
         // v = 0.25 * 0.75 + 0.75 * 0.5 = 0.5625 -> pixels (63.75, 45) -> x = 13.75 * 2 / 100, y = 5 * 2 / 100.
         // Frame 6: u = 1.25 -> clamped to the image edge 100 px -> x = 50 * 2 / 100.
-        let want = [[0.0, 0.0, 2.0], POINT, [0.275, 0.1, 2.0], POINT, POINT, POINT, [1.0, 0.0, 2.0]];
+        let want = [
+            [0.0, 0.0, 2.0],
+            POINT,
+            [0.275, 0.1, 2.0],
+            POINT,
+            POINT,
+            POINT,
+            [1.0, 0.0, 2.0],
+        ];
         assert_close(&config().apply(&points, &hands), &want);
     }
 
@@ -226,8 +250,19 @@ mod tests {
         let (points, hands) = sequence();
         // Frame 2: r = 0.05 / 0.1 = 0.5: u = 0.3 + 0.325 = 0.625, v = 0.375 + 0.25 = 0.625
         // -> pixels (62.5, 50) -> (0.25, 0.2).
-        let want = [[0.0, 0.0, 2.0], POINT, [0.25, 0.2, 2.0], POINT, POINT, POINT, [1.0, 0.0, 2.0]];
-        assert_close(&config().with_distance(Distance::L2).apply(&points, &hands), &want);
+        let want = [
+            [0.0, 0.0, 2.0],
+            POINT,
+            [0.25, 0.2, 2.0],
+            POINT,
+            POINT,
+            POINT,
+            [1.0, 0.0, 2.0],
+        ];
+        assert_close(
+            &config().with_distance(Distance::L2).apply(&points, &hands),
+            &want,
+        );
     }
 
     #[test]
@@ -239,7 +274,16 @@ mod tests {
         let got = config().with_integer_pixels(true).apply(&points, &hands);
         // Frame 1: (60, 60) px exactly -> unchanged. Frame 2: (63.75, 45) -> (63, 45) -> x = 0.26.
         // Frame 7: u = 80 (typo), v = 90 -> x = 30 / 100, y = 50 / 100.
-        let want = [[0.0, 0.0, 2.0], POINT, [0.26, 0.1, 2.0], POINT, POINT, POINT, [1.0, 0.0, 2.0], [0.3, 0.5, 1.0]];
+        let want = [
+            [0.0, 0.0, 2.0],
+            POINT,
+            [0.26, 0.1, 2.0],
+            POINT,
+            POINT,
+            POINT,
+            [1.0, 0.0, 2.0],
+            [0.3, 0.5, 1.0],
+        ];
         assert_close(&got, &want);
         // Without the reference mode v is clamped to 80 px and u stays 50 px.
         let fixed = config().apply(&points, &hands);
@@ -250,17 +294,35 @@ mod tests {
     fn streaming_equals_the_sequence_and_disabled_is_identity() {
         let (points, hands) = sequence();
         let mut post = PostProcessor::new(config());
-        let streamed: Vec<_> = points.iter().zip(&hands).map(|(&p, &h)| post.step(p, h)).collect();
+        let streamed: Vec<_> = points
+            .iter()
+            .zip(&hands)
+            .map(|(&p, &h)| post.step(p, h))
+            .collect();
         assert_close(&streamed, &config().apply(&points, &hands));
-        assert_close(&config().with_enabled(false).apply(&points, &hands), &points);
+        assert_close(
+            &config().with_enabled(false).apply(&points, &hands),
+            &points,
+        );
     }
 
     #[test]
     fn reference_intrinsics_are_the_default_and_bad_ones_are_errors() {
         let k = PostConfig::new().intrinsics;
-        assert_eq!((k.fx, k.fy, k.cx, k.cy, k.width, k.height), (1808.20276, 1807.94556, 1942.28662, 1123.82178, 3840.0, 2160.0));
+        assert_eq!(
+            (k.fx, k.fy, k.cx, k.cy, k.width, k.height),
+            (
+                1808.20276, 1807.94556, 1942.28662, 1123.82178, 3840.0, 2160.0
+            )
+        );
         assert!(PostConfig::new().validate().is_ok());
         let bad = PostConfig::new().with_intrinsics(Intrinsics::new().with_fx(0.0));
-        assert!(matches!(bad.validate(), Err(ModelError::Config { key: "post.intrinsics.fx", .. })));
+        assert!(matches!(
+            bad.validate(),
+            Err(ModelError::Config {
+                key: "post.intrinsics.fx",
+                ..
+            })
+        ));
     }
 }

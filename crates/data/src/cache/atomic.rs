@@ -27,7 +27,9 @@ pub(crate) fn write_atomic(
     let tmp = out
         .into_inner()
         .map_err(|e| err("writing a temporary file")(e.into_error()))?;
-    tmp.as_file().sync_all().map_err(err("syncing a temporary file"))?;
+    tmp.as_file()
+        .sync_all()
+        .map_err(err("syncing a temporary file"))?;
     tmp.persist(path)
         .map_err(|e| err("renaming a temporary file into place")(e.error))?;
     Ok(())

@@ -62,7 +62,8 @@ impl FramePack {
     fn check(file: &mut File, size: u32) -> std::result::Result<(Vec<(u32, bool)>, usize), String> {
         let len = file.metadata().map_err(|e| e.to_string())?.len();
         let mut header = [0u8; HEADER_LEN as usize];
-        file.read_exact(&mut header).map_err(|_| "shorter than its header".to_string())?;
+        file.read_exact(&mut header)
+            .map_err(|_| "shorter than its header".to_string())?;
         if &header[..8] != MAGIC {
             return Err("bad magic".to_string());
         }
@@ -78,7 +79,8 @@ impl FramePack {
             return Err(format!("{len} bytes, header says {expected}"));
         }
         let mut raw = vec![0u8; (count * ENTRY_LEN) as usize];
-        file.read_exact_at(&mut raw, table_at).map_err(|e| e.to_string())?;
+        file.read_exact_at(&mut raw, table_at)
+            .map_err(|e| e.to_string())?;
         let table: Vec<(u32, bool)> = raw
             .chunks_exact(ENTRY_LEN as usize)
             .map(|e| (u32::from_le_bytes([e[0], e[1], e[2], e[3]]), e[4] == 1))
@@ -87,7 +89,8 @@ impl FramePack {
             return Err("frame table not ascending".to_string());
         }
         let mut trailer = [0u8; 8];
-        file.read_exact_at(&mut trailer, len - 8).map_err(|e| e.to_string())?;
+        file.read_exact_at(&mut trailer, len - 8)
+            .map_err(|e| e.to_string())?;
         if &trailer != TRAILER {
             return Err("bad trailer".to_string());
         }
@@ -107,11 +110,13 @@ impl FramePack {
         }
         let mut out = vec![0u8; self.frame_len];
         let at = HEADER_LEN + slot as u64 * self.frame_len as u64;
-        self.file.read_exact_at(&mut out, at).map_err(|source| DataError::Cache {
-            path: self.path.clone(),
-            action: "reading a frame",
-            source,
-        })?;
+        self.file
+            .read_exact_at(&mut out, at)
+            .map_err(|source| DataError::Cache {
+                path: self.path.clone(),
+                action: "reading a frame",
+                source,
+            })?;
         Ok(Some(out))
     }
 }
@@ -191,9 +196,9 @@ fn decode_batch(
 
 fn progress(total: u64, what: String) -> ProgressBar {
     let bar = ProgressBar::new(total);
-    if let Ok(style) = ProgressStyle::with_template(
-        "{msg} [{bar:30}] {pos}/{len} frames, {per_sec}, ETA {eta}",
-    ) {
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} frames, {per_sec}, ETA {eta}")
+    {
         bar.set_style(style.progress_chars("=> "));
     }
     bar.set_message(what);
@@ -231,7 +236,10 @@ impl Cache {
         for (scene, recording) in &recordings {
             total += ds.frame_count(scene, recording)? as u64;
         }
-        let bar = progress(total, format!("frame cache ({} recordings)", recordings.len()));
+        let bar = progress(
+            total,
+            format!("frame cache ({} recordings)", recordings.len()),
+        );
         for (scene, recording) in recordings {
             self.pack(ds, scene, recording, size, Some(&bar))?;
         }

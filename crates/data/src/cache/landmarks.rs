@@ -110,7 +110,10 @@ impl Cache {
         let problem = match serde_json::from_slice::<Entry>(&bytes) {
             Err(e) => format!("not a complete entry: {e}"),
             Ok(entry) if entry.format != FORMAT || entry.version != VERSION => {
-                format!("format {} v{}, expected {FORMAT} v{VERSION}", entry.format, entry.version)
+                format!(
+                    "format {} v{}, expected {FORMAT} v{VERSION}",
+                    entry.format, entry.version
+                )
             }
             Ok(entry) if entry.params != params => {
                 format!("parameters {:?}, expected {params:?}", entry.params)
@@ -122,7 +125,10 @@ impl Cache {
             ),
             Ok(entry) => return Ok(Some(entry.landmarks)),
         };
-        tracing::warn!("ignoring landmark cache entry {}: {problem}", path.display());
+        tracing::warn!(
+            "ignoring landmark cache entry {}: {problem}",
+            path.display()
+        );
         Ok(None)
     }
 }

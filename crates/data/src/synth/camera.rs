@@ -16,13 +16,22 @@ struct Wobble {
 impl Wobble {
     fn random(rng: &mut impl Rng, amp: f64) -> Wobble {
         let terms = (0..3)
-            .map(|_| (amp * rng.random_range(0.3..0.6), rng.random_range(0.15..0.9) * std::f64::consts::TAU, rng.random_range(0.0..std::f64::consts::TAU)))
+            .map(|_| {
+                (
+                    amp * rng.random_range(0.3..0.6),
+                    rng.random_range(0.15..0.9) * std::f64::consts::TAU,
+                    rng.random_range(0.0..std::f64::consts::TAU),
+                )
+            })
             .collect();
         Wobble { terms }
     }
 
     fn at(&self, t: f64) -> f64 {
-        self.terms.iter().map(|&(a, w, p)| a * (w * t + p).sin()).sum()
+        self.terms
+            .iter()
+            .map(|&(a, w, p)| a * (w * t + p).sin())
+            .sum()
     }
 }
 
@@ -38,9 +47,21 @@ impl HeadMotion {
     /// A wearer seated at the origin, eyes `eye_height` above the floor.
     pub fn random(rng: &mut impl Rng, eye_height: f64) -> HeadMotion {
         HeadMotion {
-            eye: v3(rng.random_range(-0.03..0.03), rng.random_range(-0.02..0.04), eye_height),
-            shift: [Wobble::random(rng, 0.015), Wobble::random(rng, 0.015), Wobble::random(rng, 0.01)],
-            turn: [Wobble::random(rng, 0.012), Wobble::random(rng, 0.015), Wobble::random(rng, 0.01)],
+            eye: v3(
+                rng.random_range(-0.03..0.03),
+                rng.random_range(-0.02..0.04),
+                eye_height,
+            ),
+            shift: [
+                Wobble::random(rng, 0.015),
+                Wobble::random(rng, 0.015),
+                Wobble::random(rng, 0.01),
+            ],
+            turn: [
+                Wobble::random(rng, 0.012),
+                Wobble::random(rng, 0.015),
+                Wobble::random(rng, 0.01),
+            ],
         }
     }
 
@@ -52,15 +73,25 @@ impl HeadMotion {
     /// Camera-to-world pose of frame `frame` looking at `gaze` (camera x right, y down, z forward).
     pub fn pose(&self, frame: usize, gaze: Vec3) -> Pose {
         let t = frame as f64 / FPS;
-        let eye = self.eye + v3(self.shift[0].at(t), self.shift[1].at(t), self.shift[2].at(t));
+        let eye = self.eye
+            + v3(
+                self.shift[0].at(t),
+                self.shift[1].at(t),
+                self.shift[2].at(t),
+            );
         let fwd = (gaze - eye).normalized();
         let right = fwd.cross(v3(0.0, 0.0, 1.0)).normalized();
         let down = fwd.cross(right);
-        let look = Rot3 { cols: [right, down, fwd] };
+        let look = Rot3 {
+            cols: [right, down, fwd],
+        };
         let jitter = Rot3::axis_angle(v3(1.0, 0.0, 0.0), self.turn[0].at(t))
             .compose(&Rot3::axis_angle(v3(0.0, 1.0, 0.0), self.turn[1].at(t)))
             .compose(&Rot3::axis_angle(v3(0.0, 0.0, 1.0), self.turn[2].at(t)));
-        Pose { r: look.compose(&jitter), t: eye }
+        Pose {
+            r: look.compose(&jitter),
+            t: eye,
+        }
     }
 }
 

@@ -15,7 +15,12 @@ pub enum SynthError {
     },
     /// A dataset exists but has the wrong dtype or shape.
     #[error("{}: HDF5 path {path}: expected {expected}, found {found}", file.display())]
-    Format { file: PathBuf, path: String, expected: String, found: String },
+    Format {
+        file: PathBuf,
+        path: String,
+        expected: String,
+        found: String,
+    },
     /// A file-system operation failed.
     #[error("{}: {source}", path.display())]
     Io {

@@ -27,7 +27,15 @@ pub fn imu_rows(poses: &[Pose], rng: &mut impl Rng) -> Vec<f64> {
         let gyro = v3(c[1].z - c[2].y, c[2].x - c[0].z, c[0].y - c[1].x) * (0.5 * FPS);
         for _ in 0..IMU_ROWS_PER_FRAME {
             let mut noise = || rng.random_range(-0.02..0.02);
-            rows.extend([f as f64, acc.x + noise(), acc.y + noise(), acc.z + noise(), gyro.x + noise(), gyro.y + noise(), gyro.z + noise()]);
+            rows.extend([
+                f as f64,
+                acc.x + noise(),
+                acc.y + noise(),
+                acc.z + noise(),
+                gyro.x + noise(),
+                gyro.y + noise(),
+                gyro.z + noise(),
+            ]);
         }
     }
     rows
@@ -40,7 +48,10 @@ pub fn point_cloud(frame: &Frame, k: &Intrinsics, stride: usize) -> (Vec<f32>, V
     for py in (stride / 2..frame.height).step_by(stride) {
         for px in (stride / 2..frame.width).step_by(stride) {
             let z = f64::from(frame.depth[py * frame.width + px]);
-            let uv = [(px as f64 + 0.5) / f64::from(k.width), (py as f64 + 0.5) / f64::from(k.height)];
+            let uv = [
+                (px as f64 + 0.5) / f64::from(k.width),
+                (py as f64 + 0.5) / f64::from(k.height),
+            ];
             xyz.extend(k.back_project_normalized(uv, z).map(|v| v as f32));
             let o = (py * frame.width + px) * 3;
             rgb.extend(frame.rgb[o..o + 3].iter().map(|&c| f32::from(c) / 255.0));

@@ -93,7 +93,11 @@ impl Rot3 {
         let (s, c) = angle.sin_cos();
         let rot = |v: Vec3| v * c + k.cross(v) * s + k * (k.dot(v) * (1.0 - c));
         Rot3 {
-            cols: [rot(v3(1.0, 0.0, 0.0)), rot(v3(0.0, 1.0, 0.0)), rot(v3(0.0, 0.0, 1.0))],
+            cols: [
+                rot(v3(1.0, 0.0, 0.0)),
+                rot(v3(0.0, 1.0, 0.0)),
+                rot(v3(0.0, 0.0, 1.0)),
+            ],
         }
     }
 
@@ -104,7 +108,11 @@ impl Rot3 {
 
     /// R^T v.
     pub fn apply_inverse(&self, v: Vec3) -> Vec3 {
-        v3(self.cols[0].dot(v), self.cols[1].dot(v), self.cols[2].dot(v))
+        v3(
+            self.cols[0].dot(v),
+            self.cols[1].dot(v),
+            self.cols[2].dot(v),
+        )
     }
 
     /// R^T.
@@ -122,7 +130,11 @@ impl Rot3 {
     /// self * o.
     pub fn compose(&self, o: &Rot3) -> Rot3 {
         Rot3 {
-            cols: [self.apply(o.cols[0]), self.apply(o.cols[1]), self.apply(o.cols[2])],
+            cols: [
+                self.apply(o.cols[0]),
+                self.apply(o.cols[1]),
+                self.apply(o.cols[2]),
+            ],
         }
     }
 }
@@ -148,12 +160,18 @@ impl Pose {
     /// The inverse transform.
     pub fn inverse(&self) -> Pose {
         let r = self.r.transpose();
-        Pose { r, t: -r.apply(self.t) }
+        Pose {
+            r,
+            t: -r.apply(self.t),
+        }
     }
 
     /// self * o (apply o first).
     pub fn compose(&self, o: &Pose) -> Pose {
-        Pose { r: self.r.compose(&o.r), t: self.apply(o.t) }
+        Pose {
+            r: self.r.compose(&o.r),
+            t: self.apply(o.t),
+        }
     }
 
     /// Row-major homogeneous 4x4 matrix.
@@ -174,8 +192,14 @@ mod tests {
 
     #[test]
     fn pose_inverse_and_compose_agree() {
-        let a = Pose { r: Rot3::axis_angle(v3(0.3, -1.0, 0.2), 0.7), t: v3(0.1, -0.4, 1.2) };
-        let b = Pose { r: Rot3::axis_angle(v3(1.0, 0.5, 0.0), -0.3), t: v3(-0.2, 0.3, 0.05) };
+        let a = Pose {
+            r: Rot3::axis_angle(v3(0.3, -1.0, 0.2), 0.7),
+            t: v3(0.1, -0.4, 1.2),
+        };
+        let b = Pose {
+            r: Rot3::axis_angle(v3(1.0, 0.5, 0.0), -0.3),
+            t: v3(-0.2, 0.3, 0.05),
+        };
         let p = v3(0.5, -0.25, 2.0);
         let q = a.compose(&b).apply(p);
         let q2 = a.apply(b.apply(p));

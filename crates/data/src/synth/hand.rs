@@ -52,13 +52,34 @@ impl HandModel {
         let s = rng.random_range(0.9..1.1);
         let curl: f64 = rng.random_range(0.25..0.6);
         let fingers = [
-            Finger { mcp: v3(-0.03, 0.085, 0.0), lengths: [0.042, 0.025, 0.02], splay: -0.08 },
-            Finger { mcp: v3(-0.008, 0.09, 0.0), lengths: [0.046, 0.028, 0.022], splay: 0.0 },
-            Finger { mcp: v3(0.013, 0.085, 0.0), lengths: [0.043, 0.026, 0.021], splay: 0.07 },
-            Finger { mcp: v3(0.031, 0.075, 0.0), lengths: [0.033, 0.02, 0.019], splay: 0.15 },
+            Finger {
+                mcp: v3(-0.03, 0.085, 0.0),
+                lengths: [0.042, 0.025, 0.02],
+                splay: -0.08,
+            },
+            Finger {
+                mcp: v3(-0.008, 0.09, 0.0),
+                lengths: [0.046, 0.028, 0.022],
+                splay: 0.0,
+            },
+            Finger {
+                mcp: v3(0.013, 0.085, 0.0),
+                lengths: [0.043, 0.026, 0.021],
+                splay: 0.07,
+            },
+            Finger {
+                mcp: v3(0.031, 0.075, 0.0),
+                lengths: [0.033, 0.02, 0.019],
+                splay: 0.15,
+            },
         ];
         let mut local = [Vec3::default(); N_JOINTS];
-        let thumb = [v3(-0.025, 0.025, -0.008), v3(-0.045, 0.048, -0.015), v3(-0.058, 0.072, -0.02), v3(-0.066, 0.093, -0.024)];
+        let thumb = [
+            v3(-0.025, 0.025, -0.008),
+            v3(-0.045, 0.048, -0.015),
+            v3(-0.058, 0.072, -0.02),
+            v3(-0.066, 0.093, -0.024),
+        ];
         for (i, p) in thumb.into_iter().enumerate() {
             local[1 + i] = p;
         }
@@ -94,38 +115,74 @@ impl HandModel {
         let side = fwd.cross(up).normalized();
         let back = side.cross(fwd);
         let roll_r = Rot3::axis_angle(fwd, roll);
-        let r = Rot3 { cols: [roll_r.apply(side), fwd, roll_r.apply(back)] };
+        let r = Rot3 {
+            cols: [roll_r.apply(side), fwd, roll_r.apply(back)],
+        };
         let wrist = tip - r.apply(self.local[TIP]);
         let joints = self.local.map(|p| wrist + r.apply(p));
         let reach = UPPER_ARM + FOREARM - 1e-3;
         let to_wrist = wrist - shoulder;
         let d = to_wrist.norm();
-        let shoulder = if d > reach { wrist - to_wrist * (reach / d) } else { shoulder };
+        let shoulder = if d > reach {
+            wrist - to_wrist * (reach / d)
+        } else {
+            shoulder
+        };
         let axis = (wrist - shoulder).normalized();
         let d = (wrist - shoulder).norm().max(1e-6);
         let a = (UPPER_ARM * UPPER_ARM - FOREARM * FOREARM + d * d) / (2.0 * d);
         let hgt = (UPPER_ARM * UPPER_ARM - a * a).max(0.0).sqrt();
         let pole = v3(0.7, 0.0, -1.0).normalized();
         let perp = (pole - axis * pole.dot(axis)).normalized();
-        ArmPose { joints, elbow: shoulder + axis * a + perp * hgt, shoulder }
+        ArmPose {
+            joints,
+            elbow: shoulder + axis * a + perp * hgt,
+            shoulder,
+        }
     }
 
     /// Capsules and spheres drawing the arm and hand, appended to `out`.
     pub fn solids(&self, arm: &ArmPose, out: &mut Vec<Solid>) {
         let j = &arm.joints;
-        let skin = |shape| Solid { shape, texture: Texture::Solid(self.skin), gloss: 0.2 };
+        let skin = |shape| Solid {
+            shape,
+            texture: Texture::Solid(self.skin),
+            gloss: 0.2,
+        };
         let cap = |a: Vec3, b: Vec3, radius| Shape::Capsule { a, b, radius };
         let sleeve = Texture::Solid(self.sleeve);
-        out.push(Solid { shape: cap(arm.shoulder, arm.elbow, 0.048), texture: sleeve.clone(), gloss: 0.0 });
+        out.push(Solid {
+            shape: cap(arm.shoulder, arm.elbow, 0.048),
+            texture: sleeve.clone(),
+            gloss: 0.0,
+        });
         let fore_end = j[0].lerp(arm.elbow, 0.08);
         let fore = cap(arm.elbow, fore_end, 0.032);
-        out.push(if self.short_sleeve { skin(fore) } else { Solid { shape: fore, texture: sleeve, gloss: 0.0 } });
+        out.push(if self.short_sleeve {
+            skin(fore)
+        } else {
+            Solid {
+                shape: fore,
+                texture: sleeve,
+                gloss: 0.0,
+            }
+        });
         let palm = (j[0] + j[5] + j[9] + j[13] + j[17]) * 0.2;
-        out.push(skin(cap(j[0].lerp(palm, 0.35), palm.lerp(j[9], 0.45), 0.026)));
+        out.push(skin(cap(
+            j[0].lerp(palm, 0.35),
+            palm.lerp(j[9], 0.45),
+            0.026,
+        )));
         for (a, b, r) in [(0, 5, 0.014), (0, 17, 0.014), (5, 17, 0.012), (0, 1, 0.016)] {
             out.push(skin(cap(j[a], j[b], r)));
         }
-        for (f, radii) in [(1usize, [0.012, 0.011, 0.01]), (5, [0.01, 0.009, 0.008]), (9, [0.01, 0.009, 0.008]), (13, [0.0095, 0.0085, 0.0078]), (17, [0.0085, 0.0078, 0.007])] {
+        for (f, radii) in [
+            (1usize, [0.012, 0.011, 0.01]),
+            (5, [0.01, 0.009, 0.008]),
+            (9, [0.01, 0.009, 0.008]),
+            (13, [0.0095, 0.0085, 0.0078]),
+            (17, [0.0085, 0.0078, 0.007]),
+        ] {
             for (k, r) in radii.into_iter().enumerate() {
                 out.push(skin(cap(j[f + k], j[f + k + 1], r)));
             }

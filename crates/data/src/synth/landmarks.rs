@@ -40,17 +40,28 @@ pub fn observe(arm: &ArmPose, cam: &Pose, k: &Intrinsics, missed: bool) -> Optio
     if outside.len() > MAX_OUTSIDE || outside.iter().any(|j| PALM.contains(j)) {
         return None;
     }
-    let centre = PALM.iter().fold(Vec3::default(), |a, &j| a + cam_pts[j]) * (1.0 / PALM.len() as f64);
+    let centre =
+        PALM.iter().fold(Vec3::default(), |a, &j| a + cam_pts[j]) * (1.0 / PALM.len() as f64);
     let world = std::array::from_fn(|j| {
         let d = cam_pts[j] - centre;
         [d.x as f32, d.y as f32, d.z as f32]
     });
     // The wearer's right hand in an un-mirrored image is "Left" in MediaPipe's convention.
-    Some(HandLandmarks { xy, world, right: false, score: 1.0 })
+    Some(HandLandmarks {
+        xy,
+        world,
+        right: false,
+        score: 1.0,
+    })
 }
 
 /// Writes one recording's landmarks (index i = colour frame i + 1) into the sidecar.
-pub fn write_recording(out: &H5Writer, scene: &str, recording: &str, frames: &[Option<HandLandmarks>]) -> Result<(), SynthError> {
+pub fn write_recording(
+    out: &H5Writer,
+    scene: &str,
+    recording: &str,
+    frames: &[Option<HandLandmarks>],
+) -> Result<(), SynthError> {
     let g = sidecar_group(scene, recording);
     let n = frames.len();
     let mut xy = Vec::with_capacity(n * N_JOINTS * 2);
@@ -76,40 +87,89 @@ pub fn write_recording(out: &H5Writer, scene: &str, recording: &str, frames: &[O
 }
 
 /// Reads a dataset of type T and the given shape (`None` = any length) from the sidecar.
-fn read_checked<T: hdf5::H5Type>(file: &hdf5::File, path_on_disk: &Path, path: &str, shape: [Option<usize>; 3], rank: usize) -> Result<(Vec<T>, usize), SynthError> {
-    let ds = file.dataset(path).map_err(SynthError::hdf5(path_on_disk, path))?;
+fn read_checked<T: hdf5::H5Type>(
+    file: &hdf5::File,
+    path_on_disk: &Path,
+    path: &str,
+    shape: [Option<usize>; 3],
+    rank: usize,
+) -> Result<(Vec<T>, usize), SynthError> {
+    let ds = file
+        .dataset(path)
+        .map_err(SynthError::hdf5(path_on_disk, path))?;
     let dtype = ds.dtype().map_err(SynthError::hdf5(path_on_disk, path))?;
     let found_shape = ds.shape();
-    let shape_ok = found_shape.len() == rank && shape.iter().take(rank).zip(&found_shape).all(|(want, &got)| want.is_none_or(|w| w == got));
+    let shape_ok = found_shape.len() == rank
+        && shape
+            .iter()
+            .take(rank)
+            .zip(&found_shape)
+            .all(|(want, &got)| want.is_none_or(|w| w == got));
     if !dtype.is::<T>() || !shape_ok {
-        let want: Vec<String> = shape.iter().take(rank).map(|d| d.map_or("N".to_string(), |v| v.to_string())).collect();
+        let want: Vec<String> = shape
+            .iter()
+            .take(rank)
+            .map(|d| d.map_or("N".to_string(), |v| v.to_string()))
+            .collect();
         return Err(SynthError::Format {
             file: path_on_disk.to_path_buf(),
             path: path.to_string(),
-            expected: format!("{} of shape ({})", std::any::type_name::<T>(), want.join(", ")),
+            expected: format!(
+                "{} of shape ({})",
+                std::any::type_name::<T>(),
+                want.join(", ")
+            ),
             found: format!("{:?} of shape {found_shape:?}", dtype.to_descriptor().ok()),
         });
     }
     let n = found_shape.first().copied().unwrap_or(0);
-    Ok((ds.read_raw::<T>().map_err(SynthError::hdf5(path_on_disk, path))?, n))
+    Ok((
+        ds.read_raw::<T>()
+            .map_err(SynthError::hdf5(path_on_disk, path))?,
+        n,
+    ))
 }
 
 /// The ground-truth landmarks of one recording, keyed by 1-based colour frame (None = no hand detected).
-pub fn read_landmarks_sidecar(path: &Path, scene: &str, recording: &str) -> Result<BTreeMap<usize, Option<HandLandmarks>>, SynthError> {
+pub fn read_landmarks_sidecar(
+    path: &Path,
+    scene: &str,
+    recording: &str,
+) -> Result<BTreeMap<usize, Option<HandLandmarks>>, SynthError> {
     let file = hdf5::File::open(path).map_err(SynthError::hdf5(path, "/"))?;
     let g = sidecar_group(scene, recording);
-    let (present, n) = read_checked::<u8>(&file, path, &format!("{g}/present"), [None, None, None], 1)?;
-    let (xy, _) = read_checked::<f32>(&file, path, &format!("{g}/xy"), [Some(n), Some(N_JOINTS), Some(2)], 3)?;
-    let (world, _) = read_checked::<f32>(&file, path, &format!("{g}/world"), [Some(n), Some(N_JOINTS), Some(3)], 3)?;
+    let (present, n) =
+        read_checked::<u8>(&file, path, &format!("{g}/present"), [None, None, None], 1)?;
+    let (xy, _) = read_checked::<f32>(
+        &file,
+        path,
+        &format!("{g}/xy"),
+        [Some(n), Some(N_JOINTS), Some(2)],
+        3,
+    )?;
+    let (world, _) = read_checked::<f32>(
+        &file,
+        path,
+        &format!("{g}/world"),
+        [Some(n), Some(N_JOINTS), Some(3)],
+        3,
+    )?;
     let mut frames = BTreeMap::new();
     for (i, &p) in present.iter().enumerate() {
         let lm = (p != 0).then(|| HandLandmarks {
-            xy: std::array::from_fn(|j| [xy[(i * N_JOINTS + j) * 2], xy[(i * N_JOINTS + j) * 2 + 1]]),
-            world: std::array::from_fn(|j| std::array::from_fn(|c| world[(i * N_JOINTS + j) * 3 + c])),
+            xy: std::array::from_fn(|j| {
+                [xy[(i * N_JOINTS + j) * 2], xy[(i * N_JOINTS + j) * 2 + 1]]
+            }),
+            world: std::array::from_fn(|j| {
+                std::array::from_fn(|c| world[(i * N_JOINTS + j) * 3 + c])
+            }),
             right: false,
             score: 1.0,
         });
-        if lm.as_ref().is_some_and(|h| h.xy.iter().flatten().any(|v| !v.is_finite())) {
+        if lm
+            .as_ref()
+            .is_some_and(|h| h.xy.iter().flatten().any(|v| !v.is_finite()))
+        {
             return Err(SynthError::Format {
                 file: path.to_path_buf(),
                 path: format!("{g}/xy"),

@@ -112,7 +112,8 @@ struct FrameOut {
 
 /// SplitMix64 of a seed and two indices: independent streams per scene and recording.
 fn mix(seed: u64, a: u64, b: u64) -> u64 {
-    let mut z = seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    let mut z =
+        seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xD1B5_4A32_D192_ED03);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
@@ -132,8 +133,16 @@ fn split_name(seen_role: Option<usize>, unseen_index: usize, layout: Layout) -> 
 
 /// Plans every recording of the preset.
 fn plan_jobs(cfg: &SynthConfig, p: &PresetParams) -> Vec<Job> {
-    let scenes = preset::SEEN_SCENES.iter().take(p.seen_scenes).map(|s| (s, true));
-    let scenes = scenes.chain(preset::UNSEEN_SCENES.iter().take(p.unseen_scenes).map(|s| (s, false)));
+    let scenes = preset::SEEN_SCENES
+        .iter()
+        .take(p.seen_scenes)
+        .map(|s| (s, true));
+    let scenes = scenes.chain(
+        preset::UNSEEN_SCENES
+            .iter()
+            .take(p.unseen_scenes)
+            .map(|s| (s, false)),
+    );
     let mut jobs = Vec::new();
     let mut first_train = true;
     let mut first_test = true;
@@ -141,7 +150,11 @@ fn plan_jobs(cfg: &SynthConfig, p: &PresetParams) -> Vec<Job> {
         let mut scene_rng = ChaCha8Rng::seed_from_u64(mix(cfg.seed, si as u64, u64::MAX));
         let style = SceneStyle::random(&mut scene_rng);
         let mut roles: Vec<Option<usize>> = if seen {
-            p.seen_recordings.iter().enumerate().flat_map(|(role, &n)| std::iter::repeat_n(Some(role), n)).collect()
+            p.seen_recordings
+                .iter()
+                .enumerate()
+                .flat_map(|(role, &n)| std::iter::repeat_n(Some(role), n))
+                .collect()
         } else {
             vec![None; p.unseen_recordings]
         };
@@ -176,17 +189,31 @@ fn plan_jobs(cfg: &SynthConfig, p: &PresetParams) -> Vec<Job> {
 }
 
 /// Renders, encodes and observes colour frame `f` of a job.
-fn render_frame(job: &Job, f: usize, k: &Intrinsics, point_stride: Option<usize>) -> Result<FrameOut, SynthError> {
+fn render_frame(
+    job: &Job,
+    f: usize,
+    k: &Intrinsics,
+    point_stride: Option<usize>,
+) -> Result<FrameOut, SynthError> {
     let plan = &job.plan;
     let state = plan.hand_states[f];
     let shoulder = plan.head.shoulder();
-    let arm = plan.hand.pose(state.tip, state.tip - shoulder, state.pitch, plan.hand.roll, shoulder);
+    let arm = plan.hand.pose(
+        state.tip,
+        state.tip - shoulder,
+        state.pitch,
+        plan.hand.roll,
+        shoulder,
+    );
     let mut dynamic = Vec::new();
     plan.hand.solids(&arm, &mut dynamic);
     let cam = &plan.poses[f];
     let frame = render::render(&plan.scene, &dynamic, cam, k);
-    let bytes = encode(&frame, job.png[f - 1])
-        .map_err(|source| SynthError::Encode { recording: job.recording.clone(), frame: f, source })?;
+    let bytes = encode(&frame, job.png[f - 1]).map_err(|source| SynthError::Encode {
+        recording: job.recording.clone(),
+        frame: f,
+        source,
+    })?;
     Ok(FrameOut {
         bytes,
         landmarks: landmarks::observe(&arm, cam, k, job.missed[f - 1]),
@@ -200,17 +227,35 @@ fn encode(frame: &render::Frame, png: bool) -> Result<Vec<u8>, image::ImageError
     let mut out = Vec::new();
     let (w, h) = (frame.width as u32, frame.height as u32);
     if png {
-        image::codecs::png::PngEncoder::new(&mut out).write_image(&frame.rgb, w, h, image::ExtendedColorType::Rgb8)?;
+        image::codecs::png::PngEncoder::new(&mut out).write_image(
+            &frame.rgb,
+            w,
+            h,
+            image::ExtendedColorType::Rgb8,
+        )?;
     } else {
-        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, JPEG_QUALITY).write_image(&frame.rgb, w, h, image::ExtendedColorType::Rgb8)?;
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, JPEG_QUALITY).write_image(
+            &frame.rgb,
+            w,
+            h,
+            image::ExtendedColorType::Rgb8,
+        )?;
     }
     Ok(out)
 }
 
 /// Renders all frames of a job on the available cores, in frame order.
-fn render_job(job: &Job, k: &Intrinsics, point_stride: Option<usize>, bar: &indicatif::ProgressBar) -> Result<Vec<FrameOut>, SynthError> {
+fn render_job(
+    job: &Job,
+    k: &Intrinsics,
+    point_stride: Option<usize>,
+    bar: &indicatif::ProgressBar,
+) -> Result<Vec<FrameOut>, SynthError> {
     let n = job.plan.frames();
-    let workers = std::thread::available_parallelism().map_or(1, |w| w.get()).clamp(1, 8).min(n.max(1));
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |w| w.get())
+        .clamp(1, 8)
+        .min(n.max(1));
     let mut done: Vec<(usize, Result<FrameOut, SynthError>)> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..workers)
             .map(|w| {
@@ -226,7 +271,10 @@ fn render_job(job: &Job, k: &Intrinsics, point_stride: Option<usize>, bar: &indi
                 })
             })
             .collect();
-        handles.into_iter().flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))).collect()
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
     });
     done.sort_by_key(|(f, _)| *f);
     done.into_iter().map(|(_, r)| r).collect()
@@ -249,9 +297,15 @@ impl Outputs {
         }))?;
         let annotations = match layout {
             Layout::V1 => None,
-            Layout::V2 => Some(H5Writer::create(&dir.join("annotation_transformation.hdf5"))?),
+            Layout::V2 => Some(H5Writer::create(
+                &dir.join("annotation_transformation.hdf5"),
+            )?),
         };
-        Ok(Outputs { frames, annotations, sidecar: H5Writer::create(&dir.join("landmarks.hdf5"))? })
+        Ok(Outputs {
+            frames,
+            annotations,
+            sidecar: H5Writer::create(&dir.join("landmarks.hdf5"))?,
+        })
     }
 
     /// Where annotations and odometry go.
@@ -271,37 +325,77 @@ impl Outputs {
 /// Annotation rows `[s, m, e, x1, y1, z1, x2, y2, z2]`, each target in the camera frame of its clip's start.
 fn annotation_rows(plan: &RecordingPlan) -> Vec<f64> {
     let in_start_frame = |c: &plan::ClipPlan| {
-        if c.unannotated { [0.0; 3] } else { plan.poses[c.start].apply_inverse(c.target).to_array() }
+        if c.unannotated {
+            [0.0; 3]
+        } else {
+            plan.poses[c.start].apply_inverse(c.target).to_array()
+        }
     };
     plan.lines
         .iter()
         .flat_map(|(a, b)| {
             let (ta, tb) = (in_start_frame(a), in_start_frame(b));
-            [a.start as f64, a.end as f64, b.end as f64, ta[0], ta[1], ta[2], tb[0], tb[1], tb[2]]
+            [
+                a.start as f64,
+                a.end as f64,
+                b.end as f64,
+                ta[0],
+                ta[1],
+                ta[2],
+                tb[0],
+                tb[1],
+                tb[2],
+            ]
         })
         .collect()
 }
 
 /// Writes one rendered recording into the outputs.
-fn write_job(out: &Outputs, layout: Layout, job: &Job, frames: &[FrameOut]) -> Result<(), SynthError> {
+fn write_job(
+    out: &Outputs,
+    layout: Layout,
+    job: &Job,
+    frames: &[FrameOut],
+) -> Result<(), SynthError> {
     let (scene, rec) = (job.scene.as_str(), job.recording.as_str());
     for (i, fr) in frames.iter().enumerate() {
-        out.frames.write(&layout.color_path(scene, rec, i + 1), &[fr.bytes.len()], &fr.bytes)?;
+        out.frames.write(
+            &layout.color_path(scene, rec, i + 1),
+            &[fr.bytes.len()],
+            &fr.bytes,
+        )?;
         if let Some((xyz, rgb)) = &fr.cloud {
-            out.frames.write(&Layout::pointxyz_path(scene, rec, i + 1), &[xyz.len() / 3, 3], xyz)?;
-            out.frames.write(&Layout::pointcolor_path(scene, rec, i + 1), &[rgb.len() / 3, 3], rgb)?;
+            out.frames.write(
+                &Layout::pointxyz_path(scene, rec, i + 1),
+                &[xyz.len() / 3, 3],
+                xyz,
+            )?;
+            out.frames.write(
+                &Layout::pointcolor_path(scene, rec, i + 1),
+                &[rgb.len() / 3, 3],
+                rgb,
+            )?;
         }
     }
     let poses = &job.plan.poses;
     for k in 0..job.plan.frames() {
         let m = poses[k].inverse().compose(&poses[k + 1]).to_matrix();
-        out.meta().write(&layout.odometry_path(scene, rec, k), &[4, 4], m.as_flattened())?;
+        out.meta().write(
+            &layout.odometry_path(scene, rec, k),
+            &[4, 4],
+            m.as_flattened(),
+        )?;
     }
     let rows = annotation_rows(&job.plan);
-    out.meta().write(&Layout::annotation_path(&job.split, scene, rec), &[rows.len() / 9, 9], &rows)?;
+    out.meta().write(
+        &Layout::annotation_path(&job.split, scene, rec),
+        &[rows.len() / 9, 9],
+        &rows,
+    )?;
     if layout == Layout::V1 {
         let imu = extras::imu_rows(poses, &mut ChaCha8Rng::seed_from_u64(job.imu_seed));
-        out.frames.write(&Layout::imu_path(scene, rec), &[imu.len() / 7, 7], &imu)?;
+        out.frames
+            .write(&Layout::imu_path(scene, rec), &[imu.len() / 7, 7], &imu)?;
     }
     let lms: Vec<Option<HandLandmarks>> = frames.iter().map(|f| f.landmarks.clone()).collect();
     landmarks::write_recording(&out.sidecar, scene, rec, &lms)
@@ -312,20 +406,34 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SynthError> {
     let tmp = path.with_extension("json.partial");
     std::fs::write(&tmp, bytes)
         .and_then(|()| std::fs::rename(&tmp, path))
-        .map_err(|source| SynthError::Io { path: path.to_path_buf(), source })
+        .map_err(|source| SynthError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
 }
 
 /// Generates the synthetic benchmark of `cfg` (deterministic in preset and seed) into `cfg.out_dir`.
 pub fn generate(cfg: &SynthConfig) -> Result<SynthOutput, SynthError> {
     let p = cfg.preset.params();
     let k = Intrinsics::KINECT_4K.scaled_to(p.width, p.height);
-    std::fs::create_dir_all(&cfg.out_dir).map_err(|source| SynthError::Io { path: cfg.out_dir.clone(), source })?;
+    std::fs::create_dir_all(&cfg.out_dir).map_err(|source| SynthError::Io {
+        path: cfg.out_dir.clone(),
+        source,
+    })?;
     let jobs = plan_jobs(cfg, &p);
     let total: usize = jobs.iter().map(|j| j.plan.frames()).sum();
-    tracing::info!("synth {}: {} recordings, {total} frames at {}x{}", cfg.preset.name(), jobs.len(), p.width, p.height);
+    tracing::info!(
+        "synth {}: {} recordings, {total} frames at {}x{}",
+        cfg.preset.name(),
+        jobs.len(),
+        p.width,
+        p.height
+    );
     let bar = indicatif::ProgressBar::new(total as u64).with_style(
-        indicatif::ProgressStyle::with_template("rendering {bar:40} {pos}/{len} frames {per_sec} ETA {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "rendering {bar:40} {pos}/{len} frames {per_sec} ETA {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let stride = (cfg.layout == Layout::V1).then_some(p.point_stride);
     let out = Outputs::create(&cfg.out_dir, cfg.layout)?;
@@ -343,7 +451,10 @@ pub fn generate(cfg: &SynthConfig) -> Result<SynthOutput, SynthError> {
     let landmarks = out.sidecar.finish()?;
     let source = match annotations {
         None => DatasetSource::V1 { data: frames_file },
-        Some(annotations) => DatasetSource::V2 { rgb: frames_file, annotations },
+        Some(annotations) => DatasetSource::V2 {
+            rgb: frames_file,
+            annotations,
+        },
     };
     let output = summarize(cfg, &p, k, &jobs, source, landmarks);
     let json = serde_json::to_vec_pretty(&output).unwrap_or_default();
@@ -352,14 +463,25 @@ pub fn generate(cfg: &SynthConfig) -> Result<SynthOutput, SynthError> {
 }
 
 /// The summary of what was written.
-fn summarize(cfg: &SynthConfig, p: &PresetParams, k: Intrinsics, jobs: &[Job], source: DatasetSource, landmarks: PathBuf) -> SynthOutput {
+fn summarize(
+    cfg: &SynthConfig,
+    p: &PresetParams,
+    k: Intrinsics,
+    jobs: &[Job],
+    source: DatasetSource,
+    landmarks: PathBuf,
+) -> SynthOutput {
     let mut clips_per_split = BTreeMap::new();
     let mut usable = BTreeMap::new();
     let threshold = cfg.layout.target_z_threshold();
     for job in jobs {
         for c in job.plan.lines.iter().flat_map(|(a, b)| [a, b]) {
             *clips_per_split.entry(job.split.clone()).or_insert(0) += 1;
-            let z = if c.unannotated { 0.0 } else { job.plan.poses[c.start].apply_inverse(c.target).z };
+            let z = if c.unannotated {
+                0.0
+            } else {
+                job.plan.poses[c.start].apply_inverse(c.target).z
+            };
             let capped = job.split == "annotrain" && c.end - c.start > TRAIN_MAX_FRAMES;
             *usable.entry(job.split.clone()).or_insert(0) += usize::from(z > threshold && !capped);
         }
@@ -373,8 +495,16 @@ fn summarize(cfg: &SynthConfig, p: &PresetParams, k: Intrinsics, jobs: &[Job], s
         height: p.height,
         preset: cfg.preset,
         seed: cfg.seed,
-        seen_scenes: preset::SEEN_SCENES.iter().take(p.seen_scenes).map(|s| s.to_string()).collect(),
-        unseen_scenes: preset::UNSEEN_SCENES.iter().take(p.unseen_scenes).map(|s| s.to_string()).collect(),
+        seen_scenes: preset::SEEN_SCENES
+            .iter()
+            .take(p.seen_scenes)
+            .map(|s| s.to_string())
+            .collect(),
+        unseen_scenes: preset::UNSEEN_SCENES
+            .iter()
+            .take(p.unseen_scenes)
+            .map(|s| s.to_string())
+            .collect(),
         recordings: jobs
             .iter()
             .map(|j| RecordingSummary {

@@ -82,7 +82,14 @@ fn arc(from: HandState, to: HandState, lift: f64, p: f64) -> HandState {
 }
 
 /// Appends frames moving from `from` to `to` over `move_frames`, then holding until `total` frames.
-fn push_motion(states: &mut Vec<HandState>, from: HandState, to: HandState, move_frames: usize, total: usize, lift: f64) {
+fn push_motion(
+    states: &mut Vec<HandState>,
+    from: HandState,
+    to: HandState,
+    move_frames: usize,
+    total: usize,
+    lift: f64,
+) {
     for i in 1..=total {
         let p = reach_progress(i as f64 / move_frames as f64);
         states.push(arc(from, to, lift, p));
@@ -116,11 +123,20 @@ impl RecordingPlan {
             let mut start = s;
             for (obj, len) in [(obj_a, len_a), (obj_b, len_b)] {
                 let target = scene.touch_point(obj, rng);
-                let to = HandState { tip: target, pitch: rng.random_range(0.55..0.95) };
-                let move_frames = ((len as f64 * rng.random_range(0.55..0.85)).round() as usize).clamp(4, len - 2);
+                let to = HandState {
+                    tip: target,
+                    pitch: rng.random_range(0.55..0.95),
+                };
+                let move_frames = ((len as f64 * rng.random_range(0.55..0.85)).round() as usize)
+                    .clamp(4, len - 2);
                 let lift = if from.tip.z < top { 0.1 } else { 0.05 };
                 push_motion(&mut states, from, to, move_frames, len, lift);
-                clips.push(ClipPlan { start, end: start + len, target, unannotated: rng.random_bool(P_UNANNOTATED) });
+                clips.push(ClipPlan {
+                    start,
+                    end: start + len,
+                    target,
+                    unannotated: rng.random_bool(P_UNANNOTATED),
+                });
                 from = to;
                 start += len;
             }
@@ -140,7 +156,14 @@ impl RecordingPlan {
             }
         }
         let poses = gaze_poses(&scene, &head, &lines, states.len());
-        RecordingPlan { scene, hand, head, lines, hand_states: states, poses }
+        RecordingPlan {
+            scene,
+            hand,
+            head,
+            lines,
+            hand_states: states,
+            poses,
+        }
     }
 
     /// Number of colour frames N (frames 1..=N).
@@ -150,7 +173,12 @@ impl RecordingPlan {
 }
 
 /// Camera poses for frames 0..n: the gaze drifts toward the object being reached, back to the table when idle.
-fn gaze_poses(scene: &Scene, head: &HeadMotion, lines: &[(ClipPlan, ClipPlan)], n: usize) -> Vec<Pose> {
+fn gaze_poses(
+    scene: &Scene,
+    head: &HeadMotion,
+    lines: &[(ClipPlan, ClipPlan)],
+    n: usize,
+) -> Vec<Pose> {
     let mut goal = vec![scene.focus; n];
     for clip in lines.iter().flat_map(|(a, b)| [a, b]) {
         for g in goal.iter_mut().take(clip.end + 1).skip(clip.start + 1) {
@@ -178,9 +206,19 @@ fn log_normal(rng: &mut impl Rng, mu: f64, sigma: f64) -> f64 {
 /// Where the hand waits between reaches: below the table edge (out of view) or resting on the table's front.
 fn rest_at(rng: &mut impl Rng, front: f64, top: f64) -> HandState {
     if rng.random_bool(0.5) {
-        HandState { tip: v3(rng.random_range(0.15..0.3), front - 0.08, top - 0.15), pitch: 0.2 }
+        HandState {
+            tip: v3(rng.random_range(0.15..0.3), front - 0.08, top - 0.15),
+            pitch: 0.2,
+        }
     } else {
-        HandState { tip: v3(rng.random_range(0.2..0.32), front + rng.random_range(0.02..0.08), top + 0.006), pitch: 0.45 }
+        HandState {
+            tip: v3(
+                rng.random_range(0.2..0.32),
+                front + rng.random_range(0.02..0.08),
+                top + 0.006,
+            ),
+            pitch: 0.45,
+        }
     }
 }
 

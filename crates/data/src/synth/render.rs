@@ -44,7 +44,12 @@ fn sphere_box(cam: &Pose, k: &Intrinsics, centre: Vec3, radius: f64) -> Option<[
         return None;
     }
     if c.z - radius <= NEAR {
-        return Some([f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY]);
+        return Some([
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::INFINITY,
+        ]);
     }
     let (z0, z1) = (c.z - radius, c.z + radius);
     let ext = |x: f64, f: f64, cc: f64| {
@@ -60,12 +65,27 @@ fn sphere_box(cam: &Pose, k: &Intrinsics, centre: Vec3, radius: f64) -> Option<[
 /// Screen-space pixel box of a shape: the union of the boxes of its hull spheres.
 fn screen_box(cam: &Pose, k: &Intrinsics, shape: &super::shapes::Shape) -> Option<[f64; 4]> {
     let (spheres, n) = shape.hull_spheres();
-    let boxes: Vec<[f64; 4]> = spheres[..n].iter().filter_map(|&(c, r)| sphere_box(cam, k, c, r)).collect();
+    let boxes: Vec<[f64; 4]> = spheres[..n]
+        .iter()
+        .filter_map(|&(c, r)| sphere_box(cam, k, c, r))
+        .collect();
     if boxes.len() < n {
         // Part of the shape is behind the camera: keep it everywhere.
-        return Some([f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY]);
+        return Some([
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::INFINITY,
+        ]);
     }
-    boxes.into_iter().reduce(|a, b| [a[0].min(b[0]), a[1].min(b[1]), a[2].max(b[2]), a[3].max(b[3])])
+    boxes.into_iter().reduce(|a, b| {
+        [
+            a[0].min(b[0]),
+            a[1].min(b[1]),
+            a[2].max(b[2]),
+            a[3].max(b[3]),
+        ]
+    })
 }
 
 /// The room seen from inside: the hit on its walls, floor or ceiling and that surface's colour.
@@ -75,7 +95,11 @@ fn room_hit(room: &Room, style: &SceneStyle, ray: &Ray) -> (Hit, Rgb) {
     let mut best = (f64::INFINITY, 0, 1.0);
     for i in 0..3 {
         if d[i].abs() > 1e-12 {
-            let (bound, side) = if d[i] > 0.0 { (hi[i], -1.0) } else { (lo[i], 1.0) };
+            let (bound, side) = if d[i] > 0.0 {
+                (hi[i], -1.0)
+            } else {
+                (lo[i], 1.0)
+            };
             let t = (bound - o[i]) / d[i];
             if t < best.0 {
                 best = (t, i, side);
@@ -92,7 +116,14 @@ fn room_hit(room: &Room, style: &SceneStyle, ray: &Ray) -> (Hit, Rgb) {
         (0, _) => ((p.y, p.z), style.wall.sample(p.y, p.z)),
         _ => ((p.x, p.z), style.wall.sample(p.x, p.z)),
     };
-    (Hit { t, normal: v3(n[0], n[1], n[2]), uv }, colour)
+    (
+        Hit {
+            t,
+            normal: v3(n[0], n[1], n[2]),
+            uv,
+        },
+        colour,
+    )
 }
 
 /// Renders `scene` plus the `dynamic` solids (arm and hand) from camera pose `cam` (camera to world).
@@ -103,7 +134,9 @@ pub fn render(scene: &Scene, dynamic: &[Solid], cam: &Pose, k: &Intrinsics) -> F
     let (tw, th) = (w.div_ceil(TILE), h.div_ceil(TILE));
     let mut tiles: Vec<Vec<usize>> = vec![Vec::new(); tw * th];
     for (i, s) in solids.iter().enumerate() {
-        let Some([x0, y0, x1, y1]) = screen_box(cam, k, &s.shape) else { continue };
+        let Some([x0, y0, x1, y1]) = screen_box(cam, k, &s.shape) else {
+            continue;
+        };
         let tx = |x: f64| (x.max(0.0) as usize / TILE).min(tw - 1);
         let ty = |y: f64| (y.max(0.0) as usize / TILE).min(th - 1);
         if x1 < 0.0 || y1 < 0.0 || x0 >= w as f64 || y0 >= h as f64 {
@@ -119,8 +152,15 @@ pub fn render(scene: &Scene, dynamic: &[Solid], cam: &Pose, k: &Intrinsics) -> F
     let mut depth = vec![0f32; w * h];
     for py in 0..h {
         for px in 0..w {
-            let dc = v3((px as f64 + 0.5 - k.cx) / k.fx, (py as f64 + 0.5 - k.cy) / k.fy, 1.0);
-            let ray = Ray { origin: cam.t, dir: cam.r.apply(dc).normalized() };
+            let dc = v3(
+                (px as f64 + 0.5 - k.cx) / k.fx,
+                (py as f64 + 0.5 - k.cy) / k.fy,
+                1.0,
+            );
+            let ray = Ray {
+                origin: cam.t,
+                dir: cam.r.apply(dc).normalized(),
+            };
             let (mut hit, mut colour) = room_hit(&scene.room, &scene.style, &ray);
             let mut gloss = 0.0;
             for &i in &tiles[(py / TILE) * tw + px / TILE] {
@@ -131,7 +171,9 @@ pub fn render(scene: &Scene, dynamic: &[Solid], cam: &Pose, k: &Intrinsics) -> F
                 }
             }
             let p = ray.origin + ray.dir * hit.t;
-            let lit = shade(scene, &solids, &groups, p, hit.normal, ray.dir, colour, gloss);
+            let lit = shade(
+                scene, &solids, &groups, p, hit.normal, ray.dir, colour, gloss,
+            );
             let o = (py * w + px) * 3;
             for c in 0..3 {
                 rgb[o + c] = (lit[c].clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
@@ -139,7 +181,12 @@ pub fn render(scene: &Scene, dynamic: &[Solid], cam: &Pose, k: &Intrinsics) -> F
             depth[py * w + px] = (hit.t * dc.z / dc.norm()) as f32;
         }
     }
-    Frame { width: w, height: h, rgb, depth }
+    Frame {
+        width: w,
+        height: h,
+        rgb,
+        depth,
+    }
 }
 
 /// The shadow casters: each object, the arm (the first `ARM_SOLIDS` dynamic solids) and the hand.
@@ -154,16 +201,36 @@ fn shadow_groups(scene: &Scene, dynamic: &[Solid]) -> Vec<Group> {
         .into_iter()
         .filter(|r| !r.is_empty())
         .map(|range| {
-            let pts: Vec<(Vec3, f64)> = all[range.clone()].iter().map(|s| s.shape.bounds()).collect();
-            let centre = pts.iter().fold(Vec3::default(), |a, &(c, _)| a + c) * (1.0 / pts.len() as f64);
-            let radius = pts.iter().map(|&(c, r)| (c - centre).norm() + r).fold(0.0, f64::max);
-            Group { centre, radius, range }
+            let pts: Vec<(Vec3, f64)> = all[range.clone()]
+                .iter()
+                .map(|s| s.shape.bounds())
+                .collect();
+            let centre =
+                pts.iter().fold(Vec3::default(), |a, &(c, _)| a + c) * (1.0 / pts.len() as f64);
+            let radius = pts
+                .iter()
+                .map(|&(c, r)| (c - centre).norm() + r)
+                .fold(0.0, f64::max);
+            Group {
+                centre,
+                radius,
+                range,
+            }
         })
         .collect()
 }
 
 #[allow(clippy::too_many_arguments)]
-fn shade(scene: &Scene, solids: &[&Solid], groups: &[Group], p: Vec3, n: Vec3, view: Vec3, albedo: Rgb, gloss: f32) -> Rgb {
+fn shade(
+    scene: &Scene,
+    solids: &[&Solid],
+    groups: &[Group],
+    p: Vec3,
+    n: Vec3,
+    view: Vec3,
+    albedo: Rgb,
+    gloss: f32,
+) -> Rgb {
     let to_light = scene.light - p;
     let dist = to_light.norm();
     let l = to_light * (1.0 / dist);
@@ -171,15 +238,24 @@ fn shade(scene: &Scene, solids: &[&Solid], groups: &[Group], p: Vec3, n: Vec3, v
     let lambert = n.dot(l).max(0.0);
     let mut visible = lambert > 0.0;
     if visible {
-        let ray = Ray { origin: p + n * 1e-4, dir: l };
+        let ray = Ray {
+            origin: p + n * 1e-4,
+            dir: l,
+        };
         visible = !groups.iter().any(|g| {
             ray_meets_sphere(&ray, g.centre, g.radius, dist)
-                && solids[g.range.clone()].iter().any(|s| s.shape.intersect(&ray, dist).is_some())
+                && solids[g.range.clone()]
+                    .iter()
+                    .any(|s| s.shape.intersect(&ray, dist).is_some())
         });
     }
     let direct = if visible { lambert * 0.75 } else { 0.0 };
     let ambient = 0.32 + 0.12 * n.z;
     let half = (l - view).normalized();
-    let spec = if visible { f64::from(gloss) * n.dot(half).max(0.0).powi(32) } else { 0.0 };
+    let spec = if visible {
+        f64::from(gloss) * n.dot(half).max(0.0).powi(32)
+    } else {
+        0.0
+    };
     albedo.map(|a| (f64::from(a) * (ambient + direct) + spec) as f32)
 }

@@ -29,9 +29,18 @@ pub enum Shape {
     Capsule { a: Vec3, b: Vec3, radius: f64 },
     /// Box of centre and half extents, turned about the vertical (z) axis by the angle of cosine
     /// `cos` and sine `sin` (build it with `Shape::cuboid`).
-    Cuboid { centre: Vec3, half: Vec3, cos: f64, sin: f64 },
+    Cuboid {
+        centre: Vec3,
+        half: Vec3,
+        cos: f64,
+        sin: f64,
+    },
     /// Vertical cylinder standing on `base` (its bottom centre), with a flat top.
-    Cylinder { base: Vec3, radius: f64, height: f64 },
+    Cylinder {
+        base: Vec3,
+        radius: f64,
+        height: f64,
+    },
 }
 
 fn rotate_z(p: Vec3, c: f64, s: f64) -> Vec3 {
@@ -53,7 +62,12 @@ impl Shape {
     /// A box of centre and half extents turned by `yaw` radians about the vertical axis.
     pub fn cuboid(centre: Vec3, half: Vec3, yaw: f64) -> Shape {
         let (sin, cos) = yaw.sin_cos();
-        Shape::Cuboid { centre, half, cos, sin }
+        Shape::Cuboid {
+            centre,
+            half,
+            cos,
+            sin,
+        }
     }
 
     /// A bounding sphere (centre, radius).
@@ -62,9 +76,14 @@ impl Shape {
             Shape::Sphere { centre, radius } => (centre, radius),
             Shape::Capsule { a, b, radius } => (a.lerp(b, 0.5), (b - a).norm() * 0.5 + radius),
             Shape::Cuboid { centre, half, .. } => (centre, half.norm()),
-            Shape::Cylinder { base, radius, height } => {
-                (base + v3(0.0, 0.0, height * 0.5), (radius * radius + height * height * 0.25).sqrt())
-            }
+            Shape::Cylinder {
+                base,
+                radius,
+                height,
+            } => (
+                base + v3(0.0, 0.0, height * 0.5),
+                (radius * radius + height * height * 0.25).sqrt(),
+            ),
         }
     }
 
@@ -81,7 +100,12 @@ impl Shape {
                 out[1] = (b, radius);
                 2
             }
-            Shape::Cuboid { centre, half, cos, sin } => {
+            Shape::Cuboid {
+                centre,
+                half,
+                cos,
+                sin,
+            } => {
                 for (i, o) in out.iter_mut().enumerate() {
                     let sign = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
                     let corner = v3(sign(1) * half.x, sign(2) * half.y, sign(4) * half.z);
@@ -89,7 +113,11 @@ impl Shape {
                 }
                 8
             }
-            Shape::Cylinder { base, radius, height } => {
+            Shape::Cylinder {
+                base,
+                radius,
+                height,
+            } => {
                 out[0] = (base, radius);
                 out[1] = (base + v3(0.0, 0.0, height), radius);
                 2
@@ -104,11 +132,24 @@ impl Shape {
             Shape::Sphere { centre, radius } => {
                 let t = sphere_t(ray.origin - centre, ray.dir, radius)?;
                 let n = (ray.origin + ray.dir * t - centre) * (1.0 / radius);
-                Some(Hit { t, normal: n, uv: (n.y.atan2(n.x) * radius, n.z * radius) })
+                Some(Hit {
+                    t,
+                    normal: n,
+                    uv: (n.y.atan2(n.x) * radius, n.z * radius),
+                })
             }
             Shape::Capsule { a, b, radius } => capsule(ray, a, b, radius),
-            Shape::Cuboid { centre, half, cos, sin } => cuboid(ray, centre, half, cos, sin),
-            Shape::Cylinder { base, radius, height } => cylinder(ray, base, radius, height),
+            Shape::Cuboid {
+                centre,
+                half,
+                cos,
+                sin,
+            } => cuboid(ray, centre, half, cos, sin),
+            Shape::Cylinder {
+                base,
+                radius,
+                height,
+            } => cylinder(ray, base, radius, height),
         }?;
         (hit.t < t_max).then_some(hit)
     }
@@ -146,7 +187,11 @@ fn capsule(ray: &Ray, a: Vec3, b: Vec3, radius: f64) -> Option<Hit> {
     let pa = ray.origin + ray.dir * t - a;
     let h = (pa.dot(ba) / baba.max(1e-12)).clamp(0.0, 1.0);
     let normal = (pa - ba * h).normalized();
-    Some(Hit { t, normal, uv: (h, 0.0) })
+    Some(Hit {
+        t,
+        normal,
+        uv: (h, 0.0),
+    })
 }
 
 fn cuboid(ray: &Ray, centre: Vec3, half: Vec3, cos: f64, sin: f64) -> Option<Hit> {
@@ -185,7 +230,11 @@ fn cuboid(ray: &Ray, centre: Vec3, half: Vec3, cos: f64, sin: f64) -> Option<Hit
         1 => (p[0], p[2]),
         _ => (p[0], p[1]),
     };
-    Some(Hit { t: t0, normal: rotate_z(v3(n[0], n[1], n[2]), cos, sin), uv })
+    Some(Hit {
+        t: t0,
+        normal: rotate_z(v3(n[0], n[1], n[2]), cos, sin),
+        uv,
+    })
 }
 
 fn cylinder(ray: &Ray, base: Vec3, radius: f64, height: f64) -> Option<Hit> {
@@ -203,7 +252,11 @@ fn cylinder(ray: &Ray, base: Vec3, radius: f64, height: f64) -> Option<Hit> {
             if t > T_MIN && (0.0..=height).contains(&z) {
                 let p = o + d * t;
                 let normal = v3(p.x / radius, p.y / radius, 0.0);
-                best = Some(Hit { t, normal, uv: (p.y.atan2(p.x) * radius, z) });
+                best = Some(Hit {
+                    t,
+                    normal,
+                    uv: (p.y.atan2(p.x) * radius, z),
+                });
             }
         }
     }
@@ -211,7 +264,11 @@ fn cylinder(ray: &Ray, base: Vec3, radius: f64, height: f64) -> Option<Hit> {
         let t = (height - o.z) / d.z;
         let p = o + d * t;
         if t > T_MIN && p.x * p.x + p.y * p.y <= radius * radius && best.is_none_or(|b| t < b.t) {
-            best = Some(Hit { t, normal: v3(0.0, 0.0, 1.0), uv: (p.x, p.y) });
+            best = Some(Hit {
+                t,
+                normal: v3(0.0, 0.0, 1.0),
+                uv: (p.x, p.y),
+            });
         }
     }
     best
@@ -222,25 +279,51 @@ mod tests {
     use super::*;
 
     fn down_ray(x: f64, y: f64) -> Ray {
-        Ray { origin: v3(x, y, 2.0), dir: v3(0.0, 0.0, -1.0) }
+        Ray {
+            origin: v3(x, y, 2.0),
+            dir: v3(0.0, 0.0, -1.0),
+        }
     }
 
     #[test]
     fn primitives_are_hit_where_expected() {
-        let s = Shape::Sphere { centre: v3(0.0, 0.0, 0.0), radius: 0.5 };
+        let s = Shape::Sphere {
+            centre: v3(0.0, 0.0, 0.0),
+            radius: 0.5,
+        };
         assert!((s.intersect(&down_ray(0.0, 0.0), 10.0).unwrap().t - 1.5).abs() < 1e-12);
         assert!(s.intersect(&down_ray(0.6, 0.0), 10.0).is_none());
-        let c = Shape::Capsule { a: v3(-1.0, 0.0, 0.0), b: v3(1.0, 0.0, 0.0), radius: 0.1 };
+        let c = Shape::Capsule {
+            a: v3(-1.0, 0.0, 0.0),
+            b: v3(1.0, 0.0, 0.0),
+            radius: 0.1,
+        };
         assert!((c.intersect(&down_ray(0.5, 0.0), 10.0).unwrap().t - 1.9).abs() < 1e-12);
-        assert!((c.intersect(&down_ray(1.05, 0.0), 10.0).unwrap().t - (2.0 - (0.01f64 - 0.0025).sqrt())).abs() < 1e-9);
-        let b = Shape::cuboid(v3(0.0, 0.0, 0.0), v3(0.2, 0.1, 0.3), std::f64::consts::FRAC_PI_2);
+        assert!(
+            (c.intersect(&down_ray(1.05, 0.0), 10.0).unwrap().t
+                - (2.0 - (0.01f64 - 0.0025).sqrt()))
+            .abs()
+                < 1e-9
+        );
+        let b = Shape::cuboid(
+            v3(0.0, 0.0, 0.0),
+            v3(0.2, 0.1, 0.3),
+            std::f64::consts::FRAC_PI_2,
+        );
         // Turned a quarter: its x extent is now 0.1.
         assert!(b.intersect(&down_ray(0.15, 0.0), 10.0).is_none());
         let hit = b.intersect(&down_ray(0.05, 0.15), 10.0).unwrap();
         assert!((hit.t - 1.7).abs() < 1e-12 && (hit.normal.z - 1.0).abs() < 1e-12);
-        let cy = Shape::Cylinder { base: v3(0.0, 0.0, 0.0), radius: 0.1, height: 0.4 };
+        let cy = Shape::Cylinder {
+            base: v3(0.0, 0.0, 0.0),
+            radius: 0.1,
+            height: 0.4,
+        };
         assert!((cy.intersect(&down_ray(0.05, 0.0), 10.0).unwrap().t - 1.6).abs() < 1e-12);
-        let side = Ray { origin: v3(-1.0, 0.0, 0.2), dir: v3(1.0, 0.0, 0.0) };
+        let side = Ray {
+            origin: v3(-1.0, 0.0, 0.2),
+            dir: v3(1.0, 0.0, 0.0),
+        };
         assert!((cy.intersect(&side, 10.0).unwrap().t - 0.9).abs() < 1e-12);
         assert!(cy.intersect(&side, 0.5).is_none());
     }

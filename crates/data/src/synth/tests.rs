@@ -6,7 +6,12 @@ use std::sync::OnceLock;
 use super::*;
 
 fn generate_into(dir: &Path, layout: Layout, seed: u64) -> SynthOutput {
-    let cfg = SynthConfig { preset: SynthPreset::Tiny, seed, layout, out_dir: dir.to_path_buf() };
+    let cfg = SynthConfig {
+        preset: SynthPreset::Tiny,
+        seed,
+        layout,
+        out_dir: dir.to_path_buf(),
+    };
     generate(&cfg).unwrap_or_else(|e| panic!("generate failed: {e}"))
 }
 
@@ -69,8 +74,22 @@ fn clips(out: &SynthOutput) -> Vec<(String, String, String, usize, usize, [f64; 
         let v = ds.read_raw::<f64>().unwrap();
         for row in v.chunks(9) {
             let (s, m, e) = (row[0] as usize, row[1] as usize, row[2] as usize);
-            all.push((r.split.clone(), r.scene.clone(), r.recording.clone(), s, m, [row[3], row[4], row[5]]));
-            all.push((r.split.clone(), r.scene.clone(), r.recording.clone(), m, e, [row[6], row[7], row[8]]));
+            all.push((
+                r.split.clone(),
+                r.scene.clone(),
+                r.recording.clone(),
+                s,
+                m,
+                [row[3], row[4], row[5]],
+            ));
+            all.push((
+                r.split.clone(),
+                r.scene.clone(),
+                r.recording.clone(),
+                m,
+                e,
+                [row[6], row[7], row[8]],
+            ));
         }
     }
     all
@@ -87,7 +106,10 @@ fn files_have_the_documented_paths_dtypes_and_shapes() {
             for f in 1..=r.frames {
                 let path = layout.color_path(&r.scene, &r.recording, f);
                 let ds = frames.dataset(&path).expect(&path);
-                assert!(ds.dtype().unwrap().is::<u8>() && ds.shape().len() == 1, "{path}");
+                assert!(
+                    ds.dtype().unwrap().is::<u8>() && ds.shape().len() == 1,
+                    "{path}"
+                );
                 let bytes = ds.read_raw::<u8>().unwrap();
                 match bytes[..4] {
                     [0xFF, 0xD8, 0xFF, _] => jpeg += 1,
@@ -99,37 +121,65 @@ fn files_have_the_documented_paths_dtypes_and_shapes() {
                     assert_eq!((img.width(), img.height()), (320, 180));
                 }
             }
-            assert!(frames.dataset(&layout.color_path(&r.scene, &r.recording, r.frames + 1)).is_err());
-            assert!(frames.dataset(&layout.color_path(&r.scene, &r.recording, 0)).is_err());
+            assert!(
+                frames
+                    .dataset(&layout.color_path(&r.scene, &r.recording, r.frames + 1))
+                    .is_err()
+            );
+            assert!(
+                frames
+                    .dataset(&layout.color_path(&r.scene, &r.recording, 0))
+                    .is_err()
+            );
             for k in 0..r.frames {
                 mat(&meta, &layout.odometry_path(&r.scene, &r.recording, k));
             }
-            assert!(meta.dataset(&layout.odometry_path(&r.scene, &r.recording, r.frames)).is_err());
+            assert!(
+                meta.dataset(&layout.odometry_path(&r.scene, &r.recording, r.frames))
+                    .is_err()
+            );
             if layout == Layout::V1 {
-                let imu = frames.dataset(&Layout::imu_path(&r.scene, &r.recording)).unwrap();
+                let imu = frames
+                    .dataset(&Layout::imu_path(&r.scene, &r.recording))
+                    .unwrap();
                 assert_eq!(imu.shape()[1], 7);
                 let rows = imu.read_raw::<f64>().unwrap();
                 assert_eq!(rows[0], 0.0);
                 assert_eq!(rows[rows.len() - 7], r.frames as f64);
                 for f in [1, r.frames] {
-                    for p in [Layout::pointxyz_path(&r.scene, &r.recording, f), Layout::pointcolor_path(&r.scene, &r.recording, f)] {
+                    for p in [
+                        Layout::pointxyz_path(&r.scene, &r.recording, f),
+                        Layout::pointcolor_path(&r.scene, &r.recording, f),
+                    ] {
                         let ds = frames.dataset(&p).expect(&p);
                         assert_eq!(ds.shape(), vec![20 * 11, 3], "{p}");
                     }
                 }
             }
             let lm = read_landmarks_sidecar(&out.landmarks, &r.scene, &r.recording).unwrap();
-            assert_eq!(lm.keys().copied().collect::<Vec<_>>(), (1..=r.frames).collect::<Vec<_>>());
+            assert_eq!(
+                lm.keys().copied().collect::<Vec<_>>(),
+                (1..=r.frames).collect::<Vec<_>>()
+            );
         }
         assert!(jpeg > 4 * png && png > 0, "jpeg {jpeg} png {png}");
         let splits: Vec<&String> = out.clips_per_split.keys().collect();
         let want: &[&str] = match layout {
             Layout::V1 => &["annotest", "annotest_unseen", "annotrain", "annovalidate"],
-            Layout::V2 => &["annotest", "annotest_unseen", "annotest_unseen_v1", "annotrain", "annovalidate"],
+            Layout::V2 => &[
+                "annotest",
+                "annotest_unseen",
+                "annotest_unseen_v1",
+                "annotrain",
+                "annovalidate",
+            ],
         };
         assert_eq!(splits, want);
         // Nothing half-written is left behind.
-        let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        let names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
         assert!(names.iter().all(|n| !n.contains("partial")), "{names:?}");
         assert!(names.contains(&"synth.json".to_string()));
     }
@@ -141,18 +191,38 @@ fn generation_is_deterministic_and_seeded() {
     let dir = tempfile::tempdir().unwrap();
     let again = generate_into(dir.path(), Layout::V2, 7);
     let files = |o: &SynthOutput| match &o.source {
-        DatasetSource::V2 { rgb, annotations } => vec![rgb.clone(), annotations.clone(), o.landmarks.clone()],
+        DatasetSource::V2 { rgb, annotations } => {
+            vec![rgb.clone(), annotations.clone(), o.landmarks.clone()]
+        }
         DatasetSource::V1 { data } => vec![data.clone(), o.landmarks.clone()],
     };
     for (a, b) in files(first).iter().zip(files(&again)) {
-        assert!(std::fs::read(a).unwrap() == std::fs::read(&b).unwrap(), "{} differs from {}", a.display(), b.display());
+        assert!(
+            std::fs::read(a).unwrap() == std::fs::read(&b).unwrap(),
+            "{} differs from {}",
+            a.display(),
+            b.display()
+        );
     }
     let other = tempfile::tempdir().unwrap();
-    let cfg = SynthConfig { preset: SynthPreset::Tiny, seed: 8, layout: Layout::V2, out_dir: other.path().to_path_buf() };
+    let cfg = SynthConfig {
+        preset: SynthPreset::Tiny,
+        seed: 8,
+        layout: Layout::V2,
+        out_dir: other.path().to_path_buf(),
+    };
     let p = cfg.preset.params();
     let targets = |seed| {
-        let jobs = plan_jobs(&SynthConfig { seed, ..cfg.clone() }, &p);
-        jobs.iter().map(|j| annotation_rows(&j.plan)).collect::<Vec<_>>()
+        let jobs = plan_jobs(
+            &SynthConfig {
+                seed,
+                ..cfg.clone()
+            },
+            &p,
+        );
+        jobs.iter()
+            .map(|j| annotation_rows(&j.plan))
+            .collect::<Vec<_>>()
     };
     assert_ne!(targets(7), targets(8));
 }
@@ -165,28 +235,52 @@ fn clips_follow_the_released_rules() {
     for (_, _, rec, s, e, _) in &all {
         assert!((8..=115).contains(&(e - s)), "{rec} {s}..{e}");
     }
-    assert!(all.iter().any(|c| c.0 == "annotrain" && c.4 - c.3 > TRAIN_MAX_FRAMES), "no over-long training clip");
+    assert!(
+        all.iter()
+            .any(|c| c.0 == "annotrain" && c.4 - c.3 > TRAIN_MAX_FRAMES),
+        "no over-long training clip"
+    );
     assert!(all.iter().any(|c| c.5[2] == 0.0), "no unannotated clip");
-    let usable = all.iter().filter(|c| c.5[2] > 0.1 && !(c.0 == "annotrain" && c.4 - c.3 > TRAIN_MAX_FRAMES)).count();
+    let usable = all
+        .iter()
+        .filter(|c| c.5[2] > 0.1 && !(c.0 == "annotrain" && c.4 - c.3 > TRAIN_MAX_FRAMES))
+        .count();
     assert_eq!(usable, out.usable_clips_per_split.values().sum::<usize>());
-    let seen_in_unseen = all.iter().any(|c| c.0.starts_with("annotest_unseen") && out.seen_scenes.contains(&c.1));
+    let seen_in_unseen = all
+        .iter()
+        .any(|c| c.0.starts_with("annotest_unseen") && out.seen_scenes.contains(&c.1));
     assert!(!seen_in_unseen);
     // The target is not a function of clip index: first clips of different recordings point at different places.
-    let firsts: Vec<[f64; 3]> = out.recordings.iter().map(|r| all.iter().find(|c| c.2 == r.recording).unwrap().5).collect();
+    let firsts: Vec<[f64; 3]> = out
+        .recordings
+        .iter()
+        .map(|r| all.iter().find(|c| c.2 == r.recording).unwrap().5)
+        .collect();
     let mean_x = firsts.iter().map(|t| t[0]).sum::<f64>() / firsts.len() as f64;
     let var_x = firsts.iter().map(|t| (t[0] - mean_x).powi(2)).sum::<f64>() / firsts.len() as f64;
-    assert!(var_x.sqrt() > 0.03, "targets barely vary: sd {}", var_x.sqrt());
+    assert!(
+        var_x.sqrt() > 0.03,
+        "targets barely vary: sd {}",
+        var_x.sqrt()
+    );
 }
 
 #[test]
 fn odometry_is_rigid_and_chains_to_the_rendering_cameras() {
     let (_, out) = tiny(Layout::V2);
     let meta = meta_file(out);
-    let cfg = SynthConfig { preset: SynthPreset::Tiny, seed: 7, layout: Layout::V2, out_dir: out.manifest.clone() };
+    let cfg = SynthConfig {
+        preset: SynthPreset::Tiny,
+        seed: 7,
+        layout: Layout::V2,
+        out_dir: out.manifest.clone(),
+    };
     let jobs = plan_jobs(&cfg, &cfg.preset.params());
     for (r, job) in out.recordings.iter().zip(&jobs) {
         assert_eq!(r.recording, job.recording);
-        let odo: Vec<_> = (0..r.frames).map(|k| mat(&meta, &Layout::V2.odometry_path(&r.scene, &r.recording, k))).collect();
+        let odo: Vec<_> = (0..r.frames)
+            .map(|k| mat(&meta, &Layout::V2.odometry_path(&r.scene, &r.recording, k)))
+            .collect();
         for m in &odo {
             for i in 0..3 {
                 for j in 0..3 {
@@ -196,7 +290,18 @@ fn odometry_is_rigid_and_chains_to_the_rendering_cameras() {
             }
             assert_eq!(m[3], [0.0, 0.0, 0.0, 1.0]);
         }
-        for (a, b) in job.plan.lines.iter().flat_map(|(a, b)| [(a.start, a.end), (b.start, b.end)]).zip(job.plan.lines.iter().flat_map(|(a, b)| [a.target, b.target])) {
+        for (a, b) in job
+            .plan
+            .lines
+            .iter()
+            .flat_map(|(a, b)| [(a.start, a.end), (b.start, b.end)])
+            .zip(
+                job.plan
+                    .lines
+                    .iter()
+                    .flat_map(|(a, b)| [a.target, b.target]),
+            )
+        {
             let (s, e) = a;
             let target = job.plan.poses[s].apply_inverse(b).to_array();
             let mut o = odo[s];
@@ -208,7 +313,12 @@ fn odometry_is_rigid_and_chains_to_the_rendering_cameras() {
                 let gt = apply_rigid_inverse(&o, target);
                 let direct = job.plan.poses[s + 1 + i].apply_inverse(b).to_array();
                 for c in 0..3 {
-                    assert!((gt[c] - direct[c]).abs() < 1e-9, "{} frame {}", r.recording, s + 1 + i);
+                    assert!(
+                        (gt[c] - direct[c]).abs() < 1e-9,
+                        "{} frame {}",
+                        r.recording,
+                        s + 1 + i
+                    );
                 }
             }
         }
@@ -232,29 +342,52 @@ fn the_hand_stops_at_the_annotated_target() {
             for j in s + 1..f {
                 o = mul(&o, &mat(&meta, &Layout::V1.odometry_path(&scene, &rec, j)));
             }
-            k.project_normalized(apply_rigid_inverse(&o, target)).expect("target in front of the camera")
+            k.project_normalized(apply_rigid_inverse(&o, target))
+                .expect("target in front of the camera")
         };
         let [u, v] = in_frame(e);
-        assert!((0.0..=1.0).contains(&u) && (0.0..=1.0).contains(&v), "{rec} {s}..{e}: target at ({u}, {v})");
+        assert!(
+            (0.0..=1.0).contains(&u) && (0.0..=1.0).contains(&v),
+            "{rec} {s}..{e}: target at ({u}, {v})"
+        );
         let lm = read_landmarks_sidecar(&out.landmarks, &scene, &rec).unwrap();
-        let dist = |h: &HandLandmarks, j: usize, [u, v]: [f64; 2]| ((f64::from(h.xy[j][0]) - u).powi(2) + (f64::from(h.xy[j][1]) - v).powi(2)).sqrt();
+        let dist = |h: &HandLandmarks, j: usize, [u, v]: [f64; 2]| {
+            ((f64::from(h.xy[j][0]) - u).powi(2) + (f64::from(h.xy[j][1]) - v).powi(2)).sqrt()
+        };
         if let Some(Some(h)) = lm.get(&e) {
             checked += 1;
-            assert!(dist(h, 8, [u, v]) < 1e-4, "{rec} {s}..{e}: fingertip {} from target", dist(h, 8, [u, v]));
+            assert!(
+                dist(h, 8, [u, v]) < 1e-4,
+                "{rec} {s}..{e}: fingertip {} from target",
+                dist(h, 8, [u, v])
+            );
             let d5 = dist(h, 5, [u, v]);
-            assert!(d5 < 0.15 && d5 > 0.01, "{rec} {s}..{e}: index MCP {d5} from target");
+            assert!(
+                d5 < 0.15 && d5 > 0.01,
+                "{rec} {s}..{e}: index MCP {d5} from target"
+            );
         }
         // The hand has already stopped on the target two frames before the end.
         if let Some(Some(h)) = lm.get(&(e - 2)) {
             let d = dist(h, 8, in_frame(e - 2));
-            assert!(d < 1e-4, "{rec} {s}..{e}: fingertip {d} from target at frame {}", e - 2);
+            assert!(
+                d < 1e-4,
+                "{rec} {s}..{e}: fingertip {d} from target at frame {}",
+                e - 2
+            );
         }
         // ... but was still far from it early in a reach from rest.
         if let Some(Some(h)) = lm.get(&(s + 2)) {
-            assert!(dist(h, 8, in_frame(s + 2)) > 1e-3, "{rec} {s}..{e}: no motion");
+            assert!(
+                dist(h, 8, in_frame(s + 2)) > 1e-3,
+                "{rec} {s}..{e}: no motion"
+            );
         }
     }
-    assert!(checked * 10 >= usable * 7, "hand seen at the end of only {checked} of {usable} clips");
+    assert!(
+        checked * 10 >= usable * 7,
+        "hand seen at the end of only {checked} of {usable} clips"
+    );
     // Some frames have no hand (out of view, cropped, or missed).
     let (_, scene, rec, ..) = &clips(out)[0];
     let lm = read_landmarks_sidecar(&out.landmarks, scene, rec).unwrap();
@@ -267,7 +400,11 @@ fn a_rendered_frame_shows_the_scene_and_the_hand() {
     let frames = frames_file(out);
     let all = clips(out);
     let (_, scene, rec, _, e, _) = all.iter().find(|c| c.5[2] > 0.0).unwrap();
-    let bytes = frames.dataset(&Layout::V1.color_path(scene, rec, *e)).unwrap().read_raw::<u8>().unwrap();
+    let bytes = frames
+        .dataset(&Layout::V1.color_path(scene, rec, *e))
+        .unwrap()
+        .read_raw::<u8>()
+        .unwrap();
     let img = image::load_from_memory(&bytes).unwrap().to_rgb8();
     let lm = read_landmarks_sidecar(&out.landmarks, scene, rec).unwrap();
     if let Ok(dir) = std::env::var("EGOPAT3D_SYNTH_PREVIEW") {
@@ -275,11 +412,18 @@ fn a_rendered_frame_shows_the_scene_and_the_hand() {
         println!("{scene} {rec} frame {e}: {:?}", lm.get(e));
     }
     // Many distinct colours (textured scene), and the image is neither black nor blown out.
-    let mut colours: Vec<[u8; 3]> = img.pixels().map(|p| [p[0] >> 3, p[1] >> 3, p[2] >> 3]).collect();
+    let mut colours: Vec<[u8; 3]> = img
+        .pixels()
+        .map(|p| [p[0] >> 3, p[1] >> 3, p[2] >> 3])
+        .collect();
     colours.sort_unstable();
     colours.dedup();
     assert!(colours.len() > 300, "{} colours", colours.len());
-    let mean: f64 = img.pixels().map(|p| f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2])).sum::<f64>() / (3.0 * 320.0 * 180.0);
+    let mean: f64 = img
+        .pixels()
+        .map(|p| f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2]))
+        .sum::<f64>()
+        / (3.0 * 320.0 * 180.0);
     assert!((50.0..220.0).contains(&mean), "mean brightness {mean}");
 }
 
@@ -287,21 +431,37 @@ fn a_rendered_frame_shows_the_scene_and_the_hand() {
 fn sidecar_errors_name_the_file_and_path() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("none.hdf5");
-    let e = read_landmarks_sidecar(&missing, "desk", "desk_1").unwrap_err().to_string();
+    let e = read_landmarks_sidecar(&missing, "desk", "desk_1")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("none.hdf5"), "{e}");
     let bad = dir.path().join("bad.hdf5");
     let w = H5Writer::create(&bad).unwrap();
-    w.write("landmarks/desk/desk_1/present", &[2], &[1u8, 0]).unwrap();
-    w.write("landmarks/desk/desk_1/xy", &[2, 21, 2], &[0f64; 84]).unwrap();
+    w.write("landmarks/desk/desk_1/present", &[2], &[1u8, 0])
+        .unwrap();
+    w.write("landmarks/desk/desk_1/xy", &[2, 21, 2], &[0f64; 84])
+        .unwrap();
     w.finish().unwrap();
     let e = read_landmarks_sidecar(&bad, "desk", "desk_1").unwrap_err();
-    assert!(matches!(e, SynthError::Format { ref path, .. } if path == "landmarks/desk/desk_1/xy"), "{e}");
-    let e = read_landmarks_sidecar(&bad, "desk", "desk_2").unwrap_err().to_string();
-    assert!(e.contains("landmarks/desk/desk_2/present") && e.contains("bad.hdf5"), "{e}");
+    assert!(
+        matches!(e, SynthError::Format { ref path, .. } if path == "landmarks/desk/desk_1/xy"),
+        "{e}"
+    );
+    let e = read_landmarks_sidecar(&bad, "desk", "desk_2")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("landmarks/desk/desk_2/present") && e.contains("bad.hdf5"),
+        "{e}"
+    );
     // An output folder that cannot be created is an error, not a panic.
     let file = dir.path().join("file");
     std::fs::write(&file, b"x").unwrap();
-    let cfg = SynthConfig { preset: SynthPreset::Tiny, seed: 1, layout: Layout::V1, out_dir: file.join("sub") };
+    let cfg = SynthConfig {
+        preset: SynthPreset::Tiny,
+        seed: 1,
+        layout: Layout::V1,
+        out_dir: file.join("sub"),
+    };
     assert!(matches!(generate(&cfg), Err(SynthError::Io { .. })));
 }
-

@@ -13,16 +13,35 @@ pub enum Texture {
     /// Squares of side `size` alternating a and b.
     Checker { a: Rgb, b: Rgb, size: f64 },
     /// Bands of width `width` along u + v * slant.
-    Stripes { a: Rgb, b: Rgb, width: f64, slant: f64 },
+    Stripes {
+        a: Rgb,
+        b: Rgb,
+        width: f64,
+        slant: f64,
+    },
     /// Smooth value noise of feature size `scale` blending a and b.
-    Noise { a: Rgb, b: Rgb, scale: f64, seed: u32 },
+    Noise {
+        a: Rgb,
+        b: Rgb,
+        scale: f64,
+        seed: u32,
+    },
     /// Wood-like rings: stripes along v warped by noise.
-    Wood { a: Rgb, b: Rgb, scale: f64, seed: u32 },
+    Wood {
+        a: Rgb,
+        b: Rgb,
+        scale: f64,
+        seed: u32,
+    },
 }
 
 fn mix(a: Rgb, b: Rgb, t: f64) -> Rgb {
     let t = t.clamp(0.0, 1.0) as f32;
-    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
 }
 
 fn hash(ix: i64, iy: i64, seed: u32) -> f64 {
@@ -75,7 +94,9 @@ impl Texture {
                 let k = floor_i((u + v * slant) / width);
                 if k.rem_euclid(2) == 0 { a } else { b }
             }
-            Texture::Noise { a, b, scale, seed } => mix(a, b, fractal_noise(u / scale, v / scale, seed)),
+            Texture::Noise { a, b, scale, seed } => {
+                mix(a, b, fractal_noise(u / scale, v / scale, seed))
+            }
             Texture::Wood { a, b, scale, seed } => {
                 let w = v / scale + 3.0 * value_noise(u / (8.0 * scale), v / (2.0 * scale), seed);
                 mix(a, b, wave(w))
@@ -88,9 +109,23 @@ impl Texture {
         let a = random_colour(rng, 0.55, 0.95);
         let b = random_colour(rng, 0.1, 0.45);
         match rng.random_range(0..4) {
-            0 => Texture::Checker { a, b, size: rng.random_range(0.015..0.04) },
-            1 => Texture::Stripes { a, b, width: rng.random_range(0.01..0.03), slant: rng.random_range(-1.0..1.0) },
-            2 => Texture::Noise { a, b, scale: rng.random_range(0.01..0.03), seed: rng.random() },
+            0 => Texture::Checker {
+                a,
+                b,
+                size: rng.random_range(0.015..0.04),
+            },
+            1 => Texture::Stripes {
+                a,
+                b,
+                width: rng.random_range(0.01..0.03),
+                slant: rng.random_range(-1.0..1.0),
+            },
+            2 => Texture::Noise {
+                a,
+                b,
+                scale: rng.random_range(0.01..0.03),
+                seed: rng.random(),
+            },
             _ => Texture::Solid(a),
         }
     }
@@ -102,7 +137,11 @@ pub fn random_colour(rng: &mut impl Rng, lo: f32, hi: f32) -> Rgb {
     let sat: f32 = rng.random_range(0.55..0.95);
     let val: f32 = rng.random_range(lo..hi);
     let f = hue.fract();
-    let (p, q, t) = (val * (1.0 - sat), val * (1.0 - sat * f), val * (1.0 - sat * (1.0 - f)));
+    let (p, q, t) = (
+        val * (1.0 - sat),
+        val * (1.0 - sat * f),
+        val * (1.0 - sat * (1.0 - f)),
+    );
     match hue as u32 {
         0 => [val, t, p],
         1 => [q, val, p],
@@ -119,7 +158,11 @@ mod tests {
 
     #[test]
     fn checker_alternates_and_noise_is_bounded() {
-        let t = Texture::Checker { a: [1.0; 3], b: [0.0; 3], size: 0.1 };
+        let t = Texture::Checker {
+            a: [1.0; 3],
+            b: [0.0; 3],
+            size: 0.1,
+        };
         assert_eq!(t.sample(0.05, 0.05), [1.0; 3]);
         assert_eq!(t.sample(0.15, 0.05), [0.0; 3]);
         assert_eq!(t.sample(-0.05, 0.05), [0.0; 3]);

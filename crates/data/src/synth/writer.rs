@@ -13,7 +13,10 @@ pub struct H5Writer {
 
 /// The temporary name a file is written under: `.NAME.partial` in the same folder.
 fn partial_name(target: &Path) -> PathBuf {
-    let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = target
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     target.with_file_name(format!(".{name}.partial"))
 }
 
@@ -22,11 +25,20 @@ impl H5Writer {
     pub fn create(target: &Path) -> Result<H5Writer, SynthError> {
         let tmp = partial_name(target);
         let file = hdf5::File::create(&tmp).map_err(SynthError::hdf5(&tmp, "/"))?;
-        Ok(H5Writer { file, tmp, target: target.to_path_buf() })
+        Ok(H5Writer {
+            file,
+            tmp,
+            target: target.to_path_buf(),
+        })
     }
 
     /// Writes a dataset of `shape` from row-major `data` at HDF5 `path` (intermediate groups created).
-    pub fn write<T: hdf5::H5Type>(&self, path: &str, shape: &[usize], data: &[T]) -> Result<(), SynthError> {
+    pub fn write<T: hdf5::H5Type>(
+        &self,
+        path: &str,
+        shape: &[usize],
+        data: &[T],
+    ) -> Result<(), SynthError> {
         let err = SynthError::hdf5(&self.target, path);
         self.file
             .new_dataset::<T>()
@@ -38,8 +50,13 @@ impl H5Writer {
 
     /// Closes the file and renames it to its final name.
     pub fn finish(self) -> Result<PathBuf, SynthError> {
-        self.file.close().map_err(SynthError::hdf5(&self.tmp, "/"))?;
-        std::fs::rename(&self.tmp, &self.target).map_err(|source| SynthError::Io { path: self.target.clone(), source })?;
+        self.file
+            .close()
+            .map_err(SynthError::hdf5(&self.tmp, "/"))?;
+        std::fs::rename(&self.tmp, &self.target).map_err(|source| SynthError::Io {
+            path: self.target.clone(),
+            source,
+        })?;
         Ok(self.target)
     }
 

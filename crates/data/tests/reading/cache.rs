@@ -45,25 +45,44 @@ fn frames_round_trip_and_half_written_packs_are_never_read() {
 
         // A fresh cache reads the packs back; a frame not in the recording is still an error.
         let again = Cache::new(&root);
-        assert_eq!(again.frame(&ds, "c", "c_1", 5, 32).unwrap(), ds.frame_rgb("c", "c_1", 5, 32).unwrap());
+        assert_eq!(
+            again.frame(&ds, "c", "c_1", 5, 32).unwrap(),
+            ds.frame_rgb("c", "c_1", 5, 32).unwrap()
+        );
         let err = again.frame(&ds, "c", "c_1", 8, 32).unwrap_err().to_string();
-        assert!(err.contains("colour frame 8 is beyond the recording"), "{err}");
+        assert!(
+            err.contains("colour frame 8 is beyond the recording"),
+            "{err}"
+        );
 
         // Truncate a pack (a killed writer can't leave one, but a damaged disk can) and leave
         // garbage temp files: neither is returned as data; the pack is rebuilt.
-        let pack = all.iter().find(|p| std::fs::metadata(p).unwrap().len() > 7 * 32 * 32 * 3).unwrap();
+        let pack = all
+            .iter()
+            .find(|p| std::fs::metadata(p).unwrap().len() > 7 * 32 * 32 * 3)
+            .unwrap();
         let len = std::fs::metadata(pack).unwrap().len();
         let file = std::fs::OpenOptions::new().write(true).open(pack).unwrap();
         file.set_len(len - 100).unwrap();
         drop(file);
         std::fs::write(root.join("frames").join(".tmpKILLED"), vec![7u8; 5000]).unwrap();
         let fresh = Cache::new(&root);
-        assert_eq!(fresh.frame(&ds, "c", "c_1", 7, 32).unwrap(), ds.frame_rgb("c", "c_1", 7, 32).unwrap());
-        assert_eq!(std::fs::metadata(pack).unwrap().len(), len, "rebuilt in full");
+        assert_eq!(
+            fresh.frame(&ds, "c", "c_1", 7, 32).unwrap(),
+            ds.frame_rgb("c", "c_1", 7, 32).unwrap()
+        );
+        assert_eq!(
+            std::fs::metadata(pack).unwrap().len(),
+            len,
+            "rebuilt in full"
+        );
         // Garbage in place of a pack: rebuilt too.
         std::fs::write(pack, b"EGP3FRM\x01 garbage").unwrap();
         let fresh = Cache::new(&root);
-        assert_eq!(fresh.frame(&ds, "c", "c_1", 3, 32).unwrap(), ds.frame_rgb("c", "c_1", 3, 32).unwrap());
+        assert_eq!(
+            fresh.frame(&ds, "c", "c_1", 3, 32).unwrap(),
+            ds.frame_rgb("c", "c_1", 3, 32).unwrap()
+        );
 
         // The fill pass over clips' recordings writes packs a later cache reads.
         let other = dir.path().join(format!("fill{n}"));
@@ -90,7 +109,9 @@ fn an_undecodable_frame_is_cached_as_missing_and_reported() {
     let dir = tempfile::tempdir().unwrap();
     let recs = [recording("c", "c_1", 3, |_| identity(), vec![])];
     let [v1, _] = write_both(dir.path(), &recs);
-    let egopat3d_data::DatasetSource::V1 { data } = &v1 else { unreachable!() };
+    let egopat3d_data::DatasetSource::V1 { data } = &v1 else {
+        unreachable!()
+    };
     {
         let file = hdf5::File::open_rw(data).unwrap();
         put_1d(&file, "sequences/c/c_1/color/4", b"garbage".as_slice());
@@ -99,7 +120,10 @@ fn an_undecodable_frame_is_cached_as_missing_and_reported() {
     let cache = Cache::new(dir.path().join("cache"));
     assert_eq!(cache.frame(&ds, "c", "c_1", 3, 8).unwrap().len(), 8 * 8 * 3);
     let err = cache.frame(&ds, "c", "c_1", 4, 8).unwrap_err().to_string();
-    assert!(err.contains("sequences/c/c_1/color/4") && err.contains(&data.display().to_string()), "{err}");
+    assert!(
+        err.contains("sequences/c/c_1/color/4") && err.contains(&data.display().to_string()),
+        "{err}"
+    );
 }
 
 fn hand(seed: f32) -> HandLandmarks {
@@ -123,9 +147,19 @@ fn landmarks_round_trip_and_bad_entries_read_as_absent() {
         let lm = RecordingLandmarks {
             frames: BTreeMap::from([(1, Some(hand(0.2))), (2, None), (3, Some(hand(0.7)))]),
         };
-        cache.put_landmarks(&source, "c", "c_1", params, &lm).unwrap();
-        assert_eq!(cache.landmarks(&source, "c", "c_1", params).unwrap(), Some(lm.clone()));
-        assert_eq!(cache.landmarks(&source, "c", "c_1", "mediapipe:full:track:0.5:0.5").unwrap(), None);
+        cache
+            .put_landmarks(&source, "c", "c_1", params, &lm)
+            .unwrap();
+        assert_eq!(
+            cache.landmarks(&source, "c", "c_1", params).unwrap(),
+            Some(lm.clone())
+        );
+        assert_eq!(
+            cache
+                .landmarks(&source, "c", "c_1", "mediapipe:full:track:0.5:0.5")
+                .unwrap(),
+            None
+        );
         assert_eq!(cache.landmarks(&source, "c", "c_2", params).unwrap(), None);
 
         let entries: Vec<PathBuf> = files_in(&root.join("landmarks"));
@@ -136,18 +170,31 @@ fn landmarks_round_trip_and_bad_entries_read_as_absent() {
         std::fs::write(entry, &bytes[..bytes.len() / 2]).unwrap();
         assert_eq!(cache.landmarks(&source, "c", "c_1", params).unwrap(), None);
         // A complete JSON whose header disagrees with its body: absent.
-        let text = String::from_utf8(bytes.clone()).unwrap().replace("\"count\":3", "\"count\":4");
+        let text = String::from_utf8(bytes.clone())
+            .unwrap()
+            .replace("\"count\":3", "\"count\":4");
         std::fs::write(entry, text).unwrap();
         assert_eq!(cache.landmarks(&source, "c", "c_1", params).unwrap(), None);
         // Rewriting restores it.
-        cache.put_landmarks(&source, "c", "c_1", params, &lm).unwrap();
-        assert_eq!(cache.landmarks(&source, "c", "c_1", params).unwrap(), Some(lm));
+        cache
+            .put_landmarks(&source, "c", "c_1", params, &lm)
+            .unwrap();
+        assert_eq!(
+            cache.landmarks(&source, "c", "c_1", params).unwrap(),
+            Some(lm)
+        );
 
         // A NaN landmark is refused and leaves the old entry and no temp file behind.
         let mut bad = hand(0.1);
         bad.xy[3][0] = f32::NAN;
-        let nan = RecordingLandmarks { frames: BTreeMap::from([(1, Some(bad))]) };
-        assert!(cache.put_landmarks(&source, "c", "c_1", params, &nan).is_err());
+        let nan = RecordingLandmarks {
+            frames: BTreeMap::from([(1, Some(bad))]),
+        };
+        assert!(
+            cache
+                .put_landmarks(&source, "c", "c_1", params, &nan)
+                .is_err()
+        );
         assert_eq!(files_in(&root.join("landmarks")), entries);
     }
 }

@@ -41,8 +41,20 @@ fn sources(dir: &std::path::Path) -> [DatasetSource; 2] {
                 |_| identity(),
                 vec![("annotrain", train_rows()), ("annotest", vec![long_row])],
             ),
-            recording("kitchen", "kitchen_2", 8, |_| identity(), vec![("annotest", vec![one])]),
-            recording("kitchen", "kitchen_10", 8, |_| identity(), vec![("annotest", vec![one])]),
+            recording(
+                "kitchen",
+                "kitchen_2",
+                8,
+                |_| identity(),
+                vec![("annotest", vec![one])],
+            ),
+            recording(
+                "kitchen",
+                "kitchen_10",
+                8,
+                |_| identity(),
+                vec![("annotest", vec![one])],
+            ),
             recording(
                 "bathroomCabinet",
                 "bathroomCabinet_1",
@@ -72,7 +84,14 @@ fn train_rules_per_layout() {
     let [v1, v2] = sources(dir.path());
     let v1 = Dataset::open(&v1).unwrap();
     let v2 = Dataset::open(&v2).unwrap();
-    let common: Yielded = vec![(0, A, 1, 5), (2, B, 5, 9), (3, B, 8, 20), (4, A, 30, 35), (5, B, 3, 4), (7, B, 4, 6)];
+    let common: Yielded = vec![
+        (0, A, 1, 5),
+        (2, B, 5, 9),
+        (3, B, 8, 20),
+        (4, A, 30, 35),
+        (5, B, 3, 4),
+        (7, B, 4, 6),
+    ];
     let mut v2_expected = common.clone();
     v2_expected.insert(1, (0, B, 5, 12));
     v2_expected.insert(2, (1, B, 32, 35));
@@ -100,17 +119,28 @@ fn train_rules_per_layout() {
                 SkipReason::BeyondRecording {
                     what: "odometry index",
                     index: 40,
-                    path: "sequences/kitchen/kitchen_1/transformation/odometry/odometry40".to_string()
+                    path: "sequences/kitchen/kitchen_1/transformation/odometry/odometry40"
+                        .to_string()
                 }
             ),
             (5, A, SkipReason::Empty),
             (6, A, behind(0.0)),
             (6, B, behind(-0.2)),
-            (7, A, SkipReason::NotFrameIndex { column: 0, value: 1.5 }),
+            (
+                7,
+                A,
+                SkipReason::NotFrameIndex {
+                    column: 0,
+                    value: 1.5
+                }
+            ),
         ]
     );
     // Every half of every row is either yielded or listed, never dropped silently.
-    assert_eq!(index.clips.len() + index.skipped.len(), 2 * train_rows().len());
+    assert_eq!(
+        index.clips.len() + index.skipped.len(),
+        2 * train_rows().len()
+    );
     let clip = &index.clips[0];
     assert_eq!((clip.target, clip.len()), ([0.1, 0.2, 0.5], 4));
     assert_eq!(clip.frames().collect::<Vec<_>>(), vec![2, 3, 4, 5]);
@@ -140,7 +170,10 @@ fn test_splits_are_uncapped_and_in_key_order() {
             ]
         );
         assert!(index.skipped.is_empty());
-        assert_eq!(ds.splits(), vec!["annotrain", "annotest", "annotest_unseen_v1"]);
+        assert_eq!(
+            ds.splits(),
+            vec!["annotrain", "annotest", "annotest_unseen_v1"]
+        );
         let unseen = ds.clips("annotest_unseen_v1").unwrap();
         assert_eq!(unseen.clips.len(), 2);
         assert_eq!(unseen.clips[0].scene, "bathroomCabinet");
@@ -154,6 +187,9 @@ fn missing_split_is_an_error_naming_file_and_path() {
         let ds = Dataset::open(&source).unwrap();
         let err = ds.clips("annovalidate").unwrap_err().to_string();
         assert!(err.contains("missing group `annovalidate`"), "{err}");
-        assert!(err.contains(&ds.annotations_file().display().to_string()), "{err}");
+        assert!(
+            err.contains(&ds.annotations_file().display().to_string()),
+            "{err}"
+        );
     }
 }

@@ -79,15 +79,29 @@ fn write_annotations(file: &hdf5::File, recs: &[Recording]) {
     }
 }
 
-fn write_frames_and_odometry(frames: &hdf5::File, meta: &hdf5::File, layout: Layout, recs: &[Recording]) {
+fn write_frames_and_odometry(
+    frames: &hdf5::File,
+    meta: &hdf5::File,
+    layout: Layout,
+    recs: &[Recording],
+) {
     for r in recs {
         group(frames, &layout.color_group(r.scene, r.recording));
         for (i, bytes) in r.frames.iter().enumerate() {
-            put_1d(frames, &layout.color_path(r.scene, r.recording, i + 1), bytes);
+            put_1d(
+                frames,
+                &layout.color_path(r.scene, r.recording, i + 1),
+                bytes,
+            );
         }
         group(meta, &layout.odometry_group(r.scene, r.recording));
         for (k, m) in r.odometry.iter().enumerate() {
-            put_f64(meta, &layout.odometry_path(r.scene, r.recording, k), &[4, 4], &flat(m));
+            put_f64(
+                meta,
+                &layout.odometry_path(r.scene, r.recording, k),
+                &[4, 4],
+                &flat(m),
+            );
         }
     }
 }
@@ -101,7 +115,12 @@ pub fn write_v1(dir: &Path, recs: &[Recording]) -> DatasetSource {
     for r in recs {
         if !r.imu.is_empty() {
             let rows: Vec<f64> = r.imu.iter().flatten().copied().collect();
-            put_f64(&file, &Layout::imu_path(r.scene, r.recording), &[r.imu.len(), 7], &rows);
+            put_f64(
+                &file,
+                &Layout::imu_path(r.scene, r.recording),
+                &[r.imu.len(), 7],
+                &rows,
+            );
         }
     }
     write_annotations(&file, recs);

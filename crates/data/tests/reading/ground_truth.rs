@@ -66,9 +66,27 @@ fn chained_odometry_matches_closed_forms_in_both_layouts() {
         [0.0, 1.0, 19.0, 0.1, 0.1, 0.5, 0.2, -0.3, 0.7],
     ];
     let recs = [
-        recording("screw", "screw_1", 24, screw, vec![("annotest", rows.clone())]),
-        recording("translation", "translation_1", 24, translation, vec![("annotest", rows.clone())]),
-        recording("rotation", "rotation_1", 24, rotation, vec![("annotest", rows)]),
+        recording(
+            "screw",
+            "screw_1",
+            24,
+            screw,
+            vec![("annotest", rows.clone())],
+        ),
+        recording(
+            "translation",
+            "translation_1",
+            24,
+            translation,
+            vec![("annotest", rows.clone())],
+        ),
+        recording(
+            "rotation",
+            "rotation_1",
+            24,
+            rotation,
+            vec![("annotest", rows)],
+        ),
     ];
     for source in write_both(dir.path(), &recs) {
         let ds = Dataset::open(&source).unwrap();
@@ -96,7 +114,13 @@ fn chained_odometry_matches_closed_forms_in_both_layouts() {
 fn ground_truth_of_a_clip_beyond_the_odometry_names_the_path() {
     let dir = tempfile::tempdir().unwrap();
     let row = [1.0, 2.0, 4.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0];
-    let recs = [recording("screw", "screw_1", 6, screw, vec![("annotest", vec![row])])];
+    let recs = [recording(
+        "screw",
+        "screw_1",
+        6,
+        screw,
+        vec![("annotest", vec![row])],
+    )];
     for source in write_both(dir.path(), &recs) {
         let ds = Dataset::open(&source).unwrap();
         let clip = Clip {
@@ -110,9 +134,19 @@ fn ground_truth_of_a_clip_beyond_the_odometry_names_the_path() {
             part: egopat3d_data::ClipPart::A,
         };
         let err = ds.ground_truth(&clip).unwrap_err().to_string();
-        assert!(err.contains(&ds.odometry_path("screw", "screw_1", 6)), "{err}");
-        assert!(err.contains("odometry index 6 is beyond the recording"), "{err}");
-        let backwards = Clip { start: 5, end: 2, ..clip };
+        assert!(
+            err.contains(&ds.odometry_path("screw", "screw_1", 6)),
+            "{err}"
+        );
+        assert!(
+            err.contains("odometry index 6 is beyond the recording"),
+            "{err}"
+        );
+        let backwards = Clip {
+            start: 5,
+            end: 2,
+            ..clip
+        };
         let err = ds.ground_truth(&backwards).unwrap_err().to_string();
         assert!(err.contains("annotest/screw/screw_1"), "{err}");
     }

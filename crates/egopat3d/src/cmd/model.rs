@@ -58,8 +58,15 @@ fn summary(s: Summary) -> anyhow::Result<()> {
     let device = Device::default();
     if !s.network {
         let net = BackboneConfig::new(backbone, 1024, s.classifier).init(&device);
-        let what = if s.classifier { "1000-class classifier" } else { "Linear(-> 1024)" };
-        println!("{backbone} ({what}): {} parameters", group(net.parameter_count()));
+        let what = if s.classifier {
+            "1000-class classifier"
+        } else {
+            "Linear(-> 1024)"
+        };
+        println!(
+            "{backbone} ({what}): {} parameters",
+            group(net.parameter_count())
+        );
         return Ok(());
     }
     let heads = match s.heads.as_str() {
@@ -73,8 +80,14 @@ fn summary(s: Summary) -> anyhow::Result<()> {
         .with_hand_input(!s.no_hand)
         .with_heads(heads);
     let head = HeadConfig::new().with_bins(s.bins);
-    let net = config.init(&head, &device).context("building the network")?;
-    let hand = if s.no_hand { "no hand input" } else { "hand input" };
+    let net = config
+        .init(&head, &device)
+        .context("building the network")?;
+    let hand = if s.no_hand {
+        "no hand input"
+    } else {
+        "hand input"
+    };
     println!(
         "EgoPAT3Dv2 network, {backbone}, {hand}, heads {}, D = {}, G = {}: {} parameters",
         s.heads,

@@ -25,7 +25,12 @@ pub struct Args {
 
 /// Runs `egopat3d synth`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let cfg = SynthConfig { preset: args.preset, seed: args.seed, layout: args.layout, out_dir: args.out };
+    let cfg = SynthConfig {
+        preset: args.preset,
+        seed: args.seed,
+        layout: args.layout,
+        out_dir: args.out,
+    };
     let start = std::time::Instant::now();
     let out = generate(&cfg)?;
     print!("{}", report(&out));
@@ -41,10 +46,19 @@ fn report(out: &SynthOutput) -> String {
         s.push('\n');
     };
     match &out.source {
-        DatasetSource::V1 { data } => line(format!("v1 data file:     {}  (use --data)", data.display())),
+        DatasetSource::V1 { data } => line(format!(
+            "v1 data file:     {}  (use --data)",
+            data.display()
+        )),
         DatasetSource::V2 { rgb, annotations } => {
-            line(format!("v2 RGB file:        {}  (use --rgb)", rgb.display()));
-            line(format!("v2 annotation file: {}  (use --annotations)", annotations.display()));
+            line(format!(
+                "v2 RGB file:        {}  (use --rgb)",
+                rgb.display()
+            ));
+            line(format!(
+                "v2 annotation file: {}  (use --annotations)",
+                annotations.display()
+            ));
         }
     }
     line(format!("landmark sidecar:   {}", out.landmarks.display()));
@@ -63,12 +77,18 @@ fn report(out: &SynthOutput) -> String {
     ));
     line(format!("seen scenes:   {}", out.seen_scenes.join(", ")));
     line(format!("unseen scenes: {}", out.unseen_scenes.join(", ")));
-    line(format!("{} recordings, {} colour frames", out.recordings.len(), out.frames));
+    line(format!(
+        "{} recordings, {} colour frames",
+        out.recordings.len(),
+        out.frames
+    ));
     line("clips per split (written / yielded by a loader):".to_string());
     for (split, n) in &out.clips_per_split {
         let usable = out.usable_clips_per_split.get(split).copied().unwrap_or(0);
         let recs = out.recordings.iter().filter(|r| &r.split == split).count();
-        line(format!("  {split:<20} {n:>5} / {usable:<5} ({recs} recordings)"));
+        line(format!(
+            "  {split:<20} {n:>5} / {usable:<5} ({recs} recordings)"
+        ));
     }
     s
 }

@@ -64,6 +64,9 @@ pub struct ResNet {
 }
 
 /// One residual block; the variant name does not appear in torchvision-style keys.
+// Built once per network and never moved in a hot loop, so the variants' size gap is harmless
+// (and the Module derive does not see through a Box).
+#[allow(clippy::large_enum_variant)]
 #[derive(Module, Debug)]
 pub enum ResidualBlock {
     /// torchvision `BasicBlock`.

@@ -113,7 +113,7 @@ impl ModelConfig {
         }
         let t = &self.transformer;
         if self.temporal == Temporal::Transformer
-            && (t.n_heads == 0 || self.width % t.n_heads != 0)
+            && (t.n_heads == 0 || !self.width.is_multiple_of(t.n_heads))
         {
             return Err(ModelError::Config {
                 key: "model.transformer.n_heads",
@@ -135,7 +135,8 @@ impl ModelConfig {
     pub fn init(&self, head: &HeadConfig, device: &Device) -> Result<Egopat3dNet, ModelError> {
         self.validate(head)?;
         let d = self.width;
-        let mlp = |d_input, d_hidden, d_output| MlpConfig::new(d_input, d_hidden, d_output).init(device);
+        let mlp =
+            |d_input, d_hidden, d_output| MlpConfig::new(d_input, d_hidden, d_output).init(device);
         let head_mlp = || mlp(d, 5 * d, head.bins);
         let aux = || self.heads.auxiliary().then(head_mlp);
         Ok(Egopat3dNet {
@@ -144,9 +145,7 @@ impl ModelConfig {
             fine: self.hand_input.then(|| mlp(2 * d, d, d)),
             temporalnet: match self.temporal {
                 Temporal::Lstm => TemporalNet::Lstm(StackedLstmConfig::new(d).init(device)),
-                Temporal::Transformer => {
-                    TemporalNet::Transformer(self.transformer.init(d, device))
-                }
+                Temporal::Transformer => TemporalNet::Transformer(self.transformer.init(d, device)),
             },
             initiala1: mlp(d, 2 * d, d),
             initiala2: mlp(d, 2 * d, d),
@@ -180,10 +179,24 @@ impl Egopat3dNet {
         heads: Heads,
     ) -> Result<ClipOutput, ModelError> {
         let [batch, frames, _, _, _] = images.dims();
-        check_shape("images", &images.dims(), &[None, None, Some(3), None, None], "[B, T, 3, H, W]")?;
-        check_shape("landmarks", &landmarks.dims(), &[Some(batch), Some(frames), Some(LANDMARK_FEATURES)], "[B, T, 42] (B, T as the images)")?;
+        check_shape(
+            "images",
+            &images.dims(),
+            &[None, None, Some(3), None, None],
+            "[B, T, 3, H, W]",
+        )?;
+        check_shape(
+            "landmarks",
+            &landmarks.dims(),
+            &[Some(batch), Some(frames), Some(LANDMARK_FEATURES)],
+            "[B, T, 42] (B, T as the images)",
+        )?;
         if frames == 0 {
-            return Err(ModelError::Shape { what: "images", expected: "at least one frame".into(), got: images.dims().to_vec() });
+            return Err(ModelError::Shape {
+                what: "images",
+                expected: "at least one frame".into(),
+                got: images.dims().to_vec(),
+            });
         }
         let visual = Tensor::stack(
             images
@@ -196,7 +209,8 @@ impl Egopat3dNet {
         let temporal = match &self.temporalnet {
             TemporalNet::Lstm(lstm) => {
                 let first = features.fused.clone().narrow(1, 0, 1).squeeze_dim(1);
-                lstm.forward(features.fused.clone(), self.initial_state(first)).0
+                lstm.forward(features.fused.clone(), self.initial_state(first))
+                    .0
             }
             TemporalNet::Transformer(transformer) => transformer.forward(features.fused.clone()),
         };
@@ -227,8 +241,18 @@ impl Egopat3dNet {
         heads: Heads,
     ) -> Result<(StreamState, StepOutput), ModelError> {
         let [batch, _, _, _] = image.dims();
-        check_shape("image", &image.dims(), &[None, Some(3), None, None], "[B, 3, H, W]")?;
-        check_shape("landmarks", &landmarks.dims(), &[Some(batch), Some(LANDMARK_FEATURES)], "[B, 42] (B as the image)")?;
+        check_shape(
+            "image",
+            &image.dims(),
+            &[None, Some(3), None, None],
+            "[B, 3, H, W]",
+        )?;
+        check_shape(
+            "landmarks",
+            &landmarks.dims(),
+            &[Some(batch), Some(LANDMARK_FEATURES)],
+            "[B, 42] (B as the image)",
+        )?;
         let frame = state.as_ref().map_or(0, |s| s.frame);
         let visual = self.rgb_backbone.forward(image).unsqueeze_dim(1);
         let features = self.fuse_clip(visual, landmarks.unsqueeze_dim(1), frame);
@@ -243,13 +267,20 @@ impl Egopat3dNet {
                 (output.squeeze_dim::<2>(1), TemporalState::Lstm(states))
             }
             (TemporalNet::Transformer(transformer), previous) => {
-                let history = match previous {
-                    Some(TemporalState::Transformer(history)) => Tensor::cat(vec![history, fused], 1),
-                    _ => fused,
+                let mut history = match previous {
+                    Some(TemporalState::Transformer(history)) => history,
+                    _ => Vec::new(),
                 };
-                let [_, seen, _] = history.dims();
-                let output = transformer.forward(history.clone()).narrow(1, seen - 1, 1);
-                (output.squeeze_dim::<2>(1), TemporalState::Transformer(history))
+                history.push(fused);
+                let seen = history.len();
+                let output =
+                    transformer
+                        .forward(Tensor::cat(history.clone(), 1))
+                        .narrow(1, seen - 1, 1);
+                (
+                    output.squeeze_dim::<2>(1),
+                    TemporalState::Transformer(history),
+                )
             }
         };
         let aux = |head: &Option<Mlp>, input: &Tensor<2>| {
@@ -266,7 +297,10 @@ impl Egopat3dNet {
             hand_y: aux(&self.handy, &visual),
             time: aux(&self.time, &temporal),
         };
-        let state = StreamState { frame: frame + 1, temporal: memory };
+        let state = StreamState {
+            frame: frame + 1,
+            temporal: memory,
+        };
         Ok((state, output))
     }
 

@@ -24,8 +24,16 @@ fn head() -> HeadConfig {
 }
 
 fn inputs(batch: usize, frames: usize, device: &Device) -> (Tensor<5>, Tensor<3>) {
-    let images = Tensor::random([batch, frames, 3, SIZE, SIZE], Distribution::Normal(0.0, 1.0), device);
-    let landmarks = Tensor::random([batch, frames, LANDMARK_FEATURES], Distribution::Uniform(0.0, 1.0), device);
+    let images = Tensor::random(
+        [batch, frames, 3, SIZE, SIZE],
+        Distribution::Normal(0.0, 1.0),
+        device,
+    );
+    let landmarks = Tensor::random(
+        [batch, frames, LANDMARK_FEATURES],
+        Distribution::Uniform(0.0, 1.0),
+        device,
+    );
     (images, landmarks)
 }
 
@@ -51,7 +59,9 @@ fn assert_stream_equals_clip(temporal: Temporal) {
     let device = Device::default();
     let net = small(temporal).init(&head(), &device).unwrap();
     let (images, landmarks) = inputs(2, 5, &device);
-    let clip = net.forward_clip(images.clone(), landmarks.clone(), Heads::All).unwrap();
+    let clip = net
+        .forward_clip(images.clone(), landmarks.clone(), Heads::All)
+        .unwrap();
     let steps = streamed(&net, &images, &landmarks);
     let frame = |scores: &Tensor<3>, t: usize| scores.clone().narrow(1, t, 1).squeeze_dim::<2>(1);
     for (t, step) in steps.iter().enumerate() {
@@ -83,15 +93,26 @@ fn transformer_streaming_equals_the_clip_forward() {
 #[test]
 fn first_lstm_state_comes_from_the_initial_mlps_of_u1() {
     let device = Device::default();
-    let net = small(Temporal::Lstm).with_positional_encoding(false).init(&head(), &device).unwrap();
+    let net = small(Temporal::Lstm)
+        .with_positional_encoding(false)
+        .init(&head(), &device)
+        .unwrap();
     let (images, landmarks) = inputs(2, 1, &device);
-    let clip = net.forward_clip(images.clone(), landmarks.clone(), Heads::Twr).unwrap();
+    let clip = net
+        .forward_clip(images.clone(), landmarks.clone(), Heads::Twr)
+        .unwrap();
 
     // u_1 by hand from the parts: fine(v ++ hand(LM)).
     let v = net.rgb_backbone.forward(images.squeeze_dim(1));
     let h = net.hand.as_ref().unwrap().forward(landmarks.squeeze_dim(1));
-    let u = net.fine.as_ref().unwrap().forward(Tensor::cat(vec![v, h], 1));
-    let TemporalNet::Lstm(lstm) = &net.temporalnet else { unreachable!() };
+    let u = net
+        .fine
+        .as_ref()
+        .unwrap()
+        .forward(Tensor::cat(vec![v, h], 1));
+    let TemporalNet::Lstm(lstm) = &net.temporalnet else {
+        unreachable!()
+    };
     let run = |cell: [&Mlp; 2], hidden: [&Mlp; 2]| {
         let mut x = u.clone().unsqueeze_dim::<3>(1);
         for k in 0..2 {
@@ -101,10 +122,16 @@ fn first_lstm_state_comes_from_the_initial_mlps_of_u1() {
         net.x.forward(x.squeeze_dim(1))
     };
     let first = clip.x.squeeze_dim::<2>(1);
-    let wired = run([&net.initiala1, &net.initiala2], [&net.contin1, &net.contin2]);
+    let wired = run(
+        [&net.initiala1, &net.initiala2],
+        [&net.contin1, &net.contin2],
+    );
     assert!(max_diff(first.clone(), wired) < 1e-5);
     // The test can tell: cell and hidden swapped gives another output.
-    let swapped = run([&net.contin1, &net.contin2], [&net.initiala1, &net.initiala2]);
+    let swapped = run(
+        [&net.contin1, &net.contin2],
+        [&net.initiala1, &net.initiala2],
+    );
     assert!(max_diff(first, swapped) > 1e-4);
 }
 
@@ -113,12 +140,23 @@ fn inference_can_skip_the_auxiliary_heads_and_ablations_drop_modules() {
     let device = Device::default();
     let net = small(Temporal::Lstm).init(&head(), &device).unwrap();
     let (images, landmarks) = inputs(1, 2, &device);
-    let out = net.forward_clip(images.clone(), landmarks.clone(), Heads::Twr).unwrap();
+    let out = net
+        .forward_clip(images.clone(), landmarks.clone(), Heads::Twr)
+        .unwrap();
     assert!(out.hand_x.is_none() && out.hand_y.is_none() && out.time.is_none());
     assert_eq!(out.x.dims(), [1, 2, G]);
 
-    let ablated = small(Temporal::Lstm).with_hand_input(false).with_heads(Heads::Twr).init(&head(), &device).unwrap();
-    assert!(ablated.hand.is_none() && ablated.fine.is_none() && ablated.handx.is_none() && ablated.time.is_none());
+    let ablated = small(Temporal::Lstm)
+        .with_hand_input(false)
+        .with_heads(Heads::Twr)
+        .init(&head(), &device)
+        .unwrap();
+    assert!(
+        ablated.hand.is_none()
+            && ablated.fine.is_none()
+            && ablated.handx.is_none()
+            && ablated.time.is_none()
+    );
     let out = ablated.forward_clip(images, landmarks, Heads::All).unwrap();
     assert!(out.time.is_none());
 }
@@ -129,9 +167,26 @@ fn wrong_shapes_and_configs_are_errors() {
     let net = small(Temporal::Lstm).init(&head(), &device).unwrap();
     let (images, _) = inputs(1, 2, &device);
     let landmarks = Tensor::zeros([1, 2, 40], &device);
-    assert!(matches!(net.forward_clip(images, landmarks, Heads::All), Err(ModelError::Shape { what: "landmarks", .. })));
-    assert!(small(Temporal::Lstm).with_width(15).init(&head(), &device).is_err());
-    assert!(small(Temporal::Transformer).with_positional_encoding(false).with_width(18).init(&head(), &device).is_err());
+    assert!(matches!(
+        net.forward_clip(images, landmarks, Heads::All),
+        Err(ModelError::Shape {
+            what: "landmarks",
+            ..
+        })
+    ));
+    assert!(
+        small(Temporal::Lstm)
+            .with_width(15)
+            .init(&head(), &device)
+            .is_err()
+    );
+    assert!(
+        small(Temporal::Transformer)
+            .with_positional_encoding(false)
+            .with_width(18)
+            .init(&head(), &device)
+            .is_err()
+    );
 }
 
 #[test]
@@ -139,7 +194,9 @@ fn training_mode_uses_per_frame_batch_statistics_and_gradients_reach_every_part(
     let device = Device::default().autodiff();
     let net = small(Temporal::Lstm).init(&head(), &device).unwrap();
     let (images, landmarks) = inputs(3, 2, &device);
-    let out = net.forward_clip(images.clone(), landmarks.clone(), Heads::All).unwrap();
+    let out = net
+        .forward_clip(images.clone(), landmarks.clone(), Heads::All)
+        .unwrap();
     // Frame 0's hand heads see only frame 0 (v_0 and its own BatchNorm batch).
     let (images2, _) = inputs(3, 2, &device);
     let images2 = Tensor::cat(vec![images.narrow(1, 0, 1), images2.narrow(1, 1, 1)], 1);
@@ -147,7 +204,12 @@ fn training_mode_uses_per_frame_batch_statistics_and_gradients_reach_every_part(
     let first = |t: &Option<Tensor<3>>| t.clone().unwrap().narrow(1, 0, 1);
     assert!(max_diff(first(&out.hand_x), first(&out2.hand_x)) < 1e-6);
     // ... which folding frames into one BatchNorm batch would break.
-    assert!(max_diff(out.hand_x.clone().unwrap().narrow(1, 1, 1), out2.hand_x.unwrap().narrow(1, 1, 1)) > 1e-4);
+    assert!(
+        max_diff(
+            out.hand_x.clone().unwrap().narrow(1, 1, 1),
+            out2.hand_x.unwrap().narrow(1, 1, 1)
+        ) > 1e-4
+    );
 
     let loss = (out.x.sum() + out.hand_x.unwrap().sum() + out.time.unwrap().sum()).backward();
     let backbone_head = match &net.rgb_backbone {
@@ -160,8 +222,13 @@ fn training_mode_uses_per_frame_batch_statistics_and_gradients_reach_every_part(
         ("initiala1", net.initiala1.fc1.weight.val()),
         ("contin2", net.contin2.fc2.weight.val()),
     ] {
-        let grad = weight.grad(&loss).unwrap_or_else(|| panic!("no gradient for {name}"));
-        assert!(grad.abs().sum().into_scalar::<f32>() > 0.0, "zero gradient for {name}");
+        let grad = weight
+            .grad(&loss)
+            .unwrap_or_else(|| panic!("no gradient for {name}"));
+        assert!(
+            grad.abs().sum().into_scalar::<f32>() > 0.0,
+            "zero gradient for {name}"
+        );
     }
     // The running statistics moved (momentum 0.1 from mean 0).
     let mean = net.x.norm.running_mean.value_sync();
@@ -182,17 +249,26 @@ fn parameter_counts_match_the_reference_module() {
         (BackboneName::Resnet101, true, Heads::All, 276_604_992),
     ];
     for (backbone, hand_input, heads, want) in rows {
-        let config = ModelConfig::new().with_backbone(backbone).with_hand_input(hand_input).with_heads(heads);
+        let config = ModelConfig::new()
+            .with_backbone(backbone)
+            .with_hand_input(hand_input)
+            .with_heads(heads);
         let net = config.init(&HeadConfig::new(), &device).unwrap();
         // Burn's num_params also counts BatchNorm running statistics (torch buffers); ConvNeXt has
         // none of its own, so the difference is exactly the network's BatchNorm1d buffers.
         if backbone == BackboneName::ConvnextTiny {
-            assert_eq!(net.num_params() - net.parameter_count(), 2 * batch_norm_features(&config));
+            assert_eq!(
+                net.num_params() - net.parameter_count(),
+                2 * batch_norm_features(&config)
+            );
         }
-        assert_eq!(net.parameter_count(), want, "{backbone} hand={hand_input} {heads:?}");
+        assert_eq!(
+            net.parameter_count(),
+            want,
+            "{backbone} hand={hand_input} {heads:?}"
+        );
     }
 }
-
 
 /// Features of every BatchNorm1d outside the backbone (their running mean and var are buffers).
 fn batch_norm_features(config: &ModelConfig) -> usize {

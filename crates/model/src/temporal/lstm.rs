@@ -24,12 +24,11 @@ impl StackedLstmConfig {
     /// Builds the stack with torch's initialisation, uniform +-1/sqrt(D) for every weight and bias.
     pub fn init(&self, device: &Device) -> StackedLstm {
         let bound = 1.0 / (self.width as f64).sqrt();
-        let config = LstmConfig::new(self.width, self.width, true).with_initializer(
-            Initializer::Uniform {
+        let config =
+            LstmConfig::new(self.width, self.width, true).with_initializer(Initializer::Uniform {
                 min: -bound,
                 max: bound,
-            },
-        );
+            });
         StackedLstm {
             layers: (0..LSTM_LAYERS).map(|_| config.init(device)).collect(),
         }

@@ -34,6 +34,6 @@ pub enum TemporalNet {
 pub enum TemporalState {
     /// (cell, hidden) of each LSTM layer, [B, D] each.
     Lstm(Vec<LstmState<2>>),
-    /// The fused features of every frame so far, [B, t, D].
-    Transformer(Tensor<3>),
+    /// The fused features of every frame so far, [B, 1, D] each.
+    Transformer(Vec<Tensor<3>>),
 }

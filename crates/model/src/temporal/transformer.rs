@@ -2,7 +2,9 @@
 //! encoder with a causal ("no peek") mask.
 
 use burn::nn::attention::generate_autoregressive_mask;
-use burn::nn::transformer::{TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput};
+use burn::nn::transformer::{
+    TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput,
+};
 use burn::nn::{Dropout, DropoutConfig};
 use burn::prelude::*;
 
