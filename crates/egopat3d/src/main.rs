@@ -32,6 +32,8 @@ enum Command {
     Table(cmd::table::Args),
     /// MediaPipe Hands on one image: landmarks as text or JSON, optionally drawn.
     Hands(cmd::hands::Args),
+    /// MediaPipe Hands over every frame the loader uses, with tracking, into the landmark cache.
+    Landmarks(cmd::landmarks::Args),
 }
 
 fn main() {
@@ -53,6 +55,7 @@ fn main() {
         Command::Test(a) => cmd::test::run(a),
         Command::Table(a) => cmd::table::run(a),
         Command::Hands(a) => cmd::hands::run(a),
+        Command::Landmarks(a) => cmd::landmarks::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

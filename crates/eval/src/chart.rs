@@ -80,7 +80,11 @@ fn font_ready(font: &Path) -> bool {
     true
 }
 
-fn draw(results: &[EvalResult], buf: &mut [u8], with_text: bool) -> std::result::Result<(), String> {
+fn draw(
+    results: &[EvalResult],
+    buf: &mut [u8],
+    with_text: bool,
+) -> std::result::Result<(), String> {
     let err = |e: &dyn std::fmt::Display| e.to_string();
     let root = BitMapBackend::with_buffer(buf, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
@@ -92,7 +96,10 @@ fn draw(results: &[EvalResult], buf: &mut [u8], with_text: bool) -> std::result:
     // room above the tallest bar for its value label and the legend (one line per folder)
     let headroom = 1.12 + 0.06 * results.len() as f64;
     let mut builder = ChartBuilder::on(&root);
-    builder.margin(20).x_label_area_size(50).y_label_area_size(70);
+    builder
+        .margin(20)
+        .x_label_area_size(50)
+        .y_label_area_size(70);
     if with_text {
         builder.caption(
             "Error per stage of normalized time (Overall in brackets)",
@@ -129,7 +136,9 @@ fn draw(results: &[EvalResult], buf: &mut [u8], with_text: bool) -> std::result:
             .map_err(|e| err(&e))?;
         if with_text {
             bars.label(format!("{} [{:.2}]", r.name, r.overall))
-                .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], color.filled()));
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 6), (x + 14, y + 6)], color.filled())
+                });
             if results.len() <= 3 {
                 let size = if results.len() == 1 { 16 } else { 13 };
                 let style = TextStyle::from((FONT, size).into_font())
@@ -151,8 +160,12 @@ fn draw(results: &[EvalResult], buf: &mut [u8], with_text: bool) -> std::result:
         let style = TextStyle::from((FONT, 18).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
         for b in 0..STAGES {
             let (x, y) = chart.backend_coord(&(b as f64 + 0.5, 0.0));
-            root.draw(&Text::new(format!("{}-{}%", b * 10, b * 10 + 10), (x, y + 8), style.clone()))
-                .map_err(|e| err(&e))?;
+            root.draw(&Text::new(
+                format!("{}-{}%", b * 10, b * 10 + 10),
+                (x, y + 8),
+                style.clone(),
+            ))
+            .map_err(|e| err(&e))?;
         }
         chart
             .configure_series_labels()

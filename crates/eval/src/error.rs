@@ -6,11 +6,10 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
     /// A file or folder could not be read, written or listed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A results folder that holds no `{scene}/{recording}/{start}-{end}.txt` files.
     #[error(
@@ -63,11 +62,10 @@ pub enum EvalError {
     #[error("{path}: chart: {message}")]
     Chart { path: PathBuf, message: String },
     /// A report could not be serialized.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Json {
         path: PathBuf,
-        #[source]
-        source: serde_json::Error,
+        error: serde_json::Error,
     },
 }
 
@@ -77,5 +75,5 @@ pub type Result<T> = std::result::Result<T, EvalError>;
 /// Wraps an I/O error with the path it concerns.
 pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> EvalError {
     let path = path.into();
-    move |source| EvalError::Io { path, source }
+    move |error| EvalError::Io { path, error }
 }

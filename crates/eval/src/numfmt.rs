@@ -52,7 +52,11 @@ fn split_exponent(s: &str) -> (&str, i32) {
 
 /// A C-style exponent: sign and at least two digits (`+05`, `-12`, `+308`).
 fn c_exponent(exp: i32) -> String {
-    format!("{}{:02}", if exp < 0 { '-' } else { '+' }, exp.unsigned_abs())
+    format!(
+        "{}{:02}",
+        if exp < 0 { '-' } else { '+' },
+        exp.unsigned_abs()
+    )
 }
 
 fn non_finite(x: f64) -> &'static str {

@@ -71,7 +71,10 @@ impl LabelBox {
             let gt = source.clip_ground_truth(clip)?;
             if let Some(i) = gt.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
                 return Err(EvalError::BadClip {
-                    what: format!("{}/{}/{}-{}", clip.scene, clip.recording, clip.start, clip.end),
+                    what: format!(
+                        "{}/{}/{}-{}",
+                        clip.scene, clip.recording, clip.start, clip.end
+                    ),
                     message: format!("ground truth row {} is not finite", i + 1),
                 });
             }
@@ -90,9 +93,9 @@ impl LabelBox {
     }
 
     fn include(&mut self, p: &[f64; 3]) {
-        for k in 0..3 {
-            self.min[k] = self.min[k].min(p[k]);
-            self.max[k] = self.max[k].max(p[k]);
+        for ((lo, hi), v) in self.min.iter_mut().zip(&mut self.max).zip(p) {
+            *lo = lo.min(*v);
+            *hi = hi.max(*v);
         }
     }
 }
@@ -147,14 +150,26 @@ pub fn run_random_baseline(
 ) -> Result<RandomRun> {
     clear_results(dir, overwrite)?;
     let bbox = LabelBox::of_split(source, TRAIN_SPLIT)?;
-    tracing::info!("Random baseline box of {TRAIN_SPLIT} labels: min {:?}, max {:?}", bbox.min, bbox.max);
+    tracing::info!(
+        "Random baseline box of {TRAIN_SPLIT} labels: min {:?}, max {:?}",
+        bbox.min,
+        bbox.max
+    );
     let mut baseline = RandomBaseline::new(bbox, seed)?;
     let clips = source.split_clips(split)?;
     let bar = progress_bar(clips.len() as u64, "Random baseline");
     for clip in &clips {
         let gt = source.clip_ground_truth(clip)?;
         let preds = baseline.predict(gt.len());
-        write_clip_result(dir, &clip.scene, &clip.recording, clip.start, clip.end, &preds, &gt)?;
+        write_clip_result(
+            dir,
+            &clip.scene,
+            &clip.recording,
+            clip.start,
+            clip.end,
+            &preds,
+            &gt,
+        )?;
         bar.inc(1);
     }
     bar.finish_and_clear();

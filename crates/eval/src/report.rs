@@ -40,7 +40,10 @@ pub fn json_lines(results: &[EvalResult]) -> String {
 
 /// CSV with a header: `name,10%,...,100%,overall,recordings,clips`, full precision.
 pub fn csv_table(results: &[EvalResult]) -> String {
-    let mut out = format!("name,{},overall,recordings,clips\n", stage_labels().join(","));
+    let mut out = format!(
+        "name,{},overall,recordings,clips\n",
+        stage_labels().join(",")
+    );
     for r in results {
         let stages: Vec<String> = r.stages.iter().map(f64::to_string).collect();
         out += &format!(
@@ -75,9 +78,9 @@ pub fn write_reports(results: &[EvalResult], out: &Path) -> Result<ReportFiles> 
         png: out.join("eval.png"),
     };
     write_atomic(&files.csv, csv_table(results).as_bytes())?;
-    let json = serde_json::to_vec_pretty(results).map_err(|source| EvalError::Json {
+    let json = serde_json::to_vec_pretty(results).map_err(|error| EvalError::Json {
         path: files.json.clone(),
-        source,
+        error,
     })?;
     write_atomic(&files.json, &json)?;
     write_chart(results, &files.png)?;

@@ -8,6 +8,9 @@ use crate::atomic::write_atomic;
 use crate::error::{EvalError, Result, io};
 use crate::numfmt::{python_float, savetxt_float};
 
+/// Rows of `x, y, z` points, one per frame (metres).
+pub type Points = Vec<[f64; 3]>;
+
 /// One clip's pair of files in a result folder.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ClipFiles {
@@ -55,8 +58,15 @@ pub fn write_clip_result(
     }
     let rows = preds.iter().chain(gt);
     if let Some(i) = rows.clone().position(|p| p.iter().any(|v| !v.is_finite())) {
-        let which = if i < preds.len() { "prediction" } else { "ground truth" };
-        return Err(bad(format!("{which} row {} is not finite", i % preds.len() + 1)));
+        let which = if i < preds.len() {
+            "prediction"
+        } else {
+            "ground truth"
+        };
+        return Err(bad(format!(
+            "{which} row {} is not finite",
+            i % preds.len() + 1
+        )));
     }
     let folder = dir.join(scene).join(recording);
     std::fs::create_dir_all(&folder).map_err(io(&folder))?;
@@ -68,8 +78,14 @@ pub fn write_clip_result(
         .iter()
         .map(|r| format!("{}\n", r.map(python_float).join(",")))
         .collect();
-    write_atomic(&folder.join(format!("{start}-{end}_gt.txt")), gt_text.as_bytes())?;
-    write_atomic(&folder.join(format!("{start}-{end}.txt")), pred_text.as_bytes())
+    write_atomic(
+        &folder.join(format!("{start}-{end}_gt.txt")),
+        gt_text.as_bytes(),
+    )?;
+    write_atomic(
+        &folder.join(format!("{start}-{end}.txt")),
+        pred_text.as_bytes(),
+    )
 }
 
 /// Every clip of a result folder, sorted by scene, recording, start, end. Only
@@ -116,7 +132,7 @@ pub fn list_clips(dir: &Path) -> Result<Vec<ClipFiles>> {
 }
 
 /// Reads a clip's predictions and ground truth; they must have the same number of rows.
-pub fn read_clip(clip: &ClipFiles) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+pub fn read_clip(clip: &ClipFiles) -> Result<(Points, Points)> {
     let pred = read_predictions(&clip.pred)?;
     let gt = read_ground_truth(&clip.gt)?;
     if pred.len() != gt.len() {
@@ -133,7 +149,7 @@ pub fn read_clip(clip: &ClipFiles) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
 /// Reads a prediction file as eval.py's `extract_predictxyz` does: each line split on `,`, the
 /// first three fields parsed; lines with fewer than three fields are dropped when they trail the
 /// data (eval.py's "extra number at the end"), an error anywhere else (eval.py would misalign rows).
-pub fn read_predictions(path: &Path) -> Result<Vec<[f64; 3]>> {
+pub fn read_predictions(path: &Path) -> Result<Points> {
     let text = std::fs::read_to_string(path).map_err(io(path))?;
     let mut rows = Vec::new();
     let mut short_line = None;
@@ -144,19 +160,26 @@ pub fn read_predictions(path: &Path) -> Result<Vec<[f64; 3]>> {
             continue;
         }
         if let Some(line) = short_line {
-            return Err(parse_error(path, line, "fewer than 3 comma-separated fields"));
+            return Err(parse_error(
+                path,
+                line,
+                "fewer than 3 comma-separated fields",
+            ));
         }
         rows.push(parse_row(path, k + 1, &fields[..3])?);
     }
     if let Some(line) = short_line {
-        tracing::warn!("{}:{line}: trailing line with fewer than 3 fields ignored", path.display());
+        tracing::warn!(
+            "{}:{line}: trailing line with fewer than 3 fields ignored",
+            path.display()
+        );
     }
     non_empty(path, rows)
 }
 
 /// Reads a ground-truth file as `numpy.loadtxt` does by default: whitespace-separated, `#` starts
 /// a comment, blank lines skipped; every row must hold exactly 3 numbers.
-pub fn read_ground_truth(path: &Path) -> Result<Vec<[f64; 3]>> {
+pub fn read_ground_truth(path: &Path) -> Result<Points> {
     let text = std::fs::read_to_string(path).map_err(io(path))?;
     let mut rows = Vec::new();
     for (k, line) in text.lines().enumerate() {
@@ -165,7 +188,13 @@ pub fn read_ground_truth(path: &Path) -> Result<Vec<[f64; 3]>> {
         match fields.len() {
             0 => continue,
             3 => rows.push(parse_row(path, k + 1, &fields)?),
-            n => return Err(parse_error(path, k + 1, &format!("{n} columns, expected 3"))),
+            n => {
+                return Err(parse_error(
+                    path,
+                    k + 1,
+                    &format!("{n} columns, expected 3"),
+                ));
+            }
         }
     }
     non_empty(path, rows)
@@ -194,7 +223,7 @@ fn parse_error(path: &Path, line: usize, message: &str) -> EvalError {
     }
 }
 
-fn non_empty(path: &Path, rows: Vec<[f64; 3]>) -> Result<Vec<[f64; 3]>> {
+fn non_empty(path: &Path, rows: Points) -> Result<Points> {
     if rows.is_empty() {
         return Err(EvalError::Empty {
             path: path.to_path_buf(),
@@ -213,7 +242,10 @@ fn clip_name(path: &Path) -> Option<(usize, usize)> {
 
 fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut entries = std::fs::read_dir(dir)
-        .and_then(|rd| rd.map(|e| e.map(|e| e.path())).collect::<std::io::Result<Vec<_>>>())
+        .and_then(|rd| {
+            rd.map(|e| e.map(|e| e.path()))
+                .collect::<std::io::Result<Vec<_>>>()
+        })
         .map_err(io(dir))?;
     entries.sort();
     Ok(entries)

@@ -1,13 +1,15 @@
 //! The protocol against hand-computed fixtures (eval.py's formula worked out by hand).
 
+use egopat3d_eval::overall;
 use egopat3d_eval::protocol::{
     STAGES, clip_stages, frame_errors, in_stage, mean_stages, normalized_time, stage_weights,
 };
-use egopat3d_eval::overall;
 
 #[test]
 fn paper_row_gives_overall_14_98() {
-    let row = [20.36, 19.07, 18.34, 17.43, 15.66, 13.68, 11.57, 9.67, 7.50, 6.60];
+    let row = [
+        20.36, 19.07, 18.34, 17.43, 15.66, 13.68, 11.57, 9.67, 7.50, 6.60,
+    ];
     // w_b = 2 - b/9 = (18 - b)/9 and sum w = 15, so Overall = sum s_b (18 - b) / 135:
     // 366.48 + 324.19 + 293.44 + 261.45 + 219.24 + 177.84 + 138.84 + 106.37 + 75.00 + 59.40
     let by_hand = 2022.25 / 135.0; // 14.9796...
@@ -57,7 +59,9 @@ fn clip_of_115_frames_with_errors_5i() {
     // pred = gt + (3i, 0, 4i) gives e_i = 5i exactly. x_i = i/114; stage b holds
     // 11.4 b <= i <= 11.4 (b + 1), i.e. i in:
     // 0..=11, 12..=22, 23..=34, 35..=45, 46..=57, 57..=68, 69..=79, 80..=91, 92..=102, 103..=114
-    let gt: Vec<[f64; 3]> = (0..115).map(|i| [0.5, -1.0, 2.0 + i as f64 * 0.01]).collect();
+    let gt: Vec<[f64; 3]> = (0..115)
+        .map(|i| [0.5, -1.0, 2.0 + i as f64 * 0.01])
+        .collect();
     let pred: Vec<[f64; 3]> = gt
         .iter()
         .enumerate()
@@ -82,7 +86,11 @@ fn clip_of_115_frames_with_errors_5i() {
     for b in 0..STAGES {
         let got = stages[b].unwrap_or(f64::NAN);
         // gt z = 2 + 0.01 i is inexact, so e_i is 5i to within rounding
-        assert!((got - by_hand[b]).abs() < 1e-9, "stage {b}: {got} vs {}", by_hand[b]);
+        assert!(
+            (got - by_hand[b]).abs() < 1e-9,
+            "stage {b}: {got} vs {}",
+            by_hand[b]
+        );
     }
 }
 

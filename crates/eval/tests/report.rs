@@ -3,7 +3,10 @@
 use egopat3d_eval::{EvalResult, csv_table, json_lines, markdown_table, write_reports};
 
 fn result(name: &str, scale: f64) -> EvalResult {
-    let stages = [20.36, 19.07, 18.34, 17.43, 15.66, 13.68, 11.57, 9.67, 7.50, 6.60].map(|v| v * scale);
+    let stages = [
+        20.36, 19.07, 18.34, 17.43, 15.66, 13.68, 11.57, 9.67, 7.50, 6.60,
+    ]
+    .map(|v| v * scale);
     EvalResult {
         name: name.into(),
         stages,
@@ -33,7 +36,10 @@ fn markdown_has_one_row_per_folder_with_two_decimals() {
 fn json_lines_and_csv_carry_every_field() {
     let rs = [result("a", 1.0), result("b,c", 0.5)];
     let j = json_lines(&rs);
-    let objs: Vec<serde_json::Value> = j.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let objs: Vec<serde_json::Value> = j
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
     assert_eq!(objs.len(), 2);
     assert_eq!(objs[0]["name"], "a");
     assert_eq!(objs[0]["stages"].as_array().unwrap().len(), 10);
@@ -43,7 +49,10 @@ fn json_lines_and_csv_carry_every_field() {
     assert!((objs[0]["overall"].as_f64().unwrap() - 14.9796).abs() < 1e-4);
     let c = csv_table(&rs);
     let rows: Vec<&str> = c.lines().collect();
-    assert_eq!(rows[0], "name,10%,20%,30%,40%,50%,60%,70%,80%,90%,100%,overall,recordings,clips");
+    assert_eq!(
+        rows[0],
+        "name,10%,20%,30%,40%,50%,60%,70%,80%,90%,100%,overall,recordings,clips"
+    );
     assert!(rows[1].starts_with("a,20.36,19.07,"));
     assert!(rows[2].starts_with("\"b,c\",10.18,"));
     assert!(rows[2].ends_with(",3,17"));
@@ -52,13 +61,26 @@ fn json_lines_and_csv_carry_every_field() {
 #[test]
 fn reports_are_written_and_the_chart_is_a_real_png() {
     let dir = tempfile::tempdir().unwrap();
-    let rs = [result("EgoPAT3Dv2", 1.0), result("Random", 1.6), result("third", 0.7)];
+    let rs = [
+        result("EgoPAT3Dv2", 1.0),
+        result("Random", 1.6),
+        result("third", 0.7),
+    ];
     let files = write_reports(&rs, &dir.path().join("out")).unwrap();
-    let back: Vec<EvalResult> = serde_json::from_slice(&std::fs::read(&files.json).unwrap()).unwrap();
+    let back: Vec<EvalResult> =
+        serde_json::from_slice(&std::fs::read(&files.json).unwrap()).unwrap();
     assert_eq!(back.len(), 3);
     for (b, r) in back.iter().zip(&rs) {
-        assert_eq!((&b.name, b.recordings, b.clips), (&r.name, r.recordings, r.clips));
-        assert!(b.stages.iter().zip(&r.stages).all(|(x, y)| (x - y).abs() < 1e-12));
+        assert_eq!(
+            (&b.name, b.recordings, b.clips),
+            (&r.name, r.recordings, r.clips)
+        );
+        assert!(
+            b.stages
+                .iter()
+                .zip(&r.stages)
+                .all(|(x, y)| (x - y).abs() < 1e-12)
+        );
         assert!((b.overall - r.overall).abs() < 1e-12);
     }
     assert_eq!(std::fs::read_to_string(&files.csv).unwrap(), csv_table(&rs));
@@ -66,6 +88,9 @@ fn reports_are_written_and_the_chart_is_a_real_png() {
     assert_eq!(img.dimensions(), (1400, 700));
     // the three series colours (tab10 blue, orange, green) are all drawn
     for c in [[31, 119, 180], [255, 127, 14], [44, 160, 44]] {
-        assert!(img.pixels().filter(|p| p.0 == c).count() > 1000, "colour {c:?}");
+        assert!(
+            img.pixels().filter(|p| p.0 == c).count() > 1000,
+            "colour {c:?}"
+        );
     }
 }

@@ -2,8 +2,8 @@
 
 use std::path::Path;
 
-use egopat3d_eval::{EvalError, evaluate_dir, read_clip, list_clips, write_clip_result};
 use egopat3d_eval::result_folder::{read_ground_truth, read_predictions};
+use egopat3d_eval::{EvalError, evaluate_dir, list_clips, read_clip, write_clip_result};
 
 fn write(path: &Path, text: &str) {
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();
@@ -35,7 +35,10 @@ fn writer_uses_savetxt_and_python_float_formats() {
     assert_eq!(p, pred.to_vec());
     assert_eq!(g, gt.to_vec());
     // no temp files left behind
-    let names: Vec<_> = std::fs::read_dir(&folder).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let names: Vec<_> = std::fs::read_dir(&folder)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(names.len(), 2, "{names:?}");
 }
 
@@ -44,7 +47,10 @@ fn reads_what_the_authors_code_writes() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("bathroomCabinet/bathroomCabinet_1");
     // test_DDP.py: str(float(x)) joined by ',' ; a trailing stray number as eval.py tolerates
-    write(&rec.join("5-8.txt"), "0.1,0.2,0.3\n-1e-05,2.5,3.0\n0.0,0.0,1.0\n0.5\n");
+    write(
+        &rec.join("5-8.txt"),
+        "0.1,0.2,0.3\n-1e-05,2.5,3.0\n0.0,0.0,1.0\n0.5\n",
+    );
     // np.savetxt default, plus a comment and blank line np.loadtxt would skip
     write(
         &rec.join("5-8_gt.txt"),
@@ -53,7 +59,11 @@ fn reads_what_the_authors_code_writes() {
          0.000000000000000000e+00 0.000000000000000000e+00 2.000000000000000000e+00\n",
     );
     // eval.py writes figures into newfigure/{scene}/{recording}/ inside the result folder
-    write(&dir.path().join("newfigure/bathroomCabinet/bathroomCabinet_1/test5-8.jpg"), "x");
+    write(
+        &dir.path()
+            .join("newfigure/bathroomCabinet/bathroomCabinet_1/test5-8.jpg"),
+        "x",
+    );
     write(&dir.path().join("eval.csv"), "x");
     let clips = list_clips(dir.path()).unwrap();
     assert_eq!(clips.len(), 1);
@@ -70,8 +80,14 @@ fn reads_what_the_authors_code_writes() {
 
 /// Writes a clip with per-frame errors `errors` (pred = gt + (0, e, 0)).
 fn clip(dir: &Path, scene: &str, rec: &str, start: usize, errors: &[f64]) {
-    let gt: Vec<[f64; 3]> = (0..errors.len()).map(|i| [0.1 * i as f64, 0.2, 1.5]).collect();
-    let pred: Vec<[f64; 3]> = gt.iter().zip(errors).map(|(g, e)| [g[0], g[1] + e, g[2]]).collect();
+    let gt: Vec<[f64; 3]> = (0..errors.len())
+        .map(|i| [0.1 * i as f64, 0.2, 1.5])
+        .collect();
+    let pred: Vec<[f64; 3]> = gt
+        .iter()
+        .zip(errors)
+        .map(|(g, e)| [g[0], g[1] + e, g[2]])
+        .collect();
     write_clip_result(dir, scene, rec, start, start + errors.len(), &pred, &gt).unwrap();
 }
 
@@ -88,11 +104,19 @@ fn recordings_are_averaged_over_their_clips_then_over_recordings() {
     // = ((b + 3.5) / 2 + 6) / 2 * 100 = 387.5 + 25 b cm (the clip mean would give 333.3 + 33.3 b)
     for b in 0..10 {
         let by_hand = 387.5 + 25.0 * b as f64;
-        assert!((r.stages[b] - by_hand).abs() < 1e-9, "stage {b}: {}", r.stages[b]);
+        assert!(
+            (r.stages[b] - by_hand).abs() < 1e-9,
+            "stage {b}: {}",
+            r.stages[b]
+        );
     }
     // Overall = sum (387.5 + 25 b)(18 - b) / 135 = (387.5 * 135 + 25 * (18 * 45 - 285)) / 135
     let overall = (387.5 * 135.0 + 25.0 * (810.0 - 285.0)) / 135.0;
-    assert!((r.overall - overall).abs() < 1e-9, "{} vs {overall}", r.overall);
+    assert!(
+        (r.overall - overall).abs() < 1e-9,
+        "{} vs {overall}",
+        r.overall
+    );
     assert_eq!(r.name, dir.path().file_name().unwrap().to_string_lossy());
 }
 
@@ -112,7 +136,10 @@ fn missing_folder_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("nope");
     let e = evaluate_dir(&missing).unwrap_err();
-    assert!(matches!(e, EvalError::Io { ref path, .. } if path == &missing), "{e}");
+    assert!(
+        matches!(e, EvalError::Io { ref path, .. } if path == &missing),
+        "{e}"
+    );
     assert!(e.to_string().contains("nope"));
     let e = evaluate_dir(dir.path()).unwrap_err();
     assert!(matches!(e, EvalError::NoResults { .. }), "{e}");
@@ -132,12 +159,19 @@ fn unparsable_line_names_file_and_line() {
         }
         other => panic!("{other:?}"),
     }
-    assert!(e.to_string().contains("0-3.txt:2:") && e.to_string().contains("oops"), "{e}");
+    assert!(
+        e.to_string().contains("0-3.txt:2:") && e.to_string().contains("oops"),
+        "{e}"
+    );
     // a gt row with 2 columns
     write(&rec.join("0-3.txt"), "1,2,3\n1,2,3\n1,2,3\n");
     write(&rec.join("0-3_gt.txt"), "1 2 3\n1 2\n1 2 3\n");
     let e = evaluate_dir(dir.path()).unwrap_err();
-    assert!(e.to_string().contains("0-3_gt.txt:2: 2 columns, expected 3"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("0-3_gt.txt:2: 2 columns, expected 3"),
+        "{e}"
+    );
     // a short line followed by data would misalign eval.py's rows: refused
     write(&rec.join("0-3_gt.txt"), "1 2 3\n1 2 3\n1 2 3\n");
     write(&rec.join("0-3.txt"), "1,2,3\n\n1,2,3\n1,2,3\n");
@@ -152,11 +186,21 @@ fn nan_and_length_mismatch_and_missing_gt_are_errors() {
     write(&rec.join("0-2.txt"), "1,2,3\nnan,2,3\n");
     write(&rec.join("0-2_gt.txt"), "1 2 3\n1 2 3\n");
     let e = evaluate_dir(dir.path()).unwrap_err();
-    assert!(e.to_string().contains("0-2.txt:2: \"nan\" is not finite"), "{e}");
+    assert!(
+        e.to_string().contains("0-2.txt:2: \"nan\" is not finite"),
+        "{e}"
+    );
     write(&rec.join("0-2.txt"), "1,2,3\n1,2,3\n1,2,3\n");
     let e = evaluate_dir(dir.path()).unwrap_err();
     assert!(
-        matches!(e, EvalError::LengthMismatch { pred_rows: 3, gt_rows: 2, .. }),
+        matches!(
+            e,
+            EvalError::LengthMismatch {
+                pred_rows: 3,
+                gt_rows: 2,
+                ..
+            }
+        ),
         "{e}"
     );
     std::fs::remove_file(rec.join("0-2_gt.txt")).unwrap();
@@ -164,8 +208,14 @@ fn nan_and_length_mismatch_and_missing_gt_are_errors() {
     assert!(matches!(e, EvalError::MissingGroundTruth { .. }), "{e}");
     write(&rec.join("0-2.txt"), "");
     write(&rec.join("0-2_gt.txt"), "");
-    assert!(matches!(read_predictions(&rec.join("0-2.txt")), Err(EvalError::Empty { .. })));
-    assert!(matches!(read_ground_truth(&rec.join("0-2_gt.txt")), Err(EvalError::Empty { .. })));
+    assert!(matches!(
+        read_predictions(&rec.join("0-2.txt")),
+        Err(EvalError::Empty { .. })
+    ));
+    assert!(matches!(
+        read_ground_truth(&rec.join("0-2_gt.txt")),
+        Err(EvalError::Empty { .. })
+    ));
 }
 
 #[test]
@@ -182,5 +232,9 @@ fn writer_refuses_bad_clips() {
     for r in bad {
         assert!(matches!(r, Err(EvalError::BadClip { .. })), "{r:?}");
     }
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing written");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "nothing written"
+    );
 }

@@ -23,7 +23,7 @@ impl Network {
         input_shape: [usize; 4],
         output_lens: &[usize],
     ) -> Result<Network, HandsError> {
-        let bytes = std::fs::read(path).map_err(|source| HandsError::Io { path: path.to_path_buf(), source })?;
+        let bytes = std::fs::read(path).map_err(|error| HandsError::Io { path: path.to_path_buf(), error })?;
         let bad = |reason: String| HandsError::BadModel { path: path.to_path_buf(), reason };
         let edited = tflite::prepare(&bytes).map_err(bad)?;
         let model = tract_tflite::tflite()

@@ -8,12 +8,12 @@ pub enum HandsError {
     /// A model file is not in the models directory.
     #[error(
         "MediaPipe model {file} not found in {dir}; fetch the models with `scripts/fetch-mediapipe-models.sh {dir}` \
-         (or point --models DIR / the config key `mediapipe_models` / EGOPAT3D_MEDIAPIPE_MODELS at them)"
+         (or point --models DIR or EGOPAT3D_MEDIAPIPE_MODELS at a directory holding them)"
     )]
     ModelMissing { dir: PathBuf, file: String },
     /// A file could not be read.
-    #[error("cannot read {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("cannot read {path}: {error}")]
+    Io { path: PathBuf, error: std::io::Error },
     /// The file is not a float TFLite model egopat3d can run.
     #[error("{path} is not a usable TFLite model: {reason}")]
     BadModel { path: PathBuf, reason: String },

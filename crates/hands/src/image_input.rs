@@ -19,10 +19,10 @@ pub fn to_rgb(image: &DynamicImage) -> Result<RgbImage, HandsError> {
 
 /// Decodes an image file (PNG or JPEG) into 8-bit RGB.
 pub fn load_rgb(path: &Path) -> Result<RgbImage, HandsError> {
-    let reader = image::ImageReader::open(path).map_err(|source| HandsError::Io { path: path.to_path_buf(), source })?;
+    let reader = image::ImageReader::open(path).map_err(|error| HandsError::Io { path: path.to_path_buf(), error })?;
     let decoded = reader
         .with_guessed_format()
-        .map_err(|source| HandsError::Io { path: path.to_path_buf(), source })?
+        .map_err(|error| HandsError::Io { path: path.to_path_buf(), error })?
         .decode()
         .map_err(|e| HandsError::Image { path: path.to_path_buf(), reason: e.to_string() })?;
     to_rgb(&decoded)

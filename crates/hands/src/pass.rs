@@ -90,7 +90,6 @@ pub fn fill_landmarks(
         let mut todo = rec.frames.clone();
         todo.extend(cached.iter().flat_map(|e| e.frames.keys().copied()));
         let mut entry = RecordingLandmarks::default();
-        hands.reset();
         let mut previous = None;
         for &frame in &todo {
             if previous.is_none_or(|p| p + 1 != frame) {

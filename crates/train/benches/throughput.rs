@@ -20,11 +20,19 @@ use egopat3d_train::config::{ConfigSources, resolve};
 use egopat3d_train::{model_config, trainer};
 
 fn env(name: &str, default: usize) -> usize {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let (batch, frames, steps, infer) = (env("BENCH_BATCH", 8), env("BENCH_FRAMES", 2), env("BENCH_STEPS", 2), env("BENCH_INFER", 10));
+    let (batch, frames, steps, infer) = (
+        env("BENCH_BATCH", 8),
+        env("BENCH_FRAMES", 2),
+        env("BENCH_STEPS", 2),
+        env("BENCH_INFER", 10),
+    );
     let preset = std::env::var("BENCH_PRESET").unwrap_or_else(|_| "egopat3dv2".into());
     let config = resolve(&ConfigSources {
         preset: Some(preset.clone()),
@@ -49,11 +57,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let heads = model_config::heads(&config);
         let mut times = Vec::new();
         for step in 0..=steps {
-            let images = Tensor::<5>::random([batch, frames, 3, size, size], Distribution::Normal(0.0, 1.0), &autodiff);
-            let landmarks = Tensor::<3>::random([batch, frames, 42], Distribution::Uniform(0.0, 1.0), &autodiff);
+            let images = Tensor::<5>::random(
+                [batch, frames, 3, size, size],
+                Distribution::Normal(0.0, 1.0),
+                &autodiff,
+            );
+            let landmarks = Tensor::<3>::random(
+                [batch, frames, 42],
+                Distribution::Uniform(0.0, 1.0),
+                &autodiff,
+            );
             let targets = ClipTargets {
-                xyz: Tensor::random([batch, frames, 3], Distribution::Uniform(-0.5, 0.5), &autodiff),
-                hand: Tensor::random([batch, frames, 2], Distribution::Uniform(0.1, 0.9), &autodiff),
+                xyz: Tensor::random(
+                    [batch, frames, 3],
+                    Distribution::Uniform(-0.5, 0.5),
+                    &autodiff,
+                ),
+                hand: Tensor::random(
+                    [batch, frames, 2],
+                    Distribution::Uniform(0.1, 0.9),
+                    &autodiff,
+                ),
                 lengths: vec![frames; batch],
             };
             let started = Instant::now();
@@ -63,7 +87,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             model = optim.step(config.train.lr, model, grads);
             device.sync()?;
             let s = started.elapsed().as_secs_f64();
-            println!("  [{backend}] train step {step}{}: {s:.2} s", if step == 0 { " (warm-up, not counted)" } else { "" });
+            println!(
+                "  [{backend}] train step {step}{}: {s:.2} s",
+                if step == 0 {
+                    " (warm-up, not counted)"
+                } else {
+                    ""
+                }
+            );
             if step > 0 {
                 times.push(s);
             }
@@ -82,7 +113,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut state = None;
         let mut times = Vec::new();
         for t in 0..=infer {
-            let image = Tensor::<4>::random([1, 3, size, size], Distribution::Normal(0.0, 1.0), &device);
+            let image =
+                Tensor::<4>::random([1, 3, size, size], Distribution::Normal(0.0, 1.0), &device);
             let landmarks = Tensor::<2>::random([1, 42], Distribution::Uniform(0.0, 1.0), &device);
             let started = Instant::now();
             let (next, output) = model.step(state, image, landmarks, Heads::Twr)?;
@@ -93,7 +125,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         let frame_s = median(&mut times);
-        println!("[{backend}] inference, streaming batch 1: {:.1} ms/frame = {:.2} frames/s", frame_s * 1e3, 1.0 / frame_s);
+        println!(
+            "[{backend}] inference, streaming batch 1: {:.1} ms/frame = {:.2} frames/s",
+            frame_s * 1e3,
+            1.0 / frame_s
+        );
     }
     reference(batch, frames, steps, infer, size);
     Ok(())
@@ -107,10 +143,15 @@ fn median(v: &mut [f64]) -> f64 {
 /// Runs the PyTorch reference model on the same shapes when a torch Python is named.
 fn reference(batch: usize, frames: usize, steps: usize, infer: usize, size: usize) {
     let Ok(python) = std::env::var("EGOPAT3D_TORCH_PYTHON") else {
-        println!("[torch] skipped: set EGOPAT3D_TORCH_PYTHON to a Python with torch + torchvision (scripts/bench-reference.sh makes one)");
+        println!(
+            "[torch] skipped: set EGOPAT3D_TORCH_PYTHON to a Python with torch + torchvision (scripts/bench-reference.sh makes one)"
+        );
         return;
     };
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scripts/bench_reference.py");
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scripts/bench_reference.py"
+    );
     let status = std::process::Command::new(python)
         .arg(script)
         .args([batch, frames, steps, infer, size].map(|v| v.to_string()))

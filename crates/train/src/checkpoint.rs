@@ -55,7 +55,9 @@ pub fn latest(run: &Path) -> Result<Option<PathBuf>> {
     for entry in std::fs::read_dir(&dir).map_err(io(&dir, "listing checkpoints"))? {
         let entry = entry.map_err(io(&dir, "listing checkpoints"))?;
         let name = entry.file_name().to_string_lossy().into_owned();
-        if let Some(n) = name.strip_prefix("epoch-").and_then(|n| n.parse::<usize>().ok())
+        if let Some(n) = name
+            .strip_prefix("epoch-")
+            .and_then(|n| n.parse::<usize>().ok())
             && best.as_ref().is_none_or(|(b, _)| n > *b)
         {
             best = Some((n, entry.path()));
@@ -72,7 +74,10 @@ pub fn locate(path: &Path) -> Result<PathBuf> {
         message: message.to_string(),
     };
     if path.is_file() {
-        return path.parent().map(Path::to_path_buf).ok_or_else(|| bad("has no parent folder"));
+        return path
+            .parent()
+            .map(Path::to_path_buf)
+            .ok_or_else(|| bad("has no parent folder"));
     }
     if path.join(MODEL_FILE).is_file() {
         return Ok(path.to_path_buf());
@@ -80,7 +85,9 @@ pub fn locate(path: &Path) -> Result<PathBuf> {
     if !path.exists() {
         return Err(bad("does not exist"));
     }
-    latest(path)?.ok_or_else(|| bad("is neither a checkpoint folder (with model.bpk) nor a run folder with checkpoints/"))
+    latest(path)?.ok_or_else(|| {
+        bad("is neither a checkpoint folder (with model.bpk) nor a run folder with checkpoints/")
+    })
 }
 
 /// Writes epoch `state.epochs_done`'s checkpoint atomically and removes older ones.
@@ -99,14 +106,18 @@ pub fn save<M: Module>(
     std::fs::create_dir_all(&tmp).map_err(io(&tmp, "creating a checkpoint folder"))?;
     let written = (|| {
         let mut store = BurnpackStore::from_file(tmp.join(MODEL_FILE)).overwrite(true);
-        model.save_into(&mut store).map_err(|e| TrainError::Checkpoint {
-            path: tmp.join(MODEL_FILE),
-            message: format!("writing the model: {e}"),
-        })?;
-        optimizer.save(tmp.join(OPTIMIZER_FILE)).map_err(|e| TrainError::Checkpoint {
-            path: tmp.join(OPTIMIZER_FILE),
-            message: format!("writing the optimizer state: {e}"),
-        })?;
+        model
+            .save_into(&mut store)
+            .map_err(|e| TrainError::Checkpoint {
+                path: tmp.join(MODEL_FILE),
+                message: format!("writing the model: {e}"),
+            })?;
+        optimizer
+            .save(tmp.join(OPTIMIZER_FILE))
+            .map_err(|e| TrainError::Checkpoint {
+                path: tmp.join(OPTIMIZER_FILE),
+                message: format!("writing the optimizer state: {e}"),
+            })?;
         let json = serde_json::to_vec_pretty(state).map_err(|e| TrainError::Checkpoint {
             path: tmp.join(STATE_FILE),
             message: e.to_string(),
@@ -141,15 +152,20 @@ pub fn load_model<M: Module>(dir: &Path, mut model: M) -> Result<M> {
         });
     }
     let mut store = BurnpackStore::from_file(&file);
-    model.load_from(&mut store).map_err(|e| TrainError::Checkpoint {
-        path: file.clone(),
-        message: format!("does not fit the model of this config: {e}"),
-    })?;
+    model
+        .load_from(&mut store)
+        .map_err(|e| TrainError::Checkpoint {
+            path: file.clone(),
+            message: format!("does not fit the model of this config: {e}"),
+        })?;
     Ok(model)
 }
 
 /// Loads a checkpoint's optimizer state and training state.
-pub fn load_training(dir: &Path, optimizer: ModuleOptimizer) -> Result<(ModuleOptimizer, TrainState)> {
+pub fn load_training(
+    dir: &Path,
+    optimizer: ModuleOptimizer,
+) -> Result<(ModuleOptimizer, TrainState)> {
     let file = dir.join(OPTIMIZER_FILE);
     let optimizer = optimizer.load(&file).map_err(|e| TrainError::Checkpoint {
         path: file.clone(),
@@ -166,5 +182,7 @@ pub fn load_training(dir: &Path, optimizer: ModuleOptimizer) -> Result<(ModuleOp
 
 /// The config saved in a checkpoint folder.
 pub fn saved_config(dir: &Path) -> Result<ExperimentConfig> {
-    Ok(ExperimentConfig::load(&dir.join(crate::config::SAVED_CONFIG))?)
+    Ok(ExperimentConfig::load(
+        &dir.join(crate::config::SAVED_CONFIG),
+    )?)
 }

@@ -10,7 +10,7 @@ use egopat3d_eval::{EvalResult, evaluate_dir, run_random_baseline};
 use crate::config::{ConfigSources, ExperimentConfig, IntrinsicsSection, resolve};
 use crate::error::{Result, TrainError};
 use crate::synthetic::fill_landmark_cache;
-use crate::table::train_and_score;
+use crate::table::{ScoredRun, train_and_score};
 
 /// The split the demo scores.
 pub const DEMO_SPLIT: &str = "annotest";
@@ -31,7 +31,12 @@ pub struct DemoOptions {
 }
 
 /// The resolved CPU-scale config of `preset` for a synthetic set.
-pub fn demo_config(preset: &str, seed: u64, sets: &[String], intrinsics: IntrinsicsSection) -> Result<ExperimentConfig> {
+pub fn demo_config(
+    preset: &str,
+    seed: u64,
+    sets: &[String],
+    intrinsics: IntrinsicsSection,
+) -> Result<ExperimentConfig> {
     let mut sources = ConfigSources {
         preset: Some(preset.to_string()),
         overlays: vec!["cpu".into()],
@@ -70,10 +75,17 @@ pub fn run_demo(options: &DemoOptions, device: &Device) -> Result<Vec<EvalResult
         let config = demo_config(preset, options.seed, &options.sets, intrinsics)?;
         let run = options.root.join(preset);
         std::fs::remove_dir_all(&run).or_else(ignore_missing(&run))?;
-        rows.push(train_and_score(&config, preset, &run, DEMO_SPLIT, &dataset, &cache, options.progress, device)?);
+        let target = ScoredRun {
+            name: preset,
+            run: &run,
+            split: DEMO_SPLIT,
+            progress: options.progress,
+        };
+        rows.push(train_and_score(&config, target, &dataset, &cache, device)?);
     }
     let random = options.root.join("random");
-    run_random_baseline(&dataset, DEMO_SPLIT, options.seed, &random, true).map_err(|e| TrainError::Eval(e.to_string()))?;
+    run_random_baseline(&dataset, DEMO_SPLIT, options.seed, &random, true)
+        .map_err(|e| TrainError::Eval(e.to_string()))?;
     let mut row = evaluate_dir(&random).map_err(|e| TrainError::Eval(e.to_string()))?;
     row.name = "random".into();
     rows.push(row);
@@ -86,7 +98,11 @@ fn ignore_missing(path: &Path) -> impl FnOnce(std::io::Error) -> Result<()> + '_
         if e.kind() == std::io::ErrorKind::NotFound {
             Ok(())
         } else {
-            Err(TrainError::Io { path: path.to_path_buf(), action: "removing the previous demo run", source: e })
+            Err(TrainError::Io {
+                path: path.to_path_buf(),
+                action: "removing the previous demo run",
+                source: e,
+            })
         }
     }
 }

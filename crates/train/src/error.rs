@@ -49,7 +49,9 @@ pub enum TrainError {
         params: String,
     },
     /// A frame read from the cache has the wrong size.
-    #[error("frame {frame} of {scene}/{recording}: got {got} bytes, expected {expected} ({size}x{size} RGB)")]
+    #[error(
+        "frame {frame} of {scene}/{recording}: got {got} bytes, expected {expected} ({size}x{size} RGB)"
+    )]
     FrameSize {
         /// Scene.
         scene: String,
@@ -108,7 +110,14 @@ pub enum TrainError {
 pub type Result<T, E = TrainError> = std::result::Result<T, E>;
 
 /// Wraps an I/O error with its path and action.
-pub(crate) fn io(path: impl Into<PathBuf>, action: &'static str) -> impl FnOnce(std::io::Error) -> TrainError {
+pub(crate) fn io(
+    path: impl Into<PathBuf>,
+    action: &'static str,
+) -> impl FnOnce(std::io::Error) -> TrainError {
     let path = path.into();
-    move |source| TrainError::Io { path, action, source }
+    move |source| TrainError::Io {
+        path,
+        action,
+        source,
+    }
 }

@@ -17,7 +17,7 @@ pub mod tester;
 
 pub use tester::{TestOptions, TestRun, test};
 
+pub mod demo;
 #[cfg(test)]
 mod resume_tests;
-pub mod demo;
 pub mod table;

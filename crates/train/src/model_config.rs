@@ -2,9 +2,9 @@
 
 use egopat3d_model::backbone::BackboneName;
 use egopat3d_model::hand::HandConfig;
-use egopat3d_model::model::ModelConfig;
 use egopat3d_model::head::{HeadConfig, Heads};
 use egopat3d_model::loss::{LossConfig, LossKind};
+use egopat3d_model::model::ModelConfig;
 use egopat3d_model::post::{Intrinsics, PostConfig};
 
 use crate::config::{ConfigError, ExperimentConfig};
@@ -18,7 +18,9 @@ pub fn hand_config(c: &ExperimentConfig) -> HandConfig {
 
 /// `[head]` -> bins and threshold.
 pub fn head_config(c: &ExperimentConfig) -> HeadConfig {
-    HeadConfig::new().with_bins(c.head.bins).with_threshold(c.head.threshold)
+    HeadConfig::new()
+        .with_bins(c.head.bins)
+        .with_threshold(c.head.threshold)
 }
 
 /// Which heads the network needs: the auxiliary ones whenever a hand or time term is trained.
@@ -34,7 +36,11 @@ pub fn heads(c: &ExperimentConfig) -> Heads {
 /// of a switched-off term set to 0 (the model's full loss has both terms).
 pub fn loss_config(c: &ExperimentConfig) -> LossConfig {
     let l = &c.loss;
-    let kind = if l.hand || l.time { LossKind::Full } else { LossKind::Ori };
+    let kind = if l.hand || l.time {
+        LossKind::Full
+    } else {
+        LossKind::Ori
+    };
     LossConfig::new()
         .with_kind(kind)
         .with_hand_weight(if l.hand { l.hand_weight } else { 0.0 })
@@ -63,10 +69,14 @@ pub fn post_config(c: &ExperimentConfig) -> PostConfig {
 
 /// `[model]` (+ the heads the losses need) -> the network's architecture.
 pub fn model_config(c: &ExperimentConfig) -> Result<ModelConfig, ConfigError> {
-    let backbone = c.model.backbone.parse::<BackboneName>().map_err(|e| ConfigError::Invalid {
-        key: "model.backbone".into(),
-        message: e.to_string(),
-    })?;
+    let backbone = c
+        .model
+        .backbone
+        .parse::<BackboneName>()
+        .map_err(|e| ConfigError::Invalid {
+            key: "model.backbone".into(),
+            message: e.to_string(),
+        })?;
     Ok(ModelConfig::new()
         .with_backbone(backbone)
         .with_width(c.model.width)

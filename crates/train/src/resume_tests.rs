@@ -52,14 +52,19 @@ fn run(config: &ExperimentConfig, out: &Path, resume: bool) -> trainer::TrainRun
     let (dir, set) = tiny();
     let dataset = Dataset::open(&set.source).unwrap();
     let cache = Cache::new(dir.path().join("cache"));
-    let options = trainer::TrainOptions { out: out.to_path_buf(), resume, progress: false };
+    let options = trainer::TrainOptions {
+        out: out.to_path_buf(),
+        resume,
+        progress: false,
+    };
     trainer::train(config, &dataset, &cache, &options, &Device::flex()).unwrap()
 }
 
 /// Every tensor of a checkpoint's model, by path.
 fn weights(run: &Path, config: &ExperimentConfig) -> Vec<(String, Vec<u8>)> {
     let dir = checkpoint::latest(run).unwrap().unwrap();
-    let model = checkpoint::load_model(&dir, trainer::init_model(config, &Device::flex()).unwrap()).unwrap();
+    let model = checkpoint::load_model(&dir, trainer::init_model(config, &Device::flex()).unwrap())
+        .unwrap();
     tensors(&model)
 }
 
@@ -77,7 +82,10 @@ fn tensors(model: &impl ModuleSnapshot) -> Vec<(String, Vec<u8>)> {
 #[test]
 fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
     let scratch = tempfile::tempdir().unwrap();
-    let (straight, split) = (scratch.path().join("straight"), scratch.path().join("split"));
+    let (straight, split) = (
+        scratch.path().join("straight"),
+        scratch.path().join("split"),
+    );
     let full = run(&config(2), &straight, false);
     run(&config(1), &split, false);
     // A second start without --resume refuses to overwrite the run.
@@ -86,20 +94,34 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
         &config(2),
         &Dataset::open(&set.source).unwrap(),
         &Cache::new(dir.path().join("cache")),
-        &trainer::TrainOptions { out: split.clone(), resume: false, progress: false },
+        &trainer::TrainOptions {
+            out: split.clone(),
+            resume: false,
+            progress: false,
+        },
         &Device::flex(),
     );
     assert!(again.is_err());
     let resumed = run(&config(2), &split, true);
 
     assert_eq!(full.metrics.len(), 2);
-    assert_eq!(resumed.metrics, full.metrics.iter().cloned().map(|mut m| {
-        m.seconds = resumed.metrics[m.epoch - 1].seconds;
-        m
-    }).collect::<Vec<_>>());
+    assert_eq!(
+        resumed.metrics,
+        full.metrics
+            .iter()
+            .cloned()
+            .map(|mut m| {
+                m.seconds = resumed.metrics[m.epoch - 1].seconds;
+                m
+            })
+            .collect::<Vec<_>>()
+    );
     let (a, b) = (weights(&straight, &config(2)), weights(&split, &config(2)));
     assert!(a.len() > 20, "{} tensors", a.len());
-    assert_eq!(a.iter().map(|t| &t.0).collect::<Vec<_>>(), b.iter().map(|t| &t.0).collect::<Vec<_>>());
+    assert_eq!(
+        a.iter().map(|t| &t.0).collect::<Vec<_>>(),
+        b.iter().map(|t| &t.0).collect::<Vec<_>>()
+    );
     for ((name, x), (_, y)) in a.iter().zip(&b) {
         assert!(x == y, "{name} differs");
     }
@@ -111,10 +133,17 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
     assert!(find(&a).is_some());
     assert_ne!(find(&init), find(&a), "{name} did not train");
     // Only the newest checkpoint is kept, and it is complete.
-    let kept: Vec<_> = std::fs::read_dir(split.join(checkpoint::CHECKPOINTS)).unwrap().collect();
+    let kept: Vec<_> = std::fs::read_dir(split.join(checkpoint::CHECKPOINTS))
+        .unwrap()
+        .collect();
     assert_eq!(kept.len(), 1);
     let newest = checkpoint::latest(&split).unwrap().unwrap();
-    for f in [checkpoint::MODEL_FILE, checkpoint::OPTIMIZER_FILE, checkpoint::STATE_FILE, crate::config::SAVED_CONFIG] {
+    for f in [
+        checkpoint::MODEL_FILE,
+        checkpoint::OPTIMIZER_FILE,
+        checkpoint::STATE_FILE,
+        crate::config::SAVED_CONFIG,
+    ] {
         assert!(newest.join(f).is_file(), "{f}");
     }
     let log = std::fs::read_to_string(split.join(crate::metrics::METRICS_FILE)).unwrap();

@@ -37,20 +37,37 @@ pub struct TableOptions {
 
 /// The run folder of one (entry, seed).
 pub fn run_dir(root: &Path, name: &str, seed: u64) -> PathBuf {
-    root.join(name.replace(['/', '\\'], "_")).join(format!("seed-{seed}"))
+    root.join(name.replace(['/', '\\'], "_"))
+        .join(format!("seed-{seed}"))
+}
+
+/// One run to train (or reuse), test and score.
+#[derive(Debug, Clone, Copy)]
+pub struct ScoredRun<'a> {
+    /// Row name given to the score.
+    pub name: &'a str,
+    /// Run folder.
+    pub run: &'a Path,
+    /// Split tested.
+    pub split: &'a str,
+    /// Draw progress bars.
+    pub progress: bool,
 }
 
 /// Trains unless a finished checkpoint exists (an unfinished one is resumed), tests, scores.
 pub fn train_and_score(
     config: &ExperimentConfig,
-    name: &str,
-    run: &Path,
-    split: &str,
+    target: ScoredRun,
     dataset: &Dataset,
     cache: &Cache,
-    progress: bool,
     device: &Device,
 ) -> Result<EvalResult> {
+    let ScoredRun {
+        name,
+        run,
+        split,
+        progress,
+    } = target;
     let finished = match checkpoint::latest(run)? {
         Some(dir) => {
             let (_, state) = checkpoint::load_training(&dir, crate::trainer::optimizer(config))?;
@@ -61,7 +78,11 @@ pub fn train_and_score(
     if finished {
         tracing::info!("{name}: reusing the finished run in {}", run.display());
     } else {
-        let options = TrainOptions { out: run.to_path_buf(), resume: true, progress };
+        let options = TrainOptions {
+            out: run.to_path_buf(),
+            resume: true,
+            progress,
+        };
         train(config, dataset, cache, &options, device)?;
     }
     let out = run.join(format!("test-{split}"));
@@ -74,7 +95,11 @@ pub fn train_and_score(
         progress,
     };
     let tested = test(config, dataset, cache, &options, device)?;
-    tracing::info!("{name}: tested {} clips, {:.1} frames/s", tested.clips, tested.frames_per_second);
+    tracing::info!(
+        "{name}: tested {} clips, {:.1} frames/s",
+        tested.clips,
+        tested.frames_per_second
+    );
     let mut result = evaluate_dir(&out).map_err(|e| TrainError::Eval(e.to_string()))?;
     result.name = name.to_string();
     Ok(result)
@@ -95,7 +120,13 @@ pub fn run_table(
             let mut config = entry.config.clone();
             config.train.seed = seed;
             let run = run_dir(&options.root, &entry.name, seed);
-            per_seed.push(train_and_score(&config, &entry.name, &run, &options.split, dataset, cache, options.progress, device)?);
+            let target = ScoredRun {
+                name: &entry.name,
+                run: &run,
+                split: &options.split,
+                progress: options.progress,
+            };
+            per_seed.push(train_and_score(&config, target, dataset, cache, device)?);
         }
         rows.push(average(&entry.name, &per_seed));
     }
@@ -126,7 +157,13 @@ mod tests {
 
     #[test]
     fn average_recomputes_overall_from_mean_stages() {
-        let row = |v: f64| EvalResult { name: "x".into(), stages: [v; 10], overall: v, recordings: 2, clips: 3 };
+        let row = |v: f64| EvalResult {
+            name: "x".into(),
+            stages: [v; 10],
+            overall: v,
+            recordings: 2,
+            clips: 3,
+        };
         let mean = average("m", &[row(10.0), row(20.0)]);
         assert_eq!(mean.stages, [15.0; 10]);
         // Weights linspace(2, 1, 10) on a constant row give that constant.

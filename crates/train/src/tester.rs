@@ -57,7 +57,10 @@ pub fn test(
     let model = checkpoint::load_model(&dir, init_model(config, device)?)?.valid();
     let clips = dataset.clips(&options.split)?.clips;
     if clips.is_empty() {
-        return Err(TrainError::EmptySplit { split: options.split.clone(), skipped: 0 });
+        return Err(TrainError::EmptySplit {
+            split: options.split.clone(),
+            skipped: 0,
+        });
     }
     prepare_out(&options.out, options.overwrite)?;
     let decoder = model_config::head_config(config).decoder(device)?;
@@ -72,12 +75,18 @@ pub fn test(
         let input = collate(&[&sample], 1, config.input.size, device);
         let output = model.forward_clip(input.frames, input.landmarks, Heads::Twr)?;
         let decoded = output.position(&decoder).into_data();
-        let values = decoded.try_to_vec::<f32>().map_err(|e| TrainError::Eval(format!("{e:?}")))?;
+        let values = decoded
+            .try_to_vec::<f32>()
+            .map_err(|e| TrainError::Eval(format!("{e:?}")))?;
         let points: Vec<[f64; 3]> = values
             .chunks_exact(3)
             .map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])])
             .collect();
-        let hands: Vec<[f64; 2]> = sample.hand.iter().map(|h| [f64::from(h[0]), f64::from(h[1])]).collect();
+        let hands: Vec<[f64; 2]> = sample
+            .hand
+            .iter()
+            .map(|h| [f64::from(h[0]), f64::from(h[1])])
+            .collect();
         let points = post.apply(&points, &hands);
         egopat3d_eval::write_clip_result(
             &options.out,
@@ -123,7 +132,9 @@ fn progress_bar(visible: bool, clips: u64) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(clips);
-    if let Ok(style) = ProgressStyle::with_template("testing [{bar:30}] {pos}/{len} clips, {per_sec}, ETA {eta}") {
+    if let Ok(style) =
+        ProgressStyle::with_template("testing [{bar:30}] {pos}/{len} clips, {per_sec}, ETA {eta}")
+    {
         bar.set_style(style.progress_chars("=> "));
     }
     bar

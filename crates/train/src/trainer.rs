@@ -127,18 +127,29 @@ pub fn train(
         check_resumable(&dir, config)?;
         model = checkpoint::load_model(&dir, model)?;
         (optim, state) = checkpoint::load_training(&dir, optim)?;
-        tracing::info!("resuming {} after epoch {}", run.display(), state.epochs_done);
+        tracing::info!(
+            "resuming {} after epoch {}",
+            run.display(),
+            state.epochs_done
+        );
     } else if checkpoint::latest(run)?.is_some() {
         return Err(TrainError::Checkpoint {
             path: run.clone(),
-            message: "already holds checkpoints; pass --resume to continue, or choose another --out".into(),
+            message:
+                "already holds checkpoints; pass --resume to continue, or choose another --out"
+                    .into(),
         });
     }
     config.save_beside(run)?;
 
     let t = &config.train;
     let remaining: usize = (state.epochs_done..t.epochs)
-        .map(|_| batches(&(0..train_clips.len()).collect::<Vec<_>>(), t.batch_size).iter().map(Vec::len).sum::<usize>())
+        .map(|_| {
+            batches(&(0..train_clips.len()).collect::<Vec<_>>(), t.batch_size)
+                .iter()
+                .map(Vec::len)
+                .sum::<usize>()
+        })
         .sum();
     let bar = progress_bar(options.progress, remaining as u64);
     let mut loader = ClipLoader::new(dataset, cache, config);
@@ -160,7 +171,11 @@ pub fn train(
             let parts = loss.loss(&output, &input.targets, &decoder)?;
             let value = scalar(&parts.total);
             if !value.is_finite() {
-                return Err(TrainError::Diverged { epoch: epoch + 1, step, value });
+                return Err(TrainError::Diverged {
+                    epoch: epoch + 1,
+                    step,
+                    value,
+                });
             }
             let grads = GradientsParams::from_grads(parts.total.backward(), &model);
             model = optim.step(lr, model, grads);
@@ -169,9 +184,22 @@ pub fn train(
             clips += batch.len();
             state.steps += 1;
             bar.inc(batch.len() as u64);
-            bar.set_message(format!("epoch {}/{} loss {:.4} lr {lr:.2e}", epoch + 1, t.epochs, sum / count as f64));
+            bar.set_message(format!(
+                "epoch {}/{} loss {:.4} lr {lr:.2e}",
+                epoch + 1,
+                t.epochs,
+                sum / count as f64
+            ));
         }
-        let (val_loss, val_position) = validate(&model.valid(), &val_clips, &mut loader, config, &loss, &decoder, device)?;
+        let (val_loss, val_position) = validate(
+            &model.valid(),
+            &val_clips,
+            &mut loader,
+            config,
+            &loss,
+            &decoder,
+            device,
+        )?;
         let metrics = EpochMetrics {
             epoch: epoch + 1,
             train_loss: sum / count.max(1) as f64,
@@ -183,7 +211,12 @@ pub fn train(
         };
         tracing::info!(
             "epoch {}/{}: train loss {:.4}, val loss {:.4} (position {:.4}), lr {lr:.2e}, {:.1} s",
-            metrics.epoch, t.epochs, metrics.train_loss, val_loss, val_position, metrics.seconds
+            metrics.epoch,
+            t.epochs,
+            metrics.train_loss,
+            val_loss,
+            val_position,
+            metrics.seconds
         );
         state.epochs_done = epoch + 1;
         state.metrics.push(metrics);
@@ -210,7 +243,10 @@ fn validate(
     let heads = model_config::heads(config);
     let (mut total, mut position, mut n) = (0.0, 0.0, 0usize);
     for chunk in clips.chunks(config.train.batch_size) {
-        let samples = chunk.iter().map(|c| loader.load(c)).collect::<Result<Vec<_>>>()?;
+        let samples = chunk
+            .iter()
+            .map(|c| loader.load(c))
+            .collect::<Result<Vec<_>>>()?;
         let refs: Vec<_> = samples.iter().collect();
         let input = collate(&refs, 1, config.input.size, device);
         let output = model.forward_clip(input.frames, input.landmarks, heads)?;
@@ -247,9 +283,9 @@ fn progress_bar(visible: bool, clips: u64) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(clips);
-    if let Ok(style) = ProgressStyle::with_template(
-        "{msg} [{bar:30}] {pos}/{len} clips, {per_sec}, ETA {eta}",
-    ) {
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} clips, {per_sec}, ETA {eta}")
+    {
         bar.set_style(style.progress_chars("=> "));
     }
     bar

@@ -175,7 +175,7 @@ impl Pose {
     }
 
     /// Row-major homogeneous 4x4 matrix.
-    pub fn to_matrix(&self) -> [[f64; 4]; 4] {
+    pub fn to_matrix(self) -> [[f64; 4]; 4] {
         let c = &self.r.cols;
         [
             [c[0].x, c[1].x, c[2].x, self.t.x],

@@ -150,10 +150,10 @@ impl RecordingPlan {
                 lines.push((a, b));
             }
         }
-        if spec.force_zero_last {
-            if let Some((_, b)) = lines.last_mut() {
-                b.unannotated = true;
-            }
+        if spec.force_zero_last
+            && let Some((_, b)) = lines.last_mut()
+        {
+            b.unannotated = true;
         }
         let poses = gaze_poses(&scene, &head, &lines, states.len());
         RecordingPlan {

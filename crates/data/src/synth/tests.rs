@@ -410,6 +410,17 @@ fn a_rendered_frame_shows_the_scene_and_the_hand() {
     if let Ok(dir) = std::env::var("EGOPAT3D_SYNTH_PREVIEW") {
         img.save(Path::new(&dir).join("synth_frame.png")).unwrap();
         println!("{scene} {rec} frame {e}: {:?}", lm.get(e));
+        let mid = e.saturating_sub(e / 3).max(1);
+        let bytes = frames
+            .dataset(&Layout::V1.color_path(scene, rec, mid))
+            .unwrap()
+            .read_raw::<u8>()
+            .unwrap();
+        image::load_from_memory(&bytes)
+            .unwrap()
+            .save(Path::new(&dir).join("synth_mid.png"))
+            .unwrap();
+        println!("mid frame {mid}: {:?}", lm.get(&mid));
     }
     // Many distinct colours (textured scene), and the image is neither black nor blown out.
     let mut colours: Vec<[u8; 3]> = img

@@ -3,9 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use egopat3d_data::Dataset;
-use egopat3d_eval::{EvalResult, evaluate_dir, json_lines, markdown_table, run_random_baseline, write_reports};
+use egopat3d_eval::{
+    EvalResult, evaluate_dir, json_lines, markdown_table, run_random_baseline, write_reports,
+};
 
 use super::common::DatasetArgs;
 
@@ -53,7 +54,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(method) => vec![run_baseline(&args, method)?],
         None => {
             if args.results.is_empty() {
-                anyhow::bail!("nothing to score: pass --results DIR (repeatable) or --method random with a dataset");
+                anyhow::bail!(
+                    "nothing to score: pass --results DIR (repeatable) or --method random with a dataset"
+                );
             }
             if args.dataset.source().is_some() || args.split.is_some() {
                 anyhow::bail!("--data/--rgb/--annotations/--split only go with --method");
@@ -63,13 +66,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let mut results = folders
         .iter()
-        .map(|dir| evaluate_dir(dir).with_context(|| format!("scoring {}", dir.display())))
-        .collect::<anyhow::Result<Vec<EvalResult>>>()?;
+        .map(|dir| evaluate_dir(dir))
+        .collect::<Result<Vec<EvalResult>, _>>()?;
     disambiguate_names(&mut results, &folders);
     let out = match &args.out {
         Some(out) => out.clone(),
         None if folders.len() == 1 => folders[0].clone(),
-        None => folders[0].parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from(".")),
+        None => folders[0]
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from(".")),
     };
     let files = write_reports(&results, &out)?;
     if args.json {
@@ -91,7 +97,11 @@ fn run_baseline(args: &Args, method: Method) -> anyhow::Result<PathBuf> {
     let source = args.dataset.require()?;
     let split = args.split.as_deref().unwrap_or("annotest");
     let dir = match args.results.as_slice() {
-        [] => PathBuf::from(format!("results/{}_{split}_seed{}", method_name(method), args.seed)),
+        [] => PathBuf::from(format!(
+            "results/{}_{split}_seed{}",
+            method_name(method),
+            args.seed
+        )),
         [dir] => dir.clone(),
         _ => anyhow::bail!("--method writes one result folder: give --results at most once"),
     };
@@ -99,7 +109,11 @@ fn run_baseline(args: &Args, method: Method) -> anyhow::Result<PathBuf> {
     let run = match method {
         Method::Random => run_random_baseline(&data, split, args.seed, &dir, args.overwrite)?,
     };
-    tracing::info!("{} clips of {split} written to {}", run.clips, dir.display());
+    tracing::info!(
+        "{} clips of {split} written to {}",
+        run.clips,
+        dir.display()
+    );
     Ok(dir)
 }
 

@@ -5,6 +5,7 @@ pub mod data;
 pub mod demo;
 pub mod eval;
 pub mod hands;
+pub mod landmarks;
 pub mod model;
 pub mod synth;
 pub mod table;

@@ -47,7 +47,7 @@ fn report(out: &SynthOutput) -> String {
     };
     match &out.source {
         DatasetSource::V1 { data } => line(format!(
-            "v1 data file:     {}  (use --data)",
+            "v1 data file:       {}  (use --data)",
             data.display()
         )),
         DatasetSource::V2 { rgb, annotations } => {

@@ -54,7 +54,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .map(|p| (p.to_lowercase(), layer(Some(p.clone()), None)))
         .collect();
     for file in &args.configs {
-        let name = file.file_stem().map_or_else(|| file.display().to_string(), |s| s.to_string_lossy().into_owned());
+        let name = file.file_stem().map_or_else(
+            || file.display().to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        );
         named.push((name, layer(None, Some(file.clone()))));
     }
     if named.is_empty() {
@@ -69,7 +72,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         entries.push(TableEntry { name, config });
     }
     let (dataset, cache) = open_data(&entries[0].config)?;
-    let options = TableOptions { root: args.out, seeds: args.seeds, split: args.split, progress: !args.json };
+    let options = TableOptions {
+        root: args.out,
+        seeds: args.seeds,
+        split: args.split,
+        progress: !args.json,
+    };
     let rows = run_table(&entries, &options, &dataset, &cache, &Device::flex())?;
     if args.json {
         print!("{}", egopat3d_eval::json_lines(&rows));

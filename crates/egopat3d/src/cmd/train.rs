@@ -58,7 +58,13 @@ pub fn open_data(config: &ExperimentConfig) -> anyhow::Result<(Dataset, Cache)> 
         "no dataset given: pass --data FILE (v1) or --rgb FILE --annotations FILE (v2), or set data.* in the config",
     )?;
     let dataset = Dataset::open(&source)?;
-    let cache = Cache::new(config.data.cache_dir.clone().unwrap_or_else(Cache::default_root));
+    let cache = Cache::new(
+        config
+            .data
+            .cache_dir
+            .clone()
+            .unwrap_or_else(Cache::default_root),
+    );
     Ok((dataset, cache))
 }
 
@@ -86,7 +92,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let out = args.out.context("--out is required")?;
     let (dataset, cache) = open_data(&config)?;
-    let options = TrainOptions { out: out.clone(), resume: args.resume, progress: true };
+    let options = TrainOptions {
+        out: out.clone(),
+        resume: args.resume,
+        progress: true,
+    };
     let run = train(&config, &dataset, &cache, &options, &Device::flex())?;
     if let Some(last) = run.metrics.last() {
         println!(
@@ -116,7 +126,11 @@ pub fn demo_train(seed: u64, json: bool, root: PathBuf) -> anyhow::Result<()> {
         print!("{}", egopat3d_eval::json_lines(&rows));
     } else {
         print!("{}", egopat3d_eval::markdown_table(&rows));
-        println!("(demo --train took {:.0} s; runs in {})", started.elapsed().as_secs_f64(), options.root.display());
+        println!(
+            "(demo --train took {:.0} s; runs in {})",
+            started.elapsed().as_secs_f64(),
+            options.root.display()
+        );
     }
     Ok(())
 }

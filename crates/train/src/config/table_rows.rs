@@ -13,7 +13,10 @@ fn flat(preset: &str) -> BTreeMap<String, Value> {
         ..Default::default()
     })
     .unwrap_or_else(|e| panic!("{preset}: {e}"));
-    let table: toml::Table = config.to_toml().parse().unwrap_or_else(|e| panic!("{preset}: {e}"));
+    let table: toml::Table = config
+        .to_toml()
+        .parse()
+        .unwrap_or_else(|e| panic!("{preset}: {e}"));
     let mut out = BTreeMap::new();
     for (section, v) in table {
         if let Value::Table(t) = v {
@@ -41,15 +44,28 @@ fn presets_differ_from_default_exactly_in_their_row_switches() {
         ("convnext_only", no_hand_no_post_ori.to_vec()),
         (
             "resnet50_only",
-            [no_hand_no_post_ori.as_slice(), &[("model.backbone", s("resnet50"))]].concat(),
+            [
+                no_hand_no_post_ori.as_slice(),
+                &[("model.backbone", s("resnet50"))],
+            ]
+            .concat(),
         ),
-        ("post+hand", vec![("loss.hand", f.clone()), ("loss.time", f.clone())]),
+        (
+            "post+hand",
+            vec![("loss.hand", f.clone()), ("loss.time", f.clone())],
+        ),
         ("post+lhand+ltime", vec![("model.hand_input", f.clone())]),
         ("hand+lhand+ltime", vec![("post.enabled", f.clone())]),
         ("post+hand+lhand", vec![("loss.time", f.clone())]),
         ("post+hand+ltime", vec![("loss.hand", f.clone())]),
-        ("resnet101_replace", vec![("model.backbone", s("resnet101"))]),
-        ("egopat3dv2_transformer", vec![("model.temporal", s("transformer"))]),
+        (
+            "resnet101_replace",
+            vec![("model.backbone", s("resnet101"))],
+        ),
+        (
+            "egopat3dv2_transformer",
+            vec![("model.temporal", s("transformer"))],
+        ),
     ];
     assert_eq!(
         expected.iter().map(|(n, _)| *n).collect::<Vec<_>>(),
@@ -65,13 +81,19 @@ fn presets_differ_from_default_exactly_in_their_row_switches() {
     assert_eq!(base["head.bins"], Value::Integer(5120));
     for (name, switches) in expected {
         let this = flat(name);
-        assert_eq!(this.keys().collect::<Vec<_>>(), base.keys().collect::<Vec<_>>(), "{name}");
+        assert_eq!(
+            this.keys().collect::<Vec<_>>(),
+            base.keys().collect::<Vec<_>>(),
+            "{name}"
+        );
         let diff: BTreeMap<String, Value> = this
             .into_iter()
             .filter(|(k, v)| base.get(k) != Some(v))
             .collect();
-        let want: BTreeMap<String, Value> =
-            switches.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
+        let want: BTreeMap<String, Value> = switches
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect();
         assert_eq!(diff, want, "preset {name}");
     }
 }

@@ -82,6 +82,24 @@ pub fn check(c: &ExperimentConfig) -> Result<(), ConfigError> {
     Ok(())
 }
 
+/// The model crate's own checks of `[model]`, `[head]`, `[hand]` and `[post]`.
+fn model_checks(c: &ExperimentConfig) -> Result<(), ConfigError> {
+    let as_config = |e: ModelError| match e {
+        ModelError::Config { key, reason } => invalid(key, reason),
+        other => invalid("model", other.to_string()),
+    };
+    let head = crate::model_config::head_config(c);
+    crate::model_config::model_config(c)?
+        .validate(&head)
+        .map_err(as_config)?;
+    crate::model_config::hand_config(c)
+        .validate()
+        .map_err(as_config)?;
+    crate::model_config::post_config(c)
+        .validate()
+        .map_err(as_config)
+}
+
 #[cfg(test)]
 mod tests {
     use crate::config::{ConfigSources, resolve};
@@ -122,16 +140,4 @@ mod tests {
         })
         .unwrap();
     }
-}
-
-/// The model crate's own checks of `[model]`, `[head]`, `[hand]` and `[post]`.
-fn model_checks(c: &ExperimentConfig) -> Result<(), ConfigError> {
-    let as_config = |e: ModelError| match e {
-        ModelError::Config { key, reason } => invalid(key, reason),
-        other => invalid("model", other.to_string()),
-    };
-    let head = crate::model_config::head_config(c);
-    crate::model_config::model_config(c)?.validate(&head).map_err(as_config)?;
-    crate::model_config::hand_config(c).validate().map_err(as_config)?;
-    crate::model_config::post_config(c).validate().map_err(as_config)
 }

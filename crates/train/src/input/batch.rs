@@ -39,7 +39,9 @@ pub fn collate(samples: &[&ClipSample], padded: usize, size: usize, device: &Dev
             }
         }
     }
-    let tensor3 = |data: Vec<f32>, c: usize| Tensor::<3>::from_data(TensorData::new(data, [b, padded, c]), device);
+    let tensor3 = |data: Vec<f32>, c: usize| {
+        Tensor::<3>::from_data(TensorData::new(data, [b, padded, c]), device)
+    };
     ClipBatch {
         frames: Tensor::from_data(TensorData::new(pixels, [b, padded, 3, size, size]), device),
         landmarks: tensor3(landmarks, LANDMARK_FEATURES),
@@ -58,8 +60,12 @@ mod tests {
     fn sample(len: usize, size: usize, base: f32) -> ClipSample {
         ClipSample {
             len,
-            pixels: (0..len * 3 * size * size).map(|i| base + i as f32).collect(),
-            landmarks: (0..len).map(|t| [base + t as f32; LANDMARK_FEATURES]).collect(),
+            pixels: (0..len * 3 * size * size)
+                .map(|i| base + i as f32)
+                .collect(),
+            landmarks: (0..len)
+                .map(|t| [base + t as f32; LANDMARK_FEATURES])
+                .collect(),
             hand: (0..len).map(|t| [base + t as f32, 0.5]).collect(),
             target: (0..len).map(|t| [t as f64, base as f64, 1.0]).collect(),
         }

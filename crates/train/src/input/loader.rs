@@ -72,7 +72,13 @@ impl<'a> ClipLoader<'a> {
         let plane = 3 * self.size * self.size;
         let mut pixels = Vec::with_capacity(clip.len() * plane);
         for frame in clip.frames() {
-            let rgb = self.cache.frame(self.dataset, &clip.scene, &clip.recording, frame, self.size as u32)?;
+            let rgb = self.cache.frame(
+                self.dataset,
+                &clip.scene,
+                &clip.recording,
+                frame,
+                self.size as u32,
+            )?;
             if rgb.len() != plane {
                 return Err(TrainError::FrameSize {
                     scene: clip.scene.clone(),
@@ -88,8 +94,14 @@ impl<'a> ClipLoader<'a> {
         Ok(ClipSample {
             len: clip.len(),
             pixels,
-            landmarks: hands.iter().map(|h| self.hand.features(h.as_ref())).collect(),
-            hand: hands.iter().map(|h| self.hand.position(h.as_ref())).collect(),
+            landmarks: hands
+                .iter()
+                .map(|h| self.hand.features(h.as_ref()))
+                .collect(),
+            hand: hands
+                .iter()
+                .map(|h| self.hand.position(h.as_ref()))
+                .collect(),
             target,
         })
     }

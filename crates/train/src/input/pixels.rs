@@ -31,10 +31,15 @@ mod tests {
     #[test]
     fn chw_layout_and_both_normalizations() {
         // 2x2 image: pixel i = (10i, 10i+1, 10i+2).
-        let rgb: Vec<u8> = (0..4).flat_map(|i| [10 * i, 10 * i + 1, 10 * i + 2]).collect();
+        let rgb: Vec<u8> = (0..4)
+            .flat_map(|i| [10 * i, 10 * i + 1, 10 * i + 2])
+            .collect();
         let mut raw = Vec::new();
         append_chw(&rgb, 2, Normalize::None, &mut raw);
-        assert_eq!(raw, vec![0., 10., 20., 30., 1., 11., 21., 31., 2., 12., 22., 32.]);
+        assert_eq!(
+            raw,
+            vec![0., 10., 20., 30., 1., 11., 21., 31., 2., 12., 22., 32.]
+        );
         let mut net = vec![7.0];
         append_chw(&rgb, 2, Normalize::Imagenet, &mut net);
         assert_eq!(net[0], 7.0);
