@@ -12,7 +12,8 @@ Set-up shared with the Rust parity test (crates/hands/tests/parity.rs), which re
 boxes from the JSON: base crop x 720..1200, y 200..680 (480x480, around the pointing hand;
 both full and lite models detect it), tracked frames shifted by (+8, +4) and (+16, +8), and the
 base crop with the hand region (x 180..480, y 120..360 of the crop) masked to black, where
-mediapipe finds no hand.
+mediapipe finds no hand; and (full model) ten crops drifting by (+2, +1) px, where tracking
+meets palm detection's duplicate ROI and the association that removes it.
 
 mediapipe is fed the pixels Rust's `image` crate decodes (crates/hands/examples/decode_png.rs,
 run with cargo): libjpeg-turbo (cv2) and zune-jpeg differ by up to 4 levels on this JPEG, which
@@ -32,7 +33,10 @@ OUT = os.path.join(ROOT, "crates", "hands", "tests", "fixtures", "zidane_mediapi
 ULTRALYTICS = "ultralytics==8.4.190"
 PHOTO_SHA256 = "16d73869e3267a7d4ed00de8e860833bd1657c1b252e94c0c348277adc7b6edb"
 CROPS = [[720, 200, 480, 480], [728, 204, 480, 480], [736, 208, 480, 480]]
-MASK = [180, 120, 300, 240]  # x, y, w, h inside the base crop, filled with 0
+MASK = [180, 120, 300, 240]
+# Ten frames drifting by (+2, +1) px: from frame 6 on, palm detection adds a second ROI on the
+# same hand (IoU with the tracked ROI <= 0.5), and the next frame's association drops it again.
+DRIFT = [[720 + 2 * i, 200 + i, 480, 480] for i in range(10)]  # x, y, w, h inside the base crop, filled with 0
 
 
 def in_venv():
@@ -109,6 +113,8 @@ def main():
             ("tracked_" + name, False, [(b, None) for b in CROPS]),
             ("masked_" + name, True, [(CROPS[0], MASK)]),
         ]
+        if complexity == 1:
+            runs.append(("drift_" + name, False, [(b, None) for b in DRIFT]))
         for case, static, frames in runs:
             with mp.solutions.hands.Hands(static_image_mode=static, max_num_hands=2, model_complexity=complexity,
                                           min_detection_confidence=0.5, min_tracking_confidence=0.5) as hands:

@@ -55,11 +55,6 @@ impl Network {
         Ok(Network { path: path.to_path_buf(), input_shape, state })
     }
 
-    /// The model file this network was loaded from.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// Runs the model on one NHWC input; returns each output flattened. Non-finite outputs are an error.
     pub fn run(&mut self, input: Vec<f32>) -> Result<Vec<Vec<f32>>, HandsError> {
         let fail = |reason: String| HandsError::Inference { path: self.path.clone(), reason };

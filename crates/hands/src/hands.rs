@@ -88,13 +88,15 @@ impl Hands {
         let o = self.options;
         let size = (image.width(), image.height());
         let previous = if o.static_image_mode { Vec::new() } else { std::mem::take(&mut self.previous) };
-        let rects = if previous.len() >= o.max_num_hands && !previous.is_empty() {
-            previous
+        // Palm detection is skipped while at least max_num_hands hands are tracked; the association
+        // also runs then, and drops a tracked ROI that a later one overlaps (IoU > 0.5).
+        let palms = if previous.len() >= o.max_num_hands && !previous.is_empty() {
+            Vec::new()
         } else {
-            let palms = self.palm.detect(image, o.min_detection_confidence)?;
-            let from_palms = palms.iter().take(o.max_num_hands).map(|d| NormRect::from_palm(d, size));
-            associate(from_palms.chain(previous))
+            self.palm.detect(image, o.min_detection_confidence)?
         };
+        let from_palms = palms.iter().take(o.max_num_hands).map(|d| NormRect::from_palm(d, size));
+        let rects = associate(from_palms.chain(previous));
         let mut hands = Vec::new();
         for rect in &rects {
             if let Some(hand) = self.landmark.run(image, rect, o.min_tracking_confidence)? {

@@ -51,8 +51,9 @@ fn crop(photo: &RgbImage, [x, y, w, h]: [u32; 4], mask: Option<[u32; 4]>) -> Rgb
     c
 }
 
-/// Runs one fixture case; returns the max landmark difference in pixels per frame.
-fn run_case(case: &Case, photo: &RgbImage) -> Vec<f32> {
+/// Runs one fixture case (hand count and handedness must match on every frame, the handedness
+/// score and world landmarks within `loose`); returns the max landmark difference in px per frame.
+fn run_case(case: &Case, photo: &RgbImage, loose: f32) -> Vec<f32> {
     let (models, _) = common::setup();
     let complexity = Complexity::from_model_complexity(case.model_complexity).unwrap();
     let options = HandsOptions { static_image_mode: case.static_image_mode, model_complexity: complexity, ..Default::default() };
@@ -66,13 +67,13 @@ fn run_case(case: &Case, photo: &RgbImage) -> Vec<f32> {
         let mut worst = 0.0f32;
         for (g, e) in got.iter().zip(&frame.hands) {
             assert_eq!(g.handedness, e.handedness, "{} frame {i}", case.name);
-            assert!((g.score - e.score).abs() < 2e-3, "{} frame {i}: score {} vs {}", case.name, g.score, e.score);
+            assert!((g.score - e.score).abs() < loose, "{} frame {i}: score {} vs {}", case.name, g.score, e.score);
             for (a, b) in g.landmarks.iter().zip(&e.landmarks) {
                 worst = worst.max(((a[0] - b[0]) * w).abs()).max(((a[1] - b[1]) * h).abs());
             }
             for (a, b) in g.world_landmarks.iter().zip(&e.world_landmarks) {
                 let d = (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f32::max);
-                assert!(d < 2e-3, "{} frame {i}: world landmark off by {d} m", case.name);
+                assert!(d < loose, "{} frame {i}: world landmark off by {d} m", case.name);
             }
         }
         diffs.push(worst);
@@ -81,40 +82,56 @@ fn run_case(case: &Case, photo: &RgbImage) -> Vec<f32> {
     diffs
 }
 
-fn check(name: &str, palm_px: f32, tracked_px: f32) {
+fn diffs_of(name: &str, loose: f32) -> Vec<f32> {
     let (_, photo) = common::setup();
     let photo = egopat3d_hands::load_rgb(photo).unwrap();
     let fixture = fixture();
     let case = fixture.cases.iter().find(|c| c.name == name).unwrap_or_else(|| panic!("no case {name}"));
-    let diffs = run_case(case, &photo);
-    assert!(diffs[0] <= palm_px, "{name}: palm path {} px > {palm_px}", diffs[0]);
+    run_case(case, &photo, loose)
+}
+
+/// The palm-path frame within 0.5 px, the tracked frames within 1 px, scores within 2e-3.
+fn check(name: &str) {
+    let diffs = diffs_of(name, 2e-3);
+    assert!(diffs[0] <= 0.5, "{name}: palm path {} px > 0.5", diffs[0]);
     for (i, d) in diffs.iter().enumerate().skip(1) {
-        assert!(*d <= tracked_px, "{name}: tracked frame {i} {d} px > {tracked_px}");
+        assert!(*d <= 1.0, "{name}: tracked frame {i} {d} px > 1");
     }
 }
 
 #[test]
 fn full_static_matches_mediapipe() {
-    check("static_full", 0.5, 1.0);
+    check("static_full");
 }
 
 #[test]
 fn full_tracked_matches_mediapipe() {
-    check("tracked_full", 0.5, 1.0);
+    check("tracked_full");
 }
 
 #[test]
 fn lite_static_matches_mediapipe() {
-    check("static_lite", 0.5, 1.0);
+    check("static_lite");
 }
 
 #[test]
 fn lite_tracked_matches_mediapipe() {
-    check("tracked_lite", 0.5, 1.0);
+    check("tracked_lite");
+}
+
+/// Ten tracked frames where palm detection adds a duplicate ROI every other frame and the
+/// association removes it: the hand count must match on every frame. Tracking feeds each frame's
+/// landmarks into the next crop, so the uint8 rounding of slightly different crops compounds:
+/// the first tracked frames stay within 1 px, the later ones drift (measured up to ~3 px).
+#[test]
+fn full_drift_with_duplicate_rois_matches_mediapipe() {
+    let diffs = diffs_of("drift_full", 5e-2);
+    assert!(diffs[0] <= 0.5 && diffs[1] <= 1.0 && diffs[2] <= 1.0, "{diffs:?}");
+    assert!(diffs.iter().all(|d| *d <= 5.0), "{diffs:?}");
 }
 
 #[test]
 fn masked_hand_gives_no_hand() {
-    check("masked_full", 0.5, 1.0);
-    check("masked_lite", 0.5, 1.0);
+    check("masked_full");
+    check("masked_lite");
 }

@@ -12,3 +12,4 @@ pub mod output;
 pub mod positional;
 pub mod post;
 pub mod temporal;
+pub mod weights;

@@ -148,4 +148,26 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
     }
     let log = std::fs::read_to_string(split.join(crate::metrics::METRICS_FILE)).unwrap();
     assert_eq!(log.lines().count(), 2);
+
+    // Testing the checkpoint writes a result folder the evaluator scores, with the config beside it.
+    let results = scratch.path().join("results");
+    let tested = crate::tester::test(
+        &config(2),
+        &Dataset::open(&set.source).unwrap(),
+        &Cache::new(dir.path().join("cache")),
+        &crate::tester::TestOptions {
+            checkpoint: split.clone(),
+            split: "annotest".into(),
+            out: results.clone(),
+            no_post: false,
+            overwrite: false,
+            progress: false,
+        },
+        &Device::flex(),
+    )
+    .unwrap();
+    let scored = egopat3d_eval::evaluate_dir(&results).unwrap();
+    assert_eq!(scored.clips, tested.clips);
+    assert!(scored.overall.is_finite() && scored.overall > 0.0);
+    assert!(results.join(crate::config::SAVED_CONFIG).is_file());
 }

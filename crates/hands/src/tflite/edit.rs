@@ -32,7 +32,7 @@ pub fn fold_dequantize(g: &mut Graph) -> Result<(), ReadError> {
         let values = data.chunks_exact(2).map(|b| f16::from_le_bytes([b[0], b[1]]).to_f32());
         let folded = f32_bytes(values);
         let out = &mut g.tensors[dst as usize];
-        if out.len() * 4 != folded.len() {
+        if out.elements() * 4 != folded.len() {
             return Err(format!("DEQUANTIZE output {} has a shape that does not match its input", out.name));
         }
         out.dtype = TensorType::FLOAT32;

@@ -19,7 +19,7 @@ pub struct TensorDef {
 
 impl TensorDef {
     /// Number of elements (product of the shape).
-    pub fn len(&self) -> usize {
+    pub fn elements(&self) -> usize {
         self.shape.iter().map(|&d| d.max(0) as usize).product()
     }
 }
@@ -185,13 +185,13 @@ impl Graph {
             let data = buffers.get(buffer).data().map(|d| d.bytes().to_vec()).filter(|d| !d.is_empty());
             let def = TensorDef { name, shape, dtype, data };
             if let Some(d) = &def.data {
-                if d.len() != def.len() * size {
+                if d.len() != def.elements() * size {
                     return Err(format!(
                         "tensor {i} ({}) holds {} bytes, its shape {:?} needs {}",
                         def.name,
                         d.len(),
                         def.shape,
-                        def.len() * size
+                        def.elements() * size
                     ));
                 }
             }

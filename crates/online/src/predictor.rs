@@ -1,0 +1,500 @@
+//! The online predictor: many streams, one frame at a time each; the frames handed in together
+//! are batched into one network step (x, y, z heads only), decoded, post-processed per stream.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use burn::nn::LstmState;
+use burn::prelude::*;
+use egopat3d_data::HandLandmarks;
+use egopat3d_hands::{Hands, HandsOptions, ModelFiles, model_files, models_dir};
+use egopat3d_model::hand::{HandConfig, LANDMARK_FEATURES};
+use egopat3d_model::head::{Decoder, HeadConfig, Heads};
+use egopat3d_model::model::{Egopat3dNet, StreamState};
+use egopat3d_model::post::{PostConfig, PostProcessor};
+use egopat3d_model::temporal::{TemporalNet, TemporalState};
+use egopat3d_train::config::{ExperimentConfig, Normalize};
+use egopat3d_train::input::append_chw;
+use egopat3d_train::{checkpoint, model_config};
+use image::RgbImage;
+
+use crate::confidence::confidence;
+use crate::error::{OnlineError, Result};
+use crate::frame::{Frame, LandmarkInput, resize_square, sanitize, to_rgb};
+use crate::prediction::{Prediction, project};
+use crate::profile::Profile;
+use crate::stream::{Stream, StreamId};
+
+/// Side of the square frame MediaPipe Hands runs on, as the landmark cache's pass does.
+const HANDS_FRAME_SIZE: u32 = egopat3d_data::DEFAULT_FRAME_SIZE;
+
+/// MediaPipe Hands for streams whose frames come without landmarks.
+#[derive(Debug, Clone)]
+pub struct HandsSetup {
+    /// The palm and landmark models.
+    pub files: ModelFiles,
+    /// Hands' options (tracking mode by default; the first hand found is used).
+    pub options: HandsOptions,
+}
+
+impl HandsSetup {
+    /// Tracking-mode Hands (mp.solutions.hands defaults) from the models in `dir` (else
+    /// $EGOPAT3D_MEDIAPIPE_MODELS, else .cache/mediapipe-models); None, with a warning, when the
+    /// models are not there.
+    pub fn find(dir: Option<&Path>) -> Option<HandsSetup> {
+        let options = HandsOptions::default();
+        match model_files(&models_dir(dir), options.model_complexity) {
+            Ok(files) => Some(HandsSetup { files, options }),
+            Err(e) => {
+                tracing::warn!("{e}");
+                None
+            }
+        }
+    }
+}
+
+/// How a predictor runs.
+#[derive(Debug, Clone)]
+pub struct PredictorOptions {
+    /// MediaPipe Hands for frames without landmarks (None: such frames are an error).
+    pub hands: Option<HandsSetup>,
+    /// A stream that received no frame for this long is dropped (its next frame starts a new action).
+    pub idle_timeout: Duration,
+    /// Most frames in one network step (larger groups are split).
+    pub max_batch: usize,
+}
+
+impl Default for PredictorOptions {
+    fn default() -> Self {
+        Self {
+            hands: None,
+            idle_timeout: Duration::from_secs(30),
+            max_batch: 16,
+        }
+    }
+}
+
+/// A frame ready for the network.
+struct Prepared {
+    stream: StreamId,
+    pixels: Vec<f32>,
+    features: [f32; LANDMARK_FEATURES],
+    hand: Option<HandLandmarks>,
+    position: [f32; 2],
+    dropped: u64,
+    /// Group of streams that may share one step (same first-frame-ness, same frame index when the
+    /// temporal model needs it).
+    group: usize,
+}
+
+/// The online predictor (see the module docs).
+pub struct Predictor {
+    model: Egopat3dNet,
+    decoder: Decoder,
+    head: HeadConfig,
+    hand: HandConfig,
+    post: PostConfig,
+    size: usize,
+    normalize: Normalize,
+    device: Device,
+    options: PredictorOptions,
+    streams: HashMap<StreamId, Stream>,
+    profile: Profile,
+}
+
+impl Predictor {
+    /// The predictor of `config` with the weights of `checkpoint` (a checkpoint folder, its
+    /// model.bpk or a run folder). Only the x, y, z heads are built and loaded.
+    pub fn from_checkpoint(
+        config: &ExperimentConfig,
+        checkpoint: &Path,
+        options: PredictorOptions,
+        device: &Device,
+    ) -> Result<Self> {
+        let dir = checkpoint::locate(checkpoint)?;
+        let model = checkpoint::load_model(&dir, inference_model(config, device)?)?;
+        Self::new(config, model, options, device)
+    }
+
+    /// The predictor of `config` around `model` (its hand and time heads are dropped).
+    pub fn new(
+        config: &ExperimentConfig,
+        mut model: Egopat3dNet,
+        options: PredictorOptions,
+        device: &Device,
+    ) -> Result<Self> {
+        (model.handx, model.handy, model.time) = (None, None, None);
+        let head = model_config::head_config(config);
+        let post = model_config::post_config(config);
+        post.validate()?;
+        let hand = model_config::hand_config(config);
+        hand.validate()?;
+        Ok(Self {
+            model,
+            decoder: head.decoder(device)?,
+            head,
+            hand,
+            post,
+            size: config.input.size,
+            normalize: config.input.normalize,
+            device: device.clone(),
+            options,
+            streams: HashMap::new(),
+            profile: Profile::default(),
+        })
+    }
+
+    /// The network (x, y, z heads only).
+    pub fn model(&self) -> &Egopat3dNet {
+        &self.model
+    }
+
+    /// Time per stage so far.
+    pub fn profile(&self) -> &Profile {
+        &self.profile
+    }
+
+    /// Clears the time per stage.
+    pub fn reset_profile(&mut self) {
+        self.profile = Profile::default();
+    }
+
+    /// Streams currently held.
+    pub fn streams(&self) -> usize {
+        self.streams.len()
+    }
+
+    /// A new action starts on `stream`: its next frame is the first (network state,
+    /// post-processing and hand tracking start over).
+    pub fn reset(&mut self, stream: StreamId) {
+        let post = PostProcessor::new(self.post.clone());
+        if let Some(s) = self.streams.get_mut(&stream) {
+            s.reset(post);
+        }
+    }
+
+    /// Forgets `stream` entirely.
+    pub fn close(&mut self, stream: StreamId) {
+        self.streams.remove(&stream);
+    }
+
+    /// Drops the streams idle for longer than the timeout; returns them.
+    pub fn evict_idle(&mut self) -> Vec<StreamId> {
+        let timeout = self.options.idle_timeout;
+        let idle: Vec<StreamId> = self
+            .streams
+            .iter()
+            .filter(|(_, s)| s.last_seen.elapsed() > timeout)
+            .map(|(id, _)| *id)
+            .collect();
+        for id in &idle {
+            tracing::info!("stream {id}: idle for more than {timeout:?}, evicted");
+            self.streams.remove(id);
+        }
+        idle
+    }
+
+    /// One frame of one stream.
+    pub fn predict(&mut self, stream: StreamId, frame: Frame) -> Result<Prediction> {
+        self.step(vec![(stream, frame)])
+            .pop()
+            .map_or_else(|| Err(OnlineError::Busy { stream }), |(_, r)| r)
+    }
+
+    /// The next frame of each of several streams, batched into as few network steps as the
+    /// streams' states allow. Results come back in the input order; a bad frame fails only its
+    /// own stream. Idle streams are evicted first.
+    pub fn step(&mut self, frames: Vec<(StreamId, Frame)>) -> Vec<(StreamId, Result<Prediction>)> {
+        let busy: Vec<StreamId> = frames.iter().map(|(id, _)| *id).collect();
+        self.streams
+            .retain(|id, s| busy.contains(id) || s.last_seen.elapsed() <= self.options.idle_timeout);
+        let mut results: Vec<(StreamId, Option<Result<Prediction>>)> = Vec::new();
+        let mut prepared: Vec<(usize, Prepared)> = Vec::new();
+        for (i, (id, frame)) in frames.into_iter().enumerate() {
+            let seen_before = results[..i].iter().any(|(other, _)| *other == id);
+            results.push((id, None));
+            let ready = if seen_before {
+                Err(OnlineError::Busy { stream: id })
+            } else {
+                self.prepare(id, frame)
+            };
+            match ready {
+                Ok(p) => prepared.push((i, p)),
+                Err(e) => results[i].1 = Some(Err(e)),
+            }
+        }
+        let mut groups: BTreeMap<usize, Vec<(usize, Prepared)>> = BTreeMap::new();
+        for (i, p) in prepared {
+            groups.entry(p.group).or_default().push((i, p));
+        }
+        for (_, group) in groups {
+            let mut rest = group;
+            while !rest.is_empty() {
+                let tail = rest.split_off(rest.len().min(self.options.max_batch.max(1)));
+                let batch = std::mem::replace(&mut rest, tail);
+                let order: Vec<usize> = batch.iter().map(|(i, _)| *i).collect();
+                let streams: Vec<StreamId> = batch.iter().map(|(_, p)| p.stream).collect();
+                match self.run_batch(batch.into_iter().map(|(_, p)| p).collect()) {
+                    Ok(outs) => {
+                        for (i, out) in order.into_iter().zip(outs) {
+                            results[i].1 = Some(out);
+                        }
+                    }
+                    Err(e) => {
+                        tracing::warn!("network step of streams {streams:?} failed: {e}");
+                        let message = e.to_string();
+                        for i in order {
+                            results[i].1 = Some(Err(OnlineError::Source(message.clone())));
+                        }
+                    }
+                }
+            }
+        }
+        results
+            .into_iter()
+            .map(|(id, r)| (id, r.unwrap_or(Err(OnlineError::Busy { stream: id }))))
+            .collect()
+    }
+
+    /// Landmarks, colour conversion, resizing and normalization of one frame.
+    fn prepare(&mut self, id: StreamId, frame: Frame) -> Result<Prepared> {
+        let started = Instant::now();
+        let post = PostProcessor::new(self.post.clone());
+        let stream = self.streams.entry(id).or_insert_with(|| Stream::new(post));
+        let rgb = to_rgb(id, &frame.image)?;
+        let dropped = match (frame.index, stream.last_index) {
+            (Some(now), Some(previous)) if now <= previous => {
+                return Err(OnlineError::OutOfOrder {
+                    stream: id,
+                    previous,
+                    got: now,
+                });
+            }
+            (Some(now), Some(previous)) => now - previous - 1,
+            _ => 0,
+        };
+        if dropped > 0 {
+            tracing::warn!("stream {id}: {dropped} frame(s) dropped before frame {:?}", frame.index);
+        }
+        let resized = resize_square(&rgb, self.size as u32);
+        let needs_hand = self.model.hand.is_some() || self.post.enabled;
+        let mut hands_time = Duration::ZERO;
+        let hand = match frame.landmarks {
+            LandmarkInput::Given(hand) => sanitize(id, hand),
+            LandmarkInput::Detect if !needs_hand => None,
+            LandmarkInput::Detect => {
+                let t = Instant::now();
+                let hand = detect(stream, id, &self.options, &rgb, &resized, dropped)?;
+                hands_time = t.elapsed();
+                sanitize(id, hand)
+            }
+        };
+        let mut pixels = Vec::with_capacity(3 * self.size * self.size);
+        append_chw(resized.as_raw(), self.size, self.normalize, &mut pixels);
+        stream.last_index = frame.index.or(stream.last_index);
+        stream.last_seen = Instant::now();
+        let frame_index = stream.frame();
+        let aligned = matches!(self.model.temporalnet, TemporalNet::Transformer(_))
+            || self.model.positional_encoding;
+        let group = if aligned { frame_index } else { frame_index.min(1) };
+        self.profile.hands += hands_time;
+        self.profile.preprocess += started.elapsed() - hands_time;
+        Ok(Prepared {
+            stream: id,
+            pixels,
+            features: self.hand.features(hand.as_ref()),
+            position: self.hand.position(hand.as_ref()),
+            hand,
+            dropped,
+            group,
+        })
+    }
+
+    /// One network step over frames of one group, then decoding and post-processing per stream.
+    fn run_batch(&mut self, batch: Vec<Prepared>) -> Result<Vec<Result<Prediction>>> {
+        let started = Instant::now();
+        let (b, s) = (batch.len(), self.size);
+        let pixels: Vec<f32> = batch.iter().flat_map(|p| p.pixels.iter().copied()).collect();
+        let features: Vec<f32> = batch.iter().flat_map(|p| p.features).collect();
+        let image = Tensor::<4>::from_data(TensorData::new(pixels, [b, 3, s, s]), &self.device);
+        let landmarks =
+            Tensor::<2>::from_data(TensorData::new(features, [b, LANDMARK_FEATURES]), &self.device);
+        let states: Vec<Option<StreamState>> = batch
+            .iter()
+            .map(|p| self.streams.get(&p.stream).and_then(|s| s.state.clone()))
+            .collect();
+        let (state, output) = self.model.step(join(states), image, landmarks, Heads::Twr)?;
+        let decoded = read(output.position(&self.decoder), "decoded positions")?;
+        let scores = [&output.x, &output.y, &output.z]
+            .map(|t| read(t.clone(), "head scores"));
+        let [sx, sy, sz] = scores;
+        let (sx, sy, sz) = (sx?, sy?, sz?);
+        let network = started.elapsed();
+        let started = Instant::now();
+        let bins = self.head.bins;
+        let mut out = Vec::with_capacity(b);
+        for (i, (p, next)) in batch.into_iter().zip(split(state, b)).enumerate() {
+            let raw = [0, 1, 2].map(|c| f64::from(decoded[3 * i + c]));
+            let Some(stream) = self.streams.get_mut(&p.stream) else {
+                continue;
+            };
+            let frame = stream.frame();
+            // Streams of an unaligned group sit at different frames: each keeps its own count.
+            stream.state = Some(StreamState {
+                frame: frame + 1,
+                temporal: next.temporal,
+            });
+            if raw.iter().any(|v| !v.is_finite()) {
+                out.push(Err(OnlineError::NonFinite {
+                    stream: p.stream,
+                    value: raw,
+                }));
+                continue;
+            }
+            let hand_position = [f64::from(p.position[0]), f64::from(p.position[1])];
+            let target = stream.post.step(raw, hand_position);
+            let range = i * bins..(i + 1) * bins;
+            out.push(Ok(Prediction {
+                frame,
+                target,
+                raw,
+                projection: project(&self.post.intrinsics, target),
+                hand_position: p.hand.is_some().then_some(hand_position),
+                hand: p.hand,
+                confidence: confidence(
+                    [&sx[range.clone()], &sy[range.clone()], &sz[range]],
+                    self.head.threshold,
+                ),
+                dropped: p.dropped,
+            }));
+        }
+        self.profile.network += network;
+        self.profile.post += started.elapsed();
+        self.profile.frames += out.len();
+        self.profile.steps += 1;
+        Ok(out)
+    }
+}
+
+/// The network of `config` with only the heads inference needs (x, y, z).
+pub fn inference_model(config: &ExperimentConfig, device: &Device) -> Result<Egopat3dNet> {
+    let head = model_config::head_config(config);
+    let model = model_config::model_config(config)
+        .map_err(egopat3d_train::TrainError::from)?
+        .with_heads(Heads::Twr);
+    Ok(model.init(&head, device)?)
+}
+
+/// MediaPipe Hands (tracking) on a frame of `stream`: on the 224 x 224 frame, as the landmark
+/// cache's pass does; the tracker restarts after dropped frames.
+fn detect(
+    stream: &mut Stream,
+    id: StreamId,
+    options: &PredictorOptions,
+    rgb: &RgbImage,
+    resized: &RgbImage,
+    dropped: u64,
+) -> Result<Option<HandLandmarks>> {
+    let setup = options
+        .hands
+        .as_ref()
+        .ok_or(OnlineError::NoLandmarkSource { stream: id })?;
+    let hands = match &mut stream.hands {
+        Some(h) => h,
+        none => none.insert(
+            Hands::new(&setup.files, setup.options)
+                .map_err(|source| OnlineError::Hands { stream: id, source })?,
+        ),
+    };
+    if dropped > 0 {
+        hands.reset();
+    }
+    let small;
+    let image = if resized.width() == HANDS_FRAME_SIZE {
+        resized
+    } else {
+        small = resize_square(rgb, HANDS_FRAME_SIZE);
+        &small
+    };
+    let found = hands
+        .process(image)
+        .map_err(|source| OnlineError::Hands { stream: id, source })?;
+    Ok(found.first().map(HandLandmarks::from))
+}
+
+/// A tensor's values on the host.
+fn read<const D: usize>(t: Tensor<D>, what: &'static str) -> Result<Vec<f32>> {
+    t.into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| OnlineError::Readback {
+            what,
+            message: format!("{e:?}"),
+        })
+}
+
+/// The batch state of streams of one group (all at their first frame, or all past it).
+fn join(states: Vec<Option<StreamState>>) -> Option<StreamState> {
+    let states: Vec<StreamState> = states.into_iter().collect::<Option<Vec<_>>>()?;
+    let frame = states.first()?.frame;
+    let temporal: Vec<TemporalState> = states.into_iter().map(|s| s.temporal).collect();
+    let temporal = match temporal.first()? {
+        TemporalState::Lstm(first) => {
+            let layers = first.len();
+            let per_stream: Vec<Vec<LstmState<2>>> = temporal
+                .into_iter()
+                .filter_map(|t| match t {
+                    TemporalState::Lstm(l) => Some(l),
+                    TemporalState::Transformer(_) => None,
+                })
+                .collect();
+            TemporalState::Lstm(
+                (0..layers)
+                    .map(|k| {
+                        LstmState::new(
+                            Tensor::cat(per_stream.iter().map(|s| s[k].cell.clone()).collect(), 0),
+                            Tensor::cat(per_stream.iter().map(|s| s[k].hidden.clone()).collect(), 0),
+                        )
+                    })
+                    .collect(),
+            )
+        }
+        TemporalState::Transformer(first) => {
+            let frames = first.len();
+            let per_stream: Vec<Vec<Tensor<3>>> = temporal
+                .into_iter()
+                .filter_map(|t| match t {
+                    TemporalState::Transformer(h) => Some(h),
+                    TemporalState::Lstm(_) => None,
+                })
+                .collect();
+            TemporalState::Transformer(
+                (0..frames)
+                    .map(|t| Tensor::cat(per_stream.iter().map(|s| s[t].clone()).collect(), 0))
+                    .collect(),
+            )
+        }
+    };
+    Some(StreamState { frame, temporal })
+}
+
+/// The per-stream states of a batch state of `b` streams.
+fn split(state: StreamState, b: usize) -> Vec<StreamState> {
+    let row = |t: &Tensor<2>, i| t.clone().narrow(0, i, 1);
+    (0..b)
+        .map(|i| StreamState {
+            frame: state.frame,
+            temporal: match &state.temporal {
+                TemporalState::Lstm(layers) => TemporalState::Lstm(
+                    layers
+                        .iter()
+                        .map(|l| LstmState::new(row(&l.cell, i), row(&l.hidden, i)))
+                        .collect(),
+                ),
+                TemporalState::Transformer(history) => TemporalState::Transformer(
+                    history.iter().map(|h| h.clone().narrow(0, i, 1)).collect(),
+                ),
+            },
+        })
+        .collect()
+}

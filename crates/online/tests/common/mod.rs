@@ -1,0 +1,89 @@
+//! The synth tiny set with its landmark cache, a tiny-width config and a random-init checkpoint
+//! written by the train crate's checkpoint writer, shared by the integration tests.
+
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+use burn::prelude::*;
+use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
+use egopat3d_train::checkpoint::{self, TrainState};
+use egopat3d_train::config::{ConfigSources, ExperimentConfig, IntrinsicsSection, resolve};
+use egopat3d_train::{synthetic, trainer};
+
+/// A synth tiny set, its cache, a config and a checkpoint of a random-init model.
+pub struct Fixture {
+    pub dir: tempfile::TempDir,
+    pub set: SynthOutput,
+    pub config: ExperimentConfig,
+    pub run: PathBuf,
+}
+
+impl Fixture {
+    pub fn dataset(&self) -> Dataset {
+        Dataset::open(&self.set.source).unwrap()
+    }
+
+    pub fn cache(&self) -> Cache {
+        Cache::new(self.dir.path().join("cache"))
+    }
+}
+
+/// The default preset at tiny width (post-processing on, with the synth camera's intrinsics).
+pub fn tiny_config(set: &SynthOutput, sets: &[&str]) -> ExperimentConfig {
+    let mut config = resolve(&ConfigSources {
+        overlays: vec!["cpu".into()],
+        sets: [
+            "input.size=32",
+            "model.width=8",
+            "head.bins=16",
+            "hand.source=synthetic",
+            "post.warmup=2",
+        ]
+        .iter()
+        .chain(sets)
+        .map(|s| s.to_string())
+        .collect(),
+        ..Default::default()
+    })
+    .unwrap();
+    let k = set.intrinsics;
+    config.post.intrinsics = Some(IntrinsicsSection {
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+        width: f64::from(k.width),
+        height: f64::from(k.height),
+    });
+    config
+}
+
+/// Generates the set and writes the checkpoint of `tiny_config(sets)`.
+pub fn fixture(sets: &[&str]) -> Fixture {
+    let dir = tempfile::tempdir().unwrap();
+    let set = egopat3d_data::synth::generate(&SynthConfig {
+        preset: SynthPreset::Tiny,
+        seed: 5,
+        layout: Layout::V2,
+        out_dir: dir.path().join("synth"),
+    })
+    .unwrap();
+    synthetic::fill_landmark_cache(&set, &Cache::new(dir.path().join("cache"))).unwrap();
+    let config = tiny_config(&set, sets);
+    let run = dir.path().join("run");
+    let model = trainer::init_model(&config, &Device::flex()).unwrap();
+    let state = TrainState {
+        epochs_done: 1,
+        steps: 0,
+        seed: config.train.seed,
+        metrics: Vec::new(),
+    };
+    checkpoint::save(&run, &model, &trainer::optimizer(&config), &state, &config).unwrap();
+    Fixture {
+        dir,
+        set,
+        config,
+        run,
+    }
+}
