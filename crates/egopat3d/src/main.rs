@@ -34,6 +34,10 @@ enum Command {
     Hands(cmd::hands::Args),
     /// MediaPipe Hands over every frame the loader uses, with tracking, into the landmark cache.
     Landmarks(cmd::landmarks::Args),
+    /// Online prediction over frames, a video or a dataset clip: JSON lines per frame, optional drawings.
+    Predict(cmd::predict::Args),
+    /// Weights files: inspect a .pth/.safetensors, export a checkpoint to the authors' keys.
+    Weights(cmd::weights::Args),
 }
 
 fn main() {
@@ -56,6 +60,8 @@ fn main() {
         Command::Table(a) => cmd::table::run(a),
         Command::Hands(a) => cmd::hands::run(a),
         Command::Landmarks(a) => cmd::landmarks::run(a),
+        Command::Predict(a) => cmd::predict::run(a),
+        Command::Weights(a) => cmd::weights::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -26,23 +26,41 @@ fn median_ms(mut v: Vec<f64>) -> f64 {
 
 fn frames(photo: &Path) -> Vec<RgbImage> {
     let img = load_rgb(photo).expect("photo");
-    (0..FRAMES).map(|i| image::imageops::crop_imm(&img, 720 + 2 * i, 200 + i, 480, 480).to_image()).collect()
+    (0..FRAMES)
+        .map(|i| image::imageops::crop_imm(&img, 720 + 2 * i, 200 + i, 480, 480).to_image())
+        .collect()
 }
 
 fn time_model(path: &Path, kind: &'static str, shape: [usize; 4], outs: &[usize]) -> f64 {
     let mut net = Network::load(path, kind, shape, outs).expect("model");
-    let input: Vec<f32> = (0..shape.iter().product::<usize>()).map(|i| (i % 255) as f32 / 255.0).collect();
+    let input: Vec<f32> = (0..shape.iter().product::<usize>())
+        .map(|i| (i % 255) as f32 / 255.0)
+        .collect();
     net.run(input.clone()).expect("warm-up");
-    median_ms((0..20).map(|_| {
-        let t = Instant::now();
-        net.run(input.clone()).expect("run");
-        t.elapsed().as_secs_f64() * 1e3
-    }).collect())
+    median_ms(
+        (0..20)
+            .map(|_| {
+                let t = Instant::now();
+                net.run(input.clone()).expect("run");
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    )
 }
 
-fn time_graph(models: &Path, complexity: Complexity, static_image_mode: bool, frames: &[RgbImage]) -> (f64, usize) {
-    let options = HandsOptions { static_image_mode, model_complexity: complexity, ..Default::default() };
-    let mut hands = Hands::new(&model_files(models, complexity).expect("models"), options).expect("load");
+fn time_graph(
+    models: &Path,
+    complexity: Complexity,
+    static_image_mode: bool,
+    frames: &[RgbImage],
+) -> (f64, usize) {
+    let options = HandsOptions {
+        static_image_mode,
+        model_complexity: complexity,
+        ..Default::default()
+    };
+    let mut hands =
+        Hands::new(&model_files(models, complexity).expect("models"), options).expect("load");
     let mut times = Vec::new();
     let mut found = 0;
     for _ in 0..ROUNDS {
@@ -94,9 +112,18 @@ fn run_python(venv: &Path, frames: &[RgbImage]) -> Option<serde_json::Value> {
     } else {
         Command::new(&python)
     };
-    let out = cmd.arg("-c").arg(PYTHON).arg(dir.path()).arg(ROUNDS.to_string()).output().ok()?;
+    let out = cmd
+        .arg("-c")
+        .arg(PYTHON)
+        .arg(dir.path())
+        .arg(ROUNDS.to_string())
+        .output()
+        .ok()?;
     if !out.status.success() {
-        eprintln!("python mediapipe failed: {}", String::from_utf8_lossy(&out.stderr));
+        eprintln!(
+            "python mediapipe failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         return None;
     }
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -106,23 +133,48 @@ fn run_python(venv: &Path, frames: &[RgbImage]) -> Option<serde_json::Value> {
 fn main() {
     let (models, photo) = common::setup();
     let frames = frames(photo);
-    println!("egopat3d-hands on {} frames of 480x480 (tract-tflite, 1 thread), median ms", frames.len());
+    println!(
+        "egopat3d-hands on {} frames of 480x480 (tract-tflite, 1 thread), median ms",
+        frames.len()
+    );
     for c in [Complexity::Full, Complexity::Lite] {
         let files = model_files(models, c).expect("models");
         let palm = time_model(&files.palm, "palm", [1, 192, 192, 3], &[2016 * 18, 2016]);
-        let lm = time_model(&files.landmark, "landmark", [1, 224, 224, 3], &[63, 1, 1, 63]);
-        println!("  {:4} palm model {palm:6.2}   landmark model {lm:6.2}", c.name());
+        let lm = time_model(
+            &files.landmark,
+            "landmark",
+            [1, 224, 224, 3],
+            &[63, 1, 1, 63],
+        );
+        println!(
+            "  {:4} palm model {palm:6.2}   landmark model {lm:6.2}",
+            c.name()
+        );
     }
     let python = python_venv().and_then(|v| run_python(&v, &frames));
     for c in [Complexity::Full, Complexity::Lite] {
         for static_mode in [true, false] {
             let (ms, found) = time_graph(models, c, static_mode, &frames);
             let mode = if static_mode { "static" } else { "track" };
-            let key = format!("{}:{}", if c == Complexity::Full { 1 } else { 0 }, if static_mode { "True" } else { "False" });
-            let py = python.as_ref().and_then(|p| p.get(&key)).map_or("python mediapipe: not run".to_string(), |v| {
-                format!("python mediapipe {:6.2} ms/frame ({} hands)", v[0].as_f64().unwrap_or(f64::NAN), v[1])
-            });
-            println!("  {:4} {mode:6} rust {ms:6.2} ms/frame ({found} hands)   {py}", c.name());
+            let key = format!(
+                "{}:{}",
+                if c == Complexity::Full { 1 } else { 0 },
+                if static_mode { "True" } else { "False" }
+            );
+            let py = python.as_ref().and_then(|p| p.get(&key)).map_or(
+                "python mediapipe: not run".to_string(),
+                |v| {
+                    format!(
+                        "python mediapipe {:6.2} ms/frame ({} hands)",
+                        v[0].as_f64().unwrap_or(f64::NAN),
+                        v[1]
+                    )
+                },
+            );
+            println!(
+                "  {:4} {mode:6} rust {ms:6.2} ms/frame ({found} hands)   {py}",
+                c.name()
+            );
         }
     }
 }

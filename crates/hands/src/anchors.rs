@@ -12,11 +12,17 @@ pub fn palm_anchors() -> Vec<[f32; 2]> {
     let mut layer = 0;
     while layer < STRIDES.len() {
         let stride = STRIDES[layer];
-        let same = STRIDES[layer..].iter().take_while(|&&s| s == stride).count();
+        let same = STRIDES[layer..]
+            .iter()
+            .take_while(|&&s| s == stride)
+            .count();
         let size = (PALM_INPUT as f32 / stride as f32).ceil() as usize;
         for y in 0..size {
             for x in 0..size {
-                let centre = [(x as f32 + 0.5) / size as f32, (y as f32 + 0.5) / size as f32];
+                let centre = [
+                    (x as f32 + 0.5) / size as f32,
+                    (y as f32 + 0.5) / size as f32,
+                ];
                 anchors.extend(std::iter::repeat_n(centre, same * ANCHORS_PER_LAYER));
             }
         }

@@ -30,7 +30,12 @@ pub struct Bounds {
 impl Bounds {
     /// From the corner and size.
     pub fn from_size(xmin: f32, ymin: f32, width: f32, height: f32) -> Bounds {
-        Bounds { xmin, ymin, xmax: xmin + width, ymax: ymin + height }
+        Bounds {
+            xmin,
+            ymin,
+            xmax: xmin + width,
+            ymax: ymin + height,
+        }
     }
 
     fn area(&self) -> f32 {
@@ -43,7 +48,13 @@ impl Bounds {
 
     /// MediaPipe's OverlapSimilarity (intersection over union; 0 when disjoint).
     pub fn iou(&self, o: &Bounds) -> f32 {
-        if self.empty() || o.empty() || o.xmax < self.xmin || self.xmax < o.xmin || o.ymax < self.ymin || self.ymax < o.ymin {
+        if self.empty()
+            || o.empty()
+            || o.xmax < self.xmin
+            || self.xmax < o.xmin
+            || o.ymax < self.ymin
+            || self.ymax < o.ymin
+        {
             return 0.0;
         }
         let inter = Bounds {
@@ -66,7 +77,12 @@ impl Detection {
 
 /// TensorsToDetectionsCalculator: boxes [2016 x 18] and logits [2016] against the anchors;
 /// keeps scores >= `min_score` and boxes with non-negative, non-NaN size.
-pub fn decode(boxes: &[f32], logits: &[f32], anchors: &[[f32; 2]], min_score: f32) -> Vec<Detection> {
+pub fn decode(
+    boxes: &[f32],
+    logits: &[f32],
+    anchors: &[[f32; 2]],
+    min_score: f32,
+) -> Vec<Detection> {
     let mut out = Vec::new();
     for (i, (&[ax, ay], &logit)) in anchors.iter().zip(logits).enumerate() {
         let score = 1.0 / (1.0 + (-logit.clamp(-SCORE_CLIP, SCORE_CLIP)).exp());
@@ -83,8 +99,16 @@ pub fn decode(boxes: &[f32], logits: &[f32], anchors: &[[f32; 2]], min_score: f3
         if width < 0.0 || height < 0.0 || width.is_nan() || height.is_nan() {
             continue;
         }
-        let keypoints = std::array::from_fn(|k| [r[4 + 2 * k] / SCALE + ax, r[5 + 2 * k] / SCALE + ay]);
-        out.push(Detection { xmin, ymin, width, height, score, keypoints });
+        let keypoints =
+            std::array::from_fn(|k| [r[4 + 2 * k] / SCALE + ax, r[5 + 2 * k] / SCALE + ay]);
+        out.push(Detection {
+            xmin,
+            ymin,
+            width,
+            height,
+            score,
+            keypoints,
+        });
     }
     out
 }
@@ -97,11 +121,13 @@ pub fn weighted_nms(mut detections: Vec<Detection>) -> Vec<Detection> {
     while let Some(top) = remained.first().cloned() {
         let before = remained.len();
         let top_bounds = top.bounds();
-        let (candidates, rest): (Vec<_>, Vec<_>) =
-            remained.into_iter().partition(|d| d.bounds().iou(&top_bounds) > NMS_THRESHOLD);
+        let (candidates, rest): (Vec<_>, Vec<_>) = remained
+            .into_iter()
+            .partition(|d| d.bounds().iou(&top_bounds) > NMS_THRESHOLD);
         let mut weighted = top;
         if !candidates.is_empty() {
-            let (mut xmin, mut ymin, mut xmax, mut ymax, mut total) = (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
+            let (mut xmin, mut ymin, mut xmax, mut ymax, mut total) =
+                (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
             let mut kps = [[0.0f32; 2]; PALM_KEYPOINTS];
             for c in &candidates {
                 total += c.score;
@@ -147,7 +173,14 @@ mod tests {
     use super::*;
 
     fn det(xmin: f32, score: f32) -> Detection {
-        Detection { xmin, ymin: 0.0, width: 1.0, height: 1.0, score, keypoints: [[xmin, 0.0]; PALM_KEYPOINTS] }
+        Detection {
+            xmin,
+            ymin: 0.0,
+            width: 1.0,
+            height: 1.0,
+            score,
+            keypoints: [[xmin, 0.0]; PALM_KEYPOINTS],
+        }
     }
 
     #[test]

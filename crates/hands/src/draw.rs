@@ -6,8 +6,27 @@ use crate::hand::Hand;
 
 /// mp.solutions.hands.HAND_CONNECTIONS.
 pub const HAND_CONNECTIONS: [(usize, usize); 21] = [
-    (0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (5, 9), (9, 10), (10, 11), (11, 12),
-    (9, 13), (13, 14), (14, 15), (15, 16), (13, 17), (0, 17), (17, 18), (18, 19), (19, 20),
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 4),
+    (0, 5),
+    (5, 6),
+    (6, 7),
+    (7, 8),
+    (5, 9),
+    (9, 10),
+    (10, 11),
+    (11, 12),
+    (9, 13),
+    (13, 14),
+    (14, 15),
+    (15, 16),
+    (13, 17),
+    (0, 17),
+    (17, 18),
+    (18, 19),
+    (19, 20),
 ];
 
 fn put(img: &mut RgbImage, x: i64, y: i64, colour: Rgb<u8>) {
@@ -43,7 +62,11 @@ pub fn draw_hands(img: &mut RgbImage, hands: &[Hand]) {
     let (w, h) = (img.width() as f32, img.height() as f32);
     let radius = ((w.min(h) / 150.0).round() as i64).max(2);
     for hand in hands {
-        let px: Vec<[f32; 2]> = hand.landmarks.iter().map(|l| [l[0] * w, l[1] * h]).collect();
+        let px: Vec<[f32; 2]> = hand
+            .landmarks
+            .iter()
+            .map(|l| [l[0] * w, l[1] * h])
+            .collect();
         for &(a, b) in &HAND_CONNECTIONS {
             line(img, px[a], px[b], Rgb([255, 255, 255]));
         }

@@ -13,13 +13,20 @@ pub enum HandsError {
     ModelMissing { dir: PathBuf, file: String },
     /// A file could not be read.
     #[error("cannot read {path}: {error}")]
-    Io { path: PathBuf, error: std::io::Error },
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
     /// The file is not a float TFLite model egopat3d can run.
     #[error("{path} is not a usable TFLite model: {reason}")]
     BadModel { path: PathBuf, reason: String },
     /// The model loads but is not the kind expected (e.g. a palm model where a landmark model belongs).
     #[error("{path} is not a {expected} model: {reason}")]
-    WrongModel { path: PathBuf, expected: &'static str, reason: String },
+    WrongModel {
+        path: PathBuf,
+        expected: &'static str,
+        reason: String,
+    },
     /// tract failed while running the model.
     #[error("running {path} failed: {reason}")]
     Inference { path: PathBuf, reason: String },

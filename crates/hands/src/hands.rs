@@ -43,7 +43,11 @@ impl HandsOptions {
         format!(
             "mediapipe:{}:{}:{}:{}",
             self.model_complexity.name(),
-            if self.static_image_mode { "static" } else { "track" },
+            if self.static_image_mode {
+                "static"
+            } else {
+                "track"
+            },
             self.min_detection_confidence,
             self.min_tracking_confidence,
         )
@@ -83,11 +87,18 @@ impl Hands {
     /// Processes the next frame; returns the hands found, in MediaPipe's order.
     pub fn process(&mut self, image: &RgbImage) -> Result<Vec<Hand>, HandsError> {
         if image.width() == 0 || image.height() == 0 {
-            return Err(HandsError::EmptyImage { width: image.width(), height: image.height() });
+            return Err(HandsError::EmptyImage {
+                width: image.width(),
+                height: image.height(),
+            });
         }
         let o = self.options;
         let size = (image.width(), image.height());
-        let previous = if o.static_image_mode { Vec::new() } else { std::mem::take(&mut self.previous) };
+        let previous = if o.static_image_mode {
+            Vec::new()
+        } else {
+            std::mem::take(&mut self.previous)
+        };
         // Palm detection is skipped while at least max_num_hands hands are tracked; the association
         // also runs then, and drops a tracked ROI that a later one overlaps (IoU > 0.5).
         let palms = if previous.len() >= o.max_num_hands && !previous.is_empty() {
@@ -95,7 +106,10 @@ impl Hands {
         } else {
             self.palm.detect(image, o.min_detection_confidence)?
         };
-        let from_palms = palms.iter().take(o.max_num_hands).map(|d| NormRect::from_palm(d, size));
+        let from_palms = palms
+            .iter()
+            .take(o.max_num_hands)
+            .map(|d| NormRect::from_palm(d, size));
         let rects = associate(from_palms.chain(previous));
         let mut hands = Vec::new();
         for rect in &rects {
@@ -104,7 +118,10 @@ impl Hands {
             }
         }
         if !o.static_image_mode {
-            self.previous = hands.iter().map(|h| NormRect::from_landmarks(&h.landmarks, size)).collect();
+            self.previous = hands
+                .iter()
+                .map(|h| NormRect::from_landmarks(&h.landmarks, size))
+                .collect();
         }
         Ok(hands)
     }

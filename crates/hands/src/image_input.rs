@@ -9,7 +9,10 @@ use crate::error::HandsError;
 /// Converts to 8-bit RGB (grey is replicated, alpha dropped, 16-bit scaled to 8); empty images are an error.
 pub fn to_rgb(image: &DynamicImage) -> Result<RgbImage, HandsError> {
     if image.width() == 0 || image.height() == 0 {
-        return Err(HandsError::EmptyImage { width: image.width(), height: image.height() });
+        return Err(HandsError::EmptyImage {
+            width: image.width(),
+            height: image.height(),
+        });
     }
     Ok(match image {
         DynamicImage::ImageRgb8(rgb) => rgb.clone(),
@@ -19,12 +22,21 @@ pub fn to_rgb(image: &DynamicImage) -> Result<RgbImage, HandsError> {
 
 /// Decodes an image file (PNG or JPEG) into 8-bit RGB.
 pub fn load_rgb(path: &Path) -> Result<RgbImage, HandsError> {
-    let reader = image::ImageReader::open(path).map_err(|error| HandsError::Io { path: path.to_path_buf(), error })?;
+    let reader = image::ImageReader::open(path).map_err(|error| HandsError::Io {
+        path: path.to_path_buf(),
+        error,
+    })?;
     let decoded = reader
         .with_guessed_format()
-        .map_err(|error| HandsError::Io { path: path.to_path_buf(), error })?
+        .map_err(|error| HandsError::Io {
+            path: path.to_path_buf(),
+            error,
+        })?
         .decode()
-        .map_err(|e| HandsError::Image { path: path.to_path_buf(), reason: e.to_string() })?;
+        .map_err(|e| HandsError::Image {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
     to_rgb(&decoded)
 }
 
@@ -46,7 +58,13 @@ mod tests {
     #[test]
     fn empty_image_is_an_error() {
         let empty = DynamicImage::new_rgb8(0, 5);
-        assert!(matches!(to_rgb(&empty), Err(HandsError::EmptyImage { width: 0, height: 5 })));
+        assert!(matches!(
+            to_rgb(&empty),
+            Err(HandsError::EmptyImage {
+                width: 0,
+                height: 5
+            })
+        ));
     }
 
     #[test]

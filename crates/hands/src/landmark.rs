@@ -23,11 +23,18 @@ impl LandmarkModel {
     /// Loads `hand_landmark_{lite,full}.tflite`.
     pub fn load(path: &Path) -> Result<LandmarkModel, HandsError> {
         let input = [1, LANDMARK_INPUT, LANDMARK_INPUT, 3];
-        Ok(LandmarkModel { net: Network::load(path, "hand landmark", input, &[63, 1, 1, 63])? })
+        Ok(LandmarkModel {
+            net: Network::load(path, "hand landmark", input, &[63, 1, 1, 63])?,
+        })
     }
 
     /// Runs on `rect` of `image`; None when presence < `min_presence` or the ROI is degenerate.
-    pub fn run(&mut self, image: &RgbImage, rect: &NormRect, min_presence: f32) -> Result<Option<Hand>, HandsError> {
+    pub fn run(
+        &mut self,
+        image: &RgbImage,
+        rect: &NormRect,
+        min_presence: f32,
+    ) -> Result<Option<Hand>, HandsError> {
         let size = (image.width(), image.height());
         let mut roi = rect.to_pixels(size);
         let pad = pad_to_square(&mut roi);
@@ -43,8 +50,16 @@ impl LandmarkModel {
         let (cos_r, sin_r) = (rect.rotation.cos(), rect.rotation.sin());
         let s = LANDMARK_INPUT as f32;
         let landmarks = std::array::from_fn(|i| {
-            let (x, y, z) = (raw[3 * i] / s, raw[3 * i + 1] / s, raw[3 * i + 2] / s / NORMALIZE_Z);
-            let (x, y, z) = ((x - pad[0]) / (1.0 - lr), (y - pad[1]) / (1.0 - tb), z / (1.0 - lr));
+            let (x, y, z) = (
+                raw[3 * i] / s,
+                raw[3 * i + 1] / s,
+                raw[3 * i + 2] / s / NORMALIZE_Z,
+            );
+            let (x, y, z) = (
+                (x - pad[0]) / (1.0 - lr),
+                (y - pad[1]) / (1.0 - tb),
+                z / (1.0 - lr),
+            );
             let (dx, dy) = (x - 0.5, y - 0.5);
             [
                 (cos_r * dx - sin_r * dy) * rect.width + rect.x_center,
@@ -58,8 +73,18 @@ impl LandmarkModel {
         });
         // Binary classification: Left = raw, Right = 1 - raw; the larger is reported.
         let right = (1.0 - raw_handedness as f64) as f32;
-        let (handedness, score) =
-            if right > raw_handedness { (Handedness::Right, right) } else { (Handedness::Left, raw_handedness) };
-        Ok(Some(Hand { landmarks, world_landmarks, handedness, score, presence, roi: Some(*rect) }))
+        let (handedness, score) = if right > raw_handedness {
+            (Handedness::Right, right)
+        } else {
+            (Handedness::Left, raw_handedness)
+        };
+        Ok(Some(Hand {
+            landmarks,
+            world_landmarks,
+            handedness,
+            score,
+            presence,
+            roi: Some(*rect),
+        }))
     }
 }

@@ -64,7 +64,17 @@ pub fn model_files(dir: &Path, complexity: Complexity) -> Result<ModelFiles, Han
     let find = |stem: &str| {
         let file = format!("{stem}_{}.tflite", complexity.name());
         let path = dir.join(&file);
-        if path.is_file() { Ok(path) } else { Err(HandsError::ModelMissing { dir: dir.to_path_buf(), file }) }
+        if path.is_file() {
+            Ok(path)
+        } else {
+            Err(HandsError::ModelMissing {
+                dir: dir.to_path_buf(),
+                file,
+            })
+        }
     };
-    Ok(ModelFiles { palm: find("palm_detection")?, landmark: find("hand_landmark")? })
+    Ok(ModelFiles {
+        palm: find("palm_detection")?,
+        landmark: find("hand_landmark")?,
+    })
 }

@@ -21,14 +21,29 @@ impl PalmDetector {
     pub fn load(path: &Path) -> Result<PalmDetector, HandsError> {
         let anchors = palm_anchors();
         let input = [1, PALM_INPUT, PALM_INPUT, 3];
-        let net = Network::load(path, "palm detection", input, &[anchors.len() * 18, anchors.len()])?;
+        let net = Network::load(
+            path,
+            "palm detection",
+            input,
+            &[anchors.len() * 18, anchors.len()],
+        )?;
         Ok(PalmDetector { net, anchors })
     }
 
     /// Palms in `image` with score >= `min_score`, best first, normalized to the image.
-    pub fn detect(&mut self, image: &RgbImage, min_score: f32) -> Result<Vec<Detection>, HandsError> {
+    pub fn detect(
+        &mut self,
+        image: &RgbImage,
+        min_score: f32,
+    ) -> Result<Vec<Detection>, HandsError> {
         let (w, h) = (image.width() as f32, image.height() as f32);
-        let mut roi = RotatedRect { center_x: 0.5 * w, center_y: 0.5 * h, width: w, height: h, rotation: 0.0 };
+        let mut roi = RotatedRect {
+            center_x: 0.5 * w,
+            center_y: 0.5 * h,
+            width: w,
+            height: h,
+            rotation: 0.0,
+        };
         let pad = pad_to_square(&mut roi);
         let Some(input) = crop_to_tensor(image, &roi, PALM_INPUT, Border::Zero) else {
             return Ok(Vec::new());

@@ -4,7 +4,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use egopat3d_data::{Cache, Dataset, DEFAULT_FRAME_SIZE, HandLandmarks, RecordingLandmarks};
+use egopat3d_data::{Cache, DEFAULT_FRAME_SIZE, Dataset, HandLandmarks, RecordingLandmarks};
 use image::RgbImage;
 
 use crate::error::HandsError;
@@ -18,7 +18,12 @@ pub enum PassError {
     Data(#[from] egopat3d_data::DataError),
     /// Running MediaPipe failed.
     #[error("{scene}/{recording} frame {frame}: {source}")]
-    Hands { scene: String, recording: String, frame: usize, source: HandsError },
+    Hands {
+        scene: String,
+        recording: String,
+        frame: usize,
+        source: HandsError,
+    },
 }
 
 /// The frames of one recording the loader reads.
@@ -48,17 +53,27 @@ pub fn loader_frames(ds: &Dataset, splits: &[String]) -> Result<Vec<RecordingFra
     let mut by_recording: BTreeMap<(String, String), BTreeSet<usize>> = BTreeMap::new();
     for split in splits {
         for clip in ds.clips(split)?.clips {
-            by_recording.entry((clip.scene.clone(), clip.recording.clone())).or_default().extend(clip.frames());
+            by_recording
+                .entry((clip.scene.clone(), clip.recording.clone()))
+                .or_default()
+                .extend(clip.frames());
         }
     }
     Ok(by_recording
         .into_iter()
-        .map(|((scene, recording), frames)| RecordingFrames { scene, recording, frames })
+        .map(|((scene, recording), frames)| RecordingFrames {
+            scene,
+            recording,
+            frames,
+        })
         .collect())
 }
 
 fn count_hands(entry: &RecordingLandmarks, frames: &BTreeSet<usize>) -> usize {
-    frames.iter().filter(|f| matches!(entry.frames.get(f), Some(Some(_)))).count()
+    frames
+        .iter()
+        .filter(|f| matches!(entry.frames.get(f), Some(Some(_))))
+        .count()
 }
 
 /// Runs `hands` over `recordings` (frames as the network sees them, 224x224) and stores each
@@ -78,13 +93,14 @@ pub fn fill_landmarks(
     for rec in recordings {
         report.frames += rec.frames.len();
         let cached = cache.landmarks(&source, &rec.scene, &rec.recording, &params)?;
-        if let Some(entry) = &cached {
-            if rec.frames.iter().all(|f| entry.frames.contains_key(f)) {
-                report.recordings_cached += 1;
-                report.frames_with_hand += count_hands(entry, &rec.frames);
-                rec.frames.iter().for_each(|_| on_frame());
-                continue;
-            }
+        if let Some(entry) = cached
+            .as_ref()
+            .filter(|e| rec.frames.iter().all(|f| e.frames.contains_key(f)))
+        {
+            report.recordings_cached += 1;
+            report.frames_with_hand += count_hands(entry, &rec.frames);
+            rec.frames.iter().for_each(|_| on_frame());
+            continue;
         }
         // Frames an earlier pass (another split) stored are recomputed with these, in order.
         let mut todo = rec.frames.clone();
@@ -104,10 +120,16 @@ pub fn fill_landmarks(
             };
             let size = DEFAULT_FRAME_SIZE;
             let raw = ds.frame_rgb(&rec.scene, &rec.recording, frame, size)?;
-            let image = RgbImage::from_raw(size, size, raw)
-                .ok_or_else(|| fail(HandsError::EmptyImage { width: size, height: size }))?;
+            let image = RgbImage::from_raw(size, size, raw).ok_or_else(|| {
+                fail(HandsError::EmptyImage {
+                    width: size,
+                    height: size,
+                })
+            })?;
             let found = hands.process(&image).map_err(fail)?;
-            entry.frames.insert(frame, found.first().map(HandLandmarks::from));
+            entry
+                .frames
+                .insert(frame, found.first().map(HandLandmarks::from));
             if rec.frames.contains(&frame) {
                 on_frame();
             }

@@ -26,7 +26,12 @@ pub fn normalize_radians(angle: f32) -> f32 {
 /// Rotation that brings the vector p0 -> p1 (normalized points) upright (target angle 90 degrees).
 fn rotation_between(p0: [f32; 2], p1: [f32; 2], (w, h): ImageSize) -> f32 {
     let target = std::f32::consts::FRAC_PI_2;
-    let (x0, y0, x1, y1) = (p0[0] * w as f32, p0[1] * h as f32, p1[0] * w as f32, p1[1] * h as f32);
+    let (x0, y0, x1, y1) = (
+        p0[0] * w as f32,
+        p0[1] * h as f32,
+        p1[0] * w as f32,
+        p1[1] * h as f32,
+    );
     normalize_radians(target - (-(y1 - y0)).atan2(x1 - x0))
 }
 
@@ -37,9 +42,15 @@ struct Transform {
 }
 
 /// Palm ROI: scale 2.6, shift_y -0.5.
-const PALM_TO_HAND: Transform = Transform { scale: 2.6, shift_y: -0.5 };
+const PALM_TO_HAND: Transform = Transform {
+    scale: 2.6,
+    shift_y: -0.5,
+};
 /// Tracking ROI: scale 2.0, shift_y -0.1.
-const LANDMARKS_TO_HAND: Transform = Transform { scale: 2.0, shift_y: -0.1 };
+const LANDMARKS_TO_HAND: Transform = Transform {
+    scale: 2.0,
+    shift_y: -0.1,
+};
 
 impl NormRect {
     /// The rect in pixels, as ImageToTensorCalculator's GetRoi.
@@ -55,7 +66,12 @@ impl NormRect {
 
     /// Axis-aligned bounds ignoring rotation (AssociationNormRectCalculator's rectangle).
     pub fn bounds(&self) -> Bounds {
-        Bounds::from_size(self.x_center - self.width / 2.0, self.y_center - self.height / 2.0, self.width, self.height)
+        Bounds::from_size(
+            self.x_center - self.width / 2.0,
+            self.y_center - self.height / 2.0,
+            self.width,
+            self.height,
+        )
     }
 
     /// RectTransformationCalculator with shift_x 0 and square_long.
@@ -101,9 +117,10 @@ impl NormRect {
         let reverse = normalize_radians(-rotation);
         // The C++ starts its maxima at FLT_MIN (the smallest positive float), not -FLT_MAX.
         let extent = |points: &mut dyn Iterator<Item = [f32; 2]>| {
-            points.fold([f32::MAX, f32::MAX, f32::MIN_POSITIVE, f32::MIN_POSITIVE], |[a, b, c, d], [x, y]| {
-                [a.min(x), b.min(y), c.max(x), d.max(y)]
-            })
+            points.fold(
+                [f32::MAX, f32::MAX, f32::MIN_POSITIVE, f32::MIN_POSITIVE],
+                |[a, b, c, d], [x, y]| [a.min(x), b.min(y), c.max(x), d.max(y)],
+            )
         };
         let [min_x, min_y, max_x, max_y] = extent(&mut PARTIAL.iter().map(|&i| xy(i)));
         let (cx, cy) = ((max_x + min_x) / 2.0, (max_y + min_y) / 2.0);
@@ -153,31 +170,61 @@ mod tests {
     #[test]
     fn upright_palm_gives_zero_rotation_and_spec_shift() {
         // Wrist below the middle MCP: the hand points up, rotation 0.
-        let mut d = Detection { xmin: 0.4, ymin: 0.4, width: 0.2, height: 0.1, score: 0.9, keypoints: [[0.5, 0.5]; 7] };
+        let mut d = Detection {
+            xmin: 0.4,
+            ymin: 0.4,
+            width: 0.2,
+            height: 0.1,
+            score: 0.9,
+            keypoints: [[0.5, 0.5]; 7],
+        };
         d.keypoints[0] = [0.5, 0.6];
         d.keypoints[2] = [0.5, 0.4];
         let r = NormRect::from_palm(&d, (100, 200));
         assert!(r.rotation.abs() < 1e-6);
         // shift_y -0.5 of the unscaled height, then square on the long pixel side (0.1*200 = 20 px > 0.2*100).
         assert!((r.y_center - (0.45 - 0.05)).abs() < 1e-6);
-        assert!((r.width - 20.0 / 100.0 * 2.6).abs() < 1e-6 && (r.height - 20.0 / 200.0 * 2.6).abs() < 1e-6);
+        assert!(
+            (r.width - 20.0 / 100.0 * 2.6).abs() < 1e-6
+                && (r.height - 20.0 / 200.0 * 2.6).abs() < 1e-6
+        );
     }
 
     #[test]
     fn palm_pointing_right_rotates_90() {
-        let mut d = Detection { xmin: 0.4, ymin: 0.4, width: 0.2, height: 0.2, score: 0.9, keypoints: [[0.5, 0.5]; 7] };
+        let mut d = Detection {
+            xmin: 0.4,
+            ymin: 0.4,
+            width: 0.2,
+            height: 0.2,
+            score: 0.9,
+            keypoints: [[0.5, 0.5]; 7],
+        };
         d.keypoints[0] = [0.4, 0.5];
         d.keypoints[2] = [0.6, 0.5];
         let r = NormRect::from_palm(&d, (100, 100));
-        assert!((r.rotation - std::f32::consts::FRAC_PI_2).abs() < 1e-6, "{}", r.rotation);
+        assert!(
+            (r.rotation - std::f32::consts::FRAC_PI_2).abs() < 1e-6,
+            "{}",
+            r.rotation
+        );
         // The shift of -0.5 height moves along the hand's up direction, here +x.
         assert!((r.x_center - 0.6).abs() < 1e-6 && (r.y_center - 0.5).abs() < 1e-6);
     }
 
     #[test]
     fn association_keeps_later_rects_and_drops_overlapping_earlier() {
-        let a = NormRect { x_center: 0.5, y_center: 0.5, width: 0.2, height: 0.2, rotation: 0.0 };
-        let b = NormRect { x_center: 0.51, ..a };
+        let a = NormRect {
+            x_center: 0.5,
+            y_center: 0.5,
+            width: 0.2,
+            height: 0.2,
+            rotation: 0.0,
+        };
+        let b = NormRect {
+            x_center: 0.51,
+            ..a
+        };
         let c = NormRect { x_center: 0.9, ..a };
         assert_eq!(associate([a, c, b]), vec![c, b]);
     }

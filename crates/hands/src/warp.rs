@@ -32,13 +32,19 @@ const BLOCK_W: usize = 64;
 impl RotatedRect {
     /// `cv::RotatedRect::points` (float arithmetic): bottom-left, top-left, top-right, bottom-right.
     pub fn box_points(&self) -> [[f32; 2]; 4] {
-        let angle = (self.rotation * 180.0 / std::f32::consts::PI) as f64 * std::f64::consts::PI / 180.0;
+        let angle =
+            (self.rotation * 180.0 / std::f32::consts::PI) as f64 * std::f64::consts::PI / 180.0;
         let b = angle.cos() as f32 * 0.5;
         let a = angle.sin() as f32 * 0.5;
         let (cx, cy, w, h) = (self.center_x, self.center_y, self.width, self.height);
         let p0 = [cx - a * h - b * w, cy + b * h - a * w];
         let p1 = [cx + a * h - b * w, cy - b * h - a * w];
-        [p0, p1, [2.0 * cx - p0[0], 2.0 * cy - p0[1]], [2.0 * cx - p1[0], 2.0 * cy - p1[1]]]
+        [
+            p0,
+            p1,
+            [2.0 * cx - p0[0], 2.0 * cy - p0[1]],
+            [2.0 * cx - p1[0], 2.0 * cy - p1[1]],
+        ]
     }
 }
 
@@ -72,8 +78,9 @@ fn solve_lu<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -> Option<(
         let d = -1.0 / a[i][i];
         for j in i + 1..N {
             let alpha = a[j][i] * d;
-            for c in i + 1..N {
-                a[j][c] += alpha * a[i][c];
+            let pivot_row = a[i];
+            for (x, p) in a[j][i + 1..].iter_mut().zip(&pivot_row[i + 1..]) {
+                *x += alpha * p;
             }
             b[j] += alpha * b[i];
         }
@@ -112,7 +119,8 @@ pub fn perspective_transform(src: &[[f32; 2]; 4], dst: &[[f32; 2]; 4]) -> Option
 /// `cv::invert` of a 3x3 matrix (OpenCV's closed form); None when singular.
 pub fn invert3(m: &[f64; 9]) -> Option<[f64; 9]> {
     let s = |r: usize, c: usize| m[r * 3 + c];
-    let det = s(0, 0) * (s(1, 1) * s(2, 2) - s(1, 2) * s(2, 1)) - s(0, 1) * (s(1, 0) * s(2, 2) - s(1, 2) * s(2, 0))
+    let det = s(0, 0) * (s(1, 1) * s(2, 2) - s(1, 2) * s(2, 1))
+        - s(0, 1) * (s(1, 0) * s(2, 2) - s(1, 2) * s(2, 0))
         + s(0, 2) * (s(1, 0) * s(2, 1) - s(1, 1) * s(2, 0));
     if det == 0.0 {
         return None;
@@ -139,7 +147,13 @@ fn round_int(v: f64) -> i32 {
 /// Bilinear sample of one output pixel at integer source (sx, sy) with 1/32 fractions (fx, fy).
 fn sample(src: &RgbImage, sx: i32, sy: i32, fx: i32, fy: i32, border: Border) -> [u8; 3] {
     let (w, h) = (src.width() as i32, src.height() as i32);
-    let weights = [(32 - fy) * (32 - fx), (32 - fy) * fx, fy * (32 - fx), fy * fx].map(|v| v * 32);
+    let weights = [
+        (32 - fy) * (32 - fx),
+        (32 - fy) * fx,
+        fy * (32 - fx),
+        fy * fx,
+    ]
+    .map(|v| v * 32);
     let inside = sx >= 0 && sx < w - 1 && sy >= 0 && sy < h - 1;
     if !inside && border == Border::Zero && (sx >= w || sx + 1 < 0 || sy >= h || sy + 1 < 0) {
         return [0; 3];
@@ -152,10 +166,19 @@ fn sample(src: &RgbImage, sx: i32, sy: i32, fx: i32, fy: i32, border: Border) ->
         };
         Some(src.get_pixel(x as u32, y as u32).0)
     };
-    let taps = [tap(sx, sy), tap(sx + 1, sy), tap(sx, sy + 1), tap(sx + 1, sy + 1)];
+    let taps = [
+        tap(sx, sy),
+        tap(sx + 1, sy),
+        tap(sx, sy + 1),
+        tap(sx + 1, sy + 1),
+    ];
     let mut out = [0u8; 3];
     for (k, o) in out.iter_mut().enumerate() {
-        let sum: i32 = taps.iter().zip(weights).map(|(t, wt)| t.map_or(0, |p| p[k] as i32) * wt).sum();
+        let sum: i32 = taps
+            .iter()
+            .zip(weights)
+            .map(|(t, wt)| t.map_or(0, |p| p[k] as i32) * wt)
+            .sum();
         *o = ((sum + (1 << (COEF_BITS - 1))) >> COEF_BITS).clamp(0, 255) as u8;
     }
     out
@@ -163,7 +186,13 @@ fn sample(src: &RgbImage, sx: i32, sy: i32, fx: i32, fy: i32, border: Border) ->
 
 /// `cv::warpPerspective(src, dst, M, (out_w, out_h), INTER_LINEAR, border)` with the forward map M
 /// (OpenCV inverts it); None when M is singular.
-pub fn warp_perspective(src: &RgbImage, m: &[f64; 9], out_w: usize, out_h: usize, border: Border) -> Option<Vec<u8>> {
+pub fn warp_perspective(
+    src: &RgbImage,
+    m: &[f64; 9],
+    out_w: usize,
+    out_h: usize,
+    border: Border,
+) -> Option<Vec<u8>> {
     let inv = invert3(m)?;
     let mut out = vec![0u8; out_w * out_h * 3];
     for y in 0..out_h {
@@ -174,12 +203,23 @@ pub fn warp_perspective(src: &RgbImage, m: &[f64; 9], out_w: usize, out_h: usize
             let w0 = inv[6] * xb as f64 + inv[7] * yf + inv[8];
             for x1 in 0..BLOCK_W.min(out_w - xb) {
                 let w = w0 + inv[6] * x1 as f64;
-                let w = if w != 0.0 { INTER_TAB_SIZE as f64 / w } else { 0.0 };
+                let w = if w != 0.0 {
+                    INTER_TAB_SIZE as f64 / w
+                } else {
+                    0.0
+                };
                 let fx = round_int((x0 + inv[0] * x1 as f64) * w);
                 let fy = round_int((y0 + inv[3] * x1 as f64) * w);
                 let sx = (fx >> INTER_BITS).clamp(i16::MIN as i32, i16::MAX as i32);
                 let sy = (fy >> INTER_BITS).clamp(i16::MIN as i32, i16::MAX as i32);
-                let px = sample(src, sx, sy, fx & (INTER_TAB_SIZE - 1), fy & (INTER_TAB_SIZE - 1), border);
+                let px = sample(
+                    src,
+                    sx,
+                    sy,
+                    fx & (INTER_TAB_SIZE - 1),
+                    fy & (INTER_TAB_SIZE - 1),
+                    border,
+                );
                 let o = (y * out_w + xb + x1) * 3;
                 out[o..o + 3].copy_from_slice(&px);
             }
@@ -190,7 +230,12 @@ pub fn warp_perspective(src: &RgbImage, m: &[f64; 9], out_w: usize, out_h: usize
 
 /// MediaPipe's ImageToTensor (OpenCV path): the rotated `roi` (pixels) cut out to `size` x `size`,
 /// as NHWC floats in [0, 1] (uint8 warp, then `convertTo(scale 1/255)`). None for a degenerate ROI.
-pub fn crop_to_tensor(src: &RgbImage, roi: &RotatedRect, size: usize, border: Border) -> Option<Vec<f32>> {
+pub fn crop_to_tensor(
+    src: &RgbImage,
+    roi: &RotatedRect,
+    size: usize,
+    border: Border,
+) -> Option<Vec<f32>> {
     let s = size as f32;
     let dst = [[0.0, s], [0.0, 0.0], [s, 0.0], [s, s]];
     let m = perspective_transform(&roi.box_points(), &dst)?;
@@ -204,13 +249,25 @@ mod tests {
     use super::*;
 
     fn gradient(w: u32, h: u32) -> RgbImage {
-        RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 7 % 256) as u8, (y * 5 % 256) as u8, ((x + y) % 256) as u8]))
+        RgbImage::from_fn(w, h, |x, y| {
+            image::Rgb([
+                (x * 7 % 256) as u8,
+                (y * 5 % 256) as u8,
+                ((x + y) % 256) as u8,
+            ])
+        })
     }
 
     #[test]
     fn identity_crop_copies_pixels() {
         let img = gradient(16, 16);
-        let roi = RotatedRect { center_x: 8.0, center_y: 8.0, width: 16.0, height: 16.0, rotation: 0.0 };
+        let roi = RotatedRect {
+            center_x: 8.0,
+            center_y: 8.0,
+            width: 16.0,
+            height: 16.0,
+            rotation: 0.0,
+        };
         let t = crop_to_tensor(&img, &roi, 16, Border::Zero).unwrap();
         for (i, p) in img.pixels().enumerate() {
             for k in 0..3 {
@@ -222,21 +279,35 @@ mod tests {
     #[test]
     fn half_pixel_shift_averages_with_opencv_rounding() {
         // Sampling at x + 0.5: weights 16384/16384, (a + b + 1) >> 1 with OpenCV's rounding.
-        let img = RgbImage::from_fn(4, 1, |x, _| image::Rgb([[10, 11, 200, 255][x as usize], 0, 0]));
+        let img = RgbImage::from_fn(4, 1, |x, _| {
+            image::Rgb([[10, 11, 200, 255][x as usize], 0, 0])
+        });
         let m = [1.0, 0.0, -0.5, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
         let out = warp_perspective(&img, &m, 4, 1, Border::Replicate).unwrap();
         let reds: Vec<u8> = out.chunks(3).map(|p| p[0]).collect();
         assert_eq!(reds, vec![11, 106, 228, 255]);
         let out = warp_perspective(&img, &m, 4, 1, Border::Zero).unwrap();
-        assert_eq!(out.chunks(3).map(|p| p[0]).collect::<Vec<_>>(), vec![11, 106, 228, 128]);
+        assert_eq!(
+            out.chunks(3).map(|p| p[0]).collect::<Vec<_>>(),
+            vec![11, 106, 228, 128]
+        );
     }
 
     #[test]
     fn rotated_box_points_and_quarter_turn() {
-        let roi = RotatedRect { center_x: 2.0, center_y: 2.0, width: 4.0, height: 4.0, rotation: std::f32::consts::FRAC_PI_2 };
+        let roi = RotatedRect {
+            center_x: 2.0,
+            center_y: 2.0,
+            width: 4.0,
+            height: 4.0,
+            rotation: std::f32::consts::FRAC_PI_2,
+        };
         let p = roi.box_points();
         // 90°: the "bottom-left" corner moves to the top-left of the image.
-        assert!((p[0][0] - 0.0).abs() < 1e-5 && (p[0][1] - 0.0).abs() < 1e-5, "{p:?}");
+        assert!(
+            (p[0][0] - 0.0).abs() < 1e-5 && (p[0][1] - 0.0).abs() < 1e-5,
+            "{p:?}"
+        );
         let img = gradient(4, 4);
         let t = crop_to_tensor(&img, &roi, 4, Border::Replicate).unwrap();
         // Corners map as src (0,0) -> dst (0,4), src (4,0) -> dst (0,0): dst (x, y) reads src (4 - y, x),
@@ -253,7 +324,13 @@ mod tests {
 
     #[test]
     fn singular_transform_is_none() {
-        let roi = RotatedRect { center_x: 2.0, center_y: 2.0, width: 0.0, height: 0.0, rotation: 0.0 };
+        let roi = RotatedRect {
+            center_x: 2.0,
+            center_y: 2.0,
+            width: 0.0,
+            height: 0.0,
+            rotation: 0.0,
+        };
         assert!(crop_to_tensor(&gradient(4, 4), &roi, 4, Border::Zero).is_none());
     }
 }

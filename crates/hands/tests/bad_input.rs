@@ -5,7 +5,9 @@ mod common;
 
 use std::path::Path;
 
-use egopat3d_hands::{Complexity, Hands, HandsError, HandsOptions, ModelFiles, Network, model_files, to_rgb};
+use egopat3d_hands::{
+    Complexity, Hands, HandsError, HandsOptions, ModelFiles, Network, model_files, to_rgb,
+};
 use image::{DynamicImage, ImageBuffer, Luma, Rgb, RgbImage};
 
 fn files(c: Complexity) -> ModelFiles {
@@ -13,7 +15,10 @@ fn files(c: Complexity) -> ModelFiles {
 }
 
 fn static_hands() -> Hands {
-    let options = HandsOptions { static_image_mode: true, ..Default::default() };
+    let options = HandsOptions {
+        static_image_mode: true,
+        ..Default::default()
+    };
     Hands::new(&files(Complexity::Full), options).unwrap()
 }
 
@@ -29,11 +34,23 @@ fn rgba_and_16_bit_give_the_rgb_result_grey_runs() {
     let expected = hands.process(&rgb).unwrap();
     assert_eq!(expected.len(), 1);
     let rgba = DynamicImage::ImageRgb8(rgb.clone()).to_rgba8();
-    assert_eq!(hands.process(&to_rgb(&DynamicImage::ImageRgba8(rgba)).unwrap()).unwrap(), expected);
+    assert_eq!(
+        hands
+            .process(&to_rgb(&DynamicImage::ImageRgba8(rgba)).unwrap())
+            .unwrap(),
+        expected
+    );
     let deep = DynamicImage::ImageRgb8(rgb.clone()).to_rgb16();
-    assert_eq!(hands.process(&to_rgb(&DynamicImage::ImageRgb16(deep)).unwrap()).unwrap(), expected);
+    assert_eq!(
+        hands
+            .process(&to_rgb(&DynamicImage::ImageRgb16(deep)).unwrap())
+            .unwrap(),
+        expected
+    );
     let grey = DynamicImage::ImageRgb8(rgb).to_luma8();
-    let grey_hands = hands.process(&to_rgb(&DynamicImage::ImageLuma8(grey)).unwrap()).unwrap();
+    let grey_hands = hands
+        .process(&to_rgb(&DynamicImage::ImageLuma8(grey)).unwrap())
+        .unwrap();
     assert!(grey_hands.len() <= 2);
 }
 
@@ -43,12 +60,25 @@ fn tiny_and_small_images_run_empty_ones_are_refused() {
     for (w, h) in [(1, 1), (2, 3), (7, 1), (100, 60), (60, 100)] {
         let img = RgbImage::from_fn(w, h, |x, y| Rgb([(x * 40) as u8, (y * 40) as u8, 128]));
         let found = hands.process(&img).unwrap();
-        assert!(found.is_empty(), "{w}x{h}: {} hands in a gradient", found.len());
+        assert!(
+            found.is_empty(),
+            "{w}x{h}: {} hands in a gradient",
+            found.len()
+        );
     }
     let empty = RgbImage::new(0, 4);
-    assert!(matches!(hands.process(&empty), Err(HandsError::EmptyImage { width: 0, height: 4 })));
+    assert!(matches!(
+        hands.process(&empty),
+        Err(HandsError::EmptyImage {
+            width: 0,
+            height: 4
+        })
+    ));
     let grey16 = DynamicImage::ImageLuma16(ImageBuffer::from_pixel(0, 0, Luma([3u16])));
-    assert!(matches!(to_rgb(&grey16), Err(HandsError::EmptyImage { .. })));
+    assert!(matches!(
+        to_rgb(&grey16),
+        Err(HandsError::EmptyImage { .. })
+    ));
 }
 
 fn load_palm(path: &Path) -> Result<Network, HandsError> {
@@ -60,8 +90,17 @@ fn nan_weights(original: &Path, out: &Path) {
     let mut bytes = std::fs::read(original).unwrap();
     let (start, len) = {
         let model = tract_tflite::tflite::root_as_model(&bytes).unwrap();
-        let biggest = model.buffers().unwrap().iter().filter_map(|b| b.data()).max_by_key(|d| d.len()).unwrap();
-        (biggest.bytes().as_ptr() as usize - bytes.as_ptr() as usize, biggest.len())
+        let biggest = model
+            .buffers()
+            .unwrap()
+            .iter()
+            .filter_map(|b| b.data())
+            .max_by_key(|d| d.len())
+            .unwrap();
+        (
+            biggest.bytes().as_ptr() as usize - bytes.as_ptr() as usize,
+            biggest.len(),
+        )
     };
     for pair in bytes[start..start + len].chunks_exact_mut(2) {
         pair.copy_from_slice(&0x7e00u16.to_le_bytes());
@@ -77,18 +116,30 @@ fn corrupt_and_foreign_model_files_are_clear_errors() {
     let nan = dir.path().join("nan.tflite");
     nan_weights(&palm, &nan);
     let err = load_palm(&nan).err().expect("NaN weights must be refused");
-    assert!(matches!(err, HandsError::BadModel { .. }) && err.to_string().contains("not finite"), "{err}");
+    assert!(
+        matches!(err, HandsError::BadModel { .. }) && err.to_string().contains("not finite"),
+        "{err}"
+    );
 
     let truncated = dir.path().join("truncated.tflite");
     std::fs::write(&truncated, &std::fs::read(&palm).unwrap()[..4096]).unwrap();
     let png = dir.path().join("image.tflite");
-    RgbImage::new(4, 4).save_with_format(&png, image::ImageFormat::Png).unwrap();
+    RgbImage::new(4, 4)
+        .save_with_format(&png, image::ImageFormat::Png)
+        .unwrap();
     let empty = dir.path().join("empty.tflite");
     std::fs::write(&empty, b"").unwrap();
     for bad in [&truncated, &png, &empty] {
         let err = load_palm(bad).err().expect("must be refused");
-        assert!(matches!(err, HandsError::BadModel { .. }), "{}: {err}", bad.display());
-        assert!(err.to_string().contains(&bad.display().to_string()), "{err}");
+        assert!(
+            matches!(err, HandsError::BadModel { .. }),
+            "{}: {err}",
+            bad.display()
+        );
+        assert!(
+            err.to_string().contains(&bad.display().to_string()),
+            "{err}"
+        );
     }
 
     let missing = dir.path().join("missing.tflite");
@@ -104,6 +155,12 @@ fn corrupt_and_foreign_model_files_are_clear_errors() {
 #[test]
 fn missing_models_name_the_fetch_command() {
     let dir = tempfile::tempdir().unwrap();
-    let err = model_files(dir.path(), Complexity::Full).unwrap_err().to_string();
-    assert!(err.contains("scripts/fetch-mediapipe-models.sh") && err.contains("palm_detection_full.tflite"), "{err}");
+    let err = model_files(dir.path(), Complexity::Full)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("scripts/fetch-mediapipe-models.sh")
+            && err.contains("palm_detection_full.tflite"),
+        "{err}"
+    );
 }

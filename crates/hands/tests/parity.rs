@@ -56,29 +56,53 @@ fn crop(photo: &RgbImage, [x, y, w, h]: [u32; 4], mask: Option<[u32; 4]>) -> Rgb
 fn run_case(case: &Case, photo: &RgbImage, loose: f32) -> Vec<f32> {
     let (models, _) = common::setup();
     let complexity = Complexity::from_model_complexity(case.model_complexity).unwrap();
-    let options = HandsOptions { static_image_mode: case.static_image_mode, model_complexity: complexity, ..Default::default() };
+    let options = HandsOptions {
+        static_image_mode: case.static_image_mode,
+        model_complexity: complexity,
+        ..Default::default()
+    };
     let mut hands = Hands::new(&model_files(models, complexity).unwrap(), options).unwrap();
     let mut diffs = Vec::new();
     for (i, frame) in case.frames.iter().enumerate() {
         let image = crop(photo, frame.crop, frame.mask);
         let got = hands.process(&image).unwrap();
-        assert_eq!(got.len(), frame.hands.len(), "{} frame {i}: hand count", case.name);
+        assert_eq!(
+            got.len(),
+            frame.hands.len(),
+            "{} frame {i}: hand count",
+            case.name
+        );
         let (w, h) = (image.width() as f32, image.height() as f32);
         let mut worst = 0.0f32;
         for (g, e) in got.iter().zip(&frame.hands) {
             assert_eq!(g.handedness, e.handedness, "{} frame {i}", case.name);
-            assert!((g.score - e.score).abs() < loose, "{} frame {i}: score {} vs {}", case.name, g.score, e.score);
+            assert!(
+                (g.score - e.score).abs() < loose,
+                "{} frame {i}: score {} vs {}",
+                case.name,
+                g.score,
+                e.score
+            );
             for (a, b) in g.landmarks.iter().zip(&e.landmarks) {
-                worst = worst.max(((a[0] - b[0]) * w).abs()).max(((a[1] - b[1]) * h).abs());
+                worst = worst
+                    .max(((a[0] - b[0]) * w).abs())
+                    .max(((a[1] - b[1]) * h).abs());
             }
             for (a, b) in g.world_landmarks.iter().zip(&e.world_landmarks) {
                 let d = (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f32::max);
-                assert!(d < loose, "{} frame {i}: world landmark off by {d} m", case.name);
+                assert!(
+                    d < loose,
+                    "{} frame {i}: world landmark off by {d} m",
+                    case.name
+                );
             }
         }
         diffs.push(worst);
     }
-    eprintln!("{}: max landmark difference per frame (px): {diffs:?}", case.name);
+    eprintln!(
+        "{}: max landmark difference per frame (px): {diffs:?}",
+        case.name
+    );
     diffs
 }
 
@@ -86,7 +110,11 @@ fn diffs_of(name: &str, loose: f32) -> Vec<f32> {
     let (_, photo) = common::setup();
     let photo = egopat3d_hands::load_rgb(photo).unwrap();
     let fixture = fixture();
-    let case = fixture.cases.iter().find(|c| c.name == name).unwrap_or_else(|| panic!("no case {name}"));
+    let case = fixture
+        .cases
+        .iter()
+        .find(|c| c.name == name)
+        .unwrap_or_else(|| panic!("no case {name}"));
     run_case(case, &photo, loose)
 }
 
@@ -126,7 +154,10 @@ fn lite_tracked_matches_mediapipe() {
 #[test]
 fn full_drift_with_duplicate_rois_matches_mediapipe() {
     let diffs = diffs_of("drift_full", 5e-2);
-    assert!(diffs[0] <= 0.5 && diffs[1] <= 1.0 && diffs[2] <= 1.0, "{diffs:?}");
+    assert!(
+        diffs[0] <= 0.5 && diffs[1] <= 1.0 && diffs[2] <= 1.0,
+        "{diffs:?}"
+    );
     assert!(diffs.iter().all(|d| *d <= 5.0), "{diffs:?}");
 }
 

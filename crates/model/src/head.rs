@@ -18,18 +18,45 @@ pub struct HeadConfig {
 
 /// Which heads the network has (`model.heads`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
 pub enum Heads {
     /// x, y, z only (the reference with `LOSS = Ori`).
+    #[serde(rename = "twr")]
     Twr,
+    /// x, y, z, hand-x and hand-y (Table I's Post+Hand+LHand: hand-position loss only).
+    #[serde(rename = "twr+hand")]
+    TwrHand,
+    /// x, y, z and time (Table I's Post+Hand+LTime: time loss only).
+    #[serde(rename = "twr+time")]
+    TwrTime,
     /// x, y, z, hand-x, hand-y and time (the reference with `LOSS = RGB_Ori`).
+    #[serde(rename = "all")]
     All,
 }
 
 impl Heads {
-    /// Whether the hand-x, hand-y and time heads exist.
-    pub fn auxiliary(self) -> bool {
-        self == Heads::All
+    /// The heads for the losses trained: hand-x/hand-y with L^Hand, time with L^Time.
+    pub fn for_losses(hand: bool, time: bool) -> Heads {
+        match (hand, time) {
+            (false, false) => Heads::Twr,
+            (true, false) => Heads::TwrHand,
+            (false, true) => Heads::TwrTime,
+            (true, true) => Heads::All,
+        }
+    }
+
+    /// Whether the hand-x and hand-y heads exist.
+    pub fn hand(self) -> bool {
+        matches!(self, Heads::TwrHand | Heads::All)
+    }
+
+    /// Whether the time head exists.
+    pub fn time(self) -> bool {
+        matches!(self, Heads::TwrTime | Heads::All)
+    }
+
+    /// How many heads (3 to 6).
+    pub fn count(self) -> usize {
+        3 + 2 * usize::from(self.hand()) + usize::from(self.time())
     }
 }
 

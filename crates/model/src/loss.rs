@@ -53,9 +53,10 @@ pub struct LossParts {
     pub total: Tensor<1>,
     /// The position (TWR) term alone; the reference's validation loss (`train = False`).
     pub position: Tensor<1>,
-    /// The time term (full loss only).
+    /// The time term (full loss with a non-zero time weight only).
     pub time: Option<Tensor<1>>,
-    /// The hand term, counted on frames whose hand position is seen (full loss only).
+    /// The hand term, counted on frames whose hand position is seen (full loss with a non-zero
+    /// hand weight only).
     pub hand: Option<Tensor<1>>,
 }
 
@@ -120,35 +121,38 @@ impl LossConfig {
             });
         }
 
-        let time_scores = output
-            .time
-            .as_ref()
-            .ok_or(ModelError::MissingHead { head: "time" })?;
-        let hand_x = output
-            .hand_x
-            .as_ref()
-            .ok_or(ModelError::MissingHead { head: "hand-x" })?;
-        let hand_y = output
-            .hand_y
-            .as_ref()
-            .ok_or(ModelError::MissingHead { head: "hand-y" })?;
+        // A term with weight 0 is off (Table I's single-loss rows): its head need not exist.
+        let time = (self.time_weight != 0.0)
+            .then(|| {
+                let scores = output.time.as_ref().ok_or(ModelError::MissingHead { head: "time" })?;
+                let time = decoder.decode(mask(scores));
+                Ok(weighted((time - frame.time.clone()).powi_scalar(2)))
+            })
+            .transpose()?;
+        let hand = (self.hand_weight != 0.0)
+            .then(|| {
+                let hand_x = output.hand_x.as_ref().ok_or(ModelError::MissingHead { head: "hand-x" })?;
+                let hand_y = output.hand_y.as_ref().ok_or(ModelError::MissingHead { head: "hand-y" })?;
+                let hand = stack_decoded(decoder, [&mask(hand_x), &mask(hand_y)]);
+                let seen = targets.hand.clone().not_equal_elem(0.0).float();
+                let seen =
+                    (seen.clone().narrow(2, 0, 1) * seen.narrow(2, 1, 1)).reshape([batch, frames]);
+                Ok(weighted(squared_distance(hand, targets.hand.clone()) * seen))
+            })
+            .transpose()?;
 
-        let time = decoder.decode(mask(time_scores));
-        let time = weighted((time - frame.time).powi_scalar(2));
-
-        let hand = stack_decoded(decoder, [&mask(hand_x), &mask(hand_y)]);
-        let seen = targets.hand.clone().not_equal_elem(0.0).float();
-        let seen = (seen.clone().narrow(2, 0, 1) * seen.narrow(2, 1, 1)).reshape([batch, frames]);
-        let hand = weighted(squared_distance(hand, targets.hand.clone()) * seen);
-
-        let total = position.clone()
-            + time.clone().mul_scalar(self.time_weight)
-            + hand.clone().mul_scalar(self.hand_weight);
+        let mut total = position.clone();
+        if let Some(time) = &time {
+            total = total + time.clone().mul_scalar(self.time_weight);
+        }
+        if let Some(hand) = &hand {
+            total = total + hand.clone().mul_scalar(self.hand_weight);
+        }
         Ok(LossParts {
             total,
             position,
-            time: Some(time),
-            hand: Some(hand),
+            time,
+            hand,
         })
     }
 }
@@ -262,7 +266,7 @@ mod tests {
     }
 
     /// The loss by hand from METHOD.md, with the decoded values read off the one-hot bins above.
-    fn expected(kind: LossKind) -> f64 {
+    fn expected(kind: LossKind, time_weight: f64, hand_weight: f64) -> f64 {
         let g = |b: usize| GRID[b];
         // (pred xyz bins, gt xyz, hand pred bins, hand target, time pred bin) per real frame.
         type Frame = ([usize; 3], [f64; 3], [usize; 2], [f64; 2], usize);
@@ -293,7 +297,7 @@ mod tests {
                         } else {
                             0.0
                         };
-                        25.0 / n * (2.0 - frac) * (pos + 0.1 * time + 0.1 * hand)
+                        25.0 / n * (2.0 - frac) * (pos + time_weight * time + hand_weight * hand)
                     }
                 };
             }
@@ -311,7 +315,7 @@ mod tests {
         let Case { output, targets } = case(&device);
         let decoder = HeadConfig::new().with_bins(G).decoder(&device).unwrap();
         let parts = LossConfig::new().loss(&output, &targets, &decoder).unwrap();
-        let want = expected(LossKind::Full);
+        let want = expected(LossKind::Full, 0.1, 0.1);
         assert!(
             (scalar(&parts.total) - want).abs() < 1e-4 * want,
             "{} vs {want}",
@@ -336,9 +340,36 @@ mod tests {
             .with_kind(LossKind::Ori)
             .loss(&output, &targets, &decoder)
             .unwrap();
-        let want = expected(LossKind::Ori);
+        let want = expected(LossKind::Ori, 0.0, 0.0);
         assert!((scalar(&parts.total) - want).abs() < 1e-4 * want);
         assert!(parts.time.is_none() && parts.hand.is_none());
+    }
+
+    #[test]
+    fn a_zero_weight_drops_its_term_and_needs_no_head() {
+        let device = Device::default();
+        let decoder = HeadConfig::new().with_bins(G).decoder(&device).unwrap();
+        // Time loss only (Post+Hand+LTime): no hand heads.
+        let Case { mut output, targets } = case(&device);
+        (output.hand_x, output.hand_y) = (None, None);
+        let parts = LossConfig::new()
+            .with_hand_weight(0.0)
+            .loss(&output, &targets, &decoder)
+            .unwrap();
+        let want = expected(LossKind::Full, 0.1, 0.0);
+        assert!((scalar(&parts.total) - want).abs() < 1e-4 * want);
+        assert!(parts.hand.is_none() && parts.time.is_some());
+        // Hand loss only (Post+Hand+LHand): no time head.
+        let Case { mut output, targets } = case(&device);
+        output.time = None;
+        let parts = LossConfig::new()
+            .with_time_weight(0.0)
+            .loss(&output, &targets, &decoder)
+            .unwrap();
+        let want = expected(LossKind::Full, 0.0, 0.1);
+        assert!((scalar(&parts.total) - want).abs() < 1e-4 * want);
+        assert!(parts.time.is_none() && parts.hand.is_some());
+        assert!((want - expected(LossKind::Full, 0.1, 0.1)).abs() > 1e-3, "the fixture must tell them apart");
     }
 
     #[test]

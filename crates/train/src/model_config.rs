@@ -23,17 +23,13 @@ pub fn head_config(c: &ExperimentConfig) -> HeadConfig {
         .with_threshold(c.head.threshold)
 }
 
-/// Which heads the network needs: the auxiliary ones whenever a hand or time term is trained.
+/// Which heads the network needs: hand-x/hand-y with L^Hand, time with L^Time.
 pub fn heads(c: &ExperimentConfig) -> Heads {
-    if c.loss.hand || c.loss.time {
-        Heads::All
-    } else {
-        Heads::Twr
-    }
+    Heads::for_losses(c.loss.hand, c.loss.time)
 }
 
 /// `[loss]` -> the model's loss: "Ori" without both new terms, else the full loss with the weight
-/// of a switched-off term set to 0 (the model's full loss has both terms).
+/// of a switched-off term set to 0 (which drops that term and its head).
 pub fn loss_config(c: &ExperimentConfig) -> LossConfig {
     let l = &c.loss;
     let kind = if l.hand || l.time {

@@ -3,7 +3,9 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use egopat3d_hands::{Complexity, Hands, HandsJson, HandsOptions, draw::draw_hands, load_rgb, model_files, models_dir};
+use egopat3d_hands::{
+    Complexity, Hands, HandsJson, HandsOptions, draw::draw_hands, load_rgb, model_files, models_dir,
+};
 
 /// MediaPipe Hands options shared by `hands` and `landmarks` (mp.solutions.hands' names and defaults).
 #[derive(clap::Args, Debug, Clone)]
@@ -28,11 +30,22 @@ pub struct HandsFlags {
 impl HandsFlags {
     /// Loads the models with these options.
     pub fn load(&self, static_image_mode: bool) -> anyhow::Result<Hands> {
-        for (name, v) in [("min-detection-confidence", self.min_detection_confidence), ("min-tracking-confidence", self.min_tracking_confidence)] {
-            anyhow::ensure!((0.0..=1.0).contains(&v), "--{name} must be in [0, 1], got {v}");
+        for (name, v) in [
+            ("min-detection-confidence", self.min_detection_confidence),
+            ("min-tracking-confidence", self.min_tracking_confidence),
+        ] {
+            anyhow::ensure!(
+                (0.0..=1.0).contains(&v),
+                "--{name} must be in [0, 1], got {v}"
+            );
         }
-        let complexity = Complexity::from_model_complexity(self.model_complexity)
-            .with_context(|| format!("--model-complexity must be 0 or 1, got {}", self.model_complexity))?;
+        let complexity =
+            Complexity::from_model_complexity(self.model_complexity).with_context(|| {
+                format!(
+                    "--model-complexity must be 0 or 1, got {}",
+                    self.model_complexity
+                )
+            })?;
         let files = model_files(&models_dir(self.models.as_deref()), complexity)?;
         let options = HandsOptions {
             static_image_mode,
@@ -69,9 +82,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&HandsJson::new(&found))?);
     } else {
-        println!("{}: {} hand(s), {}x{}", args.image.display(), found.len(), image.width(), image.height());
+        println!(
+            "{}: {} hand(s), {}x{}",
+            args.image.display(),
+            found.len(),
+            image.width(),
+            image.height()
+        );
         for (i, h) in found.iter().enumerate() {
-            println!("hand {i}: {:?} {:.4} (presence {:.4})", h.handedness, h.score, h.presence);
+            println!(
+                "hand {i}: {:?} {:.4} (presence {:.4})",
+                h.handedness, h.score, h.presence
+            );
             for (j, [x, y, z]) in h.landmarks.iter().enumerate() {
                 let (px, py) = (x * image.width() as f32, y * image.height() as f32);
                 println!("  {j:2}: x {x:.5} y {y:.5} z {z:+.5}  ({px:.1}, {py:.1}) px");
@@ -82,7 +104,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut drawn = image.clone();
         draw_hands(&mut drawn, &found);
         let tmp = out.with_extension("tmp.png");
-        drawn.save(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
+        drawn
+            .save(&tmp)
+            .with_context(|| format!("writing {}", tmp.display()))?;
         std::fs::rename(&tmp, out).with_context(|| format!("writing {}", out.display()))?;
     }
     Ok(())

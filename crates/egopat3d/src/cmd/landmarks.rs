@@ -32,7 +32,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let source = args.dataset.require()?;
     let ds = Dataset::open(&source)?;
     let cache = Cache::new(args.cache.clone().unwrap_or_else(Cache::default_root));
-    let splits = if args.splits.is_empty() { ds.splits() } else { args.splits.clone() };
+    let splits = if args.splits.is_empty() {
+        ds.splits()
+    } else {
+        args.splits.clone()
+    };
     let mut hands = args.hands.load(args.static_image_mode)?;
     let recordings = loader_frames(&ds, &splits)?;
     let total: usize = recordings.iter().map(|r| r.frames.len()).sum();
@@ -40,12 +44,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     tracing::info!(splits = ?splits, recordings = recordings.len(), frames = total, %params, "landmark pass");
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
-        ProgressStyle::with_template("{spinner} landmarks [{elapsed_precise}] {bar:40} {pos}/{len} frames, ETA {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(
+            "{spinner} landmarks [{elapsed_precise}] {bar:40} {pos}/{len} frames, ETA {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let report = fill_landmarks(&ds, &cache, &recordings, &mut hands, || bar.inc(1))?;
     bar.finish_and_clear();
-    let share = if report.frames > 0 { 100.0 * report.frames_with_hand as f64 / report.frames as f64 } else { 0.0 };
+    let share = if report.frames > 0 {
+        100.0 * report.frames_with_hand as f64 / report.frames as f64
+    } else {
+        0.0
+    };
     println!(
         "{params}: {} of {} frames have a hand ({share:.1}%); {} recordings computed, {} already cached, in {}",
         report.frames_with_hand,

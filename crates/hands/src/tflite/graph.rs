@@ -1,9 +1,9 @@
 //! A TFLite model's main subgraph read into plain Rust values, so that it can be edited.
 
 use tract_tflite::tflite::{
-    self, AddOptionsArgs, BuiltinOperator, BuiltinOptions, ConcatenationOptionsArgs, Conv2DOptionsArgs,
-    DepthwiseConv2DOptionsArgs, FullyConnectedOptionsArgs, MulOptionsArgs, Pool2DOptionsArgs,
-    ReducerOptionsArgs, ResizeBilinearOptionsArgs, TensorType,
+    self, AddOptionsArgs, BuiltinOperator, BuiltinOptions, ConcatenationOptionsArgs,
+    Conv2DOptionsArgs, DepthwiseConv2DOptionsArgs, FullyConnectedOptionsArgs, MulOptionsArgs,
+    Pool2DOptionsArgs, ReducerOptionsArgs, ResizeBilinearOptionsArgs, TensorType,
 };
 
 /// Why a file could not be read as a float TFLite model.
@@ -74,7 +74,12 @@ fn builtin_code(code: tflite::OperatorCode) -> BuiltinOperator {
 }
 
 fn read_options(op: &tflite::Operator) -> Result<Options, ReadError> {
-    let missing = || format!("operator options {:?} are missing", op.builtin_options_type());
+    let missing = || {
+        format!(
+            "operator options {:?} are missing",
+            op.builtin_options_type()
+        )
+    };
     Ok(match op.builtin_options_type() {
         BuiltinOptions::NONE => Options::None,
         BuiltinOptions::AddOptions => {
@@ -86,10 +91,14 @@ fn read_options(op: &tflite::Operator) -> Result<Options, ReadError> {
         }
         BuiltinOptions::MulOptions => {
             let o = op.builtin_options_as_mul_options().ok_or_else(missing)?;
-            Options::Mul(MulOptionsArgs { fused_activation_function: o.fused_activation_function() })
+            Options::Mul(MulOptionsArgs {
+                fused_activation_function: o.fused_activation_function(),
+            })
         }
         BuiltinOptions::Conv2DOptions => {
-            let o = op.builtin_options_as_conv_2_doptions().ok_or_else(missing)?;
+            let o = op
+                .builtin_options_as_conv_2_doptions()
+                .ok_or_else(missing)?;
             Options::Conv2D(Conv2DOptionsArgs {
                 padding: o.padding(),
                 stride_w: o.stride_w(),
@@ -100,7 +109,9 @@ fn read_options(op: &tflite::Operator) -> Result<Options, ReadError> {
             })
         }
         BuiltinOptions::DepthwiseConv2DOptions => {
-            let o = op.builtin_options_as_depthwise_conv_2_doptions().ok_or_else(missing)?;
+            let o = op
+                .builtin_options_as_depthwise_conv_2_doptions()
+                .ok_or_else(missing)?;
             Options::DepthwiseConv2D(DepthwiseConv2DOptionsArgs {
                 padding: o.padding(),
                 stride_w: o.stride_w(),
@@ -112,7 +123,9 @@ fn read_options(op: &tflite::Operator) -> Result<Options, ReadError> {
             })
         }
         BuiltinOptions::FullyConnectedOptions => {
-            let o = op.builtin_options_as_fully_connected_options().ok_or_else(missing)?;
+            let o = op
+                .builtin_options_as_fully_connected_options()
+                .ok_or_else(missing)?;
             Options::FullyConnected(FullyConnectedOptionsArgs {
                 fused_activation_function: o.fused_activation_function(),
                 weights_format: o.weights_format(),
@@ -121,11 +134,17 @@ fn read_options(op: &tflite::Operator) -> Result<Options, ReadError> {
             })
         }
         BuiltinOptions::ReducerOptions => {
-            let o = op.builtin_options_as_reducer_options().ok_or_else(missing)?;
-            Options::Reducer(ReducerOptionsArgs { keep_dims: o.keep_dims() })
+            let o = op
+                .builtin_options_as_reducer_options()
+                .ok_or_else(missing)?;
+            Options::Reducer(ReducerOptionsArgs {
+                keep_dims: o.keep_dims(),
+            })
         }
         BuiltinOptions::Pool2DOptions => {
-            let o = op.builtin_options_as_pool_2_doptions().ok_or_else(missing)?;
+            let o = op
+                .builtin_options_as_pool_2_doptions()
+                .ok_or_else(missing)?;
             Options::Pool2D(Pool2DOptionsArgs {
                 padding: o.padding(),
                 stride_w: o.stride_w(),
@@ -136,7 +155,9 @@ fn read_options(op: &tflite::Operator) -> Result<Options, ReadError> {
             })
         }
         BuiltinOptions::ConcatenationOptions => {
-            let o = op.builtin_options_as_concatenation_options().ok_or_else(missing)?;
+            let o = op
+                .builtin_options_as_concatenation_options()
+                .ok_or_else(missing)?;
             Options::Concatenation(ConcatenationOptionsArgs {
                 axis: o.axis(),
                 fused_activation_function: o.fused_activation_function(),
@@ -144,7 +165,9 @@ fn read_options(op: &tflite::Operator) -> Result<Options, ReadError> {
         }
         BuiltinOptions::PadOptions => Options::Pad,
         BuiltinOptions::ResizeBilinearOptions => {
-            let o = op.builtin_options_as_resize_bilinear_options().ok_or_else(missing)?;
+            let o = op
+                .builtin_options_as_resize_bilinear_options()
+                .ok_or_else(missing)?;
             Options::ResizeBilinear(ResizeBilinearOptionsArgs {
                 align_corners: o.align_corners(),
                 half_pixel_centers: o.half_pixel_centers(),
@@ -157,7 +180,8 @@ fn read_options(op: &tflite::Operator) -> Result<Options, ReadError> {
 impl Graph {
     /// Reads (and verifies) a float TFLite flatbuffer's first subgraph.
     pub fn read(bytes: &[u8]) -> Result<Graph, ReadError> {
-        let model = tflite::root_as_model(bytes).map_err(|e| format!("not a TFLite flatbuffer ({e})"))?;
+        let model =
+            tflite::root_as_model(bytes).map_err(|e| format!("not a TFLite flatbuffer ({e})"))?;
         let codes = model.operator_codes().ok_or("no operator codes")?;
         let buffers = model.buffers().ok_or("no buffers")?;
         let subgraphs = model.subgraphs().ok_or("no subgraphs")?;
@@ -169,41 +193,59 @@ impl Graph {
         let mut tensors = Vec::with_capacity(flat_tensors.len());
         for (i, t) in flat_tensors.iter().enumerate() {
             let name = t.name().unwrap_or_default().to_string();
-            if t.quantization().is_some_and(|q| q.scale().is_some_and(|s| !s.is_empty())) {
-                return Err(format!("tensor {i} ({name}) is quantized; only float models are supported"));
+            if t.quantization()
+                .is_some_and(|q| q.scale().is_some_and(|s| !s.is_empty()))
+            {
+                return Err(format!(
+                    "tensor {i} ({name}) is quantized; only float models are supported"
+                ));
             }
             let shape: Vec<i32> = t.shape().map(|s| s.iter().collect()).unwrap_or_default();
             if shape.iter().any(|&d| d < 0) {
                 return Err(format!("tensor {i} ({name}) has a dynamic shape {shape:?}"));
             }
             let dtype = t.type_();
-            let size = element_size(dtype).ok_or_else(|| format!("tensor {i} ({name}) has unsupported type {dtype:?}"))?;
+            let size = element_size(dtype)
+                .ok_or_else(|| format!("tensor {i} ({name}) has unsupported type {dtype:?}"))?;
             let buffer = t.buffer() as usize;
             if buffer >= buffers.len() {
-                return Err(format!("tensor {i} ({name}) names buffer {buffer} of {}", buffers.len()));
+                return Err(format!(
+                    "tensor {i} ({name}) names buffer {buffer} of {}",
+                    buffers.len()
+                ));
             }
-            let data = buffers.get(buffer).data().map(|d| d.bytes().to_vec()).filter(|d| !d.is_empty());
-            let def = TensorDef { name, shape, dtype, data };
-            if let Some(d) = &def.data {
-                if d.len() != def.elements() * size {
-                    return Err(format!(
-                        "tensor {i} ({}) holds {} bytes, its shape {:?} needs {}",
-                        def.name,
-                        d.len(),
-                        def.shape,
-                        def.elements() * size
-                    ));
-                }
+            let data = buffers
+                .get(buffer)
+                .data()
+                .map(|d| d.bytes().to_vec())
+                .filter(|d| !d.is_empty());
+            let def = TensorDef {
+                name,
+                shape,
+                dtype,
+                data,
+            };
+            if let Some(d) = def
+                .data
+                .as_ref()
+                .filter(|d| d.len() != def.elements() * size)
+            {
+                let (name, shape, need) = (&def.name, &def.shape, def.elements() * size);
+                return Err(format!(
+                    "tensor {i} ({name}) holds {} bytes, its shape {shape:?} needs {need}",
+                    d.len()
+                ));
             }
             tensors.push(def);
         }
-        let index = |v: Option<flatbuffers::Vector<i32>>, what: &str| -> Result<Vec<i32>, ReadError> {
-            let v: Vec<i32> = v.ok_or_else(|| format!("no {what}"))?.iter().collect();
-            match v.iter().find(|&&t| t < 0 || t as usize >= tensors.len()) {
-                Some(bad) => Err(format!("{what} name tensor {bad} of {}", tensors.len())),
-                None => Ok(v),
-            }
-        };
+        let index =
+            |v: Option<flatbuffers::Vector<i32>>, what: &str| -> Result<Vec<i32>, ReadError> {
+                let v: Vec<i32> = v.ok_or_else(|| format!("no {what}"))?.iter().collect();
+                match v.iter().find(|&&t| t < 0 || t as usize >= tensors.len()) {
+                    Some(bad) => Err(format!("{what} name tensor {bad} of {}", tensors.len())),
+                    None => Ok(v),
+                }
+            };
         let mut ops = Vec::new();
         for op in main.operators().ok_or("no operators")? {
             let ix = op.opcode_index() as usize;
@@ -226,8 +268,19 @@ impl Graph {
     }
 
     /// Adds a tensor and returns its index.
-    pub fn add_tensor(&mut self, name: String, shape: Vec<i32>, dtype: TensorType, data: Option<Vec<u8>>) -> i32 {
-        self.tensors.push(TensorDef { name, shape, dtype, data });
+    pub fn add_tensor(
+        &mut self,
+        name: String,
+        shape: Vec<i32>,
+        dtype: TensorType,
+        data: Option<Vec<u8>>,
+    ) -> i32 {
+        self.tensors.push(TensorDef {
+            name,
+            shape,
+            dtype,
+            data,
+        });
         (self.tensors.len() - 1) as i32
     }
 }

@@ -4,10 +4,11 @@ use std::collections::{BTreeMap, HashSet};
 
 use flatbuffers::{FlatBufferBuilder, WIPOffset};
 use tract_tflite::tflite::{
-    AddOptions, Buffer, BufferArgs, BuiltinOperator, BuiltinOptions, ConcatenationOptions, Conv2DOptions,
-    DepthwiseConv2DOptions, FullyConnectedOptions, Model, ModelArgs, MulOptions, Operator, OperatorArgs,
-    OperatorCode, OperatorCodeArgs, PadOptions, PadOptionsArgs, Pool2DOptions, ReducerOptions,
-    ResizeBilinearOptions, SubGraph, SubGraphArgs, Tensor, TensorArgs,
+    AddOptions, Buffer, BufferArgs, BuiltinOperator, BuiltinOptions, ConcatenationOptions,
+    Conv2DOptions, DepthwiseConv2DOptions, FullyConnectedOptions, Model, ModelArgs, MulOptions,
+    Operator, OperatorArgs, OperatorCode, OperatorCodeArgs, PadOptions, PadOptionsArgs,
+    Pool2DOptions, ReducerOptions, ResizeBilinearOptions, SubGraph, SubGraphArgs, Tensor,
+    TensorArgs,
 };
 
 use super::graph::{Graph, Options};
@@ -15,12 +16,24 @@ use super::graph::{Graph, Options};
 fn options<'a>(
     fb: &mut FlatBufferBuilder<'a>,
     o: &Options,
-) -> (BuiltinOptions, Option<WIPOffset<flatbuffers::UnionWIPOffset>>) {
+) -> (
+    BuiltinOptions,
+    Option<WIPOffset<flatbuffers::UnionWIPOffset>>,
+) {
     match o {
         Options::None => (BuiltinOptions::NONE, None),
-        Options::Add(a) => (BuiltinOptions::AddOptions, Some(AddOptions::create(fb, a).as_union_value())),
-        Options::Mul(a) => (BuiltinOptions::MulOptions, Some(MulOptions::create(fb, a).as_union_value())),
-        Options::Conv2D(a) => (BuiltinOptions::Conv2DOptions, Some(Conv2DOptions::create(fb, a).as_union_value())),
+        Options::Add(a) => (
+            BuiltinOptions::AddOptions,
+            Some(AddOptions::create(fb, a).as_union_value()),
+        ),
+        Options::Mul(a) => (
+            BuiltinOptions::MulOptions,
+            Some(MulOptions::create(fb, a).as_union_value()),
+        ),
+        Options::Conv2D(a) => (
+            BuiltinOptions::Conv2DOptions,
+            Some(Conv2DOptions::create(fb, a).as_union_value()),
+        ),
         Options::DepthwiseConv2D(a) => (
             BuiltinOptions::DepthwiseConv2DOptions,
             Some(DepthwiseConv2DOptions::create(fb, a).as_union_value()),
@@ -29,13 +42,22 @@ fn options<'a>(
             BuiltinOptions::FullyConnectedOptions,
             Some(FullyConnectedOptions::create(fb, a).as_union_value()),
         ),
-        Options::Reducer(a) => (BuiltinOptions::ReducerOptions, Some(ReducerOptions::create(fb, a).as_union_value())),
-        Options::Pool2D(a) => (BuiltinOptions::Pool2DOptions, Some(Pool2DOptions::create(fb, a).as_union_value())),
+        Options::Reducer(a) => (
+            BuiltinOptions::ReducerOptions,
+            Some(ReducerOptions::create(fb, a).as_union_value()),
+        ),
+        Options::Pool2D(a) => (
+            BuiltinOptions::Pool2DOptions,
+            Some(Pool2DOptions::create(fb, a).as_union_value()),
+        ),
         Options::Concatenation(a) => (
             BuiltinOptions::ConcatenationOptions,
             Some(ConcatenationOptions::create(fb, a).as_union_value()),
         ),
-        Options::Pad => (BuiltinOptions::PadOptions, Some(PadOptions::create(fb, &PadOptionsArgs {}).as_union_value())),
+        Options::Pad => (
+            BuiltinOptions::PadOptions,
+            Some(PadOptions::create(fb, &PadOptionsArgs {}).as_union_value()),
+        ),
         Options::ResizeBilinear(a) => (
             BuiltinOptions::ResizeBilinearOptions,
             Some(ResizeBilinearOptions::create(fb, a).as_union_value()),
@@ -46,7 +68,12 @@ fn options<'a>(
 /// Writes the graph as a one-subgraph TFLite model; constants no operator reads are left out.
 pub fn write(g: &Graph) -> Vec<u8> {
     let mut fb = FlatBufferBuilder::with_capacity(1 << 20);
-    let used: HashSet<i32> = g.ops.iter().flat_map(|o| o.inputs.iter().chain(&o.outputs)).copied().collect();
+    let used: HashSet<i32> = g
+        .ops
+        .iter()
+        .flat_map(|o| o.inputs.iter().chain(&o.outputs))
+        .copied()
+        .collect();
 
     let mut buffers = vec![Buffer::create(&mut fb, &BufferArgs { data: None })];
     let mut tensors = Vec::with_capacity(g.tensors.len());
@@ -63,7 +90,13 @@ pub fn write(g: &Graph) -> Vec<u8> {
         let name = fb.create_string(&t.name);
         tensors.push(Tensor::create(
             &mut fb,
-            &TensorArgs { shape: Some(shape), type_: t.dtype, buffer, name: Some(name), ..Default::default() },
+            &TensorArgs {
+                shape: Some(shape),
+                type_: t.dtype,
+                buffer,
+                name: Some(name),
+                ..Default::default()
+            },
         ));
     }
 
@@ -95,7 +128,12 @@ pub fn write(g: &Graph) -> Vec<u8> {
         .map(|&c| {
             OperatorCode::create(
                 &mut fb,
-                &OperatorCodeArgs { deprecated_builtin_code: c.0.min(127) as i8, builtin_code: c, version: 1, custom_code: None },
+                &OperatorCodeArgs {
+                    deprecated_builtin_code: c.0.min(127) as i8,
+                    builtin_code: c,
+                    version: 1,
+                    custom_code: None,
+                },
             )
         })
         .collect();

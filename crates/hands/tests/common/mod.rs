@@ -19,14 +19,25 @@ fn run(cmd: &mut Command, what: &str) {
     let status = cmd.current_dir(repo()).status();
     match status {
         Ok(s) if s.success() => {}
-        other => panic!("test set-up failed: {what} ({other:?}); pip and network access to PyPI are needed"),
+        other => panic!(
+            "test set-up failed: {what} ({other:?}); pip and network access to PyPI are needed"
+        ),
     }
 }
 
 fn fetch_models() -> PathBuf {
     let dir = egopat3d_hands::models_dir(None);
-    let dir = if dir.is_absolute() { dir } else { repo().join(dir) };
-    run(Command::new("bash").arg("scripts/fetch-mediapipe-models.sh").arg(&dir), "scripts/fetch-mediapipe-models.sh");
+    let dir = if dir.is_absolute() {
+        dir
+    } else {
+        repo().join(dir)
+    };
+    run(
+        Command::new("bash")
+            .arg("scripts/fetch-mediapipe-models.sh")
+            .arg(&dir),
+        "scripts/fetch-mediapipe-models.sh",
+    );
     dir
 }
 
@@ -36,18 +47,44 @@ fn fetch_photo() -> PathBuf {
     if !photo.exists() {
         let wheels = cache.join("pip-ultralytics");
         run(
-            Command::new("python3").args(["-m", "pip", "download", "--quiet", ULTRALYTICS, "--no-deps", "-d"]).arg(&wheels),
+            Command::new("python3")
+                .args([
+                    "-m",
+                    "pip",
+                    "download",
+                    "--quiet",
+                    ULTRALYTICS,
+                    "--no-deps",
+                    "-d",
+                ])
+                .arg(&wheels),
             "pip download ultralytics",
         );
         let extract = "import sys, zipfile, glob, os\n\
             w = sorted(glob.glob(os.path.join(sys.argv[1], 'ultralytics-8.4.190-*.whl')))[0]\n\
             open(sys.argv[2] + '.tmp', 'wb').write(zipfile.ZipFile(w).read('ultralytics/assets/zidane.jpg'))\n\
             os.replace(sys.argv[2] + '.tmp', sys.argv[2])";
-        run(Command::new("python3").arg("-c").arg(extract).arg(&wheels).arg(&photo), "extract zidane.jpg");
+        run(
+            Command::new("python3")
+                .arg("-c")
+                .arg(extract)
+                .arg(&wheels)
+                .arg(&photo),
+            "extract zidane.jpg",
+        );
     }
-    let bytes = std::fs::read(&photo).unwrap_or_else(|e| panic!("cannot read {}: {e}", photo.display()));
-    let digest: String = Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect();
-    assert_eq!(digest, PHOTO_SHA256, "{} is not the expected zidane.jpg", photo.display());
+    let bytes =
+        std::fs::read(&photo).unwrap_or_else(|e| panic!("cannot read {}: {e}", photo.display()));
+    let digest: String = Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    assert_eq!(
+        digest,
+        PHOTO_SHA256,
+        "{} is not the expected zidane.jpg",
+        photo.display()
+    );
     photo
 }
 

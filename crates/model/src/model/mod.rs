@@ -36,7 +36,7 @@ pub struct ModelConfig {
     /// reference's Transformer always adds it, its LSTM only when configured).
     #[config(default = false)]
     pub positional_encoding: bool,
-    /// Which heads exist (`model.heads`): "twr" (x, y, z) or "all" (+ hand-x, hand-y, time).
+    /// Which heads exist (`model.heads`): "twr" (x, y, z), "twr+hand", "twr+time" or "all".
     #[config(default = "Heads::All")]
     pub heads: Heads,
     /// The Transformer variant's shape (`model.transformer.*`).
@@ -138,7 +138,7 @@ impl ModelConfig {
         let mlp =
             |d_input, d_hidden, d_output| MlpConfig::new(d_input, d_hidden, d_output).init(device);
         let head_mlp = || mlp(d, 5 * d, head.bins);
-        let aux = || self.heads.auxiliary().then(head_mlp);
+        let hand_head = || self.heads.hand().then(head_mlp);
         Ok(Egopat3dNet {
             rgb_backbone: self.backbone_config().init(device),
             hand: self.hand_input.then(|| mlp(LANDMARK_FEATURES, 2 * d, d)),
@@ -154,9 +154,9 @@ impl ModelConfig {
             x: head_mlp(),
             y: head_mlp(),
             z: head_mlp(),
-            handx: aux(),
-            handy: aux(),
-            time: aux(),
+            handx: hand_head(),
+            handy: hand_head(),
+            time: self.heads.time().then(head_mlp),
             positional_encoding: self.positional_encoding,
             width: d,
         })
@@ -214,9 +214,8 @@ impl Egopat3dNet {
             }
             TemporalNet::Transformer(transformer) => transformer.forward(features.fused.clone()),
         };
-        let aux = |head: &Option<Mlp>, input: &Tensor<3>| {
-            heads
-                .auxiliary()
+        let aux = |wanted: bool, head: &Option<Mlp>, input: &Tensor<3>| {
+            wanted
                 .then(|| head.as_ref().map(|h| h.forward_frames(input.clone())))
                 .flatten()
         };
@@ -224,9 +223,9 @@ impl Egopat3dNet {
             x: self.x.forward_frames(temporal.clone()),
             y: self.y.forward_frames(temporal.clone()),
             z: self.z.forward_frames(temporal.clone()),
-            hand_x: aux(&self.handx, &features.visual),
-            hand_y: aux(&self.handy, &features.visual),
-            time: aux(&self.time, &temporal),
+            hand_x: aux(heads.hand(), &self.handx, &features.visual),
+            hand_y: aux(heads.hand(), &self.handy, &features.visual),
+            time: aux(heads.time(), &self.time, &temporal),
         })
     }
 
@@ -283,9 +282,8 @@ impl Egopat3dNet {
                 )
             }
         };
-        let aux = |head: &Option<Mlp>, input: &Tensor<2>| {
-            heads
-                .auxiliary()
+        let aux = |wanted: bool, head: &Option<Mlp>, input: &Tensor<2>| {
+            wanted
                 .then(|| head.as_ref().map(|h| h.forward(input.clone())))
                 .flatten()
         };
@@ -293,9 +291,9 @@ impl Egopat3dNet {
             x: self.x.forward(temporal.clone()),
             y: self.y.forward(temporal.clone()),
             z: self.z.forward(temporal.clone()),
-            hand_x: aux(&self.handx, &visual),
-            hand_y: aux(&self.handy, &visual),
-            time: aux(&self.time, &temporal),
+            hand_x: aux(heads.hand(), &self.handx, &visual),
+            hand_y: aux(heads.hand(), &self.handy, &visual),
+            time: aux(heads.time(), &self.time, &temporal),
         };
         let state = StreamState {
             frame: frame + 1,

@@ -247,6 +247,11 @@ fn parameter_counts_match_the_reference_module() {
         (BackboneName::Resnet50, true, Heads::All, 257_612_864),
         (BackboneName::Resnet50, false, Heads::Twr, 157_839_424),
         (BackboneName::Resnet101, true, Heads::All, 276_604_992),
+        // Single-loss rows (Post+Hand+LHand, Post+Hand+LTime): the 3-head count plus one head
+        // Linear(D, 5D) + BN(5D) + Linear(5D, G) = 31,477,760 (= (260,614,240 - 166,180,960) / 3)
+        // per extra head.
+        (BackboneName::ConvnextTiny, true, Heads::TwrHand, 166_180_960 + 2 * 31_477_760),
+        (BackboneName::ConvnextTiny, true, Heads::TwrTime, 166_180_960 + 31_477_760),
     ];
     for (backbone, hand_input, heads, want) in rows {
         let config = ModelConfig::new()
@@ -274,6 +279,6 @@ fn parameter_counts_match_the_reference_module() {
 fn batch_norm_features(config: &ModelConfig) -> usize {
     let d = config.width;
     let hand = if config.hand_input { 2 * d + d } else { 0 };
-    let heads = if config.heads.auxiliary() { 6 } else { 3 };
+    let heads = config.heads.count();
     hand + 2 * 2 * d + 2 * 3 * d + heads * 5 * d
 }

@@ -59,16 +59,31 @@ pub fn tiny_config(set: &SynthOutput, sets: &[&str]) -> ExperimentConfig {
     config
 }
 
-/// Generates the set and writes the checkpoint of `tiny_config(sets)`.
-pub fn fixture(sets: &[&str]) -> Fixture {
-    let dir = tempfile::tempdir().unwrap();
-    let set = egopat3d_data::synth::generate(&SynthConfig {
+/// A synth tiny set (no checkpoint), generated once per test process.
+pub fn fixture_set() -> &'static SynthOutput {
+    static SET: std::sync::OnceLock<(tempfile::TempDir, SynthOutput)> = std::sync::OnceLock::new();
+    &SET.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let set = generate(&dir);
+        (dir, set)
+    })
+    .1
+}
+
+fn generate(dir: &tempfile::TempDir) -> SynthOutput {
+    egopat3d_data::synth::generate(&SynthConfig {
         preset: SynthPreset::Tiny,
         seed: 5,
         layout: Layout::V2,
         out_dir: dir.path().join("synth"),
     })
-    .unwrap();
+    .unwrap()
+}
+
+/// Generates the set and writes the checkpoint of `tiny_config(sets)`.
+pub fn fixture(sets: &[&str]) -> Fixture {
+    let dir = tempfile::tempdir().unwrap();
+    let set = generate(&dir);
     synthetic::fill_landmark_cache(&set, &Cache::new(dir.path().join("cache"))).unwrap();
     let config = tiny_config(&set, sets);
     let run = dir.path().join("run");

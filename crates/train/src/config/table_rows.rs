@@ -64,7 +64,11 @@ fn presets_differ_from_default_exactly_in_their_row_switches() {
         ),
         (
             "egopat3dv2_transformer",
-            vec![("model.temporal", s("transformer"))],
+            // The authors' Baseline_RGB_Transformer always adds the positional encoding.
+            vec![
+                ("model.temporal", s("transformer")),
+                ("model.positional_encoding", t.clone()),
+            ],
         ),
     ];
     assert_eq!(

@@ -1,0 +1,172 @@
+//! `egopat3d predict`: the online predictor over a folder of frames, a video or a dataset clip;
+//! per-frame predictions as JSON lines, and optionally the frames drawn.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use burn::tensor::Device;
+use egopat3d_online::draw::{draw_prediction, save_png};
+use egopat3d_online::{Frame, FrameSource, HandsSetup, Prediction, Predictor, PredictorOptions, StreamId};
+use egopat3d_train::checkpoint;
+use egopat3d_train::model_config::post_config;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use super::common::DatasetArgs;
+use super::train::{ConfigArgs, open_data};
+
+/// Flags of `egopat3d predict`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Experiment config (default: the config saved in the checkpoint).
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Dataset of `--split/--clip`.
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
+    /// Checkpoint folder, its model.bpk, or a run folder (its newest checkpoint).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// A folder of frames (.png/.jpg, in name order).
+    #[arg(long, conflicts_with_all = ["video", "data", "rgb"])]
+    pub frames: Option<PathBuf>,
+    /// A video file, decoded with the ffmpeg CLI (apt-get install -y ffmpeg).
+    #[arg(long, conflicts_with_all = ["data", "rgb"])]
+    pub video: Option<PathBuf>,
+    /// Split of the dataset clip.
+    #[arg(long, default_value = "annotest")]
+    pub split: String,
+    /// Clip of the split (0-based, in the clip index's order).
+    #[arg(long, default_value_t = 0)]
+    pub clip: usize,
+    /// JSON-lines output file (default: standard output).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Folder for the frames drawn with the hand, the prediction and the ground truth.
+    #[arg(long)]
+    pub draw: Option<PathBuf>,
+    /// Directory with MediaPipe's .tflite files (default: $EGOPAT3D_MEDIAPIPE_MODELS, else .cache/mediapipe-models).
+    #[arg(long, value_name = "DIR")]
+    pub models: Option<PathBuf>,
+}
+
+/// One line of the output.
+#[derive(Serialize)]
+struct Line<'a> {
+    /// Frame name (file, or scene/recording/frame).
+    name: &'a str,
+    /// The prediction, when the frame could be predicted.
+    #[serde(flatten)]
+    prediction: Option<&'a Prediction>,
+    /// Ground truth, when known.
+    ground_truth: Option<[f64; 3]>,
+    /// |target - ground truth|, metres.
+    error: Option<f64>,
+    /// Why the frame was not predicted.
+    failed: Option<String>,
+}
+
+/// Runs `egopat3d predict`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let custom = args.config.preset.is_some() || args.config.config.is_some() || !args.config.sets.is_empty();
+    let config = if custom {
+        args.config.resolve(&args.dataset)?
+    } else {
+        let mut saved = checkpoint::saved_config(&checkpoint::locate(&args.checkpoint)?)?;
+        if let Some(source) = args.dataset.source() {
+            saved.data.set_source(source);
+        }
+        saved
+    };
+    if args.config.print_config {
+        print!("{}", config.to_toml());
+        return Ok(());
+    }
+    let source = match (&args.frames, &args.video) {
+        (Some(dir), _) => FrameSource::frames_dir(dir)?,
+        (None, Some(video)) => FrameSource::video(video)?,
+        (None, None) => {
+            let (dataset, cache) = open_data(&config)?;
+            FrameSource::dataset_clip(&config, dataset, &cache, &args.split, args.clip)?
+        }
+    };
+    let options = PredictorOptions { hands: HandsSetup::find(args.models.as_deref()), ..Default::default() };
+    let device = Device::flex();
+    let mut predictor = Predictor::from_checkpoint(&config, &args.checkpoint, options, &device)?;
+    let intrinsics = post_config(&config).intrinsics;
+    let bar = ProgressBar::new(source.len() as u64);
+    if let Ok(style) = ProgressStyle::with_template("predicting [{bar:30}] {pos}/{len} frames, {per_sec}, ETA {eta}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    let stream = StreamId(0);
+    let mut text = String::new();
+    let mut errors = Vec::new();
+    for i in 0..source.len() {
+        bar.inc(1);
+        let frame = match source.frame(i) {
+            Ok(f) => f,
+            Err(e) => {
+                tracing::warn!("frame {i}: {e}; skipped (counted as dropped)");
+                push_line(&mut text, &Line { name: &i.to_string(), prediction: None, ground_truth: None, error: None, failed: Some(e.to_string()) })?;
+                continue;
+            }
+        };
+        let input = Frame { image: frame.image.clone(), landmarks: frame.landmarks.clone(), index: Some(i as u64) };
+        let (prediction, failed) = match predictor.predict(stream, input) {
+            Ok(p) => (Some(p), None),
+            Err(e) => {
+                tracing::warn!("{}: {e}", frame.name);
+                (None, Some(e.to_string()))
+            }
+        };
+        let error = prediction.as_ref().zip(frame.ground_truth).map(|(p, g)| {
+            (0..3).map(|c| (p.target[c] - g[c]).powi(2)).sum::<f64>().sqrt()
+        });
+        errors.extend(error);
+        push_line(&mut text, &Line { name: &frame.name, prediction: prediction.as_ref(), ground_truth: frame.ground_truth, error, failed })?;
+        if let (Some(dir), Some(p)) = (&args.draw, &prediction) {
+            let mut image = frame.image.to_rgb8();
+            draw_prediction(&mut image, p, frame.ground_truth, &intrinsics);
+            save_png(&image, &dir.join(format!("{i:06}.png")))?;
+        }
+    }
+    bar.finish_and_clear();
+    match &args.out {
+        Some(out) => write_atomic(out, text.as_bytes())?,
+        None => std::io::stdout().write_all(text.as_bytes())?,
+    }
+    let profile = predictor.profile();
+    eprintln!(
+        "{} frames predicted, {:.1} ms/frame (hands {:.1}, preprocess {:.1}, network {:.1}, post {:.2}){}",
+        profile.frames,
+        profile.total_ms(),
+        profile.per_frame_ms(profile.hands),
+        profile.per_frame_ms(profile.preprocess),
+        profile.per_frame_ms(profile.network),
+        profile.per_frame_ms(profile.post),
+        if errors.is_empty() {
+            String::new()
+        } else {
+            format!("; mean error {:.4} m", errors.iter().sum::<f64>() / errors.len() as f64)
+        }
+    );
+    Ok(())
+}
+
+/// Appends one JSON line.
+fn push_line(text: &mut String, line: &Line) -> anyhow::Result<()> {
+    text.push_str(&serde_json::to_string(line)?);
+    text.push('\n');
+    Ok(())
+}
+
+/// Writes `bytes` to `path` through a temp file in the same folder and a rename.
+fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).with_context(|| format!("creating a temp file in {}", dir.display()))?;
+    tmp.write_all(bytes)?;
+    tmp.persist(path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
