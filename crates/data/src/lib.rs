@@ -1,6 +1,7 @@
 //! EgoPAT3D / EgoPAT3Dv2 datasets as released: HDF5 layouts, clips, per-frame ground truth,
 //! frame and landmark caches, and a synthetic benchmark written in the same layouts.
 
+pub mod atomic;
 pub mod cache;
 pub mod clips;
 pub mod dataset;

@@ -99,7 +99,7 @@ pub fn save<M: Module>(
     config: &ExperimentConfig,
 ) -> Result<PathBuf> {
     let target = epoch_dir(run, state.epochs_done);
-    let tmp = crate::atomic::temp_path(&target);
+    let tmp = egopat3d_data::atomic::temp_path(&target);
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(io(&tmp, "removing a stale temp checkpoint"))?;
     }

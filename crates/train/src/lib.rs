@@ -1,6 +1,5 @@
 //! Experiment configs and presets, training, checkpoints and testing of EgoPAT3Dv2.
 
-mod atomic;
 pub mod config;
 pub mod error;
 pub mod input;

@@ -403,13 +403,10 @@ fn write_job(
 
 /// Writes `bytes` to `path` via a temporary file and a rename.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SynthError> {
-    let tmp = path.with_extension("json.partial");
-    std::fs::write(&tmp, bytes)
-        .and_then(|()| std::fs::rename(&tmp, path))
-        .map_err(|source| SynthError::Io {
-            path: path.to_path_buf(),
-            source,
-        })
+    crate::atomic::write(path, bytes).map_err(|source| SynthError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Generates the synthetic benchmark of `cfg` (deterministic in preset and seed) into `cfg.out_dir`.

@@ -102,7 +102,7 @@ impl ExperimentConfig {
 
     /// Writes the config as `dir/config.toml` atomically (temp file + rename).
     pub fn save_beside(&self, dir: &Path) -> Result<(), ConfigError> {
-        crate::atomic::write(&dir.join(SAVED_CONFIG), self.to_toml().as_bytes()).map_err(|e| {
+        egopat3d_data::atomic::write(&dir.join(SAVED_CONFIG), self.to_toml().as_bytes()).map_err(|e| {
             ConfigError::Read {
                 file: dir.join(SAVED_CONFIG).display().to_string(),
                 source: e,
