@@ -124,20 +124,31 @@ impl LossConfig {
         // A term with weight 0 is off (Table I's single-loss rows): its head need not exist.
         let time = (self.time_weight != 0.0)
             .then(|| {
-                let scores = output.time.as_ref().ok_or(ModelError::MissingHead { head: "time" })?;
+                let scores = output
+                    .time
+                    .as_ref()
+                    .ok_or(ModelError::MissingHead { head: "time" })?;
                 let time = decoder.decode(mask(scores));
                 Ok(weighted((time - frame.time.clone()).powi_scalar(2)))
             })
             .transpose()?;
         let hand = (self.hand_weight != 0.0)
             .then(|| {
-                let hand_x = output.hand_x.as_ref().ok_or(ModelError::MissingHead { head: "hand-x" })?;
-                let hand_y = output.hand_y.as_ref().ok_or(ModelError::MissingHead { head: "hand-y" })?;
+                let hand_x = output
+                    .hand_x
+                    .as_ref()
+                    .ok_or(ModelError::MissingHead { head: "hand-x" })?;
+                let hand_y = output
+                    .hand_y
+                    .as_ref()
+                    .ok_or(ModelError::MissingHead { head: "hand-y" })?;
                 let hand = stack_decoded(decoder, [&mask(hand_x), &mask(hand_y)]);
                 let seen = targets.hand.clone().not_equal_elem(0.0).float();
                 let seen =
                     (seen.clone().narrow(2, 0, 1) * seen.narrow(2, 1, 1)).reshape([batch, frames]);
-                Ok(weighted(squared_distance(hand, targets.hand.clone()) * seen))
+                Ok(weighted(
+                    squared_distance(hand, targets.hand.clone()) * seen,
+                ))
             })
             .transpose()?;
 
@@ -350,7 +361,10 @@ mod tests {
         let device = Device::default();
         let decoder = HeadConfig::new().with_bins(G).decoder(&device).unwrap();
         // Time loss only (Post+Hand+LTime): no hand heads.
-        let Case { mut output, targets } = case(&device);
+        let Case {
+            mut output,
+            targets,
+        } = case(&device);
         (output.hand_x, output.hand_y) = (None, None);
         let parts = LossConfig::new()
             .with_hand_weight(0.0)
@@ -360,7 +374,10 @@ mod tests {
         assert!((scalar(&parts.total) - want).abs() < 1e-4 * want);
         assert!(parts.hand.is_none() && parts.time.is_some());
         // Hand loss only (Post+Hand+LHand): no time head.
-        let Case { mut output, targets } = case(&device);
+        let Case {
+            mut output,
+            targets,
+        } = case(&device);
         output.time = None;
         let parts = LossConfig::new()
             .with_time_weight(0.0)
@@ -369,7 +386,10 @@ mod tests {
         let want = expected(LossKind::Full, 0.0, 0.1);
         assert!((scalar(&parts.total) - want).abs() < 1e-4 * want);
         assert!(parts.time.is_none() && parts.hand.is_some());
-        assert!((want - expected(LossKind::Full, 0.1, 0.1)).abs() > 1e-3, "the fixture must tell them apart");
+        assert!(
+            (want - expected(LossKind::Full, 0.1, 0.1)).abs() > 1e-3,
+            "the fixture must tell them apart"
+        );
     }
 
     #[test]

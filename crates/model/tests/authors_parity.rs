@@ -128,7 +128,10 @@ fn authors_checkpoint_gives_the_reference_scores_decodings_and_loss() {
     }
     let (ours, theirs) = (loss(&io, &out, &device), reference_loss(&io, "loss_eval"));
     println!("loss (eval-mode outputs): {ours} vs torch {theirs}");
-    assert!((ours - theirs).abs() <= 1e-5 * theirs.abs(), "{ours} vs {theirs}");
+    assert!(
+        (ours - theirs).abs() <= 1e-5 * theirs.abs(),
+        "{ours} vs {theirs}"
+    );
 }
 
 #[test]
@@ -139,7 +142,10 @@ fn training_mode_loss_uses_the_batch_statistics_like_torch() {
     let out = io.forward(&net, &device);
     let (ours, theirs) = (loss(&io, &out, &device), reference_loss(&io, "loss_train"));
     println!("loss (train-mode outputs): {ours} vs torch {theirs}");
-    assert!((ours - theirs).abs() <= 1e-5 * theirs.abs(), "{ours} vs {theirs}");
+    assert!(
+        (ours - theirs).abs() <= 1e-5 * theirs.abs(),
+        "{ours} vs {theirs}"
+    );
 }
 
 #[test]
@@ -242,7 +248,10 @@ fn ddp_and_compile_prefixes_and_safetensors_load_the_same_model() {
     write_safetensors(&prefixed, &file).unwrap();
     let a = load_authors_checkpoint(&checkpoint(), &model(), &head(), &device).unwrap();
     let b = load_authors_checkpoint(&file, &model(), &head(), &device).unwrap();
-    assert_eq!(max_diff(io.forward(&a, &device).x, io.forward(&b, &device).x), 0.0);
+    assert_eq!(
+        max_diff(io.forward(&a, &device).x, io.forward(&b, &device).x),
+        0.0
+    );
 }
 
 #[test]

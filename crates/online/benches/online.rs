@@ -1,1 +1,309 @@
-fn main() {}
+//! egopat3d's full online pipeline (MediaPipe Hands in tracking mode + network + post) on 224x224
+//! frames, one stream, beside the PyTorch reference on the same frames in the same run.
+//!
+//! Prints: FPS per backend built (flex), the profile (hands, backbone, fusion + LSTM, heads,
+//! post; ms per frame), FLOP/s reached against the CPU's peak, peak RSS (VmHWM) of the
+//! single-stream predictor, and, when the Python venvs exist, the reference's FPS and the ratio.
+//!
+//! Run: `cargo bench -p egopat3d-online --bench online`. Env: EGOPAT3D_BENCH_FRAMES (default 24);
+//! EGOPAT3D_REF_VENV (torch + torchvision venv, default .cache/torch-venv);
+//! EGOPAT3D_MEDIAPIPE_VENV (mediapipe venv, default .cache/mediapipe-venv, or the torch venv when
+//! it has mediapipe); EGOPAT3D_MEDIAPIPE_MODELS (the .tflite files, default .cache/mediapipe-models).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::prelude::*;
+use egopat3d_data::{Dataset, Layout, SynthConfig, SynthPreset};
+use egopat3d_model::temporal::TemporalNet;
+use egopat3d_online::predictor::inference_model;
+use egopat3d_online::{Frame, HandsSetup, Predictor, PredictorOptions, StreamId};
+use egopat3d_train::config::{ConfigSources, resolve};
+use image::{DynamicImage, RgbImage};
+
+const SIZE: u32 = 224;
+/// torchvision's figure for convnext_tiny at 224x224: 4.46 G multiply-adds ("GFLOPS" in its docs).
+const CONVNEXT_TINY_MACS: f64 = 4.46e9;
+
+fn main() {
+    let n: usize = std::env::var("EGOPAT3D_BENCH_FRAMES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(24);
+    let root = tempfile::tempdir().expect("temp dir");
+    let frames = frames(root.path(), n);
+    let frames_dir = root.path().join("frames");
+    println!("{} frames of {SIZE}x{SIZE} (synth tiny, resized as the frame cache does)", frames.len());
+
+    let device = Device::flex();
+    let config = resolve(&ConfigSources::default()).expect("default preset");
+    println!(
+        "model: {} D={} G={} (random init, x/y/z heads only), input.normalize={:?}",
+        config.model.backbone, config.model.width, config.head.bins, config.input.normalize
+    );
+    let hands = HandsSetup::find(None);
+    if hands.is_none() {
+        println!("MediaPipe models missing: hands are NOT timed (scripts/fetch-mediapipe-models.sh)");
+    }
+    let options = PredictorOptions {
+        hands: hands.clone(),
+        ..Default::default()
+    };
+    let model = inference_model(&config, &device).expect("model");
+    let mut predictor = Predictor::new(&config, model, options, &device).expect("predictor");
+    let frame = |img: &RgbImage| {
+        let f = Frame::new(DynamicImage::ImageRgb8(img.clone()));
+        if hands.is_some() { f } else { f.with_landmarks(None) }
+    };
+    let stream = StreamId(0);
+    for img in frames.iter().take(2) {
+        predictor.predict(stream, frame(img)).expect("warm-up");
+    }
+    predictor.reset(stream);
+    predictor.reset_profile();
+    let started = Instant::now();
+    let mut with_hand = 0;
+    for img in &frames {
+        let p = predictor.predict(stream, frame(img)).expect("predict");
+        with_hand += usize::from(p.hand.is_some());
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    let fps = frames.len() as f64 / seconds;
+    let hwm = vm_hwm_mib();
+    let profile = predictor.profile().clone();
+    println!("\n== egopat3d, backend flex ({} threads) ==", rayon_threads());
+    println!(
+        "full pipeline: {fps:.2} FPS ({:.1} ms/frame), hand found in {with_hand}/{} frames",
+        1e3 / fps,
+        frames.len()
+    );
+    println!(
+        "predictor stages, ms/frame: hands {:.1}, preprocess {:.1}, network {:.1}, post {:.3}",
+        profile.per_frame_ms(profile.hands),
+        profile.per_frame_ms(profile.preprocess),
+        profile.per_frame_ms(profile.network),
+        profile.per_frame_ms(profile.post)
+    );
+    let parts = network_parts(predictor.model(), &frames, &device);
+    println!(
+        "network parts (timed separately, median), ms/frame: backbone {:.1}, hand+fusion MLPs + LSTM {:.1}, x/y/z heads {:.1}",
+        parts.backbone_ms, parts.temporal_ms, parts.heads_ms
+    );
+    let flops = parts.flops;
+    let network_s = profile.network.as_secs_f64() / profile.frames.max(1) as f64;
+    let (peak, assumption) = cpu_peak();
+    println!(
+        "FLOP per frame {:.2} G (backbone {:.2} G from torchvision's MACs, linear layers 2 x params); \
+         reached {:.1} GFLOP/s in the network = {:.1}% of peak {:.0} GFLOP/s ({assumption})",
+        flops.total / 1e9,
+        flops.backbone / 1e9,
+        flops.total / network_s / 1e9,
+        100.0 * flops.total / network_s / peak,
+        peak / 1e9
+    );
+    println!(
+        "backbone alone: {:.1} GFLOP/s ({:.1}% of peak); heads alone: {:.1} GFLOP/s",
+        flops.backbone / (parts.backbone_ms / 1e3) / 1e9,
+        100.0 * flops.backbone / (parts.backbone_ms / 1e3) / peak,
+        flops.heads / (parts.heads_ms / 1e3) / 1e9
+    );
+    println!("peak RSS (VmHWM) of this single-stream process: {hwm:.0} MiB");
+    reference(&frames_dir, frames.len(), fps);
+}
+
+/// `n` synth tiny frames (a few recordings, in order) resized to 224x224, also saved as PNGs
+/// in `root/frames` for the reference.
+fn frames(root: &Path, n: usize) -> Vec<RgbImage> {
+    let set = egopat3d_data::synth::generate(&SynthConfig {
+        preset: SynthPreset::Tiny,
+        seed: 1,
+        layout: Layout::V2,
+        out_dir: root.join("synth"),
+    })
+    .expect("synth tiny");
+    let ds = Dataset::open(&set.source).expect("open synth");
+    let dir = root.join("frames");
+    std::fs::create_dir_all(&dir).expect("frames dir");
+    let mut out = Vec::new();
+    'all: for r in &set.recordings {
+        for f in ds.frame_numbers(&r.scene, &r.recording).expect("frames") {
+            let raw = ds.frame_rgb(&r.scene, &r.recording, f, SIZE).expect("frame");
+            let img = RgbImage::from_raw(SIZE, SIZE, raw).expect("224x224");
+            img.save(dir.join(format!("{:06}.png", out.len()))).expect("png");
+            out.push(img);
+            if out.len() == n {
+                break 'all;
+            }
+        }
+    }
+    out
+}
+
+struct Flops {
+    backbone: f64,
+    heads: f64,
+    total: f64,
+}
+
+struct Parts {
+    backbone_ms: f64,
+    temporal_ms: f64,
+    heads_ms: f64,
+    flops: Flops,
+}
+
+/// Backbone, hand/fusion MLPs + LSTM, and heads of the network timed one by one on the frames.
+fn network_parts(model: &egopat3d_model::model::Egopat3dNet, frames: &[RgbImage], device: &Device) -> Parts {
+    let TemporalNet::Lstm(lstm) = &model.temporalnet else {
+        panic!("the default preset has an LSTM");
+    };
+    let (hand, fine) = (model.hand.as_ref().expect("hand MLP"), model.fine.as_ref().expect("fusion MLP"));
+    let sync = |t: Tensor<2>| t.into_data();
+    let (mut backbone, mut temporal, mut heads) = (Vec::new(), Vec::new(), Vec::new());
+    let mut states = None;
+    for img in frames {
+        let mut pixels = Vec::new();
+        egopat3d_train::input::append_chw(img.as_raw(), SIZE as usize, egopat3d_train::config::Normalize::Imagenet, &mut pixels);
+        let image = Tensor::<4>::from_data(TensorData::new(pixels, [1, 3, SIZE as usize, SIZE as usize]), device);
+        let landmarks = Tensor::<2>::zeros([1, 42], device);
+        let t = Instant::now();
+        let v = model.rgb_backbone.forward(image);
+        let _ = sync(v.clone());
+        backbone.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        let u = fine.forward(Tensor::cat(vec![v, hand.forward(landmarks)], 1));
+        let s = states.take().unwrap_or_else(|| model.initial_state(u.clone()));
+        let (o, s) = lstm.forward(u.unsqueeze_dim(1), s);
+        let o: Tensor<2> = o.squeeze_dim(1);
+        let _ = sync(o.clone());
+        states = Some(s);
+        temporal.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        for head in [&model.x, &model.y, &model.z] {
+            let _ = sync(head.forward(o.clone()));
+        }
+        heads.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let params = |m: &dyn Fn() -> usize| 2.0 * m() as f64;
+    let heads_flops = params(&|| model.x.num_params() + model.y.num_params() + model.z.num_params());
+    let temporal_flops = params(&|| hand.num_params() + fine.num_params() + lstm.num_params());
+    let backbone = 2.0 * CONVNEXT_TINY_MACS;
+    Parts {
+        backbone_ms: median(backbone),
+        temporal_ms: median(temporal),
+        heads_ms: median(heads),
+        flops: Flops {
+            backbone,
+            heads: heads_flops,
+            total: backbone + temporal_flops + heads_flops,
+        },
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+fn rayon_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, usize::from)
+}
+
+/// Peak f32 FLOP/s: cores x clock x 16 lanes x 2 (FMA) x 2 FMA units (AVX-512), clock from
+/// /proc/cpuinfo's "cpu MHz" (the nominal clock of this KVM guest; turbo is not visible).
+fn cpu_peak() -> (f64, String) {
+    let mhz = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("cpu MHz"))
+                .and_then(|l| l.split(':').nth(1))
+                .and_then(|v| v.trim().parse::<f64>().ok())
+        })
+        .unwrap_or(2600.0);
+    let cores = rayon_threads() as f64;
+    let peak = cores * mhz * 1e6 * 32.0 * 2.0;
+    (
+        peak,
+        format!("{cores} cores x {:.2} GHz x 32 f32 FLOP/cycle per AVX-512 FMA unit x 2 units", mhz / 1e3),
+    )
+}
+
+/// VmHWM of this process, MiB.
+fn vm_hwm_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kib| kib / 1024.0)
+}
+
+/// The workspace root (benches run in the crate's folder).
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn venv_python(var: &str, default: &str) -> Option<PathBuf> {
+    let dir = std::env::var_os(var).map_or_else(|| workspace().join(default), PathBuf::from);
+    let python = dir.join("bin/python");
+    python.is_file().then_some(python)
+}
+
+/// Runs one side of scripts/bench-online-reference.py; its median ms per frame.
+fn run_reference(python: &Path, what: &str, dir: &Path, n: usize) -> Result<f64, String> {
+    let script = workspace().join("scripts/bench-online-reference.py");
+    let out = Command::new(python)
+        .arg(&script)
+        .args([what, &dir.display().to_string(), &n.to_string()])
+        .output()
+        .map_err(|e| format!("{}: {e}", python.display()))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.lines()
+        .find_map(|l| l.strip_prefix(&format!("REF {what} ms_per_frame=")))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+        .ok_or_else(|| format!("{what}: {}", String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("no output")))
+}
+
+/// The PyTorch reference (model in the torch venv, MediaPipe in the mediapipe venv) on the same frames.
+fn reference(dir: &Path, n: usize, ours_fps: f64) {
+    println!("\n== PyTorch reference (scripts/bench-online-reference.py) ==");
+    let Some(torch) = venv_python("EGOPAT3D_REF_VENV", ".cache/torch-venv") else {
+        println!("reference NOT run: no torch venv (set EGOPAT3D_REF_VENV to a venv with torch + torchvision, \
+                  e.g. one made by scripts/bench-reference.sh)");
+        return;
+    };
+    let has_mp = |p: &Path| Command::new(p).args(["-c", "import mediapipe"]).output().is_ok_and(|o| o.status.success());
+    let mediapipe = venv_python("EGOPAT3D_MEDIAPIPE_VENV", ".cache/mediapipe-venv")
+        .filter(|p| has_mp(p))
+        .or_else(|| has_mp(&torch).then(|| torch.clone()));
+    let model_ms = match run_reference(&torch, "model", dir, n) {
+        Ok(ms) => ms,
+        Err(e) => {
+            println!("reference model failed: {e}");
+            return;
+        }
+    };
+    let hands_ms = match mediapipe.as_deref().map(|p| run_reference(p, "hands", dir, n)) {
+        Some(Ok(ms)) => ms,
+        Some(Err(e)) => {
+            println!("reference MediaPipe failed ({e}); counted as 0 ms");
+            0.0
+        }
+        None => {
+            println!("no venv with mediapipe (EGOPAT3D_MEDIAPIPE_VENV): reference hands counted as 0 ms");
+            0.0
+        }
+    };
+    let ref_fps = 1e3 / (model_ms + hands_ms);
+    println!(
+        "reference: model {model_ms:.1} ms + MediaPipe (fresh detector per frame) {hands_ms:.1} ms = {:.1} ms/frame = {ref_fps:.2} FPS",
+        model_ms + hands_ms
+    );
+    println!("egopat3d {ours_fps:.2} FPS vs reference {ref_fps:.2} FPS: ratio {:.2}x", ours_fps / ref_fps);
+}

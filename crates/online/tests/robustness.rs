@@ -10,14 +10,11 @@ use egopat3d_data::HandLandmarks;
 use egopat3d_online::{Frame, OnlineError, Predictor, PredictorOptions, StreamId};
 use image::{DynamicImage, GrayImage, RgbImage, RgbaImage};
 
-/// A tiny predictor (random init from the config's seed, the default preset at width 8)
+/// A tiny predictor (the shared random-init checkpoint, the default preset at width 8)
 /// without MediaPipe.
 fn predictor(options: PredictorOptions) -> Predictor {
-    let set = common::fixture_set();
-    let config = common::tiny_config(set, &[]);
-    let device = Device::flex();
-    let model = egopat3d_train::trainer::init_model(&config, &device).unwrap();
-    Predictor::new(&config, model, options, &device).unwrap()
+    let fx = common::shared_fixture();
+    Predictor::from_checkpoint(&fx.config, &fx.run, options, &Device::flex()).unwrap()
 }
 
 fn image(w: u32, h: u32, seed: u8) -> DynamicImage {

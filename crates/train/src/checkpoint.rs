@@ -10,6 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use burn::module::Module;
+use burn::prelude::Device;
 use burn::optim::ModuleOptimizer;
 use burn::store::{BurnpackStore, ModuleSnapshot};
 use serde::{Deserialize, Serialize};
@@ -140,6 +141,35 @@ pub fn save<M: Module>(
         }
     }
     Ok(target)
+}
+
+/// Whether `path` is a PyTorch or safetensors weights file (e.g. the authors' checkpoint) rather
+/// than one of our checkpoint folders.
+pub fn is_torch_file(path: &Path) -> bool {
+    path.is_file()
+        && matches!(
+            path.extension().and_then(|e| e.to_str()),
+            Some("pth" | "pt" | "safetensors")
+        )
+}
+
+/// The network of `config` with the weights at `path`: one of our checkpoints (a checkpoint
+/// folder, its model.bpk or a run folder) or the authors' `.pth` / `.safetensors` state dict.
+pub fn load_network(
+    path: &Path,
+    config: &ExperimentConfig,
+    device: &Device,
+) -> Result<egopat3d_model::model::Egopat3dNet> {
+    if is_torch_file(path) {
+        let model = crate::model_config::model_config(config)?;
+        let head = crate::model_config::head_config(config);
+        return egopat3d_model::weights::load_authors_checkpoint(path, &model, &head, device)
+            .map_err(|e| TrainError::Checkpoint {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            });
+    }
+    load_model(&locate(path)?, crate::trainer::init_model(config, device)?)
 }
 
 /// Loads a checkpoint's model weights into `model` (built from the same config).

@@ -15,12 +15,11 @@ use crate::config::ExperimentConfig;
 use crate::error::{Result, TrainError, io};
 use crate::input::{ClipLoader, collate};
 use crate::model_config;
-use crate::trainer::init_model;
 
 /// What to test and where to write.
 #[derive(Debug, Clone)]
 pub struct TestOptions {
-    /// Checkpoint folder, its model.bpk, or a run folder.
+    /// Checkpoint folder, its model.bpk, a run folder, or the authors' .pth / .safetensors.
     pub checkpoint: PathBuf,
     /// Split to predict.
     pub split: String,
@@ -53,8 +52,7 @@ pub fn test(
     options: &TestOptions,
     device: &Device,
 ) -> Result<TestRun> {
-    let dir = checkpoint::locate(&options.checkpoint)?;
-    let model = checkpoint::load_model(&dir, init_model(config, device)?)?.valid();
+    let model = checkpoint::load_network(&options.checkpoint, config, device)?.valid();
     let clips = dataset.clips(&options.split)?.clips;
     if clips.is_empty() {
         return Err(TrainError::EmptySplit {

@@ -43,7 +43,12 @@ pub fn run(args: Args) -> Result<()> {
 
 fn inspect(file: PathBuf) -> Result<()> {
     let report = inspect_file(&file)?;
-    println!("{}: {:?}, {} tensors", file.display(), report.kind, report.keys.len());
+    println!(
+        "{}: {:?}, {} tensors",
+        file.display(),
+        report.kind,
+        report.keys.len()
+    );
     for key in &report.keys {
         let maps = match &key.maps_to {
             Ok(ours) => format!("-> {}", ours.join(", ")),

@@ -250,8 +250,18 @@ fn parameter_counts_match_the_reference_module() {
         // Single-loss rows (Post+Hand+LHand, Post+Hand+LTime): the 3-head count plus one head
         // Linear(D, 5D) + BN(5D) + Linear(5D, G) = 31,477,760 (= (260,614,240 - 166,180,960) / 3)
         // per extra head.
-        (BackboneName::ConvnextTiny, true, Heads::TwrHand, 166_180_960 + 2 * 31_477_760),
-        (BackboneName::ConvnextTiny, true, Heads::TwrTime, 166_180_960 + 31_477_760),
+        (
+            BackboneName::ConvnextTiny,
+            true,
+            Heads::TwrHand,
+            166_180_960 + 2 * 31_477_760,
+        ),
+        (
+            BackboneName::ConvnextTiny,
+            true,
+            Heads::TwrTime,
+            166_180_960 + 31_477_760,
+        ),
     ];
     for (backbone, hand_input, heads, want) in rows {
         let config = ModelConfig::new()

@@ -39,7 +39,10 @@ impl fmt::Display for Mismatch {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         for (title, keys) in [
             ("missing (in the module, not in the file)", &self.missing),
-            ("unexpected (in the file, not in the module)", &self.unexpected),
+            (
+                "unexpected (in the file, not in the module)",
+                &self.unexpected,
+            ),
             ("mis-shaped", &self.misshaped),
         ] {
             if keys.is_empty() {

@@ -51,10 +51,15 @@ fn authors_tensors(dict: &StateDict, rules: &AuthorsToOurs) -> Result<Vec<Mapped
                 key: source.clone(),
                 reason,
             })?;
-            mapped.extend(gates.into_iter().zip(lstm::GATES).map(|(tensor, gate)| Mapped {
-                source: format!("{source}[{gate}]"),
-                tensor,
-            }));
+            mapped.extend(
+                gates
+                    .into_iter()
+                    .zip(lstm::GATES)
+                    .map(|(tensor, gate)| Mapped {
+                        source: format!("{source}[{gate}]"),
+                        tensor,
+                    }),
+            );
             continue;
         }
         let ours = match rules.map(&key) {

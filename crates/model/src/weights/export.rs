@@ -105,7 +105,12 @@ pub fn write_safetensors(
         .prefix(".export-")
         .suffix(".safetensors.tmp")
         .tempfile_in(&dir)
-        .map_err(|e| write_error(format!("creating a temporary file in {}: {e}", dir.display())))?;
+        .map_err(|e| {
+            write_error(format!(
+                "creating a temporary file in {}: {e}",
+                dir.display()
+            ))
+        })?;
     let metadata = HashMap::from([("format".to_string(), "pt".to_string())]);
     safetensors::serialize_to_file(views, Some(metadata), tmp.path())
         .map_err(|e| write_error(e.to_string()))?;

@@ -68,7 +68,11 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, WeightsError> {
 
 /// Classifies a file by its (unwrapped) model keys.
 pub fn file_kind(dict: &StateDict) -> FileKind {
-    let keys: Vec<String> = dict.model_tensors().into_iter().map(|(_, k, _)| k).collect();
+    let keys: Vec<String> = dict
+        .model_tensors()
+        .into_iter()
+        .map(|(_, k, _)| k)
+        .collect();
     let has = |prefix: &str| keys.iter().any(|k| k.starts_with(prefix));
     let family = |prefix: &str| {
         if has(&format!("{prefix}features.0.0.")) {

@@ -81,9 +81,15 @@ pub fn split(packed: &Packed, tensor: &PackTensor) -> Result<Vec<PackTensor>, St
 /// Replaces our per-gate tensors (torch layout) in `tensors` by torch's packed ones.
 pub fn pack(tensors: &mut BTreeMap<String, PackTensor>) -> Result<(), String> {
     let mut layer = 0;
-    while tensors.contains_key(&format!("{PREFIX}layers.{layer}.input_gate.input_transform.weight"))
-    {
-        for (leaf, side) in [("weight", "ih"), ("weight", "hh"), ("bias", "ih"), ("bias", "hh")] {
+    while tensors.contains_key(&format!(
+        "{PREFIX}layers.{layer}.input_gate.input_transform.weight"
+    )) {
+        for (leaf, side) in [
+            ("weight", "ih"),
+            ("weight", "hh"),
+            ("bias", "ih"),
+            ("bias", "hh"),
+        ] {
             let packed = Packed {
                 leaf: leaf.into(),
                 side: side.into(),

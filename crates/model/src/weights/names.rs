@@ -206,7 +206,9 @@ impl Unmapped {
         match self {
             Unmapped::Counter => "not loaded: BatchNorm step counter (Burn keeps none)",
             Unmapped::Positional => "not loaded: sinusoidal encoding table, recomputed",
-            Unmapped::Classifier => "not loaded: ImageNet classifier, replaced by Linear(C -> D)",
+            Unmapped::Classifier => {
+                "ImageNet classifier: dropped for Linear(C -> D), loaded only with classifier = true"
+            }
             Unmapped::Optimizer => "not loaded: optimizer state",
             Unmapped::Unknown => "no counterpart in egopat3d's network",
         }

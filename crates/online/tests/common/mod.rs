@@ -59,15 +59,10 @@ pub fn tiny_config(set: &SynthOutput, sets: &[&str]) -> ExperimentConfig {
     config
 }
 
-/// A synth tiny set (no checkpoint), generated once per test process.
-pub fn fixture_set() -> &'static SynthOutput {
-    static SET: std::sync::OnceLock<(tempfile::TempDir, SynthOutput)> = std::sync::OnceLock::new();
-    &SET.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let set = generate(&dir);
-        (dir, set)
-    })
-    .1
+/// One fixture per test process, shared by its tests.
+pub fn shared_fixture() -> &'static Fixture {
+    static FIXTURE: std::sync::OnceLock<Fixture> = std::sync::OnceLock::new();
+    FIXTURE.get_or_init(|| fixture(&[]))
 }
 
 fn generate(dir: &tempfile::TempDir) -> SynthOutput {

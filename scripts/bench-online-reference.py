@@ -1,0 +1,102 @@
+"""The PyTorch reference side of `cargo bench -p egopat3d-online`: the authors' online loop on the
+same 224x224 frames (PNG files in a folder), timed per frame.
+
+  python bench-online-reference.py model DIR N   # Baseline_RGB (ConvNeXt-Tiny, D=1024, G=5120), torch venv
+  python bench-online-reference.py hands DIR N   # mp.solutions.hands, a fresh detector per frame, mediapipe venv
+
+The model step is the authors' test-time forward: backbone, hand MLP, fusion, 2-layer LSTM with the
+learned initial state, all six heads (their model computes them all), decoding of x, y, z and the
+post-processing arithmetic. MediaPipe runs as their data pipeline does: a new
+Hands(static_image_mode=True, max_num_hands=1, min_detection_confidence=0.5) per frame.
+Prints one line: `REF <what> ms_per_frame=<median> frames=<n>`.
+"""
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+from PIL import Image
+
+what, folder, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
+files = sorted(f for f in os.listdir(folder) if f.endswith(".png"))[:n]
+frames = [np.asarray(Image.open(os.path.join(folder, f)).convert("RGB")) for f in files]
+WARMUP = 2
+
+
+def report(times):
+    print(f"REF {what} ms_per_frame={statistics.median(times) * 1e3:.3f} frames={len(times)}")
+
+
+if what == "hands":
+    import mediapipe as mp
+
+    times = []
+    for i, frame in enumerate(frames):
+        t0 = time.perf_counter()
+        with mp.solutions.hands.Hands(static_image_mode=True, max_num_hands=1, min_detection_confidence=0.5) as hands:
+            result = hands.process(frame)
+        lm = np.zeros(42, np.float32)
+        if result.multi_hand_landmarks:
+            pts = result.multi_hand_landmarks[0].landmark
+            lm = np.array([[p.x, p.x] for p in pts], np.float32).ravel()  # the reference's (x, x)
+        if i >= WARMUP:
+            times.append(time.perf_counter() - t0)
+    report(times)
+    sys.exit(0)
+
+import torch
+import torch.nn as nn
+import torchvision
+
+torch.set_num_threads(os.cpu_count() or 2)
+D, G = 1024, 5120
+
+
+def mlp(i, h, o):
+    return nn.Sequential(nn.Linear(i, h), nn.BatchNorm1d(h), nn.ReLU(), nn.Linear(h, o))
+
+
+class Baseline(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.rgb_backbone = torchvision.models.convnext_tiny()
+        self.rgb_backbone.classifier[2] = nn.Linear(768, D)
+        self.hand, self.fine = mlp(42, 2 * D, D), mlp(2 * D, D, D)
+        self.temporalnet = nn.LSTM(D, D, 2)
+        self.initiala1, self.initiala2 = mlp(D, 2 * D, D), mlp(D, 2 * D, D)
+        self.contin1, self.contin2 = mlp(D, 3 * D, D), mlp(D, 3 * D, D)
+        for name in ["x", "y", "z", "handx", "handy", "time"]:
+            setattr(self, name, mlp(D, 5 * D, G))
+
+    def step(self, image, lm, state):
+        v = self.rgb_backbone(image)
+        u = self.fine(torch.cat([v, self.hand(lm)], 1))
+        if state is None:
+            state = (torch.stack([self.contin1(u), self.contin2(u)]), torch.stack([self.initiala1(u), self.initiala2(u)]))
+        o, state = self.temporalnet(u.unsqueeze(0), state)
+        o = o.squeeze(0)
+        heads = [getattr(self, h)(o if h in "xyz time" else v) for h in ["x", "y", "z", "handx", "handy", "time"]]
+        return heads, state
+
+
+def decode(s, grid):
+    s = s / s.max(1, keepdim=True).values
+    s = s * (s >= 0.5)
+    return (s * grid).sum(1) / s.sum(1)
+
+
+model = Baseline().eval()
+grid = torch.linspace(-1, 1, G)
+times, state = [], None
+with torch.no_grad():
+    for i, frame in enumerate(frames):
+        t0 = time.perf_counter()
+        image = torch.from_numpy(frame).permute(2, 0, 1).float().unsqueeze(0)  # raw 0..255, as the reference
+        heads, state = model.step(image, torch.zeros(1, 42), state)
+        x, y, z = (float(decode(h, grid)) for h in heads[:3])
+        u, v = (1808.2 * x / z + 1942.3) / 3840, (1807.9 * y / z + 1123.8) / 2160
+        if i >= WARMUP:
+            times.append(time.perf_counter() - t0)
+print(f"[torch {torch.__version__}, {torch.get_num_threads()} threads]", file=sys.stderr)
+report(times)
