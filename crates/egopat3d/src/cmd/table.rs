@@ -78,7 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         split: args.split,
         progress: !args.json,
     };
-    let rows = run_table(&entries, &options, &dataset, &cache, &Device::flex())?;
+    let rows = run_table(&entries, &options, &dataset, &cache, &Device::default())?;
     if args.json {
         print!("{}", egopat3d_eval::json_lines(&rows));
     } else {

@@ -51,7 +51,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         overwrite: args.overwrite,
         progress: true,
     };
-    let run = test(&config, &dataset, &cache, &options, &Device::flex())?;
+    let run = test(&config, &dataset, &cache, &options, &Device::default())?;
     println!(
         "{} clips, {} frames, {:.1} frames/s; results in {}",
         run.clips,

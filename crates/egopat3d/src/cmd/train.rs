@@ -97,7 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         resume: args.resume,
         progress: true,
     };
-    let run = train(&config, &dataset, &cache, &options, &Device::flex())?;
+    let run = train(&config, &dataset, &cache, &options, &Device::default())?;
     if let Some(last) = run.metrics.last() {
         println!(
             "trained {} epochs: train loss {:.4}, val loss {:.4}; checkpoint {}",
@@ -121,7 +121,7 @@ pub fn demo_train(seed: u64, json: bool, root: PathBuf) -> anyhow::Result<()> {
         sets: Vec::new(),
         progress: !json,
     };
-    let rows = run_demo(&options, &Device::flex())?;
+    let rows = run_demo(&options, &Device::default())?;
     if json {
         print!("{}", egopat3d_eval::json_lines(&rows));
     } else {
