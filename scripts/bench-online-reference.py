@@ -92,7 +92,7 @@ times, state = [], None
 with torch.no_grad():
     for i, frame in enumerate(frames):
         t0 = time.perf_counter()
-        image = torch.from_numpy(frame).permute(2, 0, 1).float().unsqueeze(0)  # raw 0..255, as the reference
+        image = torch.from_numpy(frame.copy()).permute(2, 0, 1).float().unsqueeze(0)  # raw 0..255, as the reference
         heads, state = model.step(image, torch.zeros(1, 42), state)
         x, y, z = (float(decode(h, grid)) for h in heads[:3])
         u, v = (1808.2 * x / z + 1942.3) / 3840, (1807.9 * y / z + 1123.8) / 2160

@@ -35,7 +35,10 @@ fn main() {
     let root = tempfile::tempdir().expect("temp dir");
     let frames = frames(root.path(), n);
     let frames_dir = root.path().join("frames");
-    println!("{} frames of {SIZE}x{SIZE} (synth tiny, resized as the frame cache does)", frames.len());
+    println!(
+        "{} frames of {SIZE}x{SIZE} (synth tiny, resized as the frame cache does)",
+        frames.len()
+    );
 
     let device = Device::flex();
     let config = resolve(&ConfigSources::default()).expect("default preset");
@@ -43,9 +46,15 @@ fn main() {
         "model: {} D={} G={} (random init, x/y/z heads only), input.normalize={:?}",
         config.model.backbone, config.model.width, config.head.bins, config.input.normalize
     );
-    let hands = HandsSetup::find(None);
+    let models = std::env::var_os("EGOPAT3D_MEDIAPIPE_MODELS").map_or_else(
+        || workspace().join(".cache/mediapipe-models"),
+        PathBuf::from,
+    );
+    let hands = HandsSetup::find(Some(&models));
     if hands.is_none() {
-        println!("MediaPipe models missing: hands are NOT timed (scripts/fetch-mediapipe-models.sh)");
+        println!(
+            "MediaPipe models missing: hands are NOT timed (scripts/fetch-mediapipe-models.sh)"
+        );
     }
     let options = PredictorOptions {
         hands: hands.clone(),
@@ -55,7 +64,11 @@ fn main() {
     let mut predictor = Predictor::new(&config, model, options, &device).expect("predictor");
     let frame = |img: &RgbImage| {
         let f = Frame::new(DynamicImage::ImageRgb8(img.clone()));
-        if hands.is_some() { f } else { f.with_landmarks(None) }
+        if hands.is_some() {
+            f
+        } else {
+            f.with_landmarks(None)
+        }
     };
     let stream = StreamId(0);
     for img in frames.iter().take(2) {
@@ -73,7 +86,10 @@ fn main() {
     let fps = frames.len() as f64 / seconds;
     let hwm = vm_hwm_mib();
     let profile = predictor.profile().clone();
-    println!("\n== egopat3d, backend flex ({} threads) ==", rayon_threads());
+    println!(
+        "\n== egopat3d, backend flex ({} threads) ==",
+        rayon_threads()
+    );
     println!(
         "full pipeline: {fps:.2} FPS ({:.1} ms/frame), hand found in {with_hand}/{} frames",
         1e3 / fps,
@@ -129,9 +145,12 @@ fn frames(root: &Path, n: usize) -> Vec<RgbImage> {
     let mut out = Vec::new();
     'all: for r in &set.recordings {
         for f in ds.frame_numbers(&r.scene, &r.recording).expect("frames") {
-            let raw = ds.frame_rgb(&r.scene, &r.recording, f, SIZE).expect("frame");
+            let raw = ds
+                .frame_rgb(&r.scene, &r.recording, f, SIZE)
+                .expect("frame");
             let img = RgbImage::from_raw(SIZE, SIZE, raw).expect("224x224");
-            img.save(dir.join(format!("{:06}.png", out.len()))).expect("png");
+            img.save(dir.join(format!("{:06}.png", out.len())))
+                .expect("png");
             out.push(img);
             if out.len() == n {
                 break 'all;
@@ -155,18 +174,33 @@ struct Parts {
 }
 
 /// Backbone, hand/fusion MLPs + LSTM, and heads of the network timed one by one on the frames.
-fn network_parts(model: &egopat3d_model::model::Egopat3dNet, frames: &[RgbImage], device: &Device) -> Parts {
+fn network_parts(
+    model: &egopat3d_model::model::Egopat3dNet,
+    frames: &[RgbImage],
+    device: &Device,
+) -> Parts {
     let TemporalNet::Lstm(lstm) = &model.temporalnet else {
         panic!("the default preset has an LSTM");
     };
-    let (hand, fine) = (model.hand.as_ref().expect("hand MLP"), model.fine.as_ref().expect("fusion MLP"));
+    let (hand, fine) = (
+        model.hand.as_ref().expect("hand MLP"),
+        model.fine.as_ref().expect("fusion MLP"),
+    );
     let sync = |t: Tensor<2>| t.into_data();
     let (mut backbone, mut temporal, mut heads) = (Vec::new(), Vec::new(), Vec::new());
     let mut states = None;
     for img in frames {
         let mut pixels = Vec::new();
-        egopat3d_train::input::append_chw(img.as_raw(), SIZE as usize, egopat3d_train::config::Normalize::Imagenet, &mut pixels);
-        let image = Tensor::<4>::from_data(TensorData::new(pixels, [1, 3, SIZE as usize, SIZE as usize]), device);
+        egopat3d_train::input::append_chw(
+            img.as_raw(),
+            SIZE as usize,
+            egopat3d_train::config::Normalize::Imagenet,
+            &mut pixels,
+        );
+        let image = Tensor::<4>::from_data(
+            TensorData::new(pixels, [1, 3, SIZE as usize, SIZE as usize]),
+            device,
+        );
         let landmarks = Tensor::<2>::zeros([1, 42], device);
         let t = Instant::now();
         let v = model.rgb_backbone.forward(image);
@@ -174,7 +208,9 @@ fn network_parts(model: &egopat3d_model::model::Egopat3dNet, frames: &[RgbImage]
         backbone.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
         let u = fine.forward(Tensor::cat(vec![v, hand.forward(landmarks)], 1));
-        let s = states.take().unwrap_or_else(|| model.initial_state(u.clone()));
+        let s = states
+            .take()
+            .unwrap_or_else(|| model.initial_state(u.clone()));
         let (o, s) = lstm.forward(u.unsqueeze_dim(1), s);
         let o: Tensor<2> = o.squeeze_dim(1);
         let _ = sync(o.clone());
@@ -187,17 +223,18 @@ fn network_parts(model: &egopat3d_model::model::Egopat3dNet, frames: &[RgbImage]
         heads.push(t.elapsed().as_secs_f64() * 1e3);
     }
     let params = |m: &dyn Fn() -> usize| 2.0 * m() as f64;
-    let heads_flops = params(&|| model.x.num_params() + model.y.num_params() + model.z.num_params());
+    let heads_flops =
+        params(&|| model.x.num_params() + model.y.num_params() + model.z.num_params());
     let temporal_flops = params(&|| hand.num_params() + fine.num_params() + lstm.num_params());
-    let backbone = 2.0 * CONVNEXT_TINY_MACS;
+    let backbone_flops = 2.0 * CONVNEXT_TINY_MACS;
     Parts {
         backbone_ms: median(backbone),
         temporal_ms: median(temporal),
         heads_ms: median(heads),
         flops: Flops {
-            backbone,
+            backbone: backbone_flops,
             heads: heads_flops,
-            total: backbone + temporal_flops + heads_flops,
+            total: backbone_flops + temporal_flops + heads_flops,
         },
     }
 }
@@ -227,7 +264,10 @@ fn cpu_peak() -> (f64, String) {
     let peak = cores * mhz * 1e6 * 32.0 * 2.0;
     (
         peak,
-        format!("{cores} cores x {:.2} GHz x 32 f32 FLOP/cycle per AVX-512 FMA unit x 2 units", mhz / 1e3),
+        format!(
+            "{cores} cores x {:.2} GHz x 32 f32 FLOP/cycle per AVX-512 FMA unit x 2 units",
+            mhz / 1e3
+        ),
     )
 }
 
@@ -267,18 +307,33 @@ fn run_reference(python: &Path, what: &str, dir: &Path, n: usize) -> Result<f64,
     text.lines()
         .find_map(|l| l.strip_prefix(&format!("REF {what} ms_per_frame=")))
         .and_then(|v| v.split_whitespace().next()?.parse().ok())
-        .ok_or_else(|| format!("{what}: {}", String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("no output")))
+        .ok_or_else(|| {
+            format!(
+                "{what}: {}",
+                String::from_utf8_lossy(&out.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("no output")
+            )
+        })
 }
 
 /// The PyTorch reference (model in the torch venv, MediaPipe in the mediapipe venv) on the same frames.
 fn reference(dir: &Path, n: usize, ours_fps: f64) {
     println!("\n== PyTorch reference (scripts/bench-online-reference.py) ==");
     let Some(torch) = venv_python("EGOPAT3D_REF_VENV", ".cache/torch-venv") else {
-        println!("reference NOT run: no torch venv (set EGOPAT3D_REF_VENV to a venv with torch + torchvision, \
-                  e.g. one made by scripts/bench-reference.sh)");
+        println!(
+            "reference NOT run: no torch venv (set EGOPAT3D_REF_VENV to a venv with torch + torchvision, \
+                  e.g. one made by scripts/bench-reference.sh)"
+        );
         return;
     };
-    let has_mp = |p: &Path| Command::new(p).args(["-c", "import mediapipe"]).output().is_ok_and(|o| o.status.success());
+    let has_mp = |p: &Path| {
+        Command::new(p)
+            .args(["-c", "import mediapipe"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
     let mediapipe = venv_python("EGOPAT3D_MEDIAPIPE_VENV", ".cache/mediapipe-venv")
         .filter(|p| has_mp(p))
         .or_else(|| has_mp(&torch).then(|| torch.clone()));
@@ -289,14 +344,19 @@ fn reference(dir: &Path, n: usize, ours_fps: f64) {
             return;
         }
     };
-    let hands_ms = match mediapipe.as_deref().map(|p| run_reference(p, "hands", dir, n)) {
+    let hands_ms = match mediapipe
+        .as_deref()
+        .map(|p| run_reference(p, "hands", dir, n))
+    {
         Some(Ok(ms)) => ms,
         Some(Err(e)) => {
             println!("reference MediaPipe failed ({e}); counted as 0 ms");
             0.0
         }
         None => {
-            println!("no venv with mediapipe (EGOPAT3D_MEDIAPIPE_VENV): reference hands counted as 0 ms");
+            println!(
+                "no venv with mediapipe (EGOPAT3D_MEDIAPIPE_VENV): reference hands counted as 0 ms"
+            );
             0.0
         }
     };
@@ -305,5 +365,8 @@ fn reference(dir: &Path, n: usize, ours_fps: f64) {
         "reference: model {model_ms:.1} ms + MediaPipe (fresh detector per frame) {hands_ms:.1} ms = {:.1} ms/frame = {ref_fps:.2} FPS",
         model_ms + hands_ms
     );
-    println!("egopat3d {ours_fps:.2} FPS vs reference {ref_fps:.2} FPS: ratio {:.2}x", ours_fps / ref_fps);
+    println!(
+        "egopat3d {ours_fps:.2} FPS vs reference {ref_fps:.2} FPS: ratio {:.2}x",
+        ours_fps / ref_fps
+    );
 }

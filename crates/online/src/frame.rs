@@ -8,6 +8,8 @@ use crate::error::{OnlineError, Result};
 use crate::stream::StreamId;
 
 /// Where a frame's hand landmarks come from.
+// 420 bytes of landmarks beside a whole image: boxing them would save nothing that matters.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum LandmarkInput {
     /// Run MediaPipe Hands (tracking mode) on the frame.
@@ -74,7 +76,9 @@ pub(crate) fn sanitize(stream: StreamId, hand: Option<HandLandmarks>) -> Option<
     if hand.xy.iter().flatten().all(|v| v.is_finite()) {
         Some(hand)
     } else {
-        tracing::warn!("stream {stream}: landmarks with NaN or infinite coordinates, treated as no hand");
+        tracing::warn!(
+            "stream {stream}: landmarks with NaN or infinite coordinates, treated as no hand"
+        );
         None
     }
 }

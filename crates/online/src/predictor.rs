@@ -105,15 +105,19 @@ pub struct Predictor {
 
 impl Predictor {
     /// The predictor of `config` with the weights of `checkpoint` (a checkpoint folder, its
-    /// model.bpk or a run folder). Only the x, y, z heads are built and loaded.
+    /// model.bpk, a run folder, or the authors' .pth / .safetensors). Only the x, y, z heads are
+    /// kept.
     pub fn from_checkpoint(
         config: &ExperimentConfig,
         checkpoint: &Path,
         options: PredictorOptions,
         device: &Device,
     ) -> Result<Self> {
-        let dir = checkpoint::locate(checkpoint)?;
-        let model = checkpoint::load_model(&dir, inference_model(config, device)?)?;
+        let model = if checkpoint::is_torch_file(checkpoint) {
+            checkpoint::load_network(checkpoint, config, device)?
+        } else {
+            checkpoint::load_model(&checkpoint::locate(checkpoint)?, inference_model(config, device)?)?
+        };
         Self::new(config, model, options, device)
     }
 
@@ -207,8 +211,9 @@ impl Predictor {
     /// own stream. Idle streams are evicted first.
     pub fn step(&mut self, frames: Vec<(StreamId, Frame)>) -> Vec<(StreamId, Result<Prediction>)> {
         let busy: Vec<StreamId> = frames.iter().map(|(id, _)| *id).collect();
-        self.streams
-            .retain(|id, s| busy.contains(id) || s.last_seen.elapsed() <= self.options.idle_timeout);
+        self.streams.retain(|id, s| {
+            busy.contains(id) || s.last_seen.elapsed() <= self.options.idle_timeout
+        });
         let mut results: Vec<(StreamId, Option<Result<Prediction>>)> = Vec::new();
         let mut prepared: Vec<(usize, Prepared)> = Vec::new();
         for (i, (id, frame)) in frames.into_iter().enumerate() {
@@ -275,7 +280,10 @@ impl Predictor {
             _ => 0,
         };
         if dropped > 0 {
-            tracing::warn!("stream {id}: {dropped} frame(s) dropped before frame {:?}", frame.index);
+            tracing::warn!(
+                "stream {id}: {dropped} frame(s) dropped before frame {:?}",
+                frame.index
+            );
         }
         let resized = resize_square(&rgb, self.size as u32);
         let needs_hand = self.model.hand.is_some() || self.post.enabled;
@@ -297,7 +305,11 @@ impl Predictor {
         let frame_index = stream.frame();
         let aligned = matches!(self.model.temporalnet, TemporalNet::Transformer(_))
             || self.model.positional_encoding;
-        let group = if aligned { frame_index } else { frame_index.min(1) };
+        let group = if aligned {
+            frame_index
+        } else {
+            frame_index.min(1)
+        };
         self.profile.hands += hands_time;
         self.profile.preprocess += started.elapsed() - hands_time;
         Ok(Prepared {
@@ -315,19 +327,25 @@ impl Predictor {
     fn run_batch(&mut self, batch: Vec<Prepared>) -> Result<Vec<Result<Prediction>>> {
         let started = Instant::now();
         let (b, s) = (batch.len(), self.size);
-        let pixels: Vec<f32> = batch.iter().flat_map(|p| p.pixels.iter().copied()).collect();
+        let pixels: Vec<f32> = batch
+            .iter()
+            .flat_map(|p| p.pixels.iter().copied())
+            .collect();
         let features: Vec<f32> = batch.iter().flat_map(|p| p.features).collect();
         let image = Tensor::<4>::from_data(TensorData::new(pixels, [b, 3, s, s]), &self.device);
-        let landmarks =
-            Tensor::<2>::from_data(TensorData::new(features, [b, LANDMARK_FEATURES]), &self.device);
+        let landmarks = Tensor::<2>::from_data(
+            TensorData::new(features, [b, LANDMARK_FEATURES]),
+            &self.device,
+        );
         let states: Vec<Option<StreamState>> = batch
             .iter()
             .map(|p| self.streams.get(&p.stream).and_then(|s| s.state.clone()))
             .collect();
-        let (state, output) = self.model.step(join(states), image, landmarks, Heads::Twr)?;
+        let (state, output) = self
+            .model
+            .step(join(states), image, landmarks, Heads::Twr)?;
         let decoded = read(output.position(&self.decoder), "decoded positions")?;
-        let scores = [&output.x, &output.y, &output.z]
-            .map(|t| read(t.clone(), "head scores"));
+        let scores = [&output.x, &output.y, &output.z].map(|t| read(t.clone(), "head scores"));
         let [sx, sy, sz] = scores;
         let (sx, sy, sz) = (sx?, sy?, sz?);
         let network = started.elapsed();
@@ -453,7 +471,10 @@ fn join(states: Vec<Option<StreamState>>) -> Option<StreamState> {
                     .map(|k| {
                         LstmState::new(
                             Tensor::cat(per_stream.iter().map(|s| s[k].cell.clone()).collect(), 0),
-                            Tensor::cat(per_stream.iter().map(|s| s[k].hidden.clone()).collect(), 0),
+                            Tensor::cat(
+                                per_stream.iter().map(|s| s[k].hidden.clone()).collect(),
+                                0,
+                            ),
                         )
                     })
                     .collect(),

@@ -82,7 +82,8 @@ impl FrameSource {
         if !file.is_file() {
             return Err(ffmpeg("no such file".into()));
         }
-        let dir = tempfile::tempdir().map_err(io(std::env::temp_dir(), "creating a temp folder"))?;
+        let dir =
+            tempfile::tempdir().map_err(io(std::env::temp_dir(), "creating a temp folder"))?;
         let output = Command::new("ffmpeg")
             .args(["-v", "error", "-nostdin", "-i"])
             .arg(file)
@@ -103,8 +104,8 @@ impl FrameSource {
                 String::from_utf8_lossy(&output.stderr).trim()
             )));
         }
-        let FrameSource::Files { files, .. } = Self::frames_dir(dir.path())
-            .map_err(|_| ffmpeg("ffmpeg decoded no frames".into()))?
+        let FrameSource::Files { files, .. } =
+            Self::frames_dir(dir.path()).map_err(|_| ffmpeg("ffmpeg decoded no frames".into()))?
         else {
             return Err(ffmpeg("ffmpeg decoded no frames".into()));
         };
@@ -233,4 +234,50 @@ pub fn load_image(path: &Path) -> Result<DynamicImage> {
             path: path.to_path_buf(),
             message: e.to_string(),
         })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frames_folder_is_read_in_name_order_and_grey_frames_decode() {
+        let dir = tempfile::tempdir().unwrap();
+        for (name, v) in [("b.png", 20u8), ("a.png", 10), ("c.txt", 0)] {
+            let path = dir.path().join(name);
+            if name.ends_with(".png") {
+                image::GrayImage::from_pixel(3, 2, image::Luma([v]))
+                    .save(&path)
+                    .unwrap();
+            } else {
+                std::fs::write(&path, "not a frame").unwrap();
+            }
+        }
+        let source = FrameSource::frames_dir(dir.path()).unwrap();
+        assert_eq!(source.len(), 2);
+        let first = source.frame(0).unwrap();
+        assert_eq!(first.name, "a.png");
+        assert_eq!(first.image.to_rgb8().get_pixel(0, 0).0, [10, 10, 10]);
+        assert_eq!(first.landmarks, LandmarkInput::Detect);
+        assert!(source.frame(2).is_err());
+    }
+
+    #[test]
+    fn bad_sources_are_clear_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let empty = FrameSource::frames_dir(dir.path()).err().unwrap();
+        assert!(empty.to_string().contains("no .png"), "{empty}");
+        let corrupt = dir.path().join("x.png");
+        std::fs::write(&corrupt, b"\x89PNG\r\n\x1a\nbroken").unwrap();
+        let e = FrameSource::frames_dir(dir.path())
+            .unwrap()
+            .frame(0)
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("x.png"), "{e}");
+        let video = FrameSource::video(&dir.path().join("missing.mp4"))
+            .err()
+            .unwrap();
+        assert!(video.to_string().contains("missing.mp4"), "{video}");
+    }
 }

@@ -60,7 +60,10 @@ fn streamed_predictions_match_the_tester_to_1e_6() {
         let p = predictor.predict(StreamId(7), input).unwrap();
         assert_eq!(p.frame, i);
         for c in 0..3 {
-            assert!((gt[c] - truth[i][c]).abs() < 1e-9, "ground truth of frame {i}");
+            assert!(
+                (gt[c] - truth[i][c]).abs() < 1e-9,
+                "ground truth of frame {i}"
+            );
             assert!(
                 (p.target[c] - tested[i][c]).abs() < 1e-6,
                 "frame {i}: streamed {:?} vs tested {:?}",
@@ -69,7 +72,10 @@ fn streamed_predictions_match_the_tester_to_1e_6() {
             );
         }
         let (streamed, written) = (distance(p.target, gt), distance(tested[i], truth[i]));
-        assert!((streamed - written).abs() < 1e-6, "frame {i} error {streamed} vs {written}");
+        assert!(
+            (streamed - written).abs() < 1e-6,
+            "frame {i} error {streamed} vs {written}"
+        );
         blended += usize::from(p.target != p.raw);
         assert!((0.0..=1.0).contains(&p.confidence));
     }

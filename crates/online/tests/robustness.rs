@@ -19,7 +19,11 @@ fn predictor(options: PredictorOptions) -> Predictor {
 
 fn image(w: u32, h: u32, seed: u8) -> DynamicImage {
     DynamicImage::ImageRgb8(RgbImage::from_fn(w, h, |x, y| {
-        image::Rgb([(x as u8).wrapping_mul(seed), (y as u8).wrapping_add(seed), seed])
+        image::Rgb([
+            (x as u8).wrapping_mul(seed),
+            (y as u8).wrapping_add(seed),
+            seed,
+        ])
     }))
 }
 
@@ -49,13 +53,38 @@ fn any_size_grey_and_rgba_frames_are_converted() {
         let px = rgb.get_pixel(x, y).0;
         image::Rgba([px[0], px[1], px[2], 0])
     }));
-    let a = p.predict(StreamId(1), Frame::new(DynamicImage::ImageRgb8(rgb.clone())).with_landmarks(None)).unwrap();
-    let b = p.predict(StreamId(2), Frame::new(rgba).with_landmarks(None)).unwrap();
+    let a = p
+        .predict(
+            StreamId(1),
+            Frame::new(DynamicImage::ImageRgb8(rgb.clone())).with_landmarks(None),
+        )
+        .unwrap();
+    let b = p
+        .predict(StreamId(2), Frame::new(rgba).with_landmarks(None))
+        .unwrap();
     assert_eq!(a, b, "RGBA with alpha 0 is its RGB");
-    p.predict(StreamId(3), Frame::new(grey).with_landmarks(None)).unwrap();
-    p.predict(StreamId(4), Frame::new(image(1000, 3, 9)).with_landmarks(None)).unwrap();
-    let empty = p.predict(StreamId(5), Frame::new(DynamicImage::new_rgb8(0, 4)).with_landmarks(None));
-    assert!(matches!(empty, Err(OnlineError::EmptyImage { width: 0, height: 4, .. })), "{empty:?}");
+    p.predict(StreamId(3), Frame::new(grey).with_landmarks(None))
+        .unwrap();
+    p.predict(
+        StreamId(4),
+        Frame::new(image(1000, 3, 9)).with_landmarks(None),
+    )
+    .unwrap();
+    let empty = p.predict(
+        StreamId(5),
+        Frame::new(DynamicImage::new_rgb8(0, 4)).with_landmarks(None),
+    );
+    assert!(
+        matches!(
+            empty,
+            Err(OnlineError::EmptyImage {
+                width: 0,
+                height: 4,
+                ..
+            })
+        ),
+        "{empty:?}"
+    );
 }
 
 #[test]
@@ -63,8 +92,18 @@ fn nan_landmarks_are_no_hand() {
     let mut p = predictor(PredictorOptions::default());
     let mut bad = hand(0.0);
     bad.xy[3][1] = f32::NAN;
-    let nan = p.predict(StreamId(1), Frame::new(image(40, 30, 3)).with_landmarks(Some(bad))).unwrap();
-    let none = p.predict(StreamId(2), Frame::new(image(40, 30, 3)).with_landmarks(None)).unwrap();
+    let nan = p
+        .predict(
+            StreamId(1),
+            Frame::new(image(40, 30, 3)).with_landmarks(Some(bad)),
+        )
+        .unwrap();
+    let none = p
+        .predict(
+            StreamId(2),
+            Frame::new(image(40, 30, 3)).with_landmarks(None),
+        )
+        .unwrap();
     assert_eq!(nan.hand, None);
     assert_eq!(nan.raw, none.raw);
     assert!(nan.target.iter().all(|v| v.is_finite()));
@@ -73,7 +112,9 @@ fn nan_landmarks_are_no_hand() {
 #[test]
 fn frames_without_landmarks_need_mediapipe() {
     let mut p = predictor(PredictorOptions::default());
-    let e = p.predict(StreamId(1), Frame::new(image(40, 30, 3))).unwrap_err();
+    let e = p
+        .predict(StreamId(1), Frame::new(image(40, 30, 3)))
+        .unwrap_err();
     assert!(matches!(e, OnlineError::NoLandmarkSource { .. }), "{e}");
     assert!(e.to_string().contains("MediaPipe"), "{e}");
 }
@@ -86,7 +127,17 @@ fn a_dropped_frame_is_counted_and_order_is_checked() {
     let after_gap = p.predict(s, frame(1).with_index(13)).unwrap();
     assert_eq!((after_gap.dropped, after_gap.frame), (2, 1));
     let e = p.predict(s, frame(2).with_index(13)).unwrap_err();
-    assert!(matches!(e, OnlineError::OutOfOrder { previous: 13, got: 13, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            OnlineError::OutOfOrder {
+                previous: 13,
+                got: 13,
+                ..
+            }
+        ),
+        "{e}"
+    );
     assert_eq!(p.predict(s, frame(2).with_index(14)).unwrap().frame, 2);
 }
 
@@ -116,8 +167,15 @@ fn batched_streams_equal_streams_run_alone_and_reset_starts_over() {
         let pa = out[0].1.as_ref().unwrap();
         let pb = out[1].1.as_ref().unwrap();
         for c in 0..3 {
-            assert!((pa.target[c] - solo_a[t].target[c]).abs() < 1e-5, "a frame {t}");
-            assert!((pb.target[c] - solo_b[t - 1].target[c]).abs() < 1e-5, "b frame {}", t - 1);
+            assert!(
+                (pa.target[c] - solo_a[t].target[c]).abs() < 1e-5,
+                "a frame {t}"
+            );
+            assert!(
+                (pb.target[c] - solo_b[t - 1].target[c]).abs() < 1e-5,
+                "b frame {}",
+                t - 1
+            );
         }
         assert_eq!((pa.frame, pb.frame), (t, t - 1));
     }
@@ -133,15 +191,24 @@ fn a_bad_stream_does_not_stop_the_others() {
     let mut p = predictor(PredictorOptions::default());
     let out = p.step(vec![
         (StreamId(1), frame(0)),
-        (StreamId(2), Frame::new(DynamicImage::new_rgb8(0, 0)).with_landmarks(None)),
+        (
+            StreamId(2),
+            Frame::new(DynamicImage::new_rgb8(0, 0)).with_landmarks(None),
+        ),
         (StreamId(3), frame(1)),
         (StreamId(1), frame(2)),
         (StreamId(4), Frame::new(image(40, 30, 1))),
     ]);
     assert!(out[0].1.is_ok() && out[2].1.is_ok());
     assert!(matches!(out[1].1, Err(OnlineError::EmptyImage { .. })));
-    assert!(matches!(out[3].1, Err(OnlineError::Busy { .. })), "same stream twice in a step");
-    assert!(matches!(out[4].1, Err(OnlineError::NoLandmarkSource { .. })));
+    assert!(
+        matches!(out[3].1, Err(OnlineError::Busy { .. })),
+        "same stream twice in a step"
+    );
+    assert!(matches!(
+        out[4].1,
+        Err(OnlineError::NoLandmarkSource { .. })
+    ));
     assert_eq!(p.predict(StreamId(3), frame(2)).unwrap().frame, 1);
 }
 
@@ -157,7 +224,11 @@ fn silent_streams_are_evicted() {
     std::thread::sleep(Duration::from_millis(200));
     p.predict(StreamId(2), frame(1)).unwrap();
     assert_eq!(p.streams(), 1, "stream 1 went silent");
-    assert_eq!(p.predict(StreamId(1), frame(1)).unwrap().frame, 0, "it starts a new action");
+    assert_eq!(
+        p.predict(StreamId(1), frame(1)).unwrap().frame,
+        0,
+        "it starts a new action"
+    );
     std::thread::sleep(Duration::from_millis(200));
     let mut evicted = p.evict_idle();
     evicted.sort();

@@ -6,9 +6,13 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use burn::tensor::Device;
+use egopat3d_online::LandmarkInput;
 use egopat3d_online::draw::{draw_prediction, save_png};
-use egopat3d_online::{Frame, FrameSource, HandsSetup, Prediction, Predictor, PredictorOptions, StreamId};
+use egopat3d_online::{
+    Frame, FrameSource, HandsSetup, Prediction, Predictor, PredictorOptions, StreamId,
+};
 use egopat3d_train::checkpoint;
+use egopat3d_train::config::HandSource;
 use egopat3d_train::model_config::post_config;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -25,7 +29,7 @@ pub struct Args {
     /// Dataset of `--split/--clip`.
     #[command(flatten)]
     pub dataset: DatasetArgs,
-    /// Checkpoint folder, its model.bpk, or a run folder (its newest checkpoint).
+    /// Checkpoint folder, its model.bpk, a run folder (its newest checkpoint), or the authors' .pth / .safetensors.
     #[arg(long)]
     pub checkpoint: PathBuf,
     /// A folder of frames (.png/.jpg, in name order).
@@ -69,8 +73,11 @@ struct Line<'a> {
 
 /// Runs `egopat3d predict`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let custom = args.config.preset.is_some() || args.config.config.is_some() || !args.config.sets.is_empty();
-    let config = if custom {
+    let custom = args.config.preset.is_some()
+        || args.config.config.is_some()
+        || !args.config.sets.is_empty();
+    // The authors' .pth carries no config: it is read with the given (or default) preset.
+    let config = if custom || checkpoint::is_torch_file(&args.checkpoint) {
         args.config.resolve(&args.dataset)?
     } else {
         let mut saved = checkpoint::saved_config(&checkpoint::locate(&args.checkpoint)?)?;
@@ -91,40 +98,77 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             FrameSource::dataset_clip(&config, dataset, &cache, &args.split, args.clip)?
         }
     };
-    let options = PredictorOptions { hands: HandsSetup::find(args.models.as_deref()), ..Default::default() };
-    let device = Device::flex();
+    let options = PredictorOptions {
+        hands: HandsSetup::find(args.models.as_deref()),
+        ..Default::default()
+    };
+    let device = Device::default();
     let mut predictor = Predictor::from_checkpoint(&config, &args.checkpoint, options, &device)?;
     let intrinsics = post_config(&config).intrinsics;
     let bar = ProgressBar::new(source.len() as u64);
-    if let Ok(style) = ProgressStyle::with_template("predicting [{bar:30}] {pos}/{len} frames, {per_sec}, ETA {eta}") {
+    if let Ok(style) = ProgressStyle::with_template(
+        "predicting [{bar:30}] {pos}/{len} frames, {per_sec}, ETA {eta}",
+    ) {
         bar.set_style(style.progress_chars("=> "));
     }
     let stream = StreamId(0);
     let mut text = String::new();
     let mut errors = Vec::new();
+    let mut last_failure = None;
     for i in 0..source.len() {
         bar.inc(1);
         let frame = match source.frame(i) {
             Ok(f) => f,
             Err(e) => {
                 tracing::warn!("frame {i}: {e}; skipped (counted as dropped)");
-                push_line(&mut text, &Line { name: &i.to_string(), prediction: None, ground_truth: None, error: None, failed: Some(e.to_string()) })?;
+                push_line(
+                    &mut text,
+                    &Line {
+                        name: &i.to_string(),
+                        prediction: None,
+                        ground_truth: None,
+                        error: None,
+                        failed: Some(e.to_string()),
+                    },
+                )?;
                 continue;
             }
         };
-        let input = Frame { image: frame.image.clone(), landmarks: frame.landmarks.clone(), index: Some(i as u64) };
+        // A model trained without landmarks (hand.source = "none") is fed no hand, as the tester does.
+        let landmarks = match config.hand.source {
+            HandSource::None => LandmarkInput::Given(None),
+            _ => frame.landmarks.clone(),
+        };
+        let input = Frame {
+            image: frame.image.clone(),
+            landmarks,
+            index: Some(i as u64),
+        };
         let (prediction, failed) = match predictor.predict(stream, input) {
             Ok(p) => (Some(p), None),
             Err(e) => {
                 tracing::warn!("{}: {e}", frame.name);
-                (None, Some(e.to_string()))
+                last_failure = Some(e.to_string());
+                (None, last_failure.clone())
             }
         };
         let error = prediction.as_ref().zip(frame.ground_truth).map(|(p, g)| {
-            (0..3).map(|c| (p.target[c] - g[c]).powi(2)).sum::<f64>().sqrt()
+            (0..3)
+                .map(|c| (p.target[c] - g[c]).powi(2))
+                .sum::<f64>()
+                .sqrt()
         });
         errors.extend(error);
-        push_line(&mut text, &Line { name: &frame.name, prediction: prediction.as_ref(), ground_truth: frame.ground_truth, error, failed })?;
+        push_line(
+            &mut text,
+            &Line {
+                name: &frame.name,
+                prediction: prediction.as_ref(),
+                ground_truth: frame.ground_truth,
+                error,
+                failed,
+            },
+        )?;
         if let (Some(dir), Some(p)) = (&args.draw, &prediction) {
             let mut image = frame.image.to_rgb8();
             draw_prediction(&mut image, p, frame.ground_truth, &intrinsics);
@@ -132,6 +176,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     bar.finish_and_clear();
+    if predictor.profile().frames == 0 {
+        anyhow::bail!(
+            "none of the {} frames could be predicted; last failure: {}",
+            source.len(),
+            last_failure.unwrap_or_else(|| "every frame failed to load".into())
+        );
+    }
     match &args.out {
         Some(out) => write_atomic(out, text.as_bytes())?,
         None => std::io::stdout().write_all(text.as_bytes())?,
@@ -148,7 +199,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if errors.is_empty() {
             String::new()
         } else {
-            format!("; mean error {:.4} m", errors.iter().sum::<f64>() / errors.len() as f64)
+            format!(
+                "; mean error {:.4} m",
+                errors.iter().sum::<f64>() / errors.len() as f64
+            )
         }
     );
     Ok(())
@@ -163,10 +217,15 @@ fn push_line(text: &mut String, line: &Line) -> anyhow::Result<()> {
 
 /// Writes `bytes` to `path` through a temp file in the same folder and a rename.
 fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).with_context(|| format!("creating a temp file in {}", dir.display()))?;
+    let mut tmp = tempfile::NamedTempFile::new_in(dir)
+        .with_context(|| format!("creating a temp file in {}", dir.display()))?;
     tmp.write_all(bytes)?;
-    tmp.persist(path).with_context(|| format!("writing {}", path.display()))?;
+    tmp.persist(path)
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
