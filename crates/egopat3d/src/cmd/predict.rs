@@ -86,8 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         saved
     };
-    if args.config.print_config {
-        print!("{}", config.to_toml());
+    if args.config.print_if_asked(&config) {
         return Ok(());
     }
     let source = match (&args.frames, &args.video) {

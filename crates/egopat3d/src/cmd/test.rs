@@ -35,8 +35,7 @@ pub struct Args {
 /// Runs `egopat3d test`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = args.config.resolve(&args.dataset)?;
-    if args.config.print_config {
-        print!("{}", config.to_toml());
+    if args.config.print_if_asked(&config) {
         return Ok(());
     }
     let (Some(checkpoint), Some(out)) = (args.checkpoint, args.out) else {

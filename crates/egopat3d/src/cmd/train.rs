@@ -32,6 +32,14 @@ pub struct ConfigArgs {
 }
 
 impl ConfigArgs {
+    /// With `--print-config`: prints the resolved config and returns true (the command ends there).
+    pub fn print_if_asked(&self, config: &ExperimentConfig) -> bool {
+        if self.print_config {
+            print!("{}", config.to_toml());
+        }
+        self.print_config
+    }
+
     /// The layers these flags name.
     pub fn sources(&self) -> ConfigSources {
         ConfigSources {
@@ -86,8 +94,7 @@ pub struct Args {
 /// Runs `egopat3d train`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = args.config.resolve(&args.dataset)?;
-    if args.config.print_config {
-        print!("{}", config.to_toml());
+    if args.config.print_if_asked(&config) {
         return Ok(());
     }
     let out = args.out.context("--out is required")?;
