@@ -46,44 +46,10 @@ if what == "hands":
     sys.exit(0)
 
 import torch
-import torch.nn as nn
-import torchvision
+
+from reference_model import Baseline, G, decode
 
 torch.set_num_threads(os.cpu_count() or 2)
-D, G = 1024, 5120
-
-
-def mlp(i, h, o):
-    return nn.Sequential(nn.Linear(i, h), nn.BatchNorm1d(h), nn.ReLU(), nn.Linear(h, o))
-
-
-class Baseline(nn.Module):
-    def __init__(self):
-        super().__init__()
-        self.rgb_backbone = torchvision.models.convnext_tiny()
-        self.rgb_backbone.classifier[2] = nn.Linear(768, D)
-        self.hand, self.fine = mlp(42, 2 * D, D), mlp(2 * D, D, D)
-        self.temporalnet = nn.LSTM(D, D, 2)
-        self.initiala1, self.initiala2 = mlp(D, 2 * D, D), mlp(D, 2 * D, D)
-        self.contin1, self.contin2 = mlp(D, 3 * D, D), mlp(D, 3 * D, D)
-        for name in ["x", "y", "z", "handx", "handy", "time"]:
-            setattr(self, name, mlp(D, 5 * D, G))
-
-    def step(self, image, lm, state):
-        v = self.rgb_backbone(image)
-        u = self.fine(torch.cat([v, self.hand(lm)], 1))
-        if state is None:
-            state = (torch.stack([self.contin1(u), self.contin2(u)]), torch.stack([self.initiala1(u), self.initiala2(u)]))
-        o, state = self.temporalnet(u.unsqueeze(0), state)
-        o = o.squeeze(0)
-        heads = [getattr(self, h)(o if h in "xyz time" else v) for h in ["x", "y", "z", "handx", "handy", "time"]]
-        return heads, state
-
-
-def decode(s, grid):
-    s = s / s.max(1, keepdim=True).values
-    s = s * (s >= 0.5)
-    return (s * grid).sum(1) / s.sum(1)
 
 
 model = Baseline().eval()
