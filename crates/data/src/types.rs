@@ -17,6 +17,23 @@ pub enum DatasetSource {
 }
 
 impl DatasetSource {
+    /// The source named by optional `data` (v1) or `rgb` + `annotations` (v2) paths, as the
+    /// command line and configs give them; `data` wins; None when neither is complete.
+    pub fn from_paths(
+        data: Option<&PathBuf>,
+        rgb: Option<&PathBuf>,
+        annotations: Option<&PathBuf>,
+    ) -> Option<DatasetSource> {
+        match (data, rgb, annotations) {
+            (Some(data), _, _) => Some(DatasetSource::V1 { data: data.clone() }),
+            (None, Some(rgb), Some(annotations)) => Some(DatasetSource::V2 {
+                rgb: rgb.clone(),
+                annotations: annotations.clone(),
+            }),
+            _ => None,
+        }
+    }
+
     /// The layout this source uses.
     pub fn layout(&self) -> Layout {
         match self {

@@ -21,14 +21,7 @@ pub struct DatasetArgs {
 impl DatasetArgs {
     /// The dataset named, or None when no flag was given.
     pub fn source(&self) -> Option<DatasetSource> {
-        match (&self.data, &self.rgb, &self.annotations) {
-            (Some(data), _, _) => Some(DatasetSource::V1 { data: data.clone() }),
-            (None, Some(rgb), Some(annotations)) => Some(DatasetSource::V2 {
-                rgb: rgb.clone(),
-                annotations: annotations.clone(),
-            }),
-            _ => None,
-        }
+        DatasetSource::from_paths(self.data.as_ref(), self.rgb.as_ref(), self.annotations.as_ref())
     }
 
     /// The dataset named, or an error saying which flags to give.

@@ -215,14 +215,7 @@ impl DataConfig {
     /// The dataset these keys name, if complete.
     pub fn source(&self) -> Option<egopat3d_data::DatasetSource> {
         use egopat3d_data::DatasetSource;
-        match (&self.data, &self.rgb, &self.annotations) {
-            (Some(data), _, _) => Some(DatasetSource::V1 { data: data.clone() }),
-            (None, Some(rgb), Some(annotations)) => Some(DatasetSource::V2 {
-                rgb: rgb.clone(),
-                annotations: annotations.clone(),
-            }),
-            _ => None,
-        }
+        DatasetSource::from_paths(self.data.as_ref(), self.rgb.as_ref(), self.annotations.as_ref())
     }
 
     /// Points the keys at `source` (replacing what was there).
