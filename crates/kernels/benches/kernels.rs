@@ -1,0 +1,2 @@
+//! Kernel throughput (placeholder; filled by the kernel work).
+fn main() {}

@@ -1,0 +1,19 @@
+//! CPU inference kernels for the hot paths Burn's `flex` backend runs slowly: Linear layers with
+//! weights packed once (f32 through `gemm`, bf16 through Intel AMX tiles where the CPU has them),
+//! dense and depthwise convolution, LayerNorm and GELU over channels-last buffers, and a ConvNeXt
+//! built from them. No Burn types here: callers hand weights in as plain `f32` slices, and the
+//! model and hands crates check every kernel against Burn / tract in parity tests.
+
+pub mod activation;
+pub mod conv;
+pub mod convnext;
+pub mod depthwise;
+pub mod error;
+pub mod linear;
+pub mod precision;
+
+pub use conv::Conv2d;
+pub use depthwise::DepthwiseConv2d;
+pub use error::KernelError;
+pub use linear::{Epilogue, Linear};
+pub use precision::Precision;
