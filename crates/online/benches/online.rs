@@ -61,7 +61,8 @@ fn main() {
         ..Default::default()
     };
     let model = inference_model(&config, &device).expect("model");
-    let mut predictor = Predictor::new(&config, model, options, &device).expect("predictor");
+    let mut predictor =
+        Predictor::new(&config, model.clone(), options, &device).expect("predictor");
     let frame = |img: &RgbImage| {
         let f = Frame::new(DynamicImage::ImageRgb8(img.clone()));
         if hands.is_some() {
@@ -102,7 +103,7 @@ fn main() {
         profile.per_frame_ms(profile.network),
         profile.per_frame_ms(profile.post)
     );
-    let parts = network_parts(predictor.model(), &frames, &device);
+    let parts = network_parts(&model, &frames, &device);
     println!(
         "network parts (timed separately, median), ms/frame: backbone {:.1}, hand+fusion MLPs + LSTM {:.1}, x/y/z heads {:.1}",
         parts.backbone_ms, parts.temporal_ms, parts.heads_ms

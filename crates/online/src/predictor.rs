@@ -13,7 +13,7 @@ use egopat3d_model::hand::{HandConfig, LANDMARK_FEATURES};
 use egopat3d_model::head::{Decoder, HeadConfig, Heads};
 use egopat3d_model::model::{Egopat3dNet, StreamState};
 use egopat3d_model::post::{PostConfig, PostProcessor};
-use egopat3d_model::temporal::{TemporalNet, TemporalState};
+use egopat3d_model::temporal::TemporalState;
 use egopat3d_train::config::{ExperimentConfig, Normalize};
 use egopat3d_train::input::append_chw;
 use egopat3d_train::{checkpoint, model_config};
@@ -22,6 +22,7 @@ use image::RgbImage;
 use crate::confidence::confidence;
 use crate::error::{OnlineError, Result};
 use crate::frame::{Frame, LandmarkInput, resize_square, sanitize, to_rgb};
+use crate::network::Network;
 use crate::prediction::{Prediction, project};
 use crate::profile::Profile;
 use crate::stream::{Stream, StreamId};
@@ -75,22 +76,28 @@ impl Default for PredictorOptions {
     }
 }
 
-/// A frame ready for the network.
+/// A frame converted and resized, its landmarks given or still to be detected.
 struct Prepared {
     stream: StreamId,
     pixels: Vec<f32>,
-    features: [f32; LANDMARK_FEATURES],
-    hand: Option<HandLandmarks>,
-    position: [f32; 2],
+    landmarks: Landmarks,
     dropped: u64,
     /// Group of streams that may share one step (same first-frame-ness, same frame index when the
     /// temporal model needs it).
     group: usize,
 }
 
+/// A prepared frame's landmarks.
+enum Landmarks {
+    /// Known (given by the caller, or not needed).
+    Known(Option<HandLandmarks>),
+    /// MediaPipe Hands runs on this 224 x 224 image (beside the backbone), `restart` after a gap.
+    Detect { image: RgbImage, restart: bool },
+}
+
 /// The online predictor (see the module docs).
 pub struct Predictor {
-    model: Egopat3dNet,
+    network: Network,
     decoder: Decoder,
     head: HeadConfig,
     hand: HandConfig,
@@ -116,7 +123,10 @@ impl Predictor {
         let model = if checkpoint::is_torch_file(checkpoint) {
             checkpoint::load_network(checkpoint, config, device)?
         } else {
-            checkpoint::load_model(&checkpoint::locate(checkpoint)?, inference_model(config, device)?)?
+            checkpoint::load_model(
+                &checkpoint::locate(checkpoint)?,
+                inference_model(config, device)?,
+            )?
         };
         Self::new(config, model, options, device)
     }
@@ -135,7 +145,7 @@ impl Predictor {
         let hand = model_config::hand_config(config);
         hand.validate()?;
         Ok(Self {
-            model,
+            network: Network::Burn(model),
             decoder: head.decoder(device)?,
             head,
             hand,
@@ -150,8 +160,8 @@ impl Predictor {
     }
 
     /// The network (x, y, z heads only).
-    pub fn model(&self) -> &Egopat3dNet {
-        &self.model
+    pub fn network(&self) -> &Network {
+        &self.network
     }
 
     /// Time per stage so far.
@@ -262,7 +272,7 @@ impl Predictor {
             .collect()
     }
 
-    /// Landmarks, colour conversion, resizing and normalization of one frame.
+    /// Colour conversion, resizing and normalization of one frame; its landmarks when given.
     fn prepare(&mut self, id: StreamId, frame: Frame) -> Result<Prepared> {
         let started = Instant::now();
         let post = PostProcessor::new(self.post.clone());
@@ -286,44 +296,44 @@ impl Predictor {
             );
         }
         let resized = resize_square(&rgb, self.size as u32);
-        let needs_hand = self.model.hand.is_some() || self.post.enabled;
-        let mut hands_time = Duration::ZERO;
-        let hand = match frame.landmarks {
-            LandmarkInput::Given(hand) => sanitize(id, hand),
-            LandmarkInput::Detect if !needs_hand => None,
-            LandmarkInput::Detect => {
-                let t = Instant::now();
-                let hand = detect(stream, id, &self.options, &rgb, &resized, dropped)?;
-                hands_time = t.elapsed();
-                sanitize(id, hand)
+        let needs_hand = self.network.hand_input() || self.post.enabled;
+        let landmarks = match frame.landmarks {
+            LandmarkInput::Given(hand) => Landmarks::Known(sanitize(id, hand)),
+            LandmarkInput::Detect if !needs_hand => Landmarks::Known(None),
+            LandmarkInput::Detect if self.options.hands.is_none() => {
+                return Err(OnlineError::NoLandmarkSource { stream: id });
             }
+            LandmarkInput::Detect => Landmarks::Detect {
+                image: if resized.width() == HANDS_FRAME_SIZE {
+                    resized.clone()
+                } else {
+                    resize_square(&rgb, HANDS_FRAME_SIZE)
+                },
+                restart: dropped > 0,
+            },
         };
         let mut pixels = Vec::with_capacity(3 * self.size * self.size);
         append_chw(resized.as_raw(), self.size, self.normalize, &mut pixels);
         stream.last_index = frame.index.or(stream.last_index);
         stream.last_seen = Instant::now();
         let frame_index = stream.frame();
-        let aligned = matches!(self.model.temporalnet, TemporalNet::Transformer(_))
-            || self.model.positional_encoding;
-        let group = if aligned {
+        let group = if self.network.frame_aligned() {
             frame_index
         } else {
             frame_index.min(1)
         };
-        self.profile.hands += hands_time;
-        self.profile.preprocess += started.elapsed() - hands_time;
+        self.profile.preprocess += started.elapsed();
         Ok(Prepared {
             stream: id,
             pixels,
-            features: self.hand.features(hand.as_ref()),
-            position: self.hand.position(hand.as_ref()),
-            hand,
+            landmarks,
             dropped,
             group,
         })
     }
 
-    /// One network step over frames of one group, then decoding and post-processing per stream.
+    /// One network step over frames of one group, MediaPipe Hands running beside the backbone on
+    /// another thread, then decoding and post-processing per stream.
     fn run_batch(&mut self, batch: Vec<Prepared>) -> Result<Vec<Result<Prediction>>> {
         let started = Instant::now();
         let (b, s) = (batch.len(), self.size);
@@ -331,19 +341,83 @@ impl Predictor {
             .iter()
             .flat_map(|p| p.pixels.iter().copied())
             .collect();
-        let features: Vec<f32> = batch.iter().flat_map(|p| p.features).collect();
         let image = Tensor::<4>::from_data(TensorData::new(pixels, [b, 3, s, s]), &self.device);
+        let (network, streams, options) = (&self.network, &mut self.streams, &self.options);
+        let detecting = batch
+            .iter()
+            .any(|p| matches!(p.landmarks, Landmarks::Detect { .. }));
+        let (visual, (hands, hands_time)) = if detecting {
+            std::thread::scope(|scope| {
+                let detection = scope.spawn(|| landmarks(streams, options, &batch));
+                let visual = network.visual(image);
+                let hands = detection.join().unwrap_or_else(|_| {
+                    let lost = || Err(OnlineError::Source("hand detection thread panicked".into()));
+                    (batch.iter().map(|_| lost()).collect(), Duration::ZERO)
+                });
+                (visual, hands)
+            })
+        } else {
+            (network.visual(image), landmarks(streams, options, &batch))
+        };
+        let visual = visual?;
+        self.profile.hands += hands_time;
+        let mut out: Vec<Option<Result<Prediction>>> = (0..b).map(|_| None).collect();
+        let mut rows = Vec::with_capacity(b);
+        let mut found = Vec::with_capacity(b);
+        for (i, hand) in hands.into_iter().enumerate() {
+            match hand {
+                Ok(hand) => {
+                    rows.push(i);
+                    found.push(hand);
+                }
+                Err(e) => out[i] = Some(Err(e)),
+            }
+        }
+        if !rows.is_empty() {
+            let visual = if rows.len() == b {
+                visual
+            } else {
+                let index: Vec<i64> = rows.iter().map(|&i| i as i64).collect();
+                let index =
+                    Tensor::<1, Int>::from_data(TensorData::new(index, [rows.len()]), &self.device);
+                visual.select(0, index)
+            };
+            let ready: Vec<(&Prepared, Option<HandLandmarks>)> =
+                rows.iter().map(|&i| &batch[i]).zip(found).collect();
+            let predictions = self.finish(ready, visual, started)?;
+            for (i, p) in rows.into_iter().zip(predictions) {
+                out[i] = Some(p);
+            }
+        }
+        Ok(out
+            .into_iter()
+            .zip(&batch)
+            .map(|(p, f)| p.unwrap_or(Err(OnlineError::Busy { stream: f.stream })))
+            .collect())
+    }
+
+    /// The step after the backbone for frames whose landmarks are known, then decoding and
+    /// post-processing per stream.
+    fn finish(
+        &mut self,
+        ready: Vec<(&Prepared, Option<HandLandmarks>)>,
+        visual: Tensor<2>,
+        started: Instant,
+    ) -> Result<Vec<Result<Prediction>>> {
+        let b = ready.len();
+        let features: Vec<f32> = ready
+            .iter()
+            .flat_map(|(_, hand)| self.hand.features(hand.as_ref()))
+            .collect();
         let landmarks = Tensor::<2>::from_data(
             TensorData::new(features, [b, LANDMARK_FEATURES]),
             &self.device,
         );
-        let states: Vec<Option<StreamState>> = batch
+        let states: Vec<Option<StreamState>> = ready
             .iter()
-            .map(|p| self.streams.get(&p.stream).and_then(|s| s.state.clone()))
+            .map(|(p, _)| self.streams.get(&p.stream).and_then(|s| s.state.clone()))
             .collect();
-        let (state, output) = self
-            .model
-            .step(join(states), image, landmarks, Heads::Twr)?;
+        let (state, output) = self.network.step_visual(join(states), visual, landmarks)?;
         let decoded = read(output.position(&self.decoder), "decoded positions")?;
         let scores = [&output.x, &output.y, &output.z].map(|t| read(t.clone(), "head scores"));
         let [sx, sy, sz] = scores;
@@ -352,7 +426,7 @@ impl Predictor {
         let started = Instant::now();
         let bins = self.head.bins;
         let mut out = Vec::with_capacity(b);
-        for (i, (p, next)) in batch.into_iter().zip(split(state, b)).enumerate() {
+        for (i, ((p, hand), next)) in ready.into_iter().zip(split(state, b)).enumerate() {
             let raw = [0, 1, 2].map(|c| f64::from(decoded[3 * i + c]));
             let Some(stream) = self.streams.get_mut(&p.stream) else {
                 continue;
@@ -370,7 +444,8 @@ impl Predictor {
                 }));
                 continue;
             }
-            let hand_position = [f64::from(p.position[0]), f64::from(p.position[1])];
+            let position = self.hand.position(hand.as_ref());
+            let hand_position = [f64::from(position[0]), f64::from(position[1])];
             let target = stream.post.step(raw, hand_position);
             let range = i * bins..(i + 1) * bins;
             out.push(Ok(Prediction {
@@ -378,8 +453,8 @@ impl Predictor {
                 target,
                 raw,
                 projection: project(&self.post.intrinsics, target),
-                hand_position: p.hand.is_some().then_some(hand_position),
-                hand: p.hand,
+                hand_position: hand.is_some().then_some(hand_position),
+                hand,
                 confidence: confidence(
                     [&sx[range.clone()], &sy[range.clone()], &sz[range]],
                     self.head.threshold,
@@ -404,15 +479,38 @@ pub fn inference_model(config: &ExperimentConfig, device: &Device) -> Result<Ego
     Ok(model.init(&head, device)?)
 }
 
-/// MediaPipe Hands (tracking) on a frame of `stream`: on the 224 x 224 frame, as the landmark
-/// cache's pass does; the tracker restarts after dropped frames.
+/// The landmarks of every frame of a batch: given ones as they are, the others from each
+/// stream's MediaPipe tracker (created at its first such frame, restarted after dropped frames);
+/// also the time spent in Hands.
+fn landmarks(
+    streams: &mut HashMap<StreamId, Stream>,
+    options: &PredictorOptions,
+    batch: &[Prepared],
+) -> (Vec<Result<Option<HandLandmarks>>>, Duration) {
+    let started = Instant::now();
+    let found = batch
+        .iter()
+        .map(|p| match &p.landmarks {
+            Landmarks::Known(hand) => Ok(hand.clone()),
+            Landmarks::Detect { image, restart } => {
+                let stream = streams
+                    .get_mut(&p.stream)
+                    .ok_or(OnlineError::Busy { stream: p.stream })?;
+                detect(stream, p.stream, options, image, *restart).map(|h| sanitize(p.stream, h))
+            }
+        })
+        .collect();
+    (found, started.elapsed())
+}
+
+/// MediaPipe Hands (tracking) on the 224 x 224 frame of `stream`, as the landmark cache's pass
+/// does; the tracker restarts after dropped frames.
 fn detect(
     stream: &mut Stream,
     id: StreamId,
     options: &PredictorOptions,
-    rgb: &RgbImage,
-    resized: &RgbImage,
-    dropped: u64,
+    image: &RgbImage,
+    restart: bool,
 ) -> Result<Option<HandLandmarks>> {
     let setup = options
         .hands
@@ -425,16 +523,9 @@ fn detect(
                 .map_err(|source| OnlineError::Hands { stream: id, source })?,
         ),
     };
-    if dropped > 0 {
+    if restart {
         hands.reset();
     }
-    let small;
-    let image = if resized.width() == HANDS_FRAME_SIZE {
-        resized
-    } else {
-        small = resize_square(rgb, HANDS_FRAME_SIZE);
-        &small
-    };
     let found = hands
         .process(image)
         .map_err(|source| OnlineError::Hands { stream: id, source })?;

@@ -239,12 +239,31 @@ impl Egopat3dNet {
         landmarks: Tensor<2>,
         heads: Heads,
     ) -> Result<(StreamState, StepOutput), ModelError> {
-        let [batch, _, _, _] = image.dims();
         check_shape(
             "image",
             &image.dims(),
             &[None, Some(3), None, None],
             "[B, 3, H, W]",
+        )?;
+        let visual = self.rgb_backbone.forward(image);
+        self.step_visual(state, visual, landmarks, heads)
+    }
+
+    /// [`Egopat3dNet::step`] from the backbone's output v_t [B, D] (so that the backbone can run
+    /// while the landmarks are still being detected).
+    pub fn step_visual(
+        &self,
+        state: Option<StreamState>,
+        visual: Tensor<2>,
+        landmarks: Tensor<2>,
+        heads: Heads,
+    ) -> Result<(StreamState, StepOutput), ModelError> {
+        let [batch, _] = visual.dims();
+        check_shape(
+            "visual features",
+            &visual.dims(),
+            &[None, Some(self.width)],
+            "[B, D]",
         )?;
         check_shape(
             "landmarks",
@@ -253,8 +272,7 @@ impl Egopat3dNet {
             "[B, 42] (B as the image)",
         )?;
         let frame = state.as_ref().map_or(0, |s| s.frame);
-        let visual = self.rgb_backbone.forward(image).unsqueeze_dim(1);
-        let features = self.fuse_clip(visual, landmarks.unsqueeze_dim(1), frame);
+        let features = self.fuse_clip(visual.unsqueeze_dim(1), landmarks.unsqueeze_dim(1), frame);
         let (visual, fused) = (features.visual.squeeze_dim::<2>(1), features.fused);
         let (temporal, memory) = match (&self.temporalnet, state.map(|s| s.temporal)) {
             (TemporalNet::Lstm(lstm), previous) => {
