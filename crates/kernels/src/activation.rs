@@ -1,7 +1,47 @@
-//! Pointwise activations over f32 buffers.
+//! Pointwise activations over f32 buffers: exact (erf) GELU and ReLU, AVX-512 where the CPU has it.
+//!
+//! erf is Eigen's single-precision rational minimax approximation, `x P(x^2) / Q(x^2)` on
+//! `[0, 4]`. GELU is evaluated as `x - x t` for `x >= 0` and `x t` for `x < 0`, with the tail
+//! `t = Phi(-|x|) = (1 - erf(|x| / sqrt 2)) / 2` (exact subtraction), so it stays within 1e-6 of the
+//! f64 value on `[-10, 10]`; beyond `|x| / sqrt 2 >= 3.92`, where erf is 1 in f32, GELU is
+//! `max(x, 0)`: +inf to +inf, -inf to 0 (its limit), NaN to NaN.
+
+use std::f32::consts::FRAC_1_SQRT_2;
+
+/// erf's argument is clamped to this (the approximation's range).
+const ERF_CLAMP: f32 = 4.0;
+
+/// From this `|x| / sqrt 2` on, erf rounds to 1 in f32 and GELU is `max(x, 0)`.
+const ERF_ONE: f32 = 3.92;
+
+/// Odd numerator coefficients, highest power first (x^13 down to x^1, in x^2 steps).
+const ERF_NUMERATOR: [f32; 7] = [
+    -2.726_142_3e-10,
+    2.770_681_4e-8,
+    -2.101_024e-6,
+    -5.692_506_4e-5,
+    -7.349_906_3e-4,
+    -2.954_600_1e-3,
+    -1.609_603_3e-2,
+];
+
+/// Even denominator coefficients, highest power first (x^8 down to x^0).
+const ERF_DENOMINATOR: [f32; 5] = [
+    -1.456_607_2e-5,
+    -2.133_740_6e-4,
+    -1.682_827e-3,
+    -7.373_329_2e-3,
+    -1.426_473_9e-2,
+];
 
 /// Exact (erf) GELU in place, x Phi(x), as torch's `nn.GELU()` and Burn's `gelu`.
 pub fn gelu_inplace(values: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU supports AVX-512F (checked just above).
+        unsafe { avx512::gelu(values) };
+        return;
+    }
     values.iter_mut().for_each(|v| *v = gelu(*v));
 }
 
@@ -10,18 +50,154 @@ pub fn relu_inplace(values: &mut [f32]) {
     values.iter_mut().for_each(|v| *v = v.max(0.0));
 }
 
-/// Exact GELU of one value (placeholder scalar version through f64).
+/// Exact GELU of one value (the portable path: the vector path's steps, evaluated in f64 so that
+/// no FMA is needed for the accuracy).
 fn gelu(x: f32) -> f32 {
+    let a = x.abs() * FRAC_1_SQRT_2;
+    if a >= ERF_ONE {
+        return if x >= 0.0 { x } else { 0.0 };
+    }
+    let a = f64::from(a.min(ERF_CLAMP));
+    let a2 = a * a;
+    let horner = |coefficients: &[f32]| {
+        coefficients
+            .iter()
+            .fold(0.0, |acc, &c| acc * a2 + f64::from(c))
+    };
+    let erf = a * horner(&ERF_NUMERATOR) / horner(&ERF_DENOMINATOR);
     let x = f64::from(x);
-    (0.5 * x * (1.0 + erf(x / std::f64::consts::SQRT_2))) as f32
+    let xt = x * (0.5 - 0.5 * erf);
+    (if x >= 0.0 { x - xt } else { xt }) as f32
 }
 
-/// erf (placeholder: Abramowitz-Stegun 7.1.26, |error| < 1.5e-7).
-fn erf(x: f64) -> f64 {
-    let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
-    let poly = ((((1.061_405_429 * t - 1.453_152_027) * t + 1.421_413_741) * t - 0.284_496_736)
-        * t
-        + 0.254_829_592)
-        * t;
-    (1.0 - poly * (-x * x).exp()).copysign(x)
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    //! The AVX-512 GELU.
+
+    use super::{ERF_CLAMP, ERF_DENOMINATOR, ERF_NUMERATOR, ERF_ONE};
+    use core::arch::x86_64::*;
+    use std::f32::consts::FRAC_1_SQRT_2;
+
+    /// GELU of 16 lanes (the same steps as the portable `gelu`).
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub(crate) fn gelu16(x: __m512) -> __m512 {
+        let a = _mm512_mul_ps(_mm512_abs_ps(x), _mm512_set1_ps(FRAC_1_SQRT_2));
+        let z = _mm512_min_ps(a, _mm512_set1_ps(ERF_CLAMP));
+        let z2 = _mm512_mul_ps(z, z);
+        let p = ERF_NUMERATOR[1..]
+            .iter()
+            .fold(_mm512_set1_ps(ERF_NUMERATOR[0]), |acc, &c| {
+                _mm512_fmadd_ps(acc, z2, _mm512_set1_ps(c))
+            });
+        let q = ERF_DENOMINATOR[1..]
+            .iter()
+            .fold(_mm512_set1_ps(ERF_DENOMINATOR[0]), |acc, &c| {
+                _mm512_fmadd_ps(acc, z2, _mm512_set1_ps(c))
+            });
+        let erf = _mm512_div_ps(_mm512_mul_ps(z, p), q);
+        let half = _mm512_set1_ps(0.5);
+        let tail = _mm512_fnmadd_ps(half, erf, half);
+        let xt = _mm512_mul_ps(x, tail);
+        let positive = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(x, _mm512_setzero_ps());
+        let y = _mm512_mask_blend_ps(positive, xt, _mm512_sub_ps(x, xt));
+        let far = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(a, _mm512_set1_ps(ERF_ONE));
+        let relu = _mm512_maskz_mov_ps(positive, x);
+        _mm512_mask_blend_ps(far, y, relu)
+    }
+
+    /// GELU in place over a whole slice.
+    #[target_feature(enable = "avx512f")]
+    pub(crate) fn gelu(values: &mut [f32]) {
+        let mut chunks = values.chunks_exact_mut(16);
+        for chunk in &mut chunks {
+            // SAFETY: `chunk` holds exactly 16 f32s.
+            unsafe {
+                let x = _mm512_loadu_ps(chunk.as_ptr());
+                _mm512_storeu_ps(chunk.as_mut_ptr(), gelu16(x));
+            }
+        }
+        let tail = chunks.into_remainder();
+        if !tail.is_empty() {
+            let mask: __mmask16 = (1u16 << tail.len()) - 1;
+            // SAFETY: the mask enables only the `tail.len()` (< 16) lanes the slice holds.
+            unsafe {
+                let x = _mm512_maskz_loadu_ps(mask, tail.as_ptr());
+                _mm512_mask_storeu_ps(tail.as_mut_ptr(), mask, gelu16(x));
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// GELU in f64 through libm's erf.
+    fn reference(x: f32) -> f64 {
+        let x = f64::from(x);
+        0.5 * x * (1.0 + libm::erf(x / std::f64::consts::SQRT_2))
+    }
+
+    fn grid() -> Vec<f32> {
+        // Step 2^-12 over [-10, 10]: 81921 points, every binade of interest.
+        (-40_960..=40_960).map(|i| i as f32 / 4096.0).collect()
+    }
+
+    fn max_error(values: &[f32], got: &[f32]) -> f64 {
+        values
+            .iter()
+            .zip(got)
+            .map(|(&x, &y)| (f64::from(y) - reference(x)).abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn gelu_matches_f64_erf_on_a_dense_grid() {
+        let values = grid();
+        // The odd length exercises the masked tail of the vector path.
+        let mut got = values[..values.len() - 3].to_vec();
+        gelu_inplace(&mut got);
+        let error = max_error(&values, &got);
+        assert!(error <= 1e-6, "vector GELU max abs error {error}");
+    }
+
+    #[test]
+    fn portable_gelu_matches_f64_erf_on_a_dense_grid() {
+        let values = grid();
+        let got: Vec<f32> = values.iter().map(|&x| gelu(x)).collect();
+        let error = max_error(&values, &got);
+        assert!(error <= 1e-6, "portable GELU max abs error {error}");
+    }
+
+    #[test]
+    fn gelu_special_values() {
+        let mut v = vec![
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            0.0,
+            -0.0,
+            1e30,
+            -1e30,
+        ];
+        let portable: Vec<f32> = v.iter().map(|&x| gelu(x)).collect();
+        gelu_inplace(&mut v);
+        for got in [&v[..], &portable[..]] {
+            assert_eq!(got[0], f32::INFINITY);
+            assert_eq!(got[1], 0.0);
+            assert!(got[2].is_nan());
+            assert_eq!(got[3], 0.0);
+            assert_eq!(got[4], 0.0);
+            assert_eq!(got[5], 1e30);
+            assert_eq!(got[6], 0.0);
+        }
+    }
+
+    #[test]
+    fn relu_clamps_negatives() {
+        let mut v = vec![-1.0, 0.0, 2.5, -0.0];
+        relu_inplace(&mut v);
+        assert_eq!(v, [0.0, 0.0, 2.5, 0.0]);
+    }
 }

@@ -1,11 +1,13 @@
 //! Dense 2D convolution over channels-last (NHWC) buffers: im2col rows times a packed [`Linear`].
 //!
-//! PLACEHOLDER implementation; faster insides may replace it, never the API.
+//! The im2col copy moves whole in-image runs of `kw * Cin` values at once (one output row per
+//! rayon task); a 1x1, stride-1, unpadded convolution skips it and multiplies the input directly.
 
-use crate::depthwise::output_size;
+use crate::depthwise::{output_size, tap_range};
 use crate::error::{KernelError, check_weights};
 use crate::linear::{Epilogue, Linear};
 use crate::precision::Precision;
+use rayon::prelude::*;
 
 /// A convolution with zero padding, weights `[kh, kw, Cin, Cout]` (HWIO).
 #[derive(Debug, Clone)]
@@ -35,6 +37,12 @@ impl Conv2d {
         precision: Precision,
     ) -> Result<Self, KernelError> {
         let [kh, kw] = kernel;
+        if kh == 0 || kw == 0 || stride.contains(&0) {
+            return Err(KernelError::Geometry {
+                what: what.to_string(),
+                detail: format!("kernel {kernel:?} and stride {stride:?} must be positive"),
+            });
+        }
         check_weights(
             &format!("{what}.weight"),
             weight,
@@ -76,38 +84,204 @@ impl Conv2d {
         out: &mut Vec<f32>,
         epilogue: Epilogue,
     ) -> [usize; 2] {
+        self.forward_with(x, batch, height, width, out, epilogue, &mut Vec::new())
+    }
+
+    /// [`Conv2d::forward`] with the im2col rows kept in `cols` (reused across calls).
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward_with(
+        &self,
+        x: &[f32],
+        batch: usize,
+        height: usize,
+        width: usize,
+        out: &mut Vec<f32>,
+        epilogue: Epilogue,
+        cols: &mut Vec<f32>,
+    ) -> [usize; 2] {
         let c = self.inputs;
         assert_eq!(x.len(), batch * height * width * c, "Conv2d input length");
         let [oh, ow] = self.output_shape(height, width);
+        let m = batch * oh * ow;
+        // The product overwrites `out` (or adds to it, which then must already be this long).
+        out.resize(m * self.outputs(), 0.0);
+        if self.kernel == [1, 1] && self.stride == [1, 1] && self.padding == [0; 4] {
+            self.linear.forward(x, m, out, epilogue);
+            return [oh, ow];
+        }
+        let k = self.kernel[0] * self.kernel[1] * c;
+        // Every value is overwritten by `im2col_row`: no need to clear.
+        cols.resize(m * k, 0.0);
+        if m > 0 && k > 0 {
+            let image_len = height * width * c;
+            cols.par_chunks_mut(ow * k)
+                .enumerate()
+                .for_each(|(row, dst)| {
+                    let (b, oy) = (row / oh, row % oh);
+                    let image = &x[b * image_len..(b + 1) * image_len];
+                    self.im2col_row(image, height, width, oy, dst);
+                });
+        }
+        self.linear.forward(cols, m, out, epilogue);
+        [oh, ow]
+    }
+
+    /// The im2col rows `dst` `[ow, kh * kw * Cin]` of output row `oy` (zero where padded).
+    fn im2col_row(&self, image: &[f32], height: usize, width: usize, oy: usize, dst: &mut [f32]) {
+        let c = self.inputs;
         let [kh, kw] = self.kernel;
         let [sh, sw] = self.stride;
         let [top, left, _, _] = self.padding;
-        let k = kh * kw * c;
-        let mut cols = vec![0.0f32; batch * oh * ow * k];
+        let [ky_lo, ky_hi] = tap_range(oy * sh, top, kh, height);
+        for (ox, row) in dst.chunks_exact_mut(kh * kw * c).enumerate() {
+            let [kx_lo, kx_hi] = tap_range(ox * sw, left, kw, width);
+            for (ky, taps) in row.chunks_exact_mut(kw * c).enumerate() {
+                if !(ky_lo..ky_hi).contains(&ky) || kx_lo == kx_hi {
+                    taps.fill(0.0);
+                    continue;
+                }
+                let start = ((oy * sh + ky - top) * width + ox * sw + kx_lo - left) * c;
+                let run = (kx_hi - kx_lo) * c;
+                taps[..kx_lo * c].fill(0.0);
+                taps[kx_lo * c..kx_hi * c].copy_from_slice(&image[start..start + run]);
+                taps[kx_hi * c..].fill(0.0);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// A naive f64 NHWC convolution with HWIO weights.
+    #[allow(clippy::too_many_arguments)]
+    fn reference(
+        x: &[f32],
+        weight: &[f32],
+        bias: &[f32],
+        [batch, h, w, cin, cout]: [usize; 5],
+        [kh, kw]: [usize; 2],
+        [sh, sw]: [usize; 2],
+        [top, left, bottom, right]: [usize; 4],
+    ) -> Vec<f64> {
+        let oh = (h + top + bottom - kh) / sh + 1;
+        let ow = (w + left + right - kw) / sw + 1;
+        let mut out = Vec::new();
         for b in 0..batch {
             for oy in 0..oh {
                 for ox in 0..ow {
-                    let row = &mut cols[((b * oh + oy) * ow + ox) * k..][..k];
-                    for ky in 0..kh {
-                        let Some(iy) = (oy * sh + ky).checked_sub(top).filter(|&y| y < height)
-                        else {
-                            continue;
-                        };
-                        for kx in 0..kw {
-                            let Some(ix) = (ox * sw + kx).checked_sub(left).filter(|&x| x < width)
-                            else {
-                                continue;
-                            };
-                            let i = ((b * height + iy) * width + ix) * c;
-                            row[(ky * kw + kx) * c..][..c].copy_from_slice(&x[i..i + c]);
+                    for (co, &b0) in bias.iter().enumerate() {
+                        let mut acc = f64::from(b0);
+                        for ky in 0..kh {
+                            for kx in 0..kw {
+                                let iy = (oy * sh + ky) as isize - top as isize;
+                                let ix = (ox * sw + kx) as isize - left as isize;
+                                if iy < 0 || ix < 0 || iy >= h as isize || ix >= w as isize {
+                                    continue;
+                                }
+                                for ci in 0..cin {
+                                    let xi = ((b * h + iy as usize) * w + ix as usize) * cin + ci;
+                                    let wi = ((ky * kw + kx) * cin + ci) * cout + co;
+                                    acc += f64::from(x[xi]) * f64::from(weight[wi]);
+                                }
+                            }
                         }
+                        out.push(acc);
                     }
                 }
             }
         }
-        out.clear();
-        out.resize(batch * oh * ow * self.outputs(), 0.0);
-        self.linear.forward(&cols, batch * oh * ow, out, epilogue);
-        [oh, ow]
+        out
+    }
+
+    #[test]
+    fn matches_naive_loops() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        /// batch, h, w, cin, cout, kernel, stride, padding.
+        type Case = (usize, usize, usize, usize, usize, usize, usize, [usize; 4]);
+        let cases: [Case; 5] = [
+            (2, 16, 12, 3, 8, 4, 4, [0; 4]),
+            (1, 8, 8, 6, 10, 2, 2, [0; 4]),
+            (1, 9, 7, 5, 4, 3, 2, [1, 1, 1, 1]),
+            (1, 6, 5, 7, 3, 1, 1, [0; 4]),
+            (2, 7, 9, 4, 6, 3, 1, [0, 1, 2, 1]),
+        ];
+        for (batch, h, w, cin, cout, k, s, pad) in cases {
+            let x: Vec<f32> = (0..batch * h * w * cin)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let weight: Vec<f32> = (0..k * k * cin * cout)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let bias: Vec<f32> = (0..cout).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let conv = Conv2d::new(
+                "conv",
+                &weight,
+                Some(&bias),
+                cin,
+                cout,
+                [k, k],
+                [s, s],
+                pad,
+                Precision::F32,
+            )
+            .expect("valid weights");
+            let want = reference(
+                &x,
+                &weight,
+                &bias,
+                [batch, h, w, cin, cout],
+                [k, k],
+                [s, s],
+                pad,
+            );
+            let mut out = Vec::new();
+            conv.forward(&x, batch, h, w, &mut out, Epilogue::None);
+            let mut accumulated = vec![1.0; want.len()];
+            conv.forward(&x, batch, h, w, &mut accumulated, Epilogue::Accumulate);
+            assert_eq!(out.len(), want.len(), "case k{k} s{s} {pad:?}");
+            for ((got, acc), want) in out.iter().zip(&accumulated).zip(&want) {
+                let tolerance = 1e-4 * (1.0 + want.abs());
+                assert!(
+                    (f64::from(*got) - want).abs() <= tolerance,
+                    "k{k} s{s}: {got} vs {want}"
+                );
+                assert!(
+                    (f64::from(*acc) - want - 1.0).abs() <= tolerance,
+                    "accumulate k{k} s{s}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn rejects_bad_weights() {
+        let err = Conv2d::new(
+            "c",
+            &[0.0; 7],
+            None,
+            1,
+            2,
+            [2, 2],
+            [1, 1],
+            [0; 4],
+            Precision::F32,
+        );
+        assert!(matches!(err, Err(KernelError::WeightSize { .. })));
+        let err = Conv2d::new(
+            "c",
+            &[0.0; 8],
+            None,
+            1,
+            2,
+            [2, 2],
+            [0, 1],
+            [0; 4],
+            Precision::F32,
+        );
+        assert!(matches!(err, Err(KernelError::Geometry { .. })));
     }
 }

@@ -1,4 +1,4 @@
-//! Errors of kernel construction (wrong weight sizes); running a built kernel cannot fail.
+//! Errors of kernel construction (wrong weight sizes or geometry) and of a network's input.
 
 /// A kernel could not be built from the weights it was given.
 #[derive(Debug, thiserror::Error)]
@@ -22,6 +22,22 @@ pub enum KernelError {
         what: String,
         /// Index of the first bad value.
         index: usize,
+    },
+    /// Kernel sizes, strides or layer widths that do not fit together.
+    #[error("{what}: {detail}")]
+    Geometry {
+        /// Which layer.
+        what: String,
+        /// What is wrong, in words.
+        detail: String,
+    },
+    /// A network's input does not have the shape it needs.
+    #[error("{what}: {detail}")]
+    InputShape {
+        /// Which input.
+        what: String,
+        /// What was given and what was expected, in words.
+        detail: String,
     },
 }
 

@@ -10,10 +10,12 @@ pub mod convnext;
 pub mod depthwise;
 pub mod error;
 pub mod linear;
+pub mod norm;
 pub mod precision;
 
 pub use conv::Conv2d;
 pub use depthwise::DepthwiseConv2d;
 pub use error::KernelError;
 pub use linear::{Epilogue, Linear};
+pub use norm::LayerNorm;
 pub use precision::Precision;

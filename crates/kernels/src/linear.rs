@@ -1,11 +1,36 @@
 //! A Linear layer `y = x W + b` (W is `[K, N]`, Burn's layout) with its weights packed once.
 //!
-//! PLACEHOLDER implementation (f32 through `gemm` for every shape); the fast paths (GEMV for
-//! small M, AMX bf16) replace the insides, never the API.
+//! The weights are packed once (see `pack`): f32 transposed to `[N, K]` rows, bf16 in AMX's VNNI
+//! blocks.
+//! Few rows (`m` up to [`F32_GEMV_MAX_ROWS`], or bf16 below [`BF16_AMX_MIN_ROWS`]) run GEMV
+//! kernels that stream the weights once; many rows run `gemm` (f32) or AMX tiles (bf16).
+//! Every kernel applies bias and epilogue per output block it owns.
+
+mod amx;
+mod cpu;
+mod gemv;
+mod pack;
+
+use std::marker::PhantomData;
+
+use rayon::prelude::*;
 
 use crate::activation;
 use crate::error::{KernelError, check_weights};
 use crate::precision::Precision;
+use pack::{Transposed, Vnni, pad_rows};
+
+/// f32 layers use the GEMV kernel up to this many rows, `gemm` above (measured on Sapphire
+/// Rapids: `cargo bench -p egopat3d-kernels --bench kernels`).
+pub const F32_GEMV_MAX_ROWS: usize = 16;
+
+/// bf16 layers use AMX tiles from this many rows on (where the CPU has AMX), GEMV below.
+pub const BF16_AMX_MIN_ROWS: usize = 8;
+
+/// f32 layers with at most this many weights also keep `W [K, N]` for `gemm` (which runs up to
+/// twice as fast on it as on `W^T` for large K); larger ones (the MLP heads, run at few rows)
+/// keep `W^T` only, which `gemm` reads as a column-major right-hand side.
+pub const DENSE_COPY_MAX_VALUES: usize = 1 << 22;
 
 /// What happens to `x W + b` before it is stored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -20,13 +45,41 @@ pub enum Epilogue {
     Accumulate,
 }
 
+/// The inner kernel a forward call runs; [`Linear::forward`] picks one by rows and CPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernel {
+    /// f32 through the `gemm` crate (f32 layers only).
+    Gemm,
+    /// Dot-product GEMV with AVX-512 FMA (f32 weights, or bf16 weights widened to f32).
+    GemvAvx512,
+    /// The same GEMV in plain Rust (any CPU).
+    GemvPortable,
+    /// bf16 inputs and weights on AMX tiles with f32 accumulation (bf16 layers only).
+    Amx,
+}
+
+/// The packed weights, per precision.
+#[derive(Debug, Clone)]
+enum Weights {
+    /// f32 `W^T` (rows padded to 16 K values and to 8 rows) for the GEMV, and, for layers up to
+    /// [`DENSE_COPY_MAX_VALUES`], the `[K, N]` original too (`gemm` runs faster on it).
+    F32 {
+        /// `W^T`.
+        transposed: Transposed,
+        /// `W [K, N]` row-major.
+        dense: Option<Vec<f32>>,
+    },
+    /// bf16 VNNI blocks of 16 columns, padded to 32 K values and 32 columns (AMX tiles).
+    Bf16(Vnni),
+}
+
 /// A Linear layer with packed weights.
 #[derive(Debug, Clone)]
 pub struct Linear {
     k: usize,
     n: usize,
     precision: Precision,
-    weight: Vec<f32>,
+    weights: Weights,
     bias: Option<Vec<f32>>,
 }
 
@@ -49,11 +102,18 @@ impl Linear {
         if let Some(b) = bias {
             check_weights(&format!("{what}.bias"), b, n, &format!("[{n}]"))?;
         }
+        let weights = match precision {
+            Precision::F32 => Weights::F32 {
+                transposed: Transposed::new(weight, k, n),
+                dense: (weight.len() <= DENSE_COPY_MAX_VALUES).then(|| weight.to_vec()),
+            },
+            Precision::Bf16 => Weights::Bf16(Vnni::new(weight, k, n)),
+        };
         Ok(Self {
             k,
             n,
             precision,
-            weight: weight.to_vec(),
+            weights,
             bias: bias.map(<[f32]>::to_vec),
         })
     }
@@ -73,13 +133,108 @@ impl Linear {
         self.precision
     }
 
+    /// Whether [`Linear::forward_with`] can run `kernel` for this layer on this CPU.
+    pub fn supports(&self, kernel: Kernel) -> bool {
+        match kernel {
+            Kernel::Gemm => self.precision == Precision::F32,
+            Kernel::GemvAvx512 => cpu::has_avx512(),
+            Kernel::GemvPortable => true,
+            Kernel::Amx => self.precision == Precision::Bf16 && cpu::has_amx(),
+        }
+    }
+
+    /// The kernel [`Linear::forward`] runs for `m` rows.
+    pub fn kernel_for(&self, m: usize) -> Kernel {
+        let avx512 = cpu::has_avx512();
+        match self.precision {
+            Precision::F32 if m <= F32_GEMV_MAX_ROWS && avx512 => Kernel::GemvAvx512,
+            Precision::F32 => Kernel::Gemm,
+            Precision::Bf16 if m >= BF16_AMX_MIN_ROWS && cpu::has_amx() => Kernel::Amx,
+            Precision::Bf16 if avx512 => Kernel::GemvAvx512,
+            Precision::Bf16 => Kernel::GemvPortable,
+        }
+    }
+
     /// `out[m, N] (=|+=) epilogue(x[m, K] W + b)`; `x` and `out` row-major. Panics if the slices
     /// are not `m * K` and `m * N` long (a caller bug, never input-dependent).
     pub fn forward(&self, x: &[f32], m: usize, out: &mut [f32], epilogue: Epilogue) {
+        self.forward_with(self.kernel_for(m), x, m, out, epilogue);
+    }
+
+    /// [`Linear::forward`] through a chosen kernel (benchmarks, tests). Panics if the slice
+    /// lengths are wrong or `!self.supports(kernel)` (caller bugs).
+    pub fn forward_with(
+        &self,
+        kernel: Kernel,
+        x: &[f32],
+        m: usize,
+        out: &mut [f32],
+        epilogue: Epilogue,
+    ) {
         assert_eq!(x.len(), m * self.k, "Linear input length");
         assert_eq!(out.len(), m * self.n, "Linear output length");
+        assert!(
+            self.supports(kernel),
+            "Linear kernel {kernel:?} unsupported"
+        );
+        if m == 0 || self.n == 0 {
+            return;
+        }
+        let (k, n, bias) = (self.k, self.n, self.bias.as_deref());
+        let simd = kernel == Kernel::GemvAvx512;
+        let macs = m * k * n;
+        match (&self.weights, kernel) {
+            (Weights::F32 { transposed, dense }, Kernel::Gemm) => {
+                self.gemm(transposed, dense.as_deref(), x, m, out, epilogue)
+            }
+            (Weights::F32 { transposed: w, .. }, _) => gemv::forward(
+                n,
+                m,
+                macs,
+                gemv::F32_COLUMNS,
+                out,
+                bias,
+                epilogue,
+                |j0, width, acc| gemv::f32_columns(w, k, x, m, (j0, width), acc, simd),
+            ),
+            #[cfg(target_arch = "x86_64")]
+            (Weights::Bf16(w), Kernel::Amx) => amx::forward(w, k, n, x, m, out, bias, epilogue),
+            (Weights::Bf16(w), _) => {
+                let x_pad = pad_rows(x, m, k, w.k_pad, m, |v| v);
+                gemv::forward(
+                    n,
+                    m,
+                    macs,
+                    gemv::BF16_COLUMNS,
+                    out,
+                    bias,
+                    epilogue,
+                    |j0, width, acc| gemv::bf16_columns(w, &x_pad, m, (j0, width), acc, simd),
+                )
+            }
+        }
+    }
+
+    /// The f32 `gemm` path: `out (+)= x W` in place (on `dense` `W` where kept, else on `W^T`),
+    /// then bias and activation over row chunks.
+    fn gemm(
+        &self,
+        w: &Transposed,
+        dense: Option<&[f32]>,
+        x: &[f32],
+        m: usize,
+        out: &mut [f32],
+        epilogue: Epilogue,
+    ) {
         let accumulate = epilogue == Epilogue::Accumulate;
-        // SAFETY: the strides describe row-major buffers of exactly the asserted lengths.
+        let (rhs, rhs_cs, rhs_rs) = match dense {
+            Some(d) => (d.as_ptr(), 1, self.n as isize),
+            None => (w.data.as_ptr(), w.stride as isize, 1),
+        };
+        // SAFETY: dst is `out [m, n]` row-major and lhs `x [m, k]` row-major (lengths asserted by
+        // the caller); rhs element (kk, j) is `dense[kk * n + j]` (`k * n` long, checked at
+        // construction) or `W^T[j * stride + kk]`, inside `w.data` for kk < k <= stride and
+        // j < n <= rows.
         unsafe {
             gemm::gemm(
                 m,
@@ -92,9 +247,9 @@ impl Linear {
                 x.as_ptr(),
                 1,
                 self.k as isize,
-                self.weight.as_ptr(),
-                1,
-                self.n as isize,
+                rhs,
+                rhs_cs,
+                rhs_rs,
                 1.0,
                 1.0,
                 false,
@@ -103,16 +258,78 @@ impl Linear {
                 gemm::Parallelism::Rayon(0),
             );
         }
-        let bias = self.bias.as_deref();
-        if let Some(b) = bias {
-            for row in out.chunks_exact_mut(self.n) {
-                row.iter_mut().zip(b).for_each(|(y, b)| *y += b);
-            }
+        let activate = matches!(epilogue, Epilogue::Relu | Epilogue::Gelu);
+        if self.bias.is_none() && !activate {
+            return;
         }
-        match epilogue {
-            Epilogue::Relu => activation::relu_inplace(out),
-            Epilogue::Gelu => activation::gelu_inplace(out),
-            Epilogue::None | Epilogue::Accumulate => {}
+        let rows_per_chunk = 16_384usize.div_ceil(self.n).max(1);
+        out.par_chunks_mut(rows_per_chunk * self.n)
+            .for_each(|chunk| {
+                if let Some(b) = self.bias.as_deref() {
+                    for row in chunk.chunks_exact_mut(self.n) {
+                        row.iter_mut().zip(b).for_each(|(y, b)| *y += b);
+                    }
+                }
+                activate_inplace(chunk, epilogue);
+            });
+    }
+}
+
+/// ReLU / GELU in place for those epilogues; nothing for the others.
+fn activate_inplace(values: &mut [f32], epilogue: Epilogue) {
+    match epilogue {
+        Epilogue::Relu => activation::relu_inplace(values),
+        Epilogue::Gelu => activation::gelu_inplace(values),
+        Epilogue::None | Epilogue::Accumulate => {}
+    }
+}
+
+/// Stores one output row segment from the kernel's sums `acc` (overwritten as scratch):
+/// `out = epilogue(acc + bias)`, or `out += acc + bias` for [`Epilogue::Accumulate`].
+fn store(out: &mut [f32], acc: &mut [f32], bias: Option<&[f32]>, epilogue: Epilogue) {
+    if let Some(b) = bias {
+        acc.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+    }
+    if epilogue == Epilogue::Accumulate {
+        out.iter_mut().zip(acc.iter()).for_each(|(o, a)| *o += a);
+    } else {
+        activate_inplace(acc, epilogue);
+        out.copy_from_slice(acc);
+    }
+}
+
+/// `out [rows, n]` shared by parallel tasks that each write a disjoint set of row segments.
+struct OutRows<'a> {
+    ptr: *mut f32,
+    rows: usize,
+    n: usize,
+    _out: PhantomData<&'a mut [f32]>,
+}
+
+// SAFETY: `OutRows` only hands out segments through `segment`, whose callers guarantee that
+// concurrently live segments are disjoint; the buffer stays mutably borrowed for `'a`.
+unsafe impl Sync for OutRows<'_> {}
+
+impl<'a> OutRows<'a> {
+    /// Wraps `out`, `rows * n` long.
+    fn new(out: &'a mut [f32], rows: usize, n: usize) -> Self {
+        assert_eq!(out.len(), rows * n, "output rows");
+        Self {
+            ptr: out.as_mut_ptr(),
+            rows,
+            n,
+            _out: PhantomData,
         }
+    }
+
+    /// Row `r`, columns `j0 .. j0 + len`.
+    ///
+    /// # Safety
+    /// No other live segment may overlap this one.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn segment(&self, r: usize, j0: usize, len: usize) -> &mut [f32] {
+        assert!(r < self.rows && j0 + len <= self.n, "output segment");
+        // SAFETY: in bounds (asserted); exclusivity is the caller's guarantee.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(r * self.n + j0), len) }
     }
 }

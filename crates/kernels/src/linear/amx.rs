@@ -1,0 +1,195 @@
+//! bf16 products on Intel AMX tiles (`tdpbf16ps`, f32 accumulation), for many rows.
+//!
+//! The input rows are converted to bf16 per call (the A operand, 16 rows x 32 K per tile); the
+//! weights are packed once in VNNI blocks (the B operand, 32 K x 16 columns per tile, see `pack`).
+//! One micro-kernel call accumulates a 32 x 32 block of C in four tiles over all of K.
+
+#[cfg(target_arch = "x86_64")]
+use {
+    super::pack::{Vnni, bf16_bits, pad_rows},
+    super::{Epilogue, OutRows, store},
+    rayon::prelude::*,
+};
+
+/// K values per tile step (one tile row of bf16 holds 32).
+pub(super) const K_STEP: usize = 32;
+
+/// Output columns and input rows per micro-kernel call (two tiles of 16 each way).
+pub(super) const BLOCK: usize = 32;
+
+/// Rows (of A) and columns (of B) per tile.
+#[cfg(target_arch = "x86_64")]
+const TILE: usize = 16;
+
+/// `out = epilogue(x W + b)` with bf16 `x` and `W` on AMX tiles. The caller checked AMX is usable
+/// (`cpu::has_amx`).
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn forward(
+    w: &Vnni,
+    k: usize,
+    n: usize,
+    x: &[f32],
+    m: usize,
+    out: &mut [f32],
+    bias: Option<&[f32]>,
+    epilogue: Epilogue,
+) {
+    let kp = w.k_pad;
+    let m_blocks = m.div_ceil(BLOCK);
+    let n_blocks = n.div_ceil(BLOCK);
+    let a = pad_rows(x, m, k, kp, m_blocks * BLOCK, bf16_bits);
+
+    // Rectangles of up to 4 x 8 micro-blocks (128 rows x 256 columns), split until every thread
+    // has several.
+    let (mut mc, mut nc) = (m_blocks.min(4), n_blocks.min(8));
+    let want = rayon::current_num_threads() * 4;
+    while m_blocks.div_ceil(mc) * n_blocks.div_ceil(nc) < want && (mc > 1 || nc > 1) {
+        if nc >= mc {
+            nc = nc.div_ceil(2)
+        } else {
+            mc = mc.div_ceil(2)
+        }
+    }
+    let (m_tasks, n_tasks) = (m_blocks.div_ceil(mc), n_blocks.div_ceil(nc));
+    let out = OutRows::new(out, m, n);
+    let run = |task: usize| {
+        let (mt, nt) = (task / n_tasks, task % n_tasks);
+        let mbs = mt * mc..((mt + 1) * mc).min(m_blocks);
+        let mut c = vec![0.0f32; mbs.len() * BLOCK * BLOCK];
+        for nb in nt * nc..((nt + 1) * nc).min(n_blocks) {
+            let j0 = nb * BLOCK;
+            let cols = (n - j0).min(BLOCK);
+            let b = w.blocks(nb * BLOCK / TILE, BLOCK / TILE);
+            // Tiles are configured, used and released with no other code in between (so a
+            // rayon task stolen by this thread elsewhere can never see or release them).
+            // SAFETY: AMX is usable (caller); the config is a valid palette-1 configuration.
+            unsafe { TileConfig::new().load() };
+            for (mb, c_block) in mbs.clone().zip(c.chunks_exact_mut(BLOCK * BLOCK)) {
+                let a_block = &a[mb * BLOCK * kp..(mb + 1) * BLOCK * kp];
+                // SAFETY: tiles are configured on this thread; the operands' lengths are what
+                // `micro` asserts.
+                unsafe { micro(a_block, b, kp, c_block) };
+            }
+            // SAFETY: releases this thread's tile state, configured just above.
+            unsafe { std::arch::asm!("tilerelease", options(nostack, nomem)) };
+            for (mb, c_block) in mbs.clone().zip(c.chunks_exact_mut(BLOCK * BLOCK)) {
+                let i0 = mb * BLOCK;
+                for (i, c_row) in c_block.chunks_exact_mut(BLOCK).take(m - i0).enumerate() {
+                    // SAFETY: tasks own disjoint rectangles of (row, column) blocks.
+                    let out_row = unsafe { out.segment(i0 + i, j0, cols) };
+                    store(
+                        out_row,
+                        &mut c_row[..cols],
+                        bias.map(|b| &b[j0..j0 + cols]),
+                        epilogue,
+                    );
+                }
+            }
+        }
+    };
+    (0..m_tasks * n_tasks).into_par_iter().for_each(run);
+}
+
+/// An AMX tile configuration (palette 1): all eight tiles 16 rows x 64 bytes.
+#[cfg(target_arch = "x86_64")]
+#[repr(C, align(64))]
+struct TileConfig {
+    palette: u8,
+    start_row: u8,
+    reserved: [u8; 14],
+    bytes_per_row: [u16; 16],
+    rows: [u8; 16],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl TileConfig {
+    /// Eight 16 x 64-byte tiles: C in tmm0-3, A in tmm4-5, B in tmm6-7.
+    fn new() -> Self {
+        let mut config = Self {
+            palette: 1,
+            start_row: 0,
+            reserved: [0; 14],
+            bytes_per_row: [0; 16],
+            rows: [0; 16],
+        };
+        config.bytes_per_row[..8].fill(64);
+        config.rows[..8].fill(16);
+        config
+    }
+
+    /// `ldtilecfg` on the calling thread.
+    ///
+    /// # Safety
+    /// The CPU has AMX-TILE and the process has tile data permission.
+    unsafe fn load(&self) {
+        // SAFETY: `self` is a 64-byte configuration block (caller: AMX usable).
+        unsafe {
+            std::arch::asm!(
+                "ldtilecfg [{cfg}]",
+                cfg = in(reg) self as *const Self,
+                options(nostack, readonly),
+            );
+        }
+    }
+}
+
+/// `c [32][32] = a . b` over all of K: `a` is 32 bf16 input rows of `kp`, `b` two VNNI blocks
+/// (32 columns); `c[i * 32 + j]` is output column j of input row i.
+///
+/// # Safety
+/// Tiles configured by [`TileConfig::load`] on this thread (lengths are asserted);
+/// `kp` a positive multiple of 32.
+#[cfg(target_arch = "x86_64")]
+unsafe fn micro(a: &[u16], b: &[u16], kp: usize, c: &mut [f32]) {
+    assert!(a.len() == BLOCK * kp && b.len() == BLOCK * kp && c.len() == BLOCK * BLOCK);
+    debug_assert!(kp.is_multiple_of(K_STEP) && kp > 0);
+    let lda = kp * 2;
+    let a0 = a.as_ptr();
+    let b0 = b.as_ptr();
+    // SAFETY: every tile load reads 16 rows of 64 bytes: A rows at `lda` strides from a0 (a1: 16
+    // rows on), advancing 64 bytes per step within the `kp` row; B at 64-byte strides, 1024
+    // bytes (16 K pairs) per step within one VNNI block of `16 * kp` values (b1: the second). The four
+    // stores write 16 rows of 64 bytes at 128-byte strides, inside the 4 KiB `c`.
+    unsafe {
+        let a1 = a0.add(TILE * kp);
+        let b1 = b0.add(TILE * kp);
+        let c1 = c.as_mut_ptr().add(TILE * BLOCK);
+        std::arch::asm!(
+            "tilezero tmm0",
+            "tilezero tmm1",
+            "tilezero tmm2",
+            "tilezero tmm3",
+            "2:",
+            "tileloadd tmm4, [{a0} + {lda}*1]",
+            "tileloadd tmm5, [{a1} + {lda}*1]",
+            "tileloadd tmm6, [{b0} + {s64}*1]",
+            "tileloadd tmm7, [{b1} + {s64}*1]",
+            "tdpbf16ps tmm0, tmm4, tmm6",
+            "tdpbf16ps tmm1, tmm4, tmm7",
+            "tdpbf16ps tmm2, tmm5, tmm6",
+            "tdpbf16ps tmm3, tmm5, tmm7",
+            "add {a0}, 64",
+            "add {a1}, 64",
+            "add {b0}, 1024",
+            "add {b1}, 1024",
+            "dec {steps}",
+            "jnz 2b",
+            "tilestored [{c0} + {ldc}*1], tmm0",
+            "tilestored [{c0} + {ldc}*1 + 64], tmm1",
+            "tilestored [{c1} + {ldc}*1], tmm2",
+            "tilestored [{c1} + {ldc}*1 + 64], tmm3",
+            a0 = inout(reg) a0 => _,
+            a1 = inout(reg) a1 => _,
+            b0 = inout(reg) b0 => _,
+            b1 = inout(reg) b1 => _,
+            steps = inout(reg) kp / K_STEP => _,
+            lda = in(reg) lda,
+            s64 = in(reg) 64usize,
+            c0 = in(reg) c.as_mut_ptr(),
+            c1 = in(reg) c1,
+            ldc = in(reg) BLOCK * 4,
+            options(nostack),
+        );
+    }
+}

@@ -1,0 +1,56 @@
+//! Which instruction sets the Linear kernels may use on this CPU (detected once per process).
+
+use std::sync::OnceLock;
+
+/// AVX-512 F (the GEMV kernels' FMA and widening instructions).
+pub(super) fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// AMX-TILE and AMX-BF16 are present and Linux granted this process the tile data state.
+pub(super) fn has_amx() -> bool {
+    static AMX: OnceLock<bool> = OnceLock::new();
+    *AMX.get_or_init(detect_amx)
+}
+
+/// `arch_prctl` request for permission to use an extended state component.
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+const ARCH_REQ_XCOMP_PERM: libc::c_long = 0x1023;
+
+/// The XSAVE component number of AMX tile data.
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+const XFEATURE_XTILEDATA: libc::c_long = 18;
+
+/// CPUID leaf 7 EDX bits: AMX-BF16 (22) and AMX-TILE (24).
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+fn detect_amx() -> bool {
+    let leaf7 = std::arch::x86_64::__cpuid_count(7, 0);
+    let amx_bf16 = leaf7.edx & (1 << 22) != 0;
+    let amx_tile = leaf7.edx & (1 << 24) != 0;
+    if !(amx_bf16 && amx_tile && has_avx512()) {
+        return false;
+    }
+    // SAFETY: ARCH_REQ_XCOMP_PERM only reads its two integer arguments; the permission it grants
+    // is process-wide (tile configuration itself is per thread and set by every kernel call).
+    let granted = unsafe {
+        libc::syscall(
+            libc::SYS_arch_prctl,
+            ARCH_REQ_XCOMP_PERM,
+            XFEATURE_XTILEDATA,
+        )
+    };
+    granted == 0
+}
+
+/// AMX is only used on x86-64 Linux (the permission request is a Linux system call).
+#[cfg(not(all(target_arch = "x86_64", target_os = "linux")))]
+fn detect_amx() -> bool {
+    false
+}

@@ -1,0 +1,134 @@
+//! Weight packing, done once per layer. f32: `W [K, N]` (Burn's layout) transposed into padded
+//! `[N, K]` rows, so one output column's weights are contiguous (the dot-product GEMV streams
+//! them; `gemm` reads them as a column-major right-hand side). bf16: AMX's VNNI layout in blocks
+//! of 16 output columns, `[N / 16][K / 2][16][2]` (pairs of K rows interleaved), which is both
+//! the AMX B operand and a contiguous stream for the bf16 GEMV.
+
+use rayon::prelude::*;
+
+/// f32 `W^T`: each of `rows >= n` rows is `stride >= k` values long; padding is zero.
+#[derive(Debug, Clone)]
+pub(super) struct Transposed {
+    /// Row `j` (output column `j`) starts at `j * stride`.
+    pub data: Vec<f32>,
+    /// Values per row (K rounded up to 16).
+    pub stride: usize,
+    /// Rows (N rounded up to [`super::gemv::F32_COLUMNS`]).
+    pub rows: usize,
+}
+
+impl Transposed {
+    /// Transposes row-major `weight [k, n]` (16 columns at a time, so reads stay contiguous).
+    pub fn new(weight: &[f32], k: usize, n: usize) -> Self {
+        let stride = round_up(k, 16);
+        let rows = round_up(n, super::gemv::F32_COLUMNS);
+        let mut data = vec![0.0; stride * rows];
+        for j0 in (0..n).step_by(16) {
+            let cols = (n - j0).min(16);
+            for kk in 0..k {
+                let src = &weight[kk * n + j0..][..cols];
+                for (c, &w) in src.iter().enumerate() {
+                    data[(j0 + c) * stride + kk] = w;
+                }
+            }
+        }
+        Self { data, stride, rows }
+    }
+}
+
+/// Output columns per VNNI block (one AMX B tile's width, one zmm of f32).
+pub(super) const VNNI_COLUMNS: usize = 16;
+
+/// bf16 weights (bit patterns) in VNNI blocks; padding is zero.
+#[derive(Debug, Clone)]
+pub(super) struct Vnni {
+    /// Block `b` (columns `16 b ..`) starts at `b * 16 * k_pad`; within it K pair `p` is the 32
+    /// values at `32 p`: `W[2p][j], W[2p + 1][j]` for its 16 columns `j`.
+    pub data: Vec<u16>,
+    /// K rounded up to [`super::amx::K_STEP`].
+    pub k_pad: usize,
+}
+
+impl Vnni {
+    /// Packs row-major `weight [k, n]`, rounding to bf16; N is padded to [`super::amx::BLOCK`].
+    pub fn new(weight: &[f32], k: usize, n: usize) -> Self {
+        let k_pad = round_up(k, super::amx::K_STEP);
+        let blocks = round_up(n, super::amx::BLOCK) / VNNI_COLUMNS;
+        let mut data = vec![0u16; blocks * VNNI_COLUMNS * k_pad];
+        // In output order: block b, K pair p, column j, then the pair's two K rows.
+        let used = n.div_ceil(VNNI_COLUMNS);
+        for (b, block) in data
+            .chunks_exact_mut(VNNI_COLUMNS * k_pad)
+            .take(used)
+            .enumerate()
+        {
+            let j0 = b * VNNI_COLUMNS;
+            let cols = (n - j0).min(VNNI_COLUMNS);
+            for (kk, w_row) in weight.chunks_exact(n.max(1)).take(k).enumerate() {
+                let pair = &mut block[(kk / 2) * 2 * VNNI_COLUMNS..][..2 * VNNI_COLUMNS];
+                for (c, &w) in w_row[j0..j0 + cols].iter().enumerate() {
+                    pair[2 * c + kk % 2] = bf16_bits(w);
+                }
+            }
+        }
+        Self { data, k_pad }
+    }
+
+    /// The values of blocks `b0 .. b0 + count`.
+    pub fn blocks(&self, b0: usize, count: usize) -> &[u16] {
+        let len = VNNI_COLUMNS * self.k_pad;
+        &self.data[b0 * len..(b0 + count) * len]
+    }
+}
+
+/// `value` rounded up to a positive multiple of `step`.
+pub(super) fn round_up(value: usize, step: usize) -> usize {
+    value.div_ceil(step).max(1) * step
+}
+
+/// `x [m, k]` copied into rows of `k_pad` values (zero padded) and `rows >= m` rows, converted by
+/// `convert` (the GEMV's f32 copy, AMX's bf16 rows); in parallel for large inputs.
+pub(super) fn pad_rows<T: Copy + Default + Send>(
+    x: &[f32],
+    m: usize,
+    k: usize,
+    k_pad: usize,
+    rows: usize,
+    convert: impl Fn(f32) -> T + Sync,
+) -> Vec<T> {
+    const CHUNK_ROWS: usize = 64;
+    let mut padded = vec![T::default(); rows * k_pad];
+    let copy = |(dst, src): (&mut [T], &[f32])| {
+        for (d_row, s_row) in dst.chunks_exact_mut(k_pad).zip(src.chunks_exact(k.max(1))) {
+            d_row
+                .iter_mut()
+                .zip(s_row)
+                .for_each(|(d, &s)| *d = convert(s));
+        }
+    };
+    let src = &x[..m * k];
+    if m * k < 1 << 16 {
+        copy((&mut padded, src));
+    } else {
+        padded
+            .par_chunks_mut(CHUNK_ROWS * k_pad)
+            .zip(src.par_chunks(CHUNK_ROWS * k))
+            .for_each(copy);
+    }
+    padded
+}
+
+/// f32 -> bf16 bits, rounding to nearest even (NaN stays a quiet NaN); branch-free so loops over
+/// it vectorize.
+#[inline(always)]
+pub(super) fn bf16_bits(x: f32) -> u16 {
+    let bits = x.to_bits();
+    let rounded = bits.wrapping_add(0x7fff + ((bits >> 16) & 1)) >> 16;
+    if x.is_nan() { 0x7fc0 } else { rounded as u16 }
+}
+
+/// bf16 bits -> f32 (exact).
+#[inline(always)]
+pub(super) fn bf16_value(bits: u16) -> f32 {
+    f32::from_bits(u32::from(bits) << 16)
+}

@@ -1,0 +1,248 @@
+//! `Linear` against an f64 triple-loop reference, through every kernel this CPU runs (forced with
+//! `forward_with`), every epilogue and shapes that are not multiples of any block or tile size.
+
+use egopat3d_kernels::linear::{
+    BF16_AMX_MIN_ROWS, DENSE_COPY_MAX_VALUES, F32_GEMV_MAX_ROWS, Kernel,
+};
+use egopat3d_kernels::{Epilogue, KernelError, Linear, Precision};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const KERNELS: [Kernel; 4] = [
+    Kernel::Gemm,
+    Kernel::GemvAvx512,
+    Kernel::GemvPortable,
+    Kernel::Amx,
+];
+
+const EPILOGUES: [Epilogue; 4] = [
+    Epilogue::None,
+    Epilogue::Relu,
+    Epilogue::Gelu,
+    Epilogue::Accumulate,
+];
+
+/// (m, k, n): odd sizes, a K of 42 as the model's first MLP, one GEMV and one AMX case big enough
+/// to be split over threads, K = 0 (bias only).
+const SHAPES: [(usize, usize, usize); 9] = [
+    (1, 42, 5),
+    (3, 42, 5),
+    (1, 1, 1),
+    (5, 300, 70),
+    (17, 100, 37),
+    (33, 64, 40),
+    (3, 700, 1000),
+    (100, 96, 390),
+    (4, 0, 3),
+];
+
+fn random(rng: &mut ChaCha8Rng, len: usize) -> Vec<f32> {
+    (0..len).map(|_| rng.random_range(-1.0f32..1.0)).collect()
+}
+
+/// bf16 rounding (round to nearest even) by the `half` crate, independent of the kernels'.
+fn bf16(values: &[f32]) -> Vec<f32> {
+    values
+        .iter()
+        .map(|&v| half::bf16::from_f32(v).to_f32())
+        .collect()
+}
+
+/// erf by its Maclaurin series (exact to ~1e-12 for |x| <= 5) and 1 beyond.
+fn erf(x: f64) -> f64 {
+    if x.abs() > 5.0 {
+        return x.signum();
+    }
+    let (mut term, mut sum, mut n) = (x, x, 0.0);
+    while term.abs() > 1e-17 {
+        n += 1.0;
+        term *= -x * x / n;
+        sum += term / (2.0 * n + 1.0);
+    }
+    sum * 2.0 / std::f64::consts::PI.sqrt()
+}
+
+/// f64 `epilogue(x W + b)` and, per element, `sum |x w| + |b|` (the scale rounding errors grow
+/// with); `out0` is what `out` holds before an accumulating call.
+#[allow(clippy::too_many_arguments)]
+fn reference(
+    x: &[f32],
+    w: &[f32],
+    b: &[f32],
+    out0: &[f32],
+    m: usize,
+    k: usize,
+    n: usize,
+    epilogue: Epilogue,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut value = vec![0.0; m * n];
+    let mut scale = vec![0.0; m * n];
+    for r in 0..m {
+        for j in 0..n {
+            let (mut s, mut a) = (f64::from(b[j]), f64::from(b[j]).abs());
+            for kk in 0..k {
+                let p = f64::from(x[r * k + kk]) * f64::from(w[kk * n + j]);
+                s += p;
+                a += p.abs();
+            }
+            let o = f64::from(out0[r * n + j]);
+            value[r * n + j] = match epilogue {
+                Epilogue::None => s,
+                Epilogue::Relu => s.max(0.0),
+                Epilogue::Gelu => 0.5 * s * (1.0 + erf(s / std::f64::consts::SQRT_2)),
+                Epilogue::Accumulate => o + s,
+            };
+            scale[r * n + j] = a + if epilogue == Epilogue::Accumulate {
+                o.abs()
+            } else {
+                0.0
+            };
+        }
+    }
+    (value, scale)
+}
+
+/// Asserts `|got - want| <= tol * (scale + 1e-3)` everywhere.
+fn assert_close(got: &[f32], want: &[f64], scale: &[f64], tol: f64, what: &str) {
+    for (i, ((&g, &w), &s)) in got.iter().zip(want).zip(scale).enumerate() {
+        let err = (f64::from(g) - w).abs();
+        assert!(
+            err <= tol * (s + 1e-3),
+            "{what}: element {i}: got {g}, want {w} (scale {s}, error {err:e})"
+        );
+    }
+}
+
+/// Whether /proc/cpuinfo lists the AVX-512 F / AMX flags (independent of the kernels' detection).
+fn cpu_flag(flag: &str) -> bool {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .map(|info| {
+            info.lines()
+                .filter(|l| l.starts_with("flags"))
+                .any(|l| l.split_whitespace().any(|f| f == flag))
+        })
+        .unwrap_or(false)
+}
+
+#[test]
+fn every_kernel_matches_the_f64_reference() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut ran = std::collections::BTreeSet::new();
+    for &(m, k, n) in &SHAPES {
+        let x = random(&mut rng, m * k);
+        let w = random(&mut rng, k * n);
+        let b = random(&mut rng, n);
+        let out0 = random(&mut rng, m * n);
+        let (xr, wr) = (bf16(&x), bf16(&w));
+        for precision in [Precision::F32, Precision::Bf16] {
+            let linear = Linear::new("test", &w, Some(&b), k, n, precision).expect("valid");
+            for kernel in KERNELS.into_iter().filter(|&kn| linear.supports(kn)) {
+                ran.insert(format!("{precision:?}/{kernel:?}"));
+                for epilogue in EPILOGUES {
+                    let what = format!("{precision:?} {kernel:?} {epilogue:?} m{m} k{k} n{n}");
+                    let mut out = out0.clone();
+                    linear.forward_with(kernel, &x, m, &mut out, epilogue);
+                    // What the kernel multiplies: bf16 weights, and bf16 inputs on AMX tiles.
+                    let (xk, wk): (&[f32], &[f32]) = match (precision, kernel) {
+                        (Precision::F32, _) => (&x, &w),
+                        (Precision::Bf16, Kernel::Amx) => (&xr, &wr),
+                        (Precision::Bf16, _) => (&x, &wr),
+                    };
+                    let (want, scale) = reference(xk, wk, &b, &out0, m, k, n, epilogue);
+                    assert_close(&out, &want, &scale, 2e-6, &what);
+                    // bf16 stays within bf16 rounding of the exact f32 product.
+                    let (exact, scale) = reference(&x, &w, &b, &out0, m, k, n, epilogue);
+                    assert_close(&out, &exact, &scale, 1e-2, &what);
+                }
+            }
+        }
+    }
+    let mut expected = vec!["Bf16/GemvPortable", "F32/Gemm", "F32/GemvPortable"];
+    if cpu_flag("avx512f") {
+        expected.extend(["Bf16/GemvAvx512", "F32/GemvAvx512"]);
+    }
+    if cpu_flag("avx512f") && cpu_flag("amx_tile") && cpu_flag("amx_bf16") {
+        expected.push("Bf16/Amx");
+    }
+    for path in expected {
+        assert!(ran.contains(path), "{path} did not run (ran {ran:?})");
+    }
+}
+
+#[test]
+fn gemm_reads_large_layers_transposed() {
+    // Above DENSE_COPY_MAX_VALUES f32 layers keep W^T only; gemm then reads it column-major.
+    let (m, k, n) = (3, 2048, DENSE_COPY_MAX_VALUES / 2048 + 1);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let x = random(&mut rng, m * k);
+    let w = random(&mut rng, k * n);
+    let b = random(&mut rng, n);
+    let out0 = random(&mut rng, m * n);
+    let linear = Linear::new("big", &w, Some(&b), k, n, Precision::F32).expect("valid");
+    for epilogue in [Epilogue::Relu, Epilogue::Accumulate] {
+        let mut out = out0.clone();
+        linear.forward_with(Kernel::Gemm, &x, m, &mut out, epilogue);
+        let (want, scale) = reference(&x, &w, &b, &out0, m, k, n, epilogue);
+        assert_close(&out, &want, &scale, 2e-6, &format!("big gemm {epilogue:?}"));
+    }
+}
+
+#[test]
+fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
+    let w = vec![0.5f32; 64 * 48];
+    let f32_layer = Linear::new("f", &w, None, 64, 48, Precision::F32).expect("valid");
+    let bf16_layer = Linear::new("b", &w, None, 64, 48, Precision::Bf16).expect("valid");
+    assert_eq!(f32_layer.kernel_for(F32_GEMV_MAX_ROWS + 1), Kernel::Gemm);
+    if cpu_flag("avx512f") {
+        assert_eq!(f32_layer.kernel_for(1), Kernel::GemvAvx512);
+        assert_eq!(bf16_layer.kernel_for(1), Kernel::GemvAvx512);
+    }
+    let amx = cpu_flag("amx_tile") && cpu_flag("amx_bf16") && cpu_flag("avx512f");
+    assert_eq!(
+        bf16_layer.kernel_for(BF16_AMX_MIN_ROWS) == Kernel::Amx,
+        amx,
+        "AMX use vs /proc/cpuinfo"
+    );
+    assert!(!bf16_layer.supports(Kernel::Gemm));
+    assert!(!f32_layer.supports(Kernel::Amx));
+    // The chosen kernel gives the reference result: 64 * 0.5 * 1 = 32 per output.
+    let x = vec![1.0f32; BF16_AMX_MIN_ROWS * 64];
+    let mut out = vec![0.0f32; BF16_AMX_MIN_ROWS * 48];
+    bf16_layer.forward(&x, BF16_AMX_MIN_ROWS, &mut out, Epilogue::None);
+    assert!(out.iter().all(|&v| v == 32.0), "{out:?}");
+}
+
+#[test]
+fn bad_weights_are_errors() {
+    let w = vec![0.1f32; 6];
+    match Linear::new("fc", &w[..5], None, 2, 3, Precision::F32) {
+        Err(KernelError::WeightSize {
+            what,
+            got: 5,
+            expected: 6,
+            ..
+        }) => assert_eq!(what, "fc.weight"),
+        other => panic!("wrong weight length accepted: {other:?}"),
+    }
+    match Linear::new("fc", &w, Some(&[0.0; 2]), 2, 3, Precision::Bf16) {
+        Err(KernelError::WeightSize { what, .. }) => assert_eq!(what, "fc.bias"),
+        other => panic!("wrong bias length accepted: {other:?}"),
+    }
+    let mut nan = w.clone();
+    nan[4] = f32::NAN;
+    match Linear::new("fc", &nan, None, 2, 3, Precision::Bf16) {
+        Err(KernelError::NonFinite { what, index: 4 }) => assert_eq!(what, "fc.weight"),
+        other => panic!("NaN weight accepted: {other:?}"),
+    }
+    match Linear::new(
+        "fc",
+        &w,
+        Some(&[0.0, f32::INFINITY, 0.0]),
+        2,
+        3,
+        Precision::F32,
+    ) {
+        Err(KernelError::NonFinite { what, index: 1 }) => assert_eq!(what, "fc.bias"),
+        other => panic!("infinite bias accepted: {other:?}"),
+    }
+}
