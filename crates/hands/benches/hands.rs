@@ -1,8 +1,11 @@
-//! Speed of the hand stage on this CPU, one thread: the palm and landmark models alone, and the
-//! whole graph per frame (static = palm + landmark, tracking = landmark only once a hand is held),
-//! on 30 shifted 480x480 crops of zidane.jpg. When a Python venv with mediapipe 0.10.21 is given
-//! ($EGOPAT3D_MEDIAPIPE_VENV, default .cache/mediapipe-venv if present), mp.solutions.hands runs on
-//! the same frames, pinned to one core, and its figures are printed alongside.
+//! Speed of the hand stage on this CPU: the palm and landmark models alone, and the whole graph per
+//! frame (static = palm + landmark, tracking = landmark only once a hand is held), on 30 shifted
+//! 480x480 crops of zidane.jpg, for each engine: native on 1 thread, native on rayon's global pool,
+//! tract (1 thread). When a Python venv with mediapipe 0.10.21 is given ($EGOPAT3D_MEDIAPIPE_VENV,
+//! default .cache/mediapipe-venv if present), mp.solutions.hands runs on the same frames, pinned to
+//! one core, and its figures are printed alongside. The models alone are timed in Python too when
+//! ai-edge-litert (the XNNPACK interpreter MediaPipe uses) is installed in $EGOPAT3D_LITERT
+//! (default .cache/litert: `python -m pip install --no-deps --target .cache/litert ai-edge-litert`).
 //!
 //!     cargo bench -p egopat3d-hands --bench hands
 
@@ -13,7 +16,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use egopat3d_hands::{Complexity, Hands, HandsOptions, Network, load_rgb, model_files};
+use egopat3d_hands::{
+    Complexity, Engine, EngineOptions, Hands, HandsOptions, Network, load_rgb, model_files,
+};
 use image::RgbImage;
 
 const FRAMES: u32 = 30;
@@ -31,8 +36,39 @@ fn frames(photo: &Path) -> Vec<RgbImage> {
         .collect()
 }
 
-fn time_model(path: &Path, kind: &'static str, shape: [usize; 4], outs: &[usize]) -> f64 {
-    let mut net = Network::load(path, kind, shape, outs).expect("model");
+/// The engines compared, with their labels.
+const ENGINES: [(&str, EngineOptions); 3] = [
+    (
+        "native 1 thread",
+        EngineOptions {
+            engine: Engine::Native,
+            threads: 1,
+        },
+    ),
+    (
+        "native pool",
+        EngineOptions {
+            engine: Engine::Native,
+            threads: 0,
+        },
+    ),
+    (
+        "tract",
+        EngineOptions {
+            engine: Engine::Tract,
+            threads: 1,
+        },
+    ),
+];
+
+fn time_model(
+    path: &Path,
+    kind: &'static str,
+    shape: [usize; 4],
+    outs: &[usize],
+    engine: EngineOptions,
+) -> f64 {
+    let mut net = Network::load_with(path, kind, shape, outs, engine).expect("model");
     let input: Vec<f32> = (0..shape.iter().product::<usize>())
         .map(|i| (i % 255) as f32 / 255.0)
         .collect();
@@ -53,14 +89,15 @@ fn time_graph(
     complexity: Complexity,
     static_image_mode: bool,
     frames: &[RgbImage],
+    engine: EngineOptions,
 ) -> (f64, usize) {
     let options = HandsOptions {
         static_image_mode,
         model_complexity: complexity,
         ..Default::default()
     };
-    let mut hands =
-        Hands::new(&model_files(models, complexity).expect("models"), options).expect("load");
+    let files = model_files(models, complexity).expect("models");
+    let mut hands = Hands::with_engine(&files, options, engine).expect("load");
     let mut times = Vec::new();
     let mut found = 0;
     for _ in 0..ROUNDS {
@@ -92,6 +129,31 @@ for c in (1, 0):
 print(json.dumps(out))
 "#;
 
+const LITERT: &str = r#"
+import sys, time, json, statistics, numpy as np
+sys.path.insert(0, sys.argv[1])
+from ai_edge_litert.interpreter import Interpreter
+out = {}
+for path in sys.argv[2:]:
+    it = Interpreter(model_path=path, num_threads=1)
+    it.allocate_tensors()
+    d = it.get_input_details()[0]
+    x = (np.arange(np.prod(d["shape"])) % 255 / 255.0).astype(np.float32).reshape(d["shape"])
+    it.set_tensor(d["index"], x); it.invoke()
+    times = []
+    for _ in range(20):
+        t = time.perf_counter(); it.set_tensor(d["index"], x); it.invoke(); times.append((time.perf_counter() - t) * 1e3)
+    out[path] = statistics.median(times)
+print(json.dumps(out))
+"#;
+
+fn litert_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("EGOPAT3D_LITERT")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| common::repo().join(".cache/litert"));
+    dir.join("ai_edge_litert").exists().then_some(dir)
+}
+
 fn python_venv() -> Option<PathBuf> {
     let venv = std::env::var_os("EGOPAT3D_MEDIAPIPE_VENV")
         .map(PathBuf::from)
@@ -99,11 +161,8 @@ fn python_venv() -> Option<PathBuf> {
     venv.join("bin/python").exists().then_some(venv)
 }
 
-fn run_python(venv: &Path, frames: &[RgbImage]) -> Option<serde_json::Value> {
-    let dir = tempfile::tempdir().ok()?;
-    for (i, f) in frames.iter().enumerate() {
-        f.save(dir.path().join(format!("{i:03}.png"))).ok()?;
-    }
+/// Runs `script` with `args` on the venv's python, pinned to core 0; its last stdout line as JSON.
+fn run_python(venv: &Path, script: &str, args: &[&std::ffi::OsStr]) -> Option<serde_json::Value> {
     let python = venv.join("bin/python");
     let mut cmd = if Command::new("taskset").arg("--version").output().is_ok() {
         let mut c = Command::new("taskset");
@@ -112,13 +171,7 @@ fn run_python(venv: &Path, frames: &[RgbImage]) -> Option<serde_json::Value> {
     } else {
         Command::new(&python)
     };
-    let out = cmd
-        .arg("-c")
-        .arg(PYTHON)
-        .arg(dir.path())
-        .arg(ROUNDS.to_string())
-        .output()
-        .ok()?;
+    let out = cmd.arg("-c").arg(script).args(args).output().ok()?;
     if !out.status.success() {
         eprintln!(
             "python mediapipe failed: {}",
@@ -130,51 +183,101 @@ fn run_python(venv: &Path, frames: &[RgbImage]) -> Option<serde_json::Value> {
     serde_json::from_str(stdout.lines().last()?).ok()
 }
 
+/// mp.solutions.hands on `frames`: "{complexity}:{static}" -> [median ms, hands found].
+fn run_mediapipe(venv: &Path, frames: &[RgbImage]) -> Option<serde_json::Value> {
+    let dir = tempfile::tempdir().ok()?;
+    for (i, f) in frames.iter().enumerate() {
+        f.save(dir.path().join(format!("{i:03}.png"))).ok()?;
+    }
+    let rounds = ROUNDS.to_string();
+    run_python(venv, PYTHON, &[dir.path().as_os_str(), rounds.as_ref()])
+}
+
+/// The litert interpreter (1 thread) on each model: path -> median ms.
+fn run_litert(venv: &Path, litert: &Path, models: &[&Path]) -> Option<serde_json::Value> {
+    let args: Vec<&std::ffi::OsStr> = std::iter::once(litert.as_os_str())
+        .chain(models.iter().map(|m| m.as_os_str()))
+        .collect();
+    run_python(venv, LITERT, &args)
+}
+
 fn main() {
     let (models, photo) = common::setup();
     let frames = frames(photo);
     println!(
-        "egopat3d-hands on {} frames of 480x480 (tract-tflite, 1 thread), median ms",
-        frames.len()
+        "egopat3d-hands on {} frames of 480x480, median ms ({} rayon threads in the pool)",
+        frames.len(),
+        rayon::current_num_threads()
     );
+    let venv = python_venv();
     for c in [Complexity::Full, Complexity::Lite] {
         let files = model_files(models, c).expect("models");
-        let palm = time_model(&files.palm, "palm", [1, 192, 192, 3], &[2016 * 18, 2016]);
-        let lm = time_model(
-            &files.landmark,
-            "landmark",
-            [1, 224, 224, 3],
-            &[63, 1, 1, 63],
-        );
+        let litert = venv
+            .as_ref()
+            .zip(litert_dir())
+            .and_then(|(v, l)| run_litert(v, &l, &[&files.palm, &files.landmark]));
+        let litert_ms = |p: &Path| {
+            litert
+                .as_ref()
+                .and_then(|t| t.get(p.to_string_lossy().as_ref()))
+                .and_then(|v| v.as_f64())
+                .map_or("not run".to_string(), |ms| format!("{ms:6.2}"))
+        };
         println!(
-            "  {:4} palm model {palm:6.2}   landmark model {lm:6.2}",
-            c.name()
+            "  {:4} {:16} palm model {}   landmark model {}",
+            c.name(),
+            "python litert",
+            litert_ms(&files.palm),
+            litert_ms(&files.landmark)
         );
+        for (label, engine) in ENGINES {
+            let palm = time_model(
+                &files.palm,
+                "palm",
+                [1, 192, 192, 3],
+                &[2016 * 18, 2016],
+                engine,
+            );
+            let lm = time_model(
+                &files.landmark,
+                "landmark",
+                [1, 224, 224, 3],
+                &[63, 1, 1, 63],
+                engine,
+            );
+            println!(
+                "  {:4} {label:16} palm model {palm:6.2}   landmark model {lm:6.2}",
+                c.name()
+            );
+        }
     }
-    let python = python_venv().and_then(|v| run_python(&v, &frames));
+    let python = venv.as_ref().and_then(|v| run_mediapipe(v, &frames));
     for c in [Complexity::Full, Complexity::Lite] {
         for static_mode in [true, false] {
-            let (ms, found) = time_graph(models, c, static_mode, &frames);
             let mode = if static_mode { "static" } else { "track" };
+            for (label, engine) in ENGINES {
+                let (ms, found) = time_graph(models, c, static_mode, &frames, engine);
+                println!(
+                    "  {:4} {mode:6} {label:16} {ms:6.2} ms/frame ({found} hands)",
+                    c.name()
+                );
+            }
             let key = format!(
                 "{}:{}",
                 if c == Complexity::Full { 1 } else { 0 },
                 if static_mode { "True" } else { "False" }
             );
-            let py = python.as_ref().and_then(|p| p.get(&key)).map_or(
-                "python mediapipe: not run".to_string(),
-                |v| {
+            let py = python
+                .as_ref()
+                .and_then(|p| p.get(&key))
+                .map_or("not run".to_string(), |v| {
                     format!(
-                        "python mediapipe {:6.2} ms/frame ({} hands)",
+                        "{:6.2} ms/frame ({} hands)",
                         v[0].as_f64().unwrap_or(f64::NAN),
                         v[1]
                     )
-                },
-            );
-            println!(
-                "  {:4} {mode:6} rust {ms:6.2} ms/frame ({found} hands)   {py}",
-                c.name()
-            );
+                });
+            println!("  {:4} {mode:6} {:16} {py}", c.name(), "python mediapipe");
         }
     }
 }

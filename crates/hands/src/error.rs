@@ -27,7 +27,23 @@ pub enum HandsError {
         expected: &'static str,
         reason: String,
     },
-    /// tract failed while running the model.
+    /// The native engine does not implement an operator of the model.
+    #[error(
+        "{path}: operator {index} ({op}) is not supported by the native engine (EGOPAT3D_HANDS_ENGINE=tract may run it)"
+    )]
+    UnsupportedOp {
+        path: PathBuf,
+        index: usize,
+        op: String,
+    },
+    /// An engine option (environment variable) has a value it cannot take.
+    #[error("{var}={value:?}: expected {expected}")]
+    BadEngineOption {
+        var: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+    /// Running the model failed (wrong input size, or a tract error).
     #[error("running {path} failed: {reason}")]
     Inference { path: PathBuf, reason: String },
     /// The model produced NaN or infinity (corrupt weights).

@@ -2,6 +2,7 @@
 
 use image::RgbImage;
 
+use crate::engine::EngineOptions;
 use crate::error::HandsError;
 use crate::hand::Hand;
 use crate::landmark::LandmarkModel;
@@ -37,11 +38,27 @@ impl Default for HandsOptions {
 }
 
 impl HandsOptions {
+    /// mp.solutions.hands' defaults with at most one hand, as the method reads landmarks ("at most
+    /// one hand"; the authors' loader passes max_num_hands=1): what the landmark pass and the
+    /// online predictor run. While that hand is tracked, palm detection is skipped.
+    pub fn single_hand() -> Self {
+        HandsOptions {
+            max_num_hands: 1,
+            ..Default::default()
+        }
+    }
+
     /// The landmark-cache name of these options, as the trainer reads it:
-    /// `mediapipe:{lite|full}:{static|track}:{min_detection_confidence}:{min_tracking_confidence}`.
+    /// `mediapipe:{lite|full}:{static|track}:{min_detection_confidence}:{min_tracking_confidence}`,
+    /// with `:hands{n}` appended when `max_num_hands` is not 1 (the trainer reads the one-hand pass).
     pub fn params(&self) -> String {
+        let hands = if self.max_num_hands == 1 {
+            String::new()
+        } else {
+            format!(":hands{}", self.max_num_hands)
+        };
         format!(
-            "mediapipe:{}:{}:{}:{}",
+            "mediapipe:{}:{}:{}:{}{hands}",
             self.model_complexity.name(),
             if self.static_image_mode {
                 "static"
@@ -64,12 +81,22 @@ pub struct Hands {
 }
 
 impl Hands {
-    /// Loads both models of `files` (use [`crate::model_files`] to find them).
+    /// Loads both models of `files` (use [`crate::model_files`] to find them) with the engine
+    /// options of the environment ([`EngineOptions::from_env`]).
     pub fn new(files: &ModelFiles, options: HandsOptions) -> Result<Hands, HandsError> {
+        Hands::with_engine(files, options, EngineOptions::from_env()?)
+    }
+
+    /// Loads both models of `files` to run on `engine`.
+    pub fn with_engine(
+        files: &ModelFiles,
+        options: HandsOptions,
+        engine: EngineOptions,
+    ) -> Result<Hands, HandsError> {
         Ok(Hands {
             options,
-            palm: PalmDetector::load(&files.palm)?,
-            landmark: LandmarkModel::load(&files.landmark)?,
+            palm: PalmDetector::load(&files.palm, engine)?,
+            landmark: LandmarkModel::load(&files.landmark, engine)?,
             previous: Vec::new(),
         })
     }

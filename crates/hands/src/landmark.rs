@@ -4,7 +4,7 @@ use std::path::Path;
 
 use image::RgbImage;
 
-use crate::engine::Network;
+use crate::engine::{EngineOptions, Network};
 use crate::error::HandsError;
 use crate::hand::{Hand, Handedness};
 use crate::rect::NormRect;
@@ -20,11 +20,11 @@ pub struct LandmarkModel {
 }
 
 impl LandmarkModel {
-    /// Loads `hand_landmark_{lite,full}.tflite`.
-    pub fn load(path: &Path) -> Result<LandmarkModel, HandsError> {
+    /// Loads `hand_landmark_{lite,full}.tflite` for `engine`.
+    pub fn load(path: &Path, engine: EngineOptions) -> Result<LandmarkModel, HandsError> {
         let input = [1, LANDMARK_INPUT, LANDMARK_INPUT, 3];
         Ok(LandmarkModel {
-            net: Network::load(path, "hand landmark", input, &[63, 1, 1, 63])?,
+            net: Network::load_with(path, "hand landmark", input, &[63, 1, 1, 63], engine)?,
         })
     }
 

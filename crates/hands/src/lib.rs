@@ -6,6 +6,7 @@ pub mod detection;
 pub mod draw;
 pub mod engine;
 pub mod error;
+mod exec;
 pub mod hand;
 pub mod hands;
 pub mod image_input;
@@ -17,7 +18,7 @@ pub mod rect;
 mod tflite;
 pub mod warp;
 
-pub use engine::Network;
+pub use engine::{Engine, EngineOptions, Network};
 pub use error::HandsError;
 pub use hand::{Hand, Handedness, HandsJson};
 pub use hands::{Hands, HandsOptions};

@@ -155,7 +155,22 @@ fn sample(src: &RgbImage, sx: i32, sy: i32, fx: i32, fy: i32, border: Border) ->
     ]
     .map(|v| v * 32);
     let inside = sx >= 0 && sx < w - 1 && sy >= 0 && sy < h - 1;
-    if !inside && border == Border::Zero && (sx >= w || sx + 1 < 0 || sy >= h || sy + 1 < 0) {
+    let round = |sum: i32| ((sum + (1 << (COEF_BITS - 1))) >> COEF_BITS).clamp(0, 255) as u8;
+    if inside {
+        // All four taps in the image: read the two rows of two pixels directly.
+        let (raw, stride) = (src.as_raw(), w as usize * 3);
+        let i = sy as usize * stride + sx as usize * 3;
+        let (top, bottom) = (&raw[i..i + 6], &raw[i + stride..i + stride + 6]);
+        return std::array::from_fn(|k| {
+            round(
+                top[k] as i32 * weights[0]
+                    + top[k + 3] as i32 * weights[1]
+                    + bottom[k] as i32 * weights[2]
+                    + bottom[k + 3] as i32 * weights[3],
+            )
+        });
+    }
+    if border == Border::Zero && (sx >= w || sx + 1 < 0 || sy >= h || sy + 1 < 0) {
         return [0; 3];
     }
     let tap = |x: i32, y: i32| -> Option<[u8; 3]> {
@@ -172,16 +187,14 @@ fn sample(src: &RgbImage, sx: i32, sy: i32, fx: i32, fy: i32, border: Border) ->
         tap(sx, sy + 1),
         tap(sx + 1, sy + 1),
     ];
-    let mut out = [0u8; 3];
-    for (k, o) in out.iter_mut().enumerate() {
-        let sum: i32 = taps
-            .iter()
-            .zip(weights)
-            .map(|(t, wt)| t.map_or(0, |p| p[k] as i32) * wt)
-            .sum();
-        *o = ((sum + (1 << (COEF_BITS - 1))) >> COEF_BITS).clamp(0, 255) as u8;
-    }
-    out
+    std::array::from_fn(|k| {
+        round(
+            taps.iter()
+                .zip(weights)
+                .map(|(t, wt)| t.map_or(0, |p| p[k] as i32) * wt)
+                .sum(),
+        )
+    })
 }
 
 /// `cv::warpPerspective(src, dst, M, (out_w, out_h), INTER_LINEAR, border)` with the forward map M

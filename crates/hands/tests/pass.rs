@@ -95,8 +95,13 @@ fn pass_fills_every_loader_frame_and_resumes() {
     let cache = Cache::new(dir.path().join("cache"));
     let options = HandsOptions {
         model_complexity: Complexity::Lite,
-        ..Default::default()
+        ..HandsOptions::single_hand()
     };
+    let two = HandsOptions {
+        max_num_hands: 2,
+        ..options
+    };
+    assert_eq!(two.params(), "mediapipe:lite:track:0.5:0.5:hands2");
     let mut hands = Hands::new(
         &model_files(&common::setup().0, Complexity::Lite).unwrap(),
         options,

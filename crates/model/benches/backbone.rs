@@ -9,26 +9,12 @@ use burn::nn::{LayerNormConfig, LinearConfig, PaddingConfig2d};
 use burn::tensor::activation::gelu;
 use burn::tensor::{Device, Distribution, Tensor};
 use egopat3d_model::backbone::{BackboneConfig, BackboneName};
-use std::time::Instant;
+
+mod common;
+use common::median_ms;
 
 /// A timed operation.
 type Op<'a> = Box<dyn Fn() + 'a>;
-
-/// Median wall time in ms of `iters` runs of `f` after `warmup` untimed runs.
-fn median_ms(warmup: usize, iters: usize, mut f: impl FnMut()) -> f64 {
-    for _ in 0..warmup {
-        f();
-    }
-    let mut times: Vec<f64> = (0..iters)
-        .map(|_| {
-            let start = Instant::now();
-            f();
-            start.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
-}
 
 fn random(shape: [usize; 4], device: &Device) -> Tensor<4> {
     Tensor::random(shape, Distribution::Uniform(-1.0, 1.0), device)

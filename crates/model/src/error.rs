@@ -41,6 +41,30 @@ pub enum ModelError {
         /// The padded length T of the batch.
         padded: usize,
     },
+    /// The fast inference path does not cover this part of the model (run it with Burn).
+    #[error("the fast inference path does not support {what}: {reason}")]
+    Unsupported {
+        /// The part of the model.
+        what: &'static str,
+        /// Why, and what is supported.
+        reason: String,
+    },
+    /// An input the fast inference path cannot run (e.g. image sides the kernels do not take).
+    #[error("cannot run {what} on the fast path: {reason}")]
+    Input {
+        /// Which input.
+        what: &'static str,
+        /// What was expected.
+        reason: String,
+    },
+    /// A weight could not be read from the Burn module or packed into a kernel.
+    #[error("cannot build the fast network from {what}: {reason}")]
+    FastWeights {
+        /// The module path or kernel buffer.
+        what: String,
+        /// What went wrong.
+        reason: String,
+    },
 }
 
 /// Fails with [`ModelError::Shape`] unless `got == expected`.

@@ -3,6 +3,7 @@
 
 pub mod backbone;
 pub mod error;
+pub mod fast;
 pub mod hand;
 pub mod head;
 pub mod loss;

@@ -7,6 +7,12 @@ use crate::error::ModelError;
 /// pe[t, 2i] = sin(t w_i), pe[t, 2i+1] = cos(t w_i), w_i = exp(-2i ln(10000) / D), computed in f32
 /// as torch does. Positions past the reference's table of 100 use the same formula.
 pub fn encoding(start: usize, frames: usize, width: usize, device: &Device) -> Tensor<2> {
+    let data = values(start, frames, width);
+    Tensor::from_data(TensorData::new(data, [frames, width]), device)
+}
+
+/// The values of [`encoding`] on the host, row-major [frames, width].
+pub fn values(start: usize, frames: usize, width: usize) -> Vec<f32> {
     let mut data = vec![0.0f32; frames * width];
     let scale = (-(10000.0f64).ln() / width as f64) as f32;
     for t in 0..frames {
@@ -20,7 +26,7 @@ pub fn encoding(start: usize, frames: usize, width: usize, device: &Device) -> T
             }
         }
     }
-    Tensor::from_data(TensorData::new(data, [frames, width]), device)
+    data
 }
 
 /// The encoding needs pairs of features.

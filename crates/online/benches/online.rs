@@ -1,9 +1,11 @@
 //! egopat3d's full online pipeline (MediaPipe Hands in tracking mode + network + post) on 224x224
 //! frames, one stream, beside the PyTorch reference on the same frames in the same run.
 //!
-//! Prints: FPS per backend built (flex), the profile (hands, backbone, fusion + LSTM, heads,
-//! post; ms per frame), FLOP/s reached against the CPU's peak, peak RSS (VmHWM) of the
-//! single-stream predictor, and, when the Python venvs exist, the reference's FPS and the ratio.
+//! Prints, per inference engine (Burn; the kernels in f32 and bf16), each run in its own process:
+//! FPS, the profile (hands, preprocess, network, post; backbone vs the rest; Burn's LSTM vs
+//! heads; ms per frame), FLOP/s reached against the CPU's peak, peak RSS (VmHWM) of the
+//! single-stream predictor; then, when the Python venvs exist, the reference's FPS and the ratio
+//! to the fastest engine.
 //!
 //! Run: `cargo bench -p egopat3d-online --bench online`. Env: EGOPAT3D_BENCH_FRAMES (default 24);
 //! EGOPAT3D_REF_VENV (torch + torchvision venv, default .cache/torch-venv);
@@ -19,7 +21,7 @@ use burn::prelude::*;
 use egopat3d_data::{Dataset, Layout, SynthConfig, SynthPreset};
 use egopat3d_model::temporal::TemporalNet;
 use egopat3d_online::predictor::inference_model;
-use egopat3d_online::{Frame, HandsSetup, Predictor, PredictorOptions, StreamId};
+use egopat3d_online::{Frame, HandsSetup, InferenceNet, Predictor, PredictorOptions, StreamId};
 use egopat3d_train::config::{ConfigSources, resolve};
 use image::{DynamicImage, RgbImage};
 
@@ -27,7 +29,16 @@ const SIZE: u32 = 224;
 /// torchvision's figure for convnext_tiny at 224x224: 4.46 G multiply-adds ("GFLOPS" in its docs).
 const CONVNEXT_TINY_MACS: f64 = 4.46e9;
 
+/// The engines compared, as `[inference]` values: (engine, precision).
+const ENGINES: [(&str, &str); 3] = [("burn", "f32"), ("kernels", "f32"), ("kernels", "bf16")];
+
+/// Env var that makes this binary one engine's child run over a folder of frames.
+const CHILD: &str = "EGOPAT3D_BENCH_CHILD";
+
 fn main() {
+    if let Ok(spec) = std::env::var(CHILD) {
+        return child(&spec);
+    }
     let n: usize = std::env::var("EGOPAT3D_BENCH_FRAMES")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -36,33 +47,90 @@ fn main() {
     let frames = frames(root.path(), n);
     let frames_dir = root.path().join("frames");
     println!(
-        "{} frames of {SIZE}x{SIZE} (synth tiny, resized as the frame cache does)",
+        "{} frames of {SIZE}x{SIZE} (synth tiny, resized as the frame cache does); each engine in \
+         its own process (for its peak RSS), one stream",
         frames.len()
     );
+    let mut best = 0.0f64;
+    for (engine, precision) in ENGINES {
+        let out = Command::new(std::env::current_exe().expect("bench binary"))
+            .env(
+                CHILD,
+                format!("{engine}:{precision}:{}", frames_dir.display()),
+            )
+            .output()
+            .expect("child bench");
+        let text = String::from_utf8_lossy(&out.stdout);
+        print!("{text}");
+        if !out.status.success() {
+            println!(
+                "{engine} {precision} failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        if let Some(fps) = text
+            .lines()
+            .find_map(|l| l.strip_prefix("FPS "))
+            .and_then(|v| v.trim().parse::<f64>().ok())
+        {
+            best = best.max(fps);
+        }
+    }
+    reference(&frames_dir, frames.len(), best);
+}
 
-    let device = Device::flex();
-    let config = resolve(&ConfigSources::default()).expect("default preset");
-    println!(
-        "model: {} D={} G={} (random init, x/y/z heads only), input.normalize={:?}",
-        config.model.backbone, config.model.width, config.head.bins, config.input.normalize
+/// One engine (`engine:precision:frames dir`) over the frames: FPS, the profile, FLOP/s, RSS.
+fn child(spec: &str) {
+    let mut parts = spec.splitn(3, ':');
+    let (engine, precision, dir) = (
+        parts.next().expect("engine"),
+        parts.next().expect("precision"),
+        PathBuf::from(parts.next().expect("frames dir")),
     );
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("frames dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    files.sort();
+    let frames: Vec<RgbImage> = files
+        .iter()
+        .map(|f| image::open(f).expect("frame").to_rgb8())
+        .collect();
+    let device = Device::flex();
+    let config = resolve(&ConfigSources {
+        sets: vec![
+            format!("inference.engine={engine}"),
+            format!("inference.precision={precision}"),
+        ],
+        ..Default::default()
+    })
+    .expect("default preset");
     let models = std::env::var_os("EGOPAT3D_MEDIAPIPE_MODELS").map_or_else(
         || workspace().join(".cache/mediapipe-models"),
         PathBuf::from,
     );
     let hands = HandsSetup::find(Some(&models));
-    if hands.is_none() {
-        println!(
-            "MediaPipe models missing: hands are NOT timed (scripts/fetch-mediapipe-models.sh)"
-        );
-    }
     let options = PredictorOptions {
         hands: hands.clone(),
         ..Default::default()
     };
     let model = inference_model(&config, &device).expect("model");
-    let mut predictor =
-        Predictor::new(&config, model.clone(), options, &device).expect("predictor");
+    let flops = flops(&model);
+    let burn_parts = (engine == "burn").then(|| network_parts(&model, &frames, &device));
+    let mut predictor = Predictor::new(&config, model, options, &device).expect("predictor");
+    println!(
+        "\n== egopat3d, engine {} on flex ({} threads): {} D={} G={} (random init, x/y/z heads) ==",
+        predictor.network().describe(),
+        rayon_threads(),
+        config.model.backbone,
+        config.model.width,
+        config.head.bins,
+    );
+    if hands.is_none() {
+        println!(
+            "MediaPipe models missing: hands are NOT timed (scripts/fetch-mediapipe-models.sh)"
+        );
+    }
     let frame = |img: &RgbImage| {
         let f = Frame::new(DynamicImage::ImageRgb8(img.clone()));
         if hands.is_some() {
@@ -88,46 +156,79 @@ fn main() {
     let hwm = vm_hwm_mib();
     let profile = predictor.profile().clone();
     println!(
-        "\n== egopat3d, backend flex ({} threads) ==",
-        rayon_threads()
-    );
-    println!(
         "full pipeline: {fps:.2} FPS ({:.1} ms/frame), hand found in {with_hand}/{} frames",
         1e3 / fps,
         frames.len()
     );
     println!(
-        "predictor stages, ms/frame: hands {:.1}, preprocess {:.1}, network {:.1}, post {:.3}",
+        "predictor stages, ms/frame: hands {:.1} (on its own thread, beside the backbone), \
+         preprocess {:.1}, network {:.1} (wall, overlapping hands), post {:.3}",
         profile.per_frame_ms(profile.hands),
         profile.per_frame_ms(profile.preprocess),
         profile.per_frame_ms(profile.network),
         profile.per_frame_ms(profile.post)
     );
-    let parts = network_parts(&model, &frames, &device);
+    let split = split_times(predictor.network(), &frames, &device);
     println!(
-        "network parts (timed separately, median), ms/frame: backbone {:.1}, hand+fusion MLPs + LSTM {:.1}, x/y/z heads {:.1}",
-        parts.backbone_ms, parts.temporal_ms, parts.heads_ms
+        "network alone (no hands beside it, median), ms/frame: backbone {:.1}, MLPs + LSTM + x/y/z heads {:.1}",
+        split.0, split.1
     );
-    let flops = parts.flops;
-    let network_s = profile.network.as_secs_f64() / profile.frames.max(1) as f64;
+    if let Some(parts) = &burn_parts {
+        println!(
+            "burn parts (timed separately, median), ms/frame: backbone {:.1}, hand+fusion MLPs + LSTM {:.1}, x/y/z heads {:.1}",
+            parts.backbone_ms, parts.temporal_ms, parts.heads_ms
+        );
+    }
+    let network_s = (split.0 + split.1) / 1e3;
     let (peak, assumption) = cpu_peak();
     println!(
         "FLOP per frame {:.2} G (backbone {:.2} G from torchvision's MACs, linear layers 2 x params); \
-         reached {:.1} GFLOP/s in the network = {:.1}% of peak {:.0} GFLOP/s ({assumption})",
+         the network alone reached {:.1} GFLOP/s = {:.1}% of the f32 peak {:.0} GFLOP/s ({assumption}); \
+         backbone {:.1} GFLOP/s",
         flops.total / 1e9,
         flops.backbone / 1e9,
         flops.total / network_s / 1e9,
         100.0 * flops.total / network_s / peak,
-        peak / 1e9
-    );
-    println!(
-        "backbone alone: {:.1} GFLOP/s ({:.1}% of peak); heads alone: {:.1} GFLOP/s",
-        flops.backbone / (parts.backbone_ms / 1e3) / 1e9,
-        100.0 * flops.backbone / (parts.backbone_ms / 1e3) / peak,
-        flops.heads / (parts.heads_ms / 1e3) / 1e9
+        peak / 1e9,
+        flops.backbone / (split.0 / 1e3) / 1e9,
     );
     println!("peak RSS (VmHWM) of this single-stream process: {hwm:.0} MiB");
-    reference(&frames_dir, frames.len(), fps);
+    println!("FPS {fps:.3}");
+}
+
+/// Backbone alone and the rest of the step alone, median ms per frame over the frames.
+fn split_times(net: &InferenceNet, frames: &[RgbImage], device: &Device) -> (f64, f64) {
+    let (mut backbone, mut rest) = (Vec::new(), Vec::new());
+    let mut state = None;
+    for img in frames {
+        let image = tensor_of(img, device);
+        let landmarks = Tensor::<2>::zeros([1, 42], device);
+        let t = Instant::now();
+        let v = net.visual(image).expect("backbone");
+        let _ = v.clone().into_data();
+        backbone.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        let (next, out) = net.step_visual(state, v, landmarks).expect("step");
+        let _ = out.x.into_data();
+        state = Some(next);
+        rest.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    (median(backbone), median(rest))
+}
+
+/// One 224x224 frame as the network's normalized input [1, 3, H, W].
+fn tensor_of(img: &RgbImage, device: &Device) -> Tensor<4> {
+    let mut pixels = Vec::new();
+    egopat3d_train::input::append_chw(
+        img.as_raw(),
+        SIZE as usize,
+        egopat3d_train::config::Normalize::Imagenet,
+        &mut pixels,
+    );
+    Tensor::<4>::from_data(
+        TensorData::new(pixels, [1, 3, SIZE as usize, SIZE as usize]),
+        device,
+    )
 }
 
 /// `n` synth tiny frames (a few recordings, in order) resized to 224x224, also saved as PNGs
@@ -163,18 +264,35 @@ fn frames(root: &Path, n: usize) -> Vec<RgbImage> {
 
 struct Flops {
     backbone: f64,
-    heads: f64,
     total: f64,
+}
+
+/// FLOP of one frame: the backbone from torchvision's MACs, every Linear as 2 x its parameters.
+fn flops(model: &egopat3d_model::model::Egopat3dNet) -> Flops {
+    let TemporalNet::Lstm(lstm) = &model.temporalnet else {
+        panic!("the default preset has an LSTM");
+    };
+    let params = |m: &dyn Fn() -> usize| 2.0 * m() as f64;
+    let heads = params(&|| model.x.num_params() + model.y.num_params() + model.z.num_params());
+    let hand = params(&|| {
+        model.hand.as_ref().map_or(0, |m| m.num_params())
+            + model.fine.as_ref().map_or(0, |m| m.num_params())
+            + lstm.num_params()
+    });
+    let backbone = 2.0 * CONVNEXT_TINY_MACS;
+    Flops {
+        backbone,
+        total: backbone + hand + heads,
+    }
 }
 
 struct Parts {
     backbone_ms: f64,
     temporal_ms: f64,
     heads_ms: f64,
-    flops: Flops,
 }
 
-/// Backbone, hand/fusion MLPs + LSTM, and heads of the network timed one by one on the frames.
+/// Burn's backbone, hand/fusion MLPs + LSTM, and heads timed one by one on the frames.
 fn network_parts(
     model: &egopat3d_model::model::Egopat3dNet,
     frames: &[RgbImage],
@@ -191,17 +309,7 @@ fn network_parts(
     let (mut backbone, mut temporal, mut heads) = (Vec::new(), Vec::new(), Vec::new());
     let mut states = None;
     for img in frames {
-        let mut pixels = Vec::new();
-        egopat3d_train::input::append_chw(
-            img.as_raw(),
-            SIZE as usize,
-            egopat3d_train::config::Normalize::Imagenet,
-            &mut pixels,
-        );
-        let image = Tensor::<4>::from_data(
-            TensorData::new(pixels, [1, 3, SIZE as usize, SIZE as usize]),
-            device,
-        );
+        let image = tensor_of(img, device);
         let landmarks = Tensor::<2>::zeros([1, 42], device);
         let t = Instant::now();
         let v = model.rgb_backbone.forward(image);
@@ -223,20 +331,10 @@ fn network_parts(
         }
         heads.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    let params = |m: &dyn Fn() -> usize| 2.0 * m() as f64;
-    let heads_flops =
-        params(&|| model.x.num_params() + model.y.num_params() + model.z.num_params());
-    let temporal_flops = params(&|| hand.num_params() + fine.num_params() + lstm.num_params());
-    let backbone_flops = 2.0 * CONVNEXT_TINY_MACS;
     Parts {
         backbone_ms: median(backbone),
         temporal_ms: median(temporal),
         heads_ms: median(heads),
-        flops: Flops {
-            backbone: backbone_flops,
-            heads: heads_flops,
-            total: backbone_flops + temporal_flops + heads_flops,
-        },
     }
 }
 

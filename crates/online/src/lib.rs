@@ -7,16 +7,15 @@ pub mod confidence;
 pub mod draw;
 pub mod error;
 pub mod frame;
-pub mod network;
 pub mod prediction;
 pub mod predictor;
 pub mod profile;
 pub mod source;
 pub mod stream;
 
+pub use egopat3d_train::inference::InferenceNet;
 pub use error::{OnlineError, Result};
 pub use frame::{Frame, LandmarkInput};
-pub use network::Network;
 pub use prediction::Prediction;
 pub use predictor::{HandsSetup, Predictor, PredictorOptions};
 pub use profile::Profile;

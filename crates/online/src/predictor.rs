@@ -15,6 +15,7 @@ use egopat3d_model::model::{Egopat3dNet, StreamState};
 use egopat3d_model::post::{PostConfig, PostProcessor};
 use egopat3d_model::temporal::TemporalState;
 use egopat3d_train::config::{ExperimentConfig, Normalize};
+use egopat3d_train::inference::InferenceNet;
 use egopat3d_train::input::append_chw;
 use egopat3d_train::{checkpoint, model_config};
 use image::RgbImage;
@@ -22,7 +23,6 @@ use image::RgbImage;
 use crate::confidence::confidence;
 use crate::error::{OnlineError, Result};
 use crate::frame::{Frame, LandmarkInput, resize_square, sanitize, to_rgb};
-use crate::network::Network;
 use crate::prediction::{Prediction, project};
 use crate::profile::Profile;
 use crate::stream::{Stream, StreamId};
@@ -35,16 +35,16 @@ const HANDS_FRAME_SIZE: u32 = egopat3d_data::DEFAULT_FRAME_SIZE;
 pub struct HandsSetup {
     /// The palm and landmark models.
     pub files: ModelFiles,
-    /// Hands' options (tracking mode by default; the first hand found is used).
+    /// Hands' options (tracking one hand by default).
     pub options: HandsOptions,
 }
 
 impl HandsSetup {
-    /// Tracking-mode Hands (mp.solutions.hands defaults) from the models in `dir` (else
-    /// $EGOPAT3D_MEDIAPIPE_MODELS, else .cache/mediapipe-models); None, with a warning, when the
-    /// models are not there.
+    /// Tracking-mode Hands for one hand ([`HandsOptions::single_hand`], as the landmark pass) from
+    /// the models in `dir` (else $EGOPAT3D_MEDIAPIPE_MODELS, else .cache/mediapipe-models); None,
+    /// with a warning, when the models are not there.
     pub fn find(dir: Option<&Path>) -> Option<HandsSetup> {
-        let options = HandsOptions::default();
+        let options = HandsOptions::single_hand();
         match model_files(&models_dir(dir), options.model_complexity) {
             Ok(files) => Some(HandsSetup { files, options }),
             Err(e) => {
@@ -88,6 +88,8 @@ struct Prepared {
 }
 
 /// A prepared frame's landmarks.
+// 420 bytes of landmarks beside an image handle: boxing them would save nothing that matters.
+#[allow(clippy::large_enum_variant)]
 enum Landmarks {
     /// Known (given by the caller, or not needed).
     Known(Option<HandLandmarks>),
@@ -97,7 +99,7 @@ enum Landmarks {
 
 /// The online predictor (see the module docs).
 pub struct Predictor {
-    network: Network,
+    network: InferenceNet,
     decoder: Decoder,
     head: HeadConfig,
     hand: HandConfig,
@@ -131,7 +133,8 @@ impl Predictor {
         Self::new(config, model, options, device)
     }
 
-    /// The predictor of `config` around `model` (its hand and time heads are dropped).
+    /// The predictor of `config` around `model` (its hand and time heads are dropped), run by
+    /// the engine of `config.inference`.
     pub fn new(
         config: &ExperimentConfig,
         mut model: Egopat3dNet,
@@ -145,7 +148,7 @@ impl Predictor {
         let hand = model_config::hand_config(config);
         hand.validate()?;
         Ok(Self {
-            network: Network::Burn(model),
+            network: InferenceNet::new(&config.inference, model, device)?,
             decoder: head.decoder(device)?,
             head,
             hand,
@@ -160,7 +163,7 @@ impl Predictor {
     }
 
     /// The network (x, y, z heads only).
-    pub fn network(&self) -> &Network {
+    pub fn network(&self) -> &InferenceNet {
         &self.network
     }
 

@@ -7,7 +7,7 @@ mod hands_setup;
 
 use burn::prelude::*;
 use egopat3d_data::HandLandmarks;
-use egopat3d_hands::{Hands, HandsOptions, model_files};
+use egopat3d_hands::{Hands, model_files};
 use egopat3d_online::frame::resize_square;
 use egopat3d_online::{Frame, HandsSetup, Predictor, PredictorOptions, StreamId};
 use image::{DynamicImage, RgbImage};
@@ -19,7 +19,8 @@ fn frames() -> Vec<RgbImage> {
     let photo = image::open(photo).unwrap().to_rgb8();
     (0..6u32)
         .map(|t| {
-            let mut c = image::imageops::crop_imm(&photo, 720 + 2 * t, 200 + t, 480, 480).to_image();
+            let mut c =
+                image::imageops::crop_imm(&photo, 720 + 2 * t, 200 + t, 480, 480).to_image();
             if t == 3 {
                 for y in 120..360 {
                     for x in 180..480 {
@@ -47,7 +48,7 @@ fn hands_beside_the_backbone_equal_one_tracker_run_alone() {
 
     let mut alone = Hands::new(
         &model_files(models, setup.options.model_complexity).unwrap(),
-        HandsOptions::default(),
+        setup.options,
     )
     .unwrap();
     let mut found = 0;

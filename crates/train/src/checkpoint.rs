@@ -10,8 +10,8 @@
 use std::path::{Path, PathBuf};
 
 use burn::module::Module;
-use burn::prelude::Device;
 use burn::optim::ModuleOptimizer;
+use burn::prelude::Device;
 use burn::store::{BurnpackStore, ModuleSnapshot};
 use serde::{Deserialize, Serialize};
 

@@ -2,6 +2,7 @@
 
 pub mod config;
 pub mod error;
+pub mod inference;
 pub mod input;
 pub mod model_config;
 

@@ -37,5 +37,6 @@ pub fn write_log(run: &Path, history: &[EpochMetrics]) -> Result<()> {
         text.push('\n');
     }
     let path = run.join(METRICS_FILE);
-    egopat3d_data::atomic::write(&path, text.as_bytes()).map_err(io(path, "writing the metrics log"))
+    egopat3d_data::atomic::write(&path, text.as_bytes())
+        .map_err(io(path, "writing the metrics log"))
 }

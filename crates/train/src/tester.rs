@@ -1,5 +1,5 @@
-//! Testing a checkpoint: every clip of a split at batch 1 (whole-clip forward, the same
-//! computation as streaming), optional post-processing, written as the authors' result folder.
+//! Testing a checkpoint: every clip of a split at batch 1 (Burn's whole-clip forward or the
+//! kernels' streaming step, per `[inference]`), optional post-processing, written as the authors' result folder.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -7,12 +7,12 @@ use std::time::Instant;
 use burn::module::Module;
 use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset};
-use egopat3d_model::head::Heads;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::checkpoint;
 use crate::config::ExperimentConfig;
 use crate::error::{Result, TrainError, io};
+use crate::inference::InferenceNet;
 use crate::input::{ClipLoader, collate};
 use crate::model_config;
 
@@ -53,6 +53,8 @@ pub fn test(
     device: &Device,
 ) -> Result<TestRun> {
     let model = checkpoint::load_network(&options.checkpoint, config, device)?.valid();
+    let net = InferenceNet::new(&config.inference, model, device)?;
+    tracing::info!("testing with {}", net.describe());
     let clips = dataset.clips(&options.split)?.clips;
     if clips.is_empty() {
         return Err(TrainError::EmptySplit {
@@ -71,11 +73,7 @@ pub fn test(
     for clip in &clips {
         let sample = loader.load(clip)?;
         let input = collate(&[&sample], 1, config.input.size, device);
-        let output = model.forward_clip(input.frames, input.landmarks, Heads::Twr)?;
-        let decoded = output.position(&decoder).into_data();
-        let values = decoded
-            .try_to_vec::<f32>()
-            .map_err(|e| TrainError::Eval(format!("{e:?}")))?;
+        let values = net.clip_positions(input.frames, input.landmarks, &decoder)?;
         let points: Vec<[f64; 3]> = values
             .chunks_exact(3)
             .map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])])

@@ -21,13 +21,19 @@ pub struct DatasetArgs {
 impl DatasetArgs {
     /// The dataset named, or None when no flag was given.
     pub fn source(&self) -> Option<DatasetSource> {
-        DatasetSource::from_paths(self.data.as_ref(), self.rgb.as_ref(), self.annotations.as_ref())
+        DatasetSource::from_paths(
+            self.data.as_ref(),
+            self.rgb.as_ref(),
+            self.annotations.as_ref(),
+        )
     }
 
     /// The dataset named, or an error saying which flags to give.
     pub fn require(&self) -> anyhow::Result<DatasetSource> {
         self.source().ok_or_else(|| {
-            anyhow::anyhow!("no dataset given: pass --data FILE (v1) or --rgb FILE --annotations FILE (v2)")
+            anyhow::anyhow!(
+                "no dataset given: pass --data FILE (v1) or --rgb FILE --annotations FILE (v2)"
+            )
         })
     }
 }

@@ -6,10 +6,12 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use egopat3d_data::{Cache, Dataset, DEFAULT_FRAME_SIZE, Layout, SynthConfig, SynthPreset};
+use egopat3d_data::{Cache, DEFAULT_FRAME_SIZE, Dataset, Layout, SynthConfig, SynthPreset};
 
 use super::common::DatasetArgs;
-use egopat3d_eval::{EvalResult, evaluate_dir, json_lines, markdown_table, run_random_baseline, write_reports};
+use egopat3d_eval::{
+    EvalResult, evaluate_dir, json_lines, markdown_table, run_random_baseline, write_reports,
+};
 
 /// Splits the plain demo scores the baseline on.
 const DEMO_SPLITS: [&str; 3] = ["annotest", "annotest_unseen", "annotest_unseen_v1"];
@@ -51,11 +53,13 @@ pub enum LayoutArg {
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.train {
         if args.dataset.source().is_some() {
-            anyhow::bail!("demo --train runs on its own synthetic set; train on a dataset with `egopat3d train`");
+            anyhow::bail!(
+                "demo --train runs on its own synthetic set; train on a dataset with `egopat3d train`"
+            );
         }
-        let root = args
-            .out
-            .unwrap_or_else(|| PathBuf::from("runs/demo-train").join(format!("seed-{}", args.seed)));
+        let root = args.out.unwrap_or_else(|| {
+            PathBuf::from("runs/demo-train").join(format!("seed-{}", args.seed))
+        });
         return super::train::demo_train(args.seed, args.json, root);
     }
     let root = args
@@ -63,14 +67,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs/demo").join(format!("seed-{}", args.seed)));
     let (results, what) = match args.dataset.source() {
-        Some(source) => (dataset_demo(&Dataset::open(&source)?, args.seed, &root)?, "the given dataset"),
+        Some(source) => (
+            dataset_demo(&Dataset::open(&source)?, args.seed, &root)?,
+            "the given dataset",
+        ),
         None => (synthetic_demo(&args, &root)?, "synthetic `tiny`"),
     };
     let files = write_reports(&results, &root).context("writing the demo's reports")?;
     if args.json {
         print!("{}", json_lines(&results));
     } else {
-        println!("Random baseline on {what} (seed {}), prediction error in cm:\n", args.seed);
+        println!(
+            "Random baseline on {what} (seed {}), prediction error in cm:\n",
+            args.seed
+        );
         print!("{}", markdown_table(&results));
         println!(
             "\ntable: {}\nplot:  {}\nCSV:   {}",
@@ -104,7 +114,10 @@ fn synthetic_demo(args: &Args, root: &Path) -> anyhow::Result<Vec<EvalResult>> {
         clips.extend(dataset.clips(&split)?.clips);
     }
     cache.fill_frames(&dataset, &clips, DEFAULT_FRAME_SIZE)?;
-    tracing::info!("frame cache: {} clips' recordings at {DEFAULT_FRAME_SIZE}x{DEFAULT_FRAME_SIZE}", clips.len());
+    tracing::info!(
+        "frame cache: {} clips' recordings at {DEFAULT_FRAME_SIZE}x{DEFAULT_FRAME_SIZE}",
+        clips.len()
+    );
     dataset_demo(&dataset, args.seed, root)
 }
 
@@ -112,11 +125,15 @@ fn synthetic_demo(args: &Args, root: &Path) -> anyhow::Result<Vec<EvalResult>> {
 fn dataset_demo(dataset: &Dataset, seed: u64, root: &Path) -> anyhow::Result<Vec<EvalResult>> {
     let splits = dataset.splits();
     let mut results = Vec::new();
-    for split in DEMO_SPLITS.iter().filter(|s| splits.iter().any(|have| have == *s)) {
+    for split in DEMO_SPLITS
+        .iter()
+        .filter(|s| splits.iter().any(|have| have == *s))
+    {
         let dir = root.join("results").join(format!("random_{split}"));
         run_random_baseline(dataset, split, seed, &dir, true)
             .with_context(|| format!("Random baseline on {split}"))?;
-        let mut result = evaluate_dir(&dir).with_context(|| format!("scoring {}", dir.display()))?;
+        let mut result =
+            evaluate_dir(&dir).with_context(|| format!("scoring {}", dir.display()))?;
         result.name = format!("random ({split})");
         results.push(result);
     }

@@ -16,9 +16,10 @@ pub struct HandsFlags {
     /// 0 = lite models, 1 = full models.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(0..=1))]
     pub model_complexity: u8,
-    /// Most hands reported per frame.
-    #[arg(long, default_value_t = 2)]
-    pub max_num_hands: usize,
+    /// Most hands reported per frame (default: 2 for `hands`, mp.solutions.hands' default; 1 for
+    /// `landmarks`, the method's "at most one hand", which also skips palm detection while tracking).
+    #[arg(long)]
+    pub max_num_hands: Option<usize>,
     /// Palm detection score threshold.
     #[arg(long, default_value_t = 0.5)]
     pub min_detection_confidence: f32,
@@ -28,8 +29,8 @@ pub struct HandsFlags {
 }
 
 impl HandsFlags {
-    /// Loads the models with these options.
-    pub fn load(&self, static_image_mode: bool) -> anyhow::Result<Hands> {
+    /// Loads the models with these options (`max_num_hands` unless the flag gives it).
+    pub fn load(&self, static_image_mode: bool, max_num_hands: usize) -> anyhow::Result<Hands> {
         for (name, v) in [
             ("min-detection-confidence", self.min_detection_confidence),
             ("min-tracking-confidence", self.min_tracking_confidence),
@@ -49,7 +50,7 @@ impl HandsFlags {
         let files = model_files(&models_dir(self.models.as_deref()), complexity)?;
         let options = HandsOptions {
             static_image_mode,
-            max_num_hands: self.max_num_hands,
+            max_num_hands: self.max_num_hands.unwrap_or(max_num_hands),
             model_complexity: complexity,
             min_detection_confidence: self.min_detection_confidence,
             min_tracking_confidence: self.min_tracking_confidence,
@@ -77,7 +78,9 @@ pub struct Args {
 /// Runs `egopat3d hands`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let image = load_rgb(&args.image)?;
-    let mut hands = args.hands.load(true)?;
+    let mut hands = args
+        .hands
+        .load(true, HandsOptions::default().max_num_hands)?;
     let found = hands.process(&image)?;
     if args.json {
         println!("{}", serde_json::to_string(&HandsJson::new(&found))?);

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use egopat3d_data::{Cache, Dataset};
+use egopat3d_hands::HandsOptions;
 use egopat3d_hands::pass::{fill_landmarks, loader_frames};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -37,7 +38,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         args.splits.clone()
     };
-    let mut hands = args.hands.load(args.static_image_mode)?;
+    let one = HandsOptions::single_hand().max_num_hands;
+    let mut hands = args.hands.load(args.static_image_mode, one)?;
     let recordings = loader_frames(&ds, &splits)?;
     let total: usize = recordings.iter().map(|r| r.frames.len()).sum();
     let params = hands.options().params();

@@ -50,7 +50,8 @@ pub struct Args {
     /// Folder for the frames drawn with the hand, the prediction and the ground truth.
     #[arg(long)]
     pub draw: Option<PathBuf>,
-    /// Directory with MediaPipe's .tflite files (default: $EGOPAT3D_MEDIAPIPE_MODELS, else .cache/mediapipe-models).
+    /// Directory with MediaPipe's .tflite files (default: config key hand.models_dir, else
+    /// $EGOPAT3D_MEDIAPIPE_MODELS, else .cache/mediapipe-models).
     #[arg(long, value_name = "DIR")]
     pub models: Option<PathBuf>,
 }
@@ -98,7 +99,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let options = PredictorOptions {
-        hands: HandsSetup::find(args.models.as_deref()),
+        hands: HandsSetup::find(args.models.as_deref().or(config.hand.models_dir.as_deref())),
         ..Default::default()
     };
     let device = Device::default();

@@ -32,6 +32,10 @@ pub struct ExperimentConfig {
     pub post: PostSection,
     /// Optimizer, schedule, batching and seed.
     pub train: TrainSection,
+    /// How `test` and `predict` run the trained network (absent in configs saved before it
+    /// existed: the defaults).
+    #[serde(default)]
+    pub inference: InferenceSection,
 }
 
 /// `[data]`: the dataset (usually given on the command line instead) and split names.
@@ -88,6 +92,10 @@ pub struct HandConfig {
     pub landmark_pairs: LandmarkPairs,
     /// Landmark giving the 2D hand position (0..=20; reference 5, paper 8).
     pub position_landmark: usize,
+    /// Directory of MediaPipe's .tflite files for `predict` (default: $EGOPAT3D_MEDIAPIPE_MODELS,
+    /// else .cache/mediapipe-models; `--models` overrides).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub models_dir: Option<PathBuf>,
 }
 
 /// Where hand landmarks come from.
@@ -169,6 +177,41 @@ pub struct PostSection {
     pub intrinsics: Option<IntrinsicsSection>,
 }
 
+/// `[inference]`: how `test` and `predict` run the trained network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InferenceSection {
+    /// Which implementation runs the network.
+    #[serde(default)]
+    pub engine: Engine,
+    /// Weight precision of the kernels engine.
+    #[serde(default)]
+    pub precision: InferencePrecision,
+}
+
+/// The implementation that runs a trained network at inference.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// egopat3d's CPU kernels (AVX-512 / AMX) on the same weights, when the device is the CPU
+    /// and the network has an LSTM; otherwise Burn.
+    #[default]
+    Kernels,
+    /// Burn's module on the configured device (the training code path).
+    Burn,
+}
+
+/// Weight precision of the kernels engine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InferencePrecision {
+    /// f32: the same numbers as Burn to rounding.
+    #[default]
+    F32,
+    /// bf16 weights (and bf16 products on AMX): half the weight traffic, ~3 significant digits.
+    Bf16,
+}
+
 /// Pinhole intrinsics at a given image size.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -215,7 +258,11 @@ impl DataConfig {
     /// The dataset these keys name, if complete.
     pub fn source(&self) -> Option<egopat3d_data::DatasetSource> {
         use egopat3d_data::DatasetSource;
-        DatasetSource::from_paths(self.data.as_ref(), self.rgb.as_ref(), self.annotations.as_ref())
+        DatasetSource::from_paths(
+            self.data.as_ref(),
+            self.rgb.as_ref(),
+            self.annotations.as_ref(),
+        )
     }
 
     /// Points the keys at `source` (replacing what was there).

@@ -10,8 +10,16 @@ use super::layered::{ConfigSources, resolve_table};
 use super::{ConfigError, validate};
 
 /// The sections of the schema, in file order.
-const SECTIONS: [&str; 8] = [
-    "data", "input", "hand", "model", "head", "loss", "post", "train",
+const SECTIONS: [&str; 9] = [
+    "data",
+    "input",
+    "hand",
+    "model",
+    "head",
+    "loss",
+    "post",
+    "train",
+    "inference",
 ];
 
 /// File name of the resolved config saved beside checkpoints and result folders.
@@ -39,6 +47,12 @@ pub fn from_table(mut table: Table) -> Result<ExperimentConfig, ConfigError> {
         loss: section(&mut table, "loss")?,
         post: section(&mut table, "post")?,
         train: section(&mut table, "train")?,
+        // Configs saved before `[inference]` existed lack it: its defaults.
+        inference: if table.contains_key("inference") {
+            section(&mut table, "inference")?
+        } else {
+            Default::default()
+        },
     };
     validate::check(&config)?;
     Ok(config)
@@ -102,12 +116,12 @@ impl ExperimentConfig {
 
     /// Writes the config as `dir/config.toml` atomically (temp file + rename).
     pub fn save_beside(&self, dir: &Path) -> Result<(), ConfigError> {
-        egopat3d_data::atomic::write(&dir.join(SAVED_CONFIG), self.to_toml().as_bytes()).map_err(|e| {
-            ConfigError::Read {
+        egopat3d_data::atomic::write(&dir.join(SAVED_CONFIG), self.to_toml().as_bytes()).map_err(
+            |e| ConfigError::Read {
                 file: dir.join(SAVED_CONFIG).display().to_string(),
                 source: e,
-            }
-        })
+            },
+        )
     }
 }
 

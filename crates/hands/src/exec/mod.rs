@@ -1,0 +1,223 @@
+//! The native engine: a TFLite graph run op by op on egopat3d-kernels, with the activation
+//! buffers planned once at load and elementwise ops fused into their producer's output pass.
+
+mod build;
+mod conv;
+mod ctx;
+mod layout;
+mod plan;
+mod pointwise;
+
+use egopat3d_kernels::{Conv2d, DepthwiseConv2d, Epilogue, Linear};
+
+pub use ctx::PlanError;
+use layout::{Concat, MaxPool, Mean, Pad, Resize};
+use plan::Place;
+use pointwise::Post;
+
+use crate::tflite::Graph;
+
+/// The computation of one step, before its post ops.
+pub enum Kernel {
+    /// Rows times a matrix: 1x1 stride-1 CONV_2D and FULLY_CONNECTED.
+    Linear {
+        /// Packed weights and bias.
+        linear: Linear,
+        /// Rows of the input.
+        rows: usize,
+        /// Fused activation.
+        epilogue: Epilogue,
+    },
+    /// Any other CONV_2D.
+    Conv {
+        /// The convolution.
+        conv: Conv2d,
+        /// Input batch, height, width.
+        input: [usize; 3],
+        /// Fused activation.
+        epilogue: Epilogue,
+    },
+    /// DEPTHWISE_CONV_2D.
+    Depthwise {
+        /// The convolution.
+        conv: DepthwiseConv2d,
+        /// Input batch, height, width.
+        input: [usize; 3],
+    },
+    /// PAD.
+    Pad(Pad),
+    /// CONCATENATION.
+    Concat(Concat),
+    /// MAX_POOL_2D.
+    MaxPool(MaxPool),
+    /// MEAN over H, W.
+    Mean(Mean),
+    /// RESIZE_BILINEAR.
+    Resize(Resize),
+    /// The input as is (RESHAPE, and the elementwise ops left unfused).
+    Copy,
+}
+
+impl Kernel {
+    fn run(&self, inputs: &[&[f32]], out: &mut Vec<f32>) {
+        let x = inputs[0];
+        match self {
+            Kernel::Linear {
+                linear,
+                rows,
+                epilogue,
+            } => {
+                out.resize(rows * linear.outputs(), 0.0);
+                linear.forward(x, *rows, out, *epilogue);
+            }
+            Kernel::Conv {
+                conv,
+                input: [n, h, w],
+                epilogue,
+            } => {
+                conv.forward(x, *n, *h, *w, out, *epilogue);
+            }
+            Kernel::Depthwise {
+                conv,
+                input: [n, h, w],
+            } => {
+                conv.forward(x, *n, *h, *w, out);
+            }
+            Kernel::Pad(p) => p.run(x, out),
+            Kernel::Concat(c) => c.run(inputs, out),
+            Kernel::MaxPool(p) => p.run(x, out),
+            Kernel::Mean(m) => m.run(x, out),
+            Kernel::Resize(r) => r.run(x, out),
+            Kernel::Copy => {
+                out.clear();
+                out.extend_from_slice(x);
+            }
+        }
+    }
+}
+
+/// A lowered operator: its kernel, the tensors it reads, the post ops on its output.
+pub struct Lowered {
+    kernel: Kernel,
+    inputs: Vec<usize>,
+    posts: Vec<Post>,
+}
+
+impl Lowered {
+    fn plain(kernel: Kernel, inputs: Vec<usize>) -> Lowered {
+        Lowered {
+            kernel,
+            inputs,
+            posts: Vec::new(),
+        }
+    }
+}
+
+/// One step of the plan: a kernel and the elementwise ops fused after it.
+pub struct Step {
+    kernel: Kernel,
+    inputs: Vec<usize>,
+    output: usize,
+    posts: Vec<Post>,
+}
+
+impl Step {
+    /// Every tensor the step reads (kernel inputs and fused ADD operands).
+    /// Runs the kernel, then the post ops on its output.
+    fn run<'a>(&self, inputs: &[&[f32]], out: &mut Vec<f32>, other: &dyn Fn(usize) -> &'a [f32]) {
+        self.kernel.run(inputs, out);
+        pointwise::apply_all(&self.posts, out, other);
+    }
+
+    fn reads(&self) -> impl Iterator<Item = usize> + '_ {
+        self.inputs
+            .iter()
+            .copied()
+            .chain(self.posts.iter().filter_map(|p| match p {
+                Post::Add(t) | Post::AddPrelu(t, _) => Some(*t),
+                _ => None,
+            }))
+    }
+}
+
+/// A graph ready to run: steps, places and preallocated buffers.
+pub struct Executor {
+    steps: Vec<Step>,
+    places: Vec<Option<Place>>,
+    slots: Vec<Vec<f32>>,
+    input: Place,
+    outputs: Vec<Place>,
+}
+
+impl Executor {
+    /// Plans `g` (one float input); fails on an operator or form it does not implement.
+    pub fn new(g: &Graph) -> Result<Executor, PlanError> {
+        let &[input] = g.inputs.as_slice() else {
+            return Err(PlanError::Bad(format!(
+                "{} inputs, expected 1",
+                g.inputs.len()
+            )));
+        };
+        let steps = build::build(g)?;
+        let lens: Vec<usize> = g.tensors.iter().map(|t| t.elements()).collect();
+        let outputs: Vec<usize> = g.outputs.iter().map(|&t| t as usize).collect();
+        let plan = plan::plan(&steps, input as usize, &outputs, &lens);
+        let place = |t: usize| {
+            plan.places[t].ok_or_else(|| {
+                PlanError::Bad(format!(
+                    "tensor {} is read but neither computed nor the input",
+                    g.tensors[t].name
+                ))
+            })
+        };
+        for step in &steps {
+            for t in step.reads() {
+                place(t)?;
+            }
+        }
+        Ok(Executor {
+            input: place(input as usize)?,
+            outputs: outputs
+                .iter()
+                .map(|&t| place(t))
+                .collect::<Result<_, _>>()?,
+            slots: plan
+                .capacities
+                .iter()
+                .map(|&c| Vec::with_capacity(c))
+                .collect(),
+            places: plan.places,
+            steps,
+        })
+    }
+
+    /// Runs on `input` (exactly the input tensor's length); returns each output flattened.
+    pub fn run(&mut self, input: &[f32]) -> Vec<Vec<f32>> {
+        let slot = &mut self.slots[self.input.slot];
+        slot.clear();
+        slot.extend_from_slice(input);
+        for step in &self.steps {
+            // Every tensor a step reads has a place (checked in `new`), apart from its output's.
+            let at = |t: usize| self.places[t].unwrap_or_default();
+            let o = at(step.output);
+            let mut out = std::mem::take(&mut self.slots[o.slot]);
+            {
+                let slots = &self.slots;
+                let view = |t: usize| {
+                    let p = at(t);
+                    &slots[p.slot][..p.len]
+                };
+                let inputs: Vec<&[f32]> = step.inputs.iter().map(|&t| view(t)).collect();
+                step.run(&inputs, &mut out, &view);
+            }
+            self.slots[o.slot] = out;
+        }
+        self.outputs
+            .iter()
+            .map(|p| self.slots[p.slot][..p.len].to_vec())
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,46 @@
+//! [`Mlp`] (Linear, BatchNorm, ReLU, Linear) in eval mode as two kernel Linears.
+
+use egopat3d_kernels::{Epilogue, Linear, Precision};
+
+use super::extract;
+use crate::error::ModelError;
+use crate::mlp::Mlp;
+
+/// Linear with the BatchNorm folded in and ReLU as its epilogue, then Linear.
+#[derive(Debug, Clone)]
+pub(crate) struct FastMlp {
+    fc1: Linear,
+    fc2: Linear,
+}
+
+impl FastMlp {
+    /// From the Burn block (`what` names it in errors); BatchNorm uses its running statistics.
+    pub(crate) fn new(what: &str, mlp: &Mlp, precision: Precision) -> Result<Self, ModelError> {
+        let fc1 = extract::linear(&format!("{what}.fc1"), &mlp.fc1)?;
+        let fc1 = extract::fold_batch_norm(what, fc1, &mlp.norm)?;
+        let fc2 = extract::linear(&format!("{what}.fc2"), &mlp.fc2)?;
+        Ok(Self {
+            fc1: extract::pack(&format!("{what}.fc1"), &fc1, precision)?,
+            fc2: extract::pack(&format!("{what}.fc2"), &fc2, precision)?,
+        })
+    }
+
+    /// Input features.
+    pub(crate) fn inputs(&self) -> usize {
+        self.fc1.inputs()
+    }
+
+    /// Output features.
+    pub(crate) fn outputs(&self) -> usize {
+        self.fc2.outputs()
+    }
+
+    /// `x` [m, inputs] -> [m, outputs].
+    pub(crate) fn forward(&self, x: &[f32], m: usize) -> Vec<f32> {
+        let mut hidden = vec![0.0; m * self.fc1.outputs()];
+        self.fc1.forward(x, m, &mut hidden, Epilogue::Relu);
+        let mut out = vec![0.0; m * self.fc2.outputs()];
+        self.fc2.forward(&hidden, m, &mut out, Epilogue::None);
+        out
+    }
+}

@@ -1,0 +1,300 @@
+//! The trained network at inference through the CPU kernels of `egopat3d-kernels`: the same
+//! streaming step as [`Egopat3dNet::step`] with `Heads::Twr` (BatchNorm with its running
+//! statistics, as on a non-autodiff device), its weights packed once in f32 or bf16.
+//!
+//! ConvNeXt backbones run on the kernels' channels-last executor, ResNets stay on Burn; the hand
+//! and fusion MLPs, the LSTM and its initial-state MLPs and the x, y, z heads are kernel Linears
+//! at M = B. Only the LSTM temporal model is covered: a Transformer model is
+//! [`ModelError::Unsupported`], for the caller to keep running Burn.
+
+mod backbone;
+mod extract;
+mod lstm;
+mod mlp;
+
+pub use backbone::convnext_weights;
+pub use egopat3d_kernels::Precision;
+
+use burn::nn::LstmState;
+use burn::prelude::*;
+
+use crate::error::{ModelError, check_shape};
+use crate::hand::LANDMARK_FEATURES;
+use crate::model::{Egopat3dNet, StreamState};
+use crate::output::StepOutput;
+use crate::positional;
+use crate::temporal::{TemporalNet, TemporalState};
+use backbone::FastBackbone;
+use lstm::{FastLstm, HostState};
+use mlp::FastMlp;
+
+/// phi and the fusion MLP: u_t = fine(v_t ++ hand(LM_t)).
+#[derive(Debug, Clone)]
+struct HandFusion {
+    hand: FastMlp,
+    fine: FastMlp,
+}
+
+/// [`Egopat3dNet`] (LSTM, x/y/z heads) on the kernels.
+#[derive(Debug, Clone)]
+pub struct FastNet {
+    backbone: FastBackbone,
+    fusion: Option<HandFusion>,
+    lstm: Vec<FastLstm>,
+    /// initiala{1,2}: u_1 -> the cell state of each layer.
+    cells: Vec<FastMlp>,
+    /// contin{1,2}: u_1 -> the hidden state of each layer.
+    hiddens: Vec<FastMlp>,
+    /// x, y, z.
+    heads: [FastMlp; 3],
+    positional_encoding: bool,
+    width: usize,
+    precision: Precision,
+}
+
+impl FastNet {
+    /// Packs `model`'s weights (hand and time heads are not kept); a Transformer temporal model
+    /// is [`ModelError::Unsupported`].
+    pub fn from_model(model: &Egopat3dNet, precision: Precision) -> Result<Self, ModelError> {
+        let TemporalNet::Lstm(stack) = &model.temporalnet else {
+            return Err(ModelError::Unsupported {
+                what: "the Transformer temporal model",
+                reason: "only the LSTM runs on the kernels; run this model with Burn".into(),
+            });
+        };
+        let width = model.width;
+        let features = model.rgb_backbone.feature_dim();
+        if features != width {
+            return Err(ModelError::Unsupported {
+                what: "this backbone",
+                reason: format!("it gives {features} features, the model width is {width}"),
+            });
+        }
+        let mlp = |what: &str, m| FastMlp::new(what, m, precision);
+        let fusion = match (&model.hand, &model.fine) {
+            (Some(hand), Some(fine)) => Some(HandFusion {
+                hand: mlp("hand", hand)?,
+                fine: mlp("fine", fine)?,
+            }),
+            _ => None,
+        };
+        let lstm = stack
+            .layers
+            .iter()
+            .enumerate()
+            .map(|(k, layer)| FastLstm::new(&format!("temporalnet.layers.{k}"), layer, precision))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            backbone: FastBackbone::new(&model.rgb_backbone, precision)?,
+            fusion,
+            lstm,
+            cells: vec![
+                mlp("initiala1", &model.initiala1)?,
+                mlp("initiala2", &model.initiala2)?,
+            ],
+            hiddens: vec![
+                mlp("contin1", &model.contin1)?,
+                mlp("contin2", &model.contin2)?,
+            ],
+            heads: [
+                mlp("x", &model.x)?,
+                mlp("y", &model.y)?,
+                mlp("z", &model.z)?,
+            ],
+            positional_encoding: model.positional_encoding,
+            width,
+            precision,
+        })
+    }
+
+    /// The precision the weights were packed in.
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// D, the feature width.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// G, the bins of each head.
+    pub fn bins(&self) -> usize {
+        self.heads[0].outputs()
+    }
+
+    /// Whether u_t reads the hand landmarks.
+    pub fn hand_input(&self) -> bool {
+        self.fusion.is_some()
+    }
+
+    /// Whether u_t gets the sinusoidal encoding of the frame index (streams batched into one
+    /// step must then sit at the same frame).
+    pub fn positional_encoding(&self) -> bool {
+        self.positional_encoding
+    }
+
+    /// One streamed frame, exactly as [`Egopat3dNet::step`] with `Heads::Twr` (the auxiliary
+    /// outputs are `None`): image [B, 3, H, W] and landmarks [B, 42] -> state and x/y/z [B, G].
+    pub fn step(
+        &self,
+        state: Option<StreamState>,
+        image: Tensor<4>,
+        landmarks: Tensor<2>,
+    ) -> Result<(StreamState, StepOutput), ModelError> {
+        let visual = self.visual(image)?;
+        self.step_visual(state, visual, landmarks)
+    }
+
+    /// v_t [B, D] of images [B, 3, H, W], on the images' device (a ConvNeXt backbone needs
+    /// finite pixels and sides that are multiples of 32, else [`ModelError::Input`]).
+    pub fn visual(&self, image: Tensor<4>) -> Result<Tensor<2>, ModelError> {
+        let dims = image.dims();
+        check_shape("image", &dims, &[None, Some(3), None, None], "[B, 3, H, W]")?;
+        let v = self.backbone.forward(&image)?;
+        Ok(host_tensor(v, [dims[0], self.width], &image.device()))
+    }
+
+    /// The rest of [`FastNet::step`] from v_t [B, D] and the landmarks [B, 42].
+    pub fn step_visual(
+        &self,
+        state: Option<StreamState>,
+        visual: Tensor<2>,
+        landmarks: Tensor<2>,
+    ) -> Result<(StreamState, StepOutput), ModelError> {
+        let [batch, _] = visual.dims();
+        let d = self.width;
+        check_shape(
+            "visual features",
+            &visual.dims(),
+            &[None, Some(d)],
+            "[B, D]",
+        )?;
+        check_shape(
+            "landmarks",
+            &landmarks.dims(),
+            &[Some(batch), Some(LANDMARK_FEATURES)],
+            "[B, 42] (B as the image)",
+        )?;
+        let device = visual.device();
+        let frame = state.as_ref().map_or(0, |s| s.frame);
+        let fused = self.fuse(
+            &extract::input_values("visual features", &visual)?,
+            &extract::input_values("landmarks", &landmarks)?,
+            frame,
+            batch,
+        );
+        let previous = match state.map(|s| s.temporal) {
+            Some(TemporalState::Lstm(states)) => self.host_states(&states, batch)?,
+            _ => self.initial_state(&fused, batch),
+        };
+        let mut x = fused;
+        let mut next = Vec::with_capacity(self.lstm.len());
+        for (layer, state) in self.lstm.iter().zip(&previous) {
+            let state = layer.step(&x, state, batch);
+            x.clone_from(&state.hidden);
+            next.push(state);
+        }
+        let [sx, sy, sz] = self
+            .heads
+            .each_ref()
+            .map(|head| host_tensor(head.forward(&x, batch), [batch, head.outputs()], &device));
+        let states = next
+            .into_iter()
+            .map(|s| {
+                let tensor = |v| host_tensor(v, [batch, d], &device);
+                LstmState::new(tensor(s.cell), tensor(s.hidden))
+            })
+            .collect();
+        let state = StreamState {
+            frame: frame + 1,
+            temporal: TemporalState::Lstm(states),
+        };
+        let output = StepOutput {
+            x: sx,
+            y: sy,
+            z: sz,
+            hand_x: None,
+            hand_y: None,
+            time: None,
+        };
+        Ok((state, output))
+    }
+
+    /// u_t [B, D] from v_t [B, D] and the landmarks [B, 42] of frame `frame`.
+    fn fuse(&self, visual: &[f32], landmarks: &[f32], frame: usize, batch: usize) -> Vec<f32> {
+        let d = self.width;
+        let mut fused = match &self.fusion {
+            Some(HandFusion { hand, fine }) => {
+                let h = hand.forward(landmarks, batch);
+                let joined: Vec<f32> = visual
+                    .chunks_exact(d)
+                    .zip(h.chunks_exact(hand.outputs()))
+                    .flat_map(|(v, h)| v.iter().chain(h))
+                    .copied()
+                    .collect();
+                debug_assert_eq!(joined.len(), batch * fine.inputs());
+                fine.forward(&joined, batch)
+            }
+            None => visual.to_vec(),
+        };
+        if self.positional_encoding {
+            let pe = positional::values(frame, 1, d);
+            for row in fused.chunks_exact_mut(d) {
+                row.iter_mut().zip(&pe).for_each(|(u, p)| *u += p);
+            }
+        }
+        fused
+    }
+
+    /// The LSTM state at t = 1 from u_1 [B, D]: layer k gets (initiala{k}(u_1), contin{k}(u_1)).
+    fn initial_state(&self, first: &[f32], batch: usize) -> Vec<HostState> {
+        self.cells
+            .iter()
+            .zip(&self.hiddens)
+            .map(|(c, h)| HostState {
+                cell: c.forward(first, batch),
+                hidden: h.forward(first, batch),
+            })
+            .collect()
+    }
+
+    /// A streamed LSTM state on the host, checking one (cell, hidden) pair [B, D] per layer.
+    fn host_states(
+        &self,
+        states: &[LstmState<2>],
+        batch: usize,
+    ) -> Result<Vec<HostState>, ModelError> {
+        let layers = self.lstm.len();
+        if states.len() != layers {
+            return Err(ModelError::Shape {
+                what: "LSTM state",
+                expected: format!("{layers} layers"),
+                got: vec![states.len()],
+            });
+        }
+        let expected = [Some(batch), Some(self.width)];
+        states
+            .iter()
+            .map(|s| {
+                for (what, t) in [
+                    ("LSTM cell state", &s.cell),
+                    ("LSTM hidden state", &s.hidden),
+                ] {
+                    check_shape(what, &t.dims(), &expected, "[B, D] (B as the image)")?;
+                }
+                Ok(HostState {
+                    cell: extract::input_values("LSTM cell state", &s.cell)?,
+                    hidden: extract::input_values("LSTM hidden state", &s.hidden)?,
+                })
+            })
+            .collect()
+    }
+}
+
+/// A host buffer as a tensor of `shape` on `device`.
+fn host_tensor(values: Vec<f32>, shape: [usize; 2], device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(values, shape), device)
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,129 @@
+//! The trained network as `test` and `predict` run it (`[inference]`): Burn's module, or the
+//! same weights packed for egopat3d's CPU kernels. Both are split where MediaPipe Hands can
+//! overlap them: the backbone needs only the image, the rest of the step the landmarks too.
+
+use burn::prelude::*;
+use egopat3d_model::fast::{FastNet, Precision};
+use egopat3d_model::head::{Decoder, Heads};
+use egopat3d_model::model::{Egopat3dNet, StreamState};
+use egopat3d_model::output::StepOutput;
+use egopat3d_model::temporal::TemporalNet;
+
+use crate::config::{Engine, InferencePrecision, InferenceSection};
+use crate::error::{Result, TrainError};
+
+/// A trained network ready for inference (x, y, z heads).
+pub enum InferenceNet {
+    /// Burn's module on its device.
+    Burn(Box<Egopat3dNet>),
+    /// The kernels' packed weights.
+    Kernels(Box<FastNet>),
+}
+
+impl InferenceNet {
+    /// `model` run as `section` asks: the kernels when the engine is `kernels`, the device is the
+    /// CPU (flex) and the model has an LSTM; Burn otherwise (said in the log). The Burn module is
+    /// dropped once its weights are packed.
+    pub fn new(section: &InferenceSection, model: Egopat3dNet, device: &Device) -> Result<Self> {
+        if section.engine == Engine::Burn {
+            return Ok(Self::Burn(Box::new(model)));
+        }
+        if *device != Device::flex() {
+            tracing::info!("inference on {device:?}: Burn (the kernels run on the CPU only)");
+            return Ok(Self::Burn(Box::new(model)));
+        }
+        if matches!(model.temporalnet, TemporalNet::Transformer(_)) {
+            tracing::info!("a Transformer model: inference with Burn (the kernels cover the LSTM)");
+            return Ok(Self::Burn(Box::new(model)));
+        }
+        let precision = match section.precision {
+            InferencePrecision::F32 => Precision::F32,
+            InferencePrecision::Bf16 => Precision::Bf16,
+        };
+        Ok(Self::Kernels(Box::new(FastNet::from_model(
+            &model, precision,
+        )?)))
+    }
+
+    /// What runs the network, in words ("kernels (f32)", "burn").
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Burn(_) => "burn".into(),
+            Self::Kernels(net) => format!("kernels ({:?})", net.precision()).to_lowercase(),
+        }
+    }
+
+    /// Whether u_t reads the hand landmarks.
+    pub fn hand_input(&self) -> bool {
+        match self {
+            Self::Burn(m) => m.hand.is_some(),
+            Self::Kernels(net) => net.hand_input(),
+        }
+    }
+
+    /// Whether streams batched into one step must sit at the same frame index (Transformer
+    /// history, positional encoding).
+    pub fn frame_aligned(&self) -> bool {
+        match self {
+            Self::Burn(m) => {
+                matches!(m.temporalnet, TemporalNet::Transformer(_)) || m.positional_encoding
+            }
+            Self::Kernels(net) => net.positional_encoding(),
+        }
+    }
+
+    /// v_t [B, D] of images [B, 3, H, W].
+    pub fn visual(&self, image: Tensor<4>) -> Result<Tensor<2>> {
+        match self {
+            Self::Burn(m) => Ok(m.rgb_backbone.forward(image)),
+            Self::Kernels(net) => Ok(net.visual(image)?),
+        }
+    }
+
+    /// The rest of the step from v_t [B, D] and the landmark vectors [B, 42].
+    pub fn step_visual(
+        &self,
+        state: Option<StreamState>,
+        visual: Tensor<2>,
+        landmarks: Tensor<2>,
+    ) -> Result<(StreamState, StepOutput)> {
+        match self {
+            Self::Burn(m) => Ok(m.step_visual(state, visual, landmarks, Heads::Twr)?),
+            Self::Kernels(net) => Ok(net.step_visual(state, visual, landmarks)?),
+        }
+    }
+
+    /// Decoded positions [T x 3] of one clip, images [1, T, 3, H, W] and landmarks [1, T, 42]:
+    /// Burn's whole-clip forward, or the kernels' streaming step frame by frame (the same
+    /// computation).
+    pub fn clip_positions(
+        &self,
+        images: Tensor<5>,
+        landmarks: Tensor<3>,
+        decoder: &Decoder,
+    ) -> Result<Vec<f32>> {
+        let positions = match self {
+            Self::Burn(m) => m
+                .forward_clip(images, landmarks, Heads::Twr)?
+                .position(decoder)
+                .into_data(),
+            Self::Kernels(_) => {
+                let [_, frames, _, _, _] = images.dims();
+                let mut state = None;
+                let mut steps = Vec::with_capacity(frames);
+                for t in 0..frames {
+                    let image = images.clone().narrow(1, t, 1).squeeze_dim(1);
+                    let landmark = landmarks.clone().narrow(1, t, 1).squeeze_dim(1);
+                    let visual = self.visual(image)?;
+                    let (next, output) = self.step_visual(state, visual, landmark)?;
+                    state = Some(next);
+                    steps.push(output.position(decoder));
+                }
+                Tensor::cat(steps, 0).into_data()
+            }
+        };
+        positions
+            .try_to_vec::<f32>()
+            .map_err(|e| TrainError::Eval(format!("{e:?}")))
+    }
+}
