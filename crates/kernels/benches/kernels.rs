@@ -94,7 +94,7 @@ const CONVNEXT: [Shape; 12] = [
 ];
 
 /// The network's MLP / LSTM / heads (one row per stream) and MediaPipe hands 1x1 convolutions.
-const OTHERS: [Shape; 13] = [
+const OTHERS: [Shape; 19] = [
     shape("mlp 42->2048", 1, 42, 2048, 1),
     shape("mlp 2048->1024", 1, 2048, 1024, 1),
     shape("lstm gates", 1, 1024, 4096, 1),
@@ -108,6 +108,12 @@ const OTHERS: [Shape; 13] = [
     shape("hands 1x1", 2304, 96, 144, 1),
     shape("hands 1x1", 576, 288, 96, 1),
     shape("hands 1x1", 144, 288, 288, 1),
+    shape("palm 1x1", 9216, 32, 32, 1),
+    shape("palm 1x1", 144, 256, 256, 1),
+    shape("landmark 1x1", 49, 192, 1152, 1),
+    shape("landmark 1x1", 49, 1152, 192, 1),
+    shape("landmark 1x1", 196, 112, 672, 1),
+    shape("landmark 1x1", 12544, 16, 64, 1),
 ];
 
 /// A Linear shape's layers and input, built once and timed through each path.
@@ -204,10 +210,10 @@ impl LinearCase {
         let f32_auto = self.time(&self.f32_layer, None);
         let f32_kernel = self.f32_layer.kernel_for(self.shape.m);
         self.report(&format!("f32 auto ({f32_kernel:?})"), f32_auto, 4);
-        for kernel in [Kernel::Gemm, Kernel::GemvAvx512] {
+        for kernel in [Kernel::Gemm, Kernel::Direct, Kernel::GemvAvx512] {
             if kernel != f32_kernel
                 && self.f32_layer.supports(kernel)
-                && (few || kernel == Kernel::Gemm)
+                && (few || kernel != Kernel::GemvAvx512)
             {
                 self.report(
                     &format!("f32 {kernel:?}"),
@@ -312,11 +318,15 @@ fn depthwise_section() {
         .iter()
         .map(|&(side, c, blocks)| (side, c, 7, 1, blocks))
         .collect();
+    // MediaPipe hands (palm and landmark models).
     cases.extend([
-        (96, 24, 3, 1, 0),
-        (96, 24, 5, 2, 0),
-        (48, 96, 5, 1, 0),
-        (24, 288, 3, 1, 0),
+        (112, 24, 3, 1, 0),
+        (56, 144, 3, 1, 0),
+        (112, 64, 3, 2, 0),
+        (96, 32, 5, 1, 0),
+        (48, 64, 5, 1, 0),
+        (14, 672, 5, 1, 0),
+        (7, 1152, 5, 1, 0),
     ]);
     let mut totals = [0.0f64; 3];
     for (side, c, k, s, blocks) in cases {

@@ -10,6 +10,7 @@
 //! NHWC input.
 
 use crate::error::{KernelError, check_weights};
+use crate::linear::{Epilogue, activate_inplace};
 use rayon::prelude::*;
 use std::cell::Cell;
 
@@ -35,6 +36,19 @@ thread_local! {
     /// The blocked copy of the input, reused across calls on a thread (taken while in use, so a
     /// nested call on the same thread just allocates its own).
     static BLOCKED: Cell<Vec<f32>> = const { Cell::new(Vec::new()) };
+}
+
+/// How [`DepthwiseConv2d::rows`] reads its input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Path {
+    /// Plain loops over NHWC.
+    Portable,
+    /// AVX-512 over the 16-channel blocked copy.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Blocked,
+    /// AVX-512 straight over NHWC (C a multiple of 16).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Nhwc,
 }
 
 /// A depthwise convolution (one kxk filter per channel, zero padding).
@@ -81,8 +95,10 @@ struct Taps {
 
 /// Where one image (or one block of it) and its weights lie, for [`DepthwiseConv2d::walk_row`].
 struct Source<'a> {
-    /// `[H, W, pixel]`.
+    /// `[H, W, pixel]` (from the first channel handled).
     image: &'a [f32],
+    /// H.
+    height: usize,
     /// `[kh, kw, pixel]`.
     weight: &'a [f32],
     /// Values per input pixel and per weight tap (C for NHWC, 16 for blocks).
@@ -173,6 +189,25 @@ impl DepthwiseConv2d {
         width: usize,
         out: &mut Vec<f32>,
     ) -> [usize; 2] {
+        self.forward_with(x, batch, height, width, out, Epilogue::None)
+    }
+
+    /// [`DepthwiseConv2d::forward`] with `epilogue` (ReLU, GELU or clamp) applied to each output
+    /// row while it is in cache. Panics on [`Epilogue::Accumulate`] (the output is overwritten;
+    /// a caller bug) and on a wrong `x` length.
+    pub fn forward_with(
+        &self,
+        x: &[f32],
+        batch: usize,
+        height: usize,
+        width: usize,
+        out: &mut Vec<f32>,
+        epilogue: Epilogue,
+    ) -> [usize; 2] {
+        assert!(
+            epilogue != Epilogue::Accumulate,
+            "DepthwiseConv2d cannot accumulate"
+        );
         let c = self.channels;
         assert_eq!(
             x.len(),
@@ -193,17 +228,22 @@ impl DepthwiseConv2d {
                     None => pixel.fill(0.0),
                 }
             }
+            activate_inplace(out, epilogue);
             return [oh, ow];
         }
         #[cfg(target_arch = "x86_64")]
         if is_x86_feature_detected!("avx512f") {
+            if c.is_multiple_of(LANES) {
+                self.rows(x, height, width, out, Path::Nhwc, epilogue);
+                return [oh, ow];
+            }
             let mut blocked = BLOCKED.take();
             self.block_input(x, height * width, &mut blocked);
-            self.rows(&blocked, height, width, out, true);
+            self.rows(&blocked, height, width, out, Path::Blocked, epilogue);
             BLOCKED.set(blocked);
             return [oh, ow];
         }
-        self.rows(x, height, width, out, false);
+        self.rows(x, height, width, out, Path::Portable, epilogue);
         [oh, ow]
     }
 
@@ -219,17 +259,25 @@ impl DepthwiseConv2d {
             .for_each(|(i, dst)| {
                 let (b, block) = (i / blocks, i % blocks);
                 let lanes = (c - block * LANES).min(LANES);
-                let image = &x[b * plane * c..(b + 1) * plane * c];
-                for (pixel, src) in dst.chunks_exact_mut(LANES).zip(image.chunks_exact(c)) {
-                    pixel[..lanes].copy_from_slice(&src[block * LANES..block * LANES + lanes]);
-                    pixel[lanes..].fill(0.0);
-                }
+                let image = &x[b * plane * c + block * LANES..(b + 1) * plane * c];
+                // SAFETY: AVX-512F is present (the caller's check); `dst` holds `plane` pixels of
+                // 16 and `image` `plane` pixels of `c` from channel `block * 16`, of which the
+                // first `lanes` are read.
+                unsafe { avx512::block_plane(image, c, lanes, dst) };
             });
     }
 
-    /// Every output row of `out` (already `[batch, oh, ow, C]`) from `x`: the blocked input on
-    /// the AVX-512 path (`simd`), NHWC otherwise.
-    fn rows(&self, x: &[f32], height: usize, width: usize, out: &mut [f32], simd: bool) {
+    /// Every output row of `out` (already `[batch, oh, ow, C]`) from `x` (blocked for
+    /// [`Path::Blocked`], NHWC otherwise) along `path`; then `epilogue` on each row.
+    fn rows(
+        &self,
+        x: &[f32],
+        height: usize,
+        width: usize,
+        out: &mut [f32],
+        path: Path,
+        epilogue: Epilogue,
+    ) {
         let c = self.channels;
         let [oh, ow] = self.output_shape(height, width);
         let plane = height * width;
@@ -242,9 +290,10 @@ impl DepthwiseConv2d {
             .enumerate()
             .for_each(|(row, dst)| {
                 let (b, oy) = (row / oh, row % oh);
-                if !simd {
+                if path == Path::Portable {
                     let source = Source {
                         image: &x[b * plane * c..(b + 1) * plane * c],
+                        height,
                         weight: &self.weight,
                         pixel: c,
                         bias: bias(0),
@@ -256,24 +305,41 @@ impl DepthwiseConv2d {
                     self.walk_row(&source, width, oy, dst, |t, _| unsafe {
                         portable_pixels(t)
                     });
+                    activate_inplace(dst, epilogue);
                     return;
                 }
                 #[cfg(target_arch = "x86_64")]
                 for block in 0..c.div_ceil(LANES) {
                     let [kh, kw] = self.kernel;
-                    let image_block = (b * c.div_ceil(LANES) + block) * plane * LANES;
-                    let source = Source {
-                        image: &x[image_block..image_block + plane * LANES],
-                        weight: &self.blocked
-                            [block * kh * kw * LANES..(block + 1) * kh * kw * LANES],
-                        pixel: LANES,
-                        bias: bias(block * LANES),
-                        lanes: (c - block * LANES).min(LANES),
-                        max_group: GROUP,
+                    let taps = kh * kw;
+                    let source = if path == Path::Nhwc {
+                        // Channels `block * 16 ..` of each NHWC pixel and tap (C is a multiple
+                        // of 16, so every 16-lane load stays inside the pixel).
+                        Source {
+                            image: &x[b * plane * c + block * LANES..(b + 1) * plane * c],
+                            height,
+                            weight: &self.weight[block * LANES..],
+                            pixel: c,
+                            bias: bias(block * LANES),
+                            lanes: LANES,
+                            max_group: GROUP,
+                        }
+                    } else {
+                        let image_block = (b * c.div_ceil(LANES) + block) * plane * LANES;
+                        Source {
+                            image: &x[image_block..image_block + plane * LANES],
+                            height,
+                            weight: &self.blocked[block * taps * LANES..(block + 1) * taps * LANES],
+                            pixel: LANES,
+                            bias: bias(block * LANES),
+                            lanes: (c - block * LANES).min(LANES),
+                            max_group: GROUP,
+                        }
                     };
-                    // SAFETY: AVX-512F is present (`simd`); the kernel reads and writes only what
-                    // `Taps` describes (see `walk_row`); the blocked image and weights hold whole
-                    // 16-lane pixels and taps.
+                    // SAFETY: AVX-512F is present (not `Path::Portable`); the kernel reads and
+                    // writes only what `Taps` describes (see `walk_row`); the blocked image and
+                    // weights hold whole 16-lane pixels and taps, and on `Path::Nhwc` the 16
+                    // lanes from `block * 16` lie inside each pixel and tap.
                     self.walk_row(
                         &source,
                         width,
@@ -288,6 +354,7 @@ impl DepthwiseConv2d {
                         },
                     );
                 }
+                activate_inplace(dst, epilogue);
             });
     }
 
@@ -306,7 +373,7 @@ impl DepthwiseConv2d {
     ) {
         let c = self.channels;
         let p = source.pixel;
-        let height = source.image.len() / (width * p);
+        let height = source.height;
         let ow = (dst.len() + c - source.lanes) / c;
         let [kh, kw] = self.kernel;
         let [sh, sw] = self.stride;
@@ -382,8 +449,32 @@ unsafe fn portable_pixels(t: &Taps) {
 mod avx512 {
     //! The AVX-512 pixel kernel over blocked inputs and weights.
 
-    use super::Taps;
+    use super::{LANES, Taps};
     use core::arch::x86_64::*;
+
+    /// Copies `lanes` (<= 16) values from each pixel of `image` (pixel `i` at `i * c`) into the
+    /// 16-value pixels of `dst`, zero-filling the rest (a masked load and a store per pixel: a
+    /// `memcpy` call per pixel costs more than the copy).
+    ///
+    /// # Safety
+    /// AVX-512F must be available; `image` must hold `dst.len() / 16` pixels of `lanes` values
+    /// at stride `c`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn block_plane(image: &[f32], c: usize, lanes: usize, dst: &mut [f32]) {
+        let mask: __mmask16 = if lanes >= LANES {
+            u16::MAX
+        } else {
+            (1 << lanes) - 1
+        };
+        for (i, pixel) in dst.chunks_exact_mut(LANES).enumerate() {
+            // SAFETY: pixel `i`'s `lanes` values lie in `image` (the caller's guarantee); `pixel`
+            // holds 16.
+            unsafe {
+                let v = _mm512_maskz_loadu_ps(mask, image.as_ptr().add(i * c));
+                _mm512_storeu_ps(pixel.as_mut_ptr(), v);
+            }
+        }
+    }
 
     /// `N` adjacent output pixels of one 16-channel block, `N x R` accumulators (pixel `j` sums
     /// tap row `r` into its accumulator `r % R`; the `N` pixels share each weight load).
@@ -489,7 +580,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         /// batch, h, w, c, kernel, stride, padding, bias.
         type Case = (usize, usize, usize, usize, usize, usize, [usize; 4], bool);
-        let cases: [Case; 12] = [
+        let cases: [Case; 14] = [
             (2, 14, 13, 96, 7, 1, [3, 3, 3, 3], true),
             (1, 8, 29, 40, 7, 1, [3, 3, 3, 3], false),
             (1, 7, 40, 24, 3, 2, [1, 1, 1, 1], true),
@@ -502,6 +593,9 @@ mod tests {
             (1, 4, 4, 17, 5, 1, [4, 4, 4, 4], true),
             (1, 3, 20, 16, 3, 3, [1, 2, 0, 1], true),
             (1, 0, 3, 5, 3, 1, [2, 1, 2, 1], true),
+            // C a multiple of 16: the AVX-512 path reads NHWC directly.
+            (2, 12, 11, 32, 5, 2, [1, 2, 2, 1], true),
+            (1, 10, 19, 64, 3, 1, [1, 1, 1, 1], false),
         ];
         for (batch, h, w, c, k, s, pad, with_bias) in cases {
             let x: Vec<f32> = (0..batch * h * w * c)
@@ -517,13 +611,29 @@ mod tests {
             let mut out = vec![f32::NAN; 3];
             let shape = conv.forward(&x, batch, h, w, &mut out);
             let mut portable = vec![f32::NAN; out.len()];
-            conv.rows(&x, h, w, &mut portable, false);
+            conv.rows(&x, h, w, &mut portable, Path::Portable, Epilogue::None);
+            // The clamp epilogue, on both paths, against the clamped reference.
+            let clamp = Epilogue::Clamp {
+                min: -0.5,
+                max: 0.75,
+            };
+            let mut clamped = Vec::new();
+            conv.forward_with(&x, batch, h, w, &mut clamped, clamp);
+            let mut clamped_portable = vec![f32::NAN; out.len()];
+            conv.rows(&x, h, w, &mut clamped_portable, Path::Portable, clamp);
             let (want, want_shape) =
                 reference(&x, &weight, bias, [batch, h, w, c], [k, k], [s, s], pad);
             assert_eq!(shape, want_shape, "case {h}x{w}x{c} k{k} s{s} {pad:?}");
             assert_eq!(out.len(), want.len());
-            for got in [&out, &portable] {
-                for (i, (got, want)) in got.iter().zip(&want).enumerate() {
+            let want_clamped: Vec<f64> = want.iter().map(|v| v.clamp(-0.5, 0.75)).collect();
+            for (got, want) in [
+                (&out, &want),
+                (&portable, &want),
+                (&clamped, &want_clamped),
+                (&clamped_portable, &want_clamped),
+            ] {
+                assert_eq!(got.len(), want.len());
+                for (i, (got, want)) in got.iter().zip(want).enumerate() {
                     assert!(
                         (f64::from(*got) - want).abs() <= 1e-5 * (1.0 + want.abs()),
                         "case {h}x{w}x{c} k{k} s{s} {pad:?} at {i}: {got} vs {want}"

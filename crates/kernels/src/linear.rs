@@ -3,11 +3,14 @@
 //! The weights are packed once (see `pack`): f32 transposed to `[N, K]` rows, bf16 in AMX's VNNI
 //! blocks.
 //! Few rows (`m` up to [`F32_GEMV_MAX_ROWS`], or bf16 below [`BF16_AMX_MIN_ROWS`]) run GEMV
-//! kernels that stream the weights once; many rows run `gemm` (f32) or AMX tiles (bf16).
+//! kernels that stream the weights once; many rows run `gemm` (f32) or AMX tiles (bf16), except
+//! f32 layers of small K (up to [`DIRECT_MAX_K`]: mobile 1x1 convolutions), which run the
+//! register-blocked AVX-512 tiles of `direct`.
 //! Every kernel applies bias and epilogue per output block it owns.
 
 mod amx;
 mod cpu;
+mod direct;
 mod gemv;
 mod pack;
 
@@ -32,8 +35,25 @@ pub const BF16_AMX_MIN_ROWS: usize = 8;
 /// keep `W^T` only, which `gemm` reads as a column-major right-hand side.
 pub const DENSE_COPY_MAX_VALUES: usize = 1 << 22;
 
+/// f32 layers with at most this many weights also keep the 32-column panels of
+/// [`Kernel::Direct`].
+pub const DIRECT_MAX_VALUES: usize = 1 << 18;
+
+/// f32 calls of more than [`F32_GEMV_MAX_ROWS`] rows, at most [`DIRECT_MAX_K`] inputs and at most
+/// this many multiply-adds run [`Kernel::Direct`] (where kept and AVX-512 is present), the others
+/// `gemm`.
+pub const DIRECT_MAX_MACS: usize = 1 << 25;
+
+/// The largest K [`Linear::forward`] runs [`Kernel::Direct`] for: above it `gemm`'s cache
+/// blocking wins (measured with `cargo bench -p egopat3d-kernels --bench kernels -- linear`).
+pub const DIRECT_MAX_K: usize = 64;
+
+/// Outputs below which `gemm`'s bias / activation pass runs on the calling thread (as it does on
+/// a one-thread pool).
+const SERIAL_EPILOGUE_MAX_VALUES: usize = 1 << 17;
+
 /// What happens to `x W + b` before it is stored.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Epilogue {
     /// Store as is.
     None,
@@ -43,6 +63,13 @@ pub enum Epilogue {
     Gelu,
     /// Add to what `out` already holds (a residual connection).
     Accumulate,
+    /// clamp(., min, max): TFLite's RELU6 (0, 6) and RELU_N1_TO_1 (-1, 1).
+    Clamp {
+        /// Lower bound.
+        min: f32,
+        /// Upper bound.
+        max: f32,
+    },
 }
 
 /// The inner kernel a forward call runs; [`Linear::forward`] picks one by rows and CPU.
@@ -54,6 +81,9 @@ pub enum Kernel {
     GemvAvx512,
     /// The same GEMV in plain Rust (any CPU).
     GemvPortable,
+    /// Register-blocked AVX-512 tiles of 8 rows x 32 columns over 32-column weight panels (f32
+    /// layers of at most [`DIRECT_MAX_VALUES`] weights).
+    Direct,
     /// bf16 inputs and weights on AMX tiles with f32 accumulation (bf16 layers only).
     Amx,
 }
@@ -68,6 +98,8 @@ enum Weights {
         transposed: Transposed,
         /// `W [K, N]` row-major.
         dense: Option<Vec<f32>>,
+        /// `W` in 32-column panels (with the bias), for layers up to [`DIRECT_MAX_VALUES`].
+        panels: Option<direct::Panels>,
     },
     /// bf16 VNNI blocks of 16 columns, padded to 32 K values and 32 columns (AMX tiles).
     Bf16(Vnni),
@@ -106,6 +138,8 @@ impl Linear {
             Precision::F32 => Weights::F32 {
                 transposed: Transposed::new(weight, k, n),
                 dense: (weight.len() <= DENSE_COPY_MAX_VALUES).then(|| weight.to_vec()),
+                panels: (weight.len() <= DIRECT_MAX_VALUES)
+                    .then(|| direct::Panels::new(weight, bias, k, n)),
             },
             Precision::Bf16 => Weights::Bf16(Vnni::new(weight, k, n)),
         };
@@ -139,6 +173,15 @@ impl Linear {
             Kernel::Gemm => self.precision == Precision::F32,
             Kernel::GemvAvx512 => cpu::has_avx512(),
             Kernel::GemvPortable => true,
+            Kernel::Direct => {
+                matches!(
+                    &self.weights,
+                    Weights::F32 {
+                        panels: Some(_),
+                        ..
+                    }
+                ) && cpu::has_avx512()
+            }
             Kernel::Amx => self.precision == Precision::Bf16 && cpu::has_amx(),
         }
     }
@@ -148,6 +191,13 @@ impl Linear {
         let avx512 = cpu::has_avx512();
         match self.precision {
             Precision::F32 if m <= F32_GEMV_MAX_ROWS && avx512 => Kernel::GemvAvx512,
+            Precision::F32
+                if self.k <= DIRECT_MAX_K
+                    && m * self.k * self.n <= DIRECT_MAX_MACS
+                    && self.supports(Kernel::Direct) =>
+            {
+                Kernel::Direct
+            }
             Precision::F32 => Kernel::Gemm,
             Precision::Bf16 if m >= BF16_AMX_MIN_ROWS && cpu::has_amx() => Kernel::Amx,
             Precision::Bf16 if avx512 => Kernel::GemvAvx512,
@@ -184,9 +234,19 @@ impl Linear {
         let simd = kernel == Kernel::GemvAvx512;
         let macs = m * k * n;
         match (&self.weights, kernel) {
-            (Weights::F32 { transposed, dense }, Kernel::Gemm) => {
-                self.gemm(transposed, dense.as_deref(), x, m, out, epilogue)
-            }
+            (
+                Weights::F32 {
+                    transposed, dense, ..
+                },
+                Kernel::Gemm,
+            ) => self.gemm(transposed, dense.as_deref(), x, m, out, epilogue),
+            #[cfg(target_arch = "x86_64")]
+            (
+                Weights::F32 {
+                    panels: Some(p), ..
+                },
+                Kernel::Direct,
+            ) => direct::forward(p, k, n, x, m, out, epilogue),
             (Weights::F32 { transposed: w, .. }, _) => gemv::forward(
                 n,
                 m,
@@ -258,28 +318,36 @@ impl Linear {
                 gemm::Parallelism::Rayon(0),
             );
         }
-        let activate = matches!(epilogue, Epilogue::Relu | Epilogue::Gelu);
+        let activate = matches!(
+            epilogue,
+            Epilogue::Relu | Epilogue::Gelu | Epilogue::Clamp { .. }
+        );
         if self.bias.is_none() && !activate {
             return;
         }
-        let rows_per_chunk = 16_384usize.div_ceil(self.n).max(1);
-        out.par_chunks_mut(rows_per_chunk * self.n)
-            .for_each(|chunk| {
-                if let Some(b) = self.bias.as_deref() {
-                    for row in chunk.chunks_exact_mut(self.n) {
-                        row.iter_mut().zip(b).for_each(|(y, b)| *y += b);
-                    }
+        let finish = |chunk: &mut [f32]| {
+            if let Some(b) = self.bias.as_deref() {
+                for row in chunk.chunks_exact_mut(self.n) {
+                    row.iter_mut().zip(b).for_each(|(y, b)| *y += b);
                 }
-                activate_inplace(chunk, epilogue);
-            });
+            }
+            activate_inplace(chunk, epilogue);
+        };
+        let rows_per_chunk = 16_384usize.div_ceil(self.n).max(1);
+        if out.len() < SERIAL_EPILOGUE_MAX_VALUES || rayon::current_num_threads() == 1 {
+            out.chunks_mut(rows_per_chunk * self.n).for_each(finish);
+        } else {
+            out.par_chunks_mut(rows_per_chunk * self.n).for_each(finish);
+        }
     }
 }
 
-/// ReLU / GELU in place for those epilogues; nothing for the others.
-fn activate_inplace(values: &mut [f32], epilogue: Epilogue) {
+/// ReLU / GELU / clamp in place for those epilogues; nothing for the others.
+pub(crate) fn activate_inplace(values: &mut [f32], epilogue: Epilogue) {
     match epilogue {
         Epilogue::Relu => activation::relu_inplace(values),
         Epilogue::Gelu => activation::gelu_inplace(values),
+        Epilogue::Clamp { min, max } => values.iter_mut().for_each(|v| *v = v.max(min).min(max)),
         Epilogue::None | Epilogue::Accumulate => {}
     }
 }

@@ -2,29 +2,36 @@
 //! `forward_with`), every epilogue and shapes that are not multiples of any block or tile size.
 
 use egopat3d_kernels::linear::{
-    BF16_AMX_MIN_ROWS, DENSE_COPY_MAX_VALUES, F32_GEMV_MAX_ROWS, Kernel,
+    BF16_AMX_MIN_ROWS, DENSE_COPY_MAX_VALUES, DIRECT_MAX_K, DIRECT_MAX_MACS, F32_GEMV_MAX_ROWS,
+    Kernel,
 };
 use egopat3d_kernels::{Epilogue, KernelError, Linear, Precision};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const KERNELS: [Kernel; 4] = [
+const KERNELS: [Kernel; 5] = [
     Kernel::Gemm,
+    Kernel::Direct,
     Kernel::GemvAvx512,
     Kernel::GemvPortable,
     Kernel::Amx,
 ];
 
-const EPILOGUES: [Epilogue; 4] = [
+const EPILOGUES: [Epilogue; 5] = [
     Epilogue::None,
     Epilogue::Relu,
     Epilogue::Gelu,
     Epilogue::Accumulate,
+    Epilogue::Clamp {
+        min: -0.5,
+        max: 0.75,
+    },
 ];
 
 /// (m, k, n): odd sizes, a K of 42 as the model's first MLP, one GEMV and one AMX case big enough
-/// to be split over threads, K = 0 (bias only).
-const SHAPES: [(usize, usize, usize); 9] = [
+/// to be split over threads, K = 0 (bias only), and MediaPipe hands 1x1 convolutions (odd N and
+/// K among them; the last one big enough for the direct kernel to split over threads).
+const SHAPES: [(usize, usize, usize); 14] = [
     (1, 42, 5),
     (3, 42, 5),
     (1, 1, 1),
@@ -34,6 +41,11 @@ const SHAPES: [(usize, usize, usize); 9] = [
     (3, 700, 1000),
     (100, 96, 390),
     (4, 0, 3),
+    (49, 192, 1152),
+    (196, 112, 672),
+    (23, 7, 45),
+    (61, 33, 17),
+    (2304, 64, 64),
 ];
 
 fn random(rng: &mut ChaCha8Rng, len: usize) -> Vec<f32> {
@@ -91,6 +103,7 @@ fn reference(
                 Epilogue::Relu => s.max(0.0),
                 Epilogue::Gelu => 0.5 * s * (1.0 + erf(s / std::f64::consts::SQRT_2)),
                 Epilogue::Accumulate => o + s,
+                Epilogue::Clamp { min, max } => s.clamp(f64::from(min), f64::from(max)),
             };
             scale[r * n + j] = a + if epilogue == Epilogue::Accumulate {
                 o.abs()
@@ -159,7 +172,7 @@ fn every_kernel_matches_the_f64_reference() {
     }
     let mut expected = vec!["Bf16/GemvPortable", "F32/Gemm", "F32/GemvPortable"];
     if cpu_flag("avx512f") {
-        expected.extend(["Bf16/GemvAvx512", "F32/GemvAvx512"]);
+        expected.extend(["Bf16/GemvAvx512", "F32/GemvAvx512", "F32/Direct"]);
     }
     if cpu_flag("avx512f") && cpu_flag("amx_tile") && cpu_flag("amx_bf16") {
         expected.push("Bf16/Amx");
@@ -192,7 +205,20 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
     let w = vec![0.5f32; 64 * 48];
     let f32_layer = Linear::new("f", &w, None, 64, 48, Precision::F32).expect("valid");
     let bf16_layer = Linear::new("b", &w, None, 64, 48, Precision::Bf16).expect("valid");
-    assert_eq!(f32_layer.kernel_for(F32_GEMV_MAX_ROWS + 1), Kernel::Gemm);
+    let many = F32_GEMV_MAX_ROWS + 1;
+    let direct = if cpu_flag("avx512f") {
+        Kernel::Direct
+    } else {
+        Kernel::Gemm
+    };
+    assert_eq!(f32_layer.kernel_for(many), direct);
+    // Past DIRECT_MAX_MACS, gemm.
+    let huge = DIRECT_MAX_MACS / (64 * 48) + 1;
+    assert_eq!(f32_layer.kernel_for(huge), Kernel::Gemm);
+    // Past DIRECT_MAX_K, gemm too.
+    let wide_k = DIRECT_MAX_K + 1;
+    let deep = Linear::new("d", &vec![0.5; wide_k * 8], None, wide_k, 8, Precision::F32);
+    assert_eq!(deep.expect("valid").kernel_for(many), Kernel::Gemm);
     if cpu_flag("avx512f") {
         assert_eq!(f32_layer.kernel_for(1), Kernel::GemvAvx512);
         assert_eq!(bf16_layer.kernel_for(1), Kernel::GemvAvx512);

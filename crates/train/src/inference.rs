@@ -23,7 +23,7 @@ pub enum InferenceNet {
 impl InferenceNet {
     /// `model` run as `section` asks: the kernels when the engine is `kernels`, the device is the
     /// CPU (flex) and the model has an LSTM; Burn otherwise (said in the log). The Burn module is
-    /// dropped once its weights are packed.
+    /// dropped part by part as its weights are packed.
     pub fn new(section: &InferenceSection, model: Egopat3dNet, device: &Device) -> Result<Self> {
         if section.engine == Engine::Burn {
             return Ok(Self::Burn(Box::new(model)));

@@ -42,10 +42,17 @@ pub fn activation(
         ActivationFunctionType::NONE => (Epilogue::None, None),
         ActivationFunctionType::RELU if has_epilogue => (Epilogue::Relu, None),
         ActivationFunctionType::RELU => (Epilogue::None, Some(Post::Clamp(0.0, f32::INFINITY))),
+        ActivationFunctionType::RELU6 if has_epilogue => (clamp(0.0, 6.0), None),
         ActivationFunctionType::RELU6 => (Epilogue::None, Some(Post::Clamp(0.0, 6.0))),
+        ActivationFunctionType::RELU_N1_TO_1 if has_epilogue => (clamp(-1.0, 1.0), None),
         ActivationFunctionType::RELU_N1_TO_1 => (Epilogue::None, Some(Post::Clamp(-1.0, 1.0))),
         other => return Err(cx.unsupported(format!("fused activation {other:?}"))),
     })
+}
+
+/// The clamp epilogue.
+fn clamp(min: f32, max: f32) -> Epilogue {
+    Epilogue::Clamp { min, max }
 }
 
 /// The bias (input 2) as `n` floats.
@@ -175,7 +182,7 @@ pub fn depthwise(cx: &Ctx) -> Result<Lowered, PlanError> {
     }
     let [oh, ow] = geo.output;
     cx.check_shape(cx.output()?, &[n, oh, ow, c])?;
-    let (_, post) = activation(cx, o.fused_activation_function, false)?;
+    let (epilogue, post) = activation(cx, o.fused_activation_function, true)?;
     let conv = DepthwiseConv2d::new(
         &format!("op{}", cx.index),
         &cx.f32s(w_t)?,
@@ -190,6 +197,7 @@ pub fn depthwise(cx: &Ctx) -> Result<Lowered, PlanError> {
         kernel: Kernel::Depthwise {
             conv,
             input: [n, h, wd],
+            epilogue,
         },
         inputs: vec![cx.input(0)?],
         posts: post.into_iter().collect(),

@@ -43,6 +43,8 @@ pub enum Kernel {
         conv: DepthwiseConv2d,
         /// Input batch, height, width.
         input: [usize; 3],
+        /// Fused activation.
+        epilogue: Epilogue,
     },
     /// PAD.
     Pad(Pad),
@@ -80,8 +82,9 @@ impl Kernel {
             Kernel::Depthwise {
                 conv,
                 input: [n, h, w],
+                epilogue,
             } => {
-                conv.forward(x, *n, *h, *w, out);
+                conv.forward_with(x, *n, *h, *w, out, *epilogue);
             }
             Kernel::Pad(p) => p.run(x, out),
             Kernel::Concat(c) => c.run(inputs, out),

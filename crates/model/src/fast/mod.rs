@@ -20,6 +20,7 @@ use burn::prelude::*;
 
 use crate::error::{ModelError, check_shape};
 use crate::hand::LANDMARK_FEATURES;
+use crate::mlp::Mlp;
 use crate::model::{Egopat3dNet, StreamState};
 use crate::output::StepOutput;
 use crate::positional;
@@ -54,54 +55,70 @@ pub struct FastNet {
 
 impl FastNet {
     /// Packs `model`'s weights (hand and time heads are not kept); a Transformer temporal model
-    /// is [`ModelError::Unsupported`].
+    /// is [`ModelError::Unsupported`]. `model` stays as it is (see [`FastNet::from_model_owned`]).
     pub fn from_model(model: &Egopat3dNet, precision: Precision) -> Result<Self, ModelError> {
-        let TemporalNet::Lstm(stack) = &model.temporalnet else {
+        Self::from_model_owned(model.clone(), precision)
+    }
+
+    /// [`FastNet::from_model`] that drops each Burn module as soon as it is packed, the largest
+    /// (the heads) first, so the weights are never held twice in full: the peak memory of the
+    /// conversion is the Burn model plus one packed head.
+    pub fn from_model_owned(model: Egopat3dNet, precision: Precision) -> Result<Self, ModelError> {
+        let Egopat3dNet {
+            rgb_backbone,
+            hand,
+            fine,
+            temporalnet,
+            initiala1,
+            initiala2,
+            contin1,
+            contin2,
+            x,
+            y,
+            z,
+            positional_encoding,
+            width,
+            ..
+        } = model;
+        let TemporalNet::Lstm(stack) = temporalnet else {
             return Err(ModelError::Unsupported {
                 what: "the Transformer temporal model",
                 reason: "only the LSTM runs on the kernels; run this model with Burn".into(),
             });
         };
-        let width = model.width;
-        let features = model.rgb_backbone.feature_dim();
+        let features = rgb_backbone.feature_dim();
         if features != width {
             return Err(ModelError::Unsupported {
                 what: "this backbone",
                 reason: format!("it gives {features} features, the model width is {width}"),
             });
         }
-        let mlp = |what: &str, m| FastMlp::new(what, m, precision);
-        let fusion = match (&model.hand, &model.fine) {
+        // Each Burn block is moved in and dropped once its kernel copy exists.
+        let mlp = |what: &str, m: Mlp| FastMlp::new(what, &m, precision);
+        let heads = [mlp("x", x)?, mlp("y", y)?, mlp("z", z)?];
+        let lstm = stack
+            .layers
+            .into_iter()
+            .enumerate()
+            .map(|(k, layer)| FastLstm::new(&format!("temporalnet.layers.{k}"), &layer, precision))
+            .collect::<Result<Vec<_>, _>>()?;
+        let cells = vec![mlp("initiala1", initiala1)?, mlp("initiala2", initiala2)?];
+        let hiddens = vec![mlp("contin1", contin1)?, mlp("contin2", contin2)?];
+        let fusion = match (hand, fine) {
             (Some(hand), Some(fine)) => Some(HandFusion {
                 hand: mlp("hand", hand)?,
                 fine: mlp("fine", fine)?,
             }),
             _ => None,
         };
-        let lstm = stack
-            .layers
-            .iter()
-            .enumerate()
-            .map(|(k, layer)| FastLstm::new(&format!("temporalnet.layers.{k}"), layer, precision))
-            .collect::<Result<Vec<_>, _>>()?;
         Ok(Self {
-            backbone: FastBackbone::new(&model.rgb_backbone, precision)?,
+            backbone: FastBackbone::new(&rgb_backbone, precision)?,
             fusion,
             lstm,
-            cells: vec![
-                mlp("initiala1", &model.initiala1)?,
-                mlp("initiala2", &model.initiala2)?,
-            ],
-            hiddens: vec![
-                mlp("contin1", &model.contin1)?,
-                mlp("contin2", &model.contin2)?,
-            ],
-            heads: [
-                mlp("x", &model.x)?,
-                mlp("y", &model.y)?,
-                mlp("z", &model.z)?,
-            ],
-            positional_encoding: model.positional_encoding,
+            cells,
+            hiddens,
+            heads,
+            positional_encoding,
             width,
             precision,
         })
