@@ -3,7 +3,7 @@
 //! The im2col copy moves whole in-image runs of `kw * Cin` values at once (one output row per
 //! rayon task); a 1x1, stride-1, unpadded convolution skips it and multiplies the input directly.
 
-use crate::depthwise::{output_size, tap_range};
+use crate::depthwise::{tap_range, window_output};
 use crate::error::{KernelError, check_weights};
 use crate::linear::{Epilogue, Linear};
 use crate::precision::Precision;
@@ -66,11 +66,7 @@ impl Conv2d {
 
     /// Output height and width for an input of `height` x `width`.
     pub fn output_shape(&self, height: usize, width: usize) -> [usize; 2] {
-        let [top, left, bottom, right] = self.padding;
-        [
-            output_size(height, self.kernel[0], self.stride[0], top, bottom),
-            output_size(width, self.kernel[1], self.stride[1], left, right),
-        ]
+        window_output([height, width], self.kernel, self.stride, self.padding)
     }
 
     /// `x` NHWC `[batch, height, width, Cin]` -> `out` NHWC `[batch, oh, ow, Cout]` (resized to

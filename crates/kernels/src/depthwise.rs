@@ -25,6 +25,20 @@ pub fn output_size(
     (input + pad_before + pad_after).saturating_sub(kernel) / stride + 1
 }
 
+/// Output `[height, width]` of a window of `kernel`, `stride` and `padding` (top, left, bottom,
+/// right) over an input of `[height, width]`.
+pub fn window_output(
+    [height, width]: [usize; 2],
+    kernel: [usize; 2],
+    stride: [usize; 2],
+    [top, left, bottom, right]: [usize; 4],
+) -> [usize; 2] {
+    [
+        output_size(height, kernel[0], stride[0], top, bottom),
+        output_size(width, kernel[1], stride[1], left, right),
+    ]
+}
+
 /// Channels per vector and per block.
 const LANES: usize = 16;
 
@@ -172,11 +186,7 @@ impl DepthwiseConv2d {
 
     /// Output height and width for an input of `height` x `width`.
     pub fn output_shape(&self, height: usize, width: usize) -> [usize; 2] {
-        let [top, left, bottom, right] = self.padding;
-        [
-            output_size(height, self.kernel[0], self.stride[0], top, bottom),
-            output_size(width, self.kernel[1], self.stride[1], left, right),
-        ]
+        window_output([height, width], self.kernel, self.stride, self.padding)
     }
 
     /// `x` NHWC `[batch, height, width, C]` -> `out` NHWC `[batch, oh, ow, C]` (resized to fit);

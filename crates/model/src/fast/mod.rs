@@ -19,9 +19,8 @@ use burn::nn::LstmState;
 use burn::prelude::*;
 
 use crate::error::{ModelError, check_shape};
-use crate::hand::LANDMARK_FEATURES;
 use crate::mlp::Mlp;
-use crate::model::{Egopat3dNet, StreamState};
+use crate::model::{Egopat3dNet, StreamState, check_step_inputs};
 use crate::output::StepOutput;
 use crate::positional;
 use crate::temporal::{TemporalNet, TemporalState};
@@ -180,18 +179,7 @@ impl FastNet {
     ) -> Result<(StreamState, StepOutput), ModelError> {
         let [batch, _] = visual.dims();
         let d = self.width;
-        check_shape(
-            "visual features",
-            &visual.dims(),
-            &[None, Some(d)],
-            "[B, D]",
-        )?;
-        check_shape(
-            "landmarks",
-            &landmarks.dims(),
-            &[Some(batch), Some(LANDMARK_FEATURES)],
-            "[B, 42] (B as the image)",
-        )?;
+        check_step_inputs(&visual, &landmarks, d)?;
         let device = visual.device();
         let frame = state.as_ref().map_or(0, |s| s.frame);
         let fused = self.fuse(

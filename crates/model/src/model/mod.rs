@@ -258,19 +258,7 @@ impl Egopat3dNet {
         landmarks: Tensor<2>,
         heads: Heads,
     ) -> Result<(StreamState, StepOutput), ModelError> {
-        let [batch, _] = visual.dims();
-        check_shape(
-            "visual features",
-            &visual.dims(),
-            &[None, Some(self.width)],
-            "[B, D]",
-        )?;
-        check_shape(
-            "landmarks",
-            &landmarks.dims(),
-            &[Some(batch), Some(LANDMARK_FEATURES)],
-            "[B, 42] (B as the image)",
-        )?;
+        check_step_inputs(&visual, &landmarks, self.width)?;
         let frame = state.as_ref().map_or(0, |s| s.frame);
         let features = self.fuse_clip(visual.unsqueeze_dim(1), landmarks.unsqueeze_dim(1), frame);
         let (visual, fused) = (features.visual.squeeze_dim::<2>(1), features.fused);
@@ -351,6 +339,27 @@ impl Egopat3dNet {
         };
         Features { visual, fused }
     }
+}
+
+/// Checks a step's inputs after the backbone: v_t [B, D] and landmarks [B, 42].
+pub(crate) fn check_step_inputs(
+    visual: &Tensor<2>,
+    landmarks: &Tensor<2>,
+    width: usize,
+) -> Result<(), ModelError> {
+    let [batch, _] = visual.dims();
+    check_shape(
+        "visual features",
+        &visual.dims(),
+        &[None, Some(width)],
+        "[B, D]",
+    )?;
+    check_shape(
+        "landmarks",
+        &landmarks.dims(),
+        &[Some(batch), Some(LANDMARK_FEATURES)],
+        "[B, 42] (B as the image)",
+    )
 }
 
 #[cfg(test)]
