@@ -8,6 +8,7 @@ use burn::tensor::Distribution;
 
 use super::*;
 use crate::backbone::{Backbone, BackboneName};
+use crate::hand::LANDMARK_FEATURES;
 use crate::head::{HeadConfig, Heads};
 use crate::mlp::Mlp;
 use crate::model::ModelConfig;
