@@ -40,9 +40,8 @@ impl InferenceNet {
             InferencePrecision::F32 => Precision::F32,
             InferencePrecision::Bf16 => Precision::Bf16,
         };
-        Ok(Self::Kernels(Box::new(FastNet::from_model(
-            &model, precision,
-        )?)))
+        let net = FastNet::from_model_owned(model, precision)?;
+        Ok(Self::Kernels(Box::new(net)))
     }
 
     /// What runs the network, in words ("kernels (f32)", "burn").
