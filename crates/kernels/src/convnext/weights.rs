@@ -60,16 +60,16 @@ pub struct DownsampleWeights {
 pub struct ConvNeXtWeights {
     /// Channels of the four stages.
     pub dims: [usize; 4],
-    /// Stem Conv2d(3 -> dims[0], 4x4, stride 4): `[dims[0], 3, 4, 4]`.
+    /// Stem `Conv2d(3 -> dims[0], 4x4, stride 4)`: `[dims[0], 3, 4, 4]`.
     pub stem_conv: ConvWeights,
-    /// Stem LayerNorm(dims[0]).
+    /// Stem `LayerNorm(dims[0])`.
     pub stem_norm: NormWeights,
     /// The blocks of each stage.
     pub stages: Vec<Vec<BlockWeights>>,
     /// The three downsampling layers between stages.
     pub downsamples: Vec<DownsampleWeights>,
-    /// LayerNorm(dims[3]) on the pooled feature (`classifier.0`).
+    /// `LayerNorm(dims[3])` on the pooled feature (`classifier.0`).
     pub norm: NormWeights,
-    /// The last Linear(dims[3] -> outputs) (`classifier.2`).
+    /// The last `Linear(dims[3] -> outputs)` (`classifier.2`).
     pub head: LinearWeights,
 }
