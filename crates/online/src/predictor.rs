@@ -299,6 +299,8 @@ impl Predictor {
             );
         }
         let resized = resize_square(&rgb, self.size as u32);
+        let mut pixels = Vec::with_capacity(3 * self.size * self.size);
+        append_chw(resized.as_raw(), self.size, self.normalize, &mut pixels);
         let needs_hand = self.network.hand_input() || self.post.enabled;
         let landmarks = match frame.landmarks {
             LandmarkInput::Given(hand) => Landmarks::Known(sanitize(id, hand)),
@@ -308,15 +310,13 @@ impl Predictor {
             }
             LandmarkInput::Detect => Landmarks::Detect {
                 image: if resized.width() == HANDS_FRAME_SIZE {
-                    resized.clone()
+                    resized
                 } else {
                     resize_square(&rgb, HANDS_FRAME_SIZE)
                 },
                 restart: dropped > 0,
             },
         };
-        let mut pixels = Vec::with_capacity(3 * self.size * self.size);
-        append_chw(resized.as_raw(), self.size, self.normalize, &mut pixels);
         stream.last_index = frame.index.or(stream.last_index);
         stream.last_seen = Instant::now();
         let frame_index = stream.frame();

@@ -61,15 +61,7 @@ pub fn run_demo(options: &DemoOptions, device: &Device) -> Result<Vec<EvalResult
     let cache = Cache::new(options.root.join("cache"));
     fill_landmark_cache(&set, &cache)?;
     let dataset = Dataset::open(&set.source)?;
-    let k = set.intrinsics;
-    let intrinsics = IntrinsicsSection {
-        fx: k.fx,
-        fy: k.fy,
-        cx: k.cx,
-        cy: k.cy,
-        width: f64::from(k.width),
-        height: f64::from(k.height),
-    };
+    let intrinsics = IntrinsicsSection::from(set.intrinsics);
     let mut rows = Vec::new();
     for preset in &options.presets {
         let config = demo_config(preset, options.seed, &options.sets, intrinsics)?;

@@ -47,15 +47,7 @@ pub fn tiny_config(set: &SynthOutput, sets: &[&str]) -> ExperimentConfig {
         ..Default::default()
     })
     .unwrap();
-    let k = set.intrinsics;
-    config.post.intrinsics = Some(IntrinsicsSection {
-        fx: k.fx,
-        fy: k.fy,
-        cx: k.cx,
-        cy: k.cy,
-        width: f64::from(k.width),
-        height: f64::from(k.height),
-    });
+    config.post.intrinsics = Some(IntrinsicsSection::from(set.intrinsics));
     config
 }
 

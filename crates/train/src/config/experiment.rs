@@ -177,6 +177,20 @@ pub struct PostSection {
     pub intrinsics: Option<IntrinsicsSection>,
 }
 
+impl From<egopat3d_data::Intrinsics> for IntrinsicsSection {
+    /// A camera's intrinsics (e.g. the synthetic set's) as the config writes them.
+    fn from(k: egopat3d_data::Intrinsics) -> Self {
+        Self {
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            width: f64::from(k.width),
+            height: f64::from(k.height),
+        }
+    }
+}
+
 /// `[inference]`: how `test` and `predict` run the trained network.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
