@@ -8,6 +8,9 @@
 //! (default .cache/litert: `python -m pip install --no-deps --target .cache/litert ai-edge-litert`).
 //!
 //!     cargo bench -p egopat3d-hands --bench hands
+//!
+//! With `-- profile`, it prints instead where the native engine's time goes in each model (1
+//! thread, fastest of 40 runs per step): the total per operator kind and the slowest steps.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -201,8 +204,50 @@ fn run_litert(venv: &Path, litert: &Path, models: &[&Path]) -> Option<serde_json
     run_python(venv, LITERT, &args)
 }
 
+/// The per-step profile of every model on the native engine, 1 thread.
+fn profile(models: &Path) {
+    for c in [Complexity::Full, Complexity::Lite] {
+        let files = model_files(models, c).expect("models");
+        for (path, kind, side, outs) in [
+            (&files.palm, "palm", 192, &[2016 * 18, 2016][..]),
+            (&files.landmark, "landmark", 224, &[63, 1, 1, 63][..]),
+        ] {
+            let shape = [1, side, side, 3];
+            let mut net = Network::load_with(path, kind, shape, outs, ENGINES[0].1).expect("model");
+            let input: Vec<f32> = (0..side * side * 3).map(|i| (i % 255) as f32 / 255.0).collect();
+            let steps = net.profile(&input, 40).expect("native engine");
+            let total: f64 = steps.iter().map(|s| s.1).sum();
+            println!("{} {kind}: {total:.2} ms over {} steps", c.name(), steps.len());
+            let mut kinds: Vec<(String, f64, usize)> = Vec::new();
+            for (label, ms) in &steps {
+                let op = label.split(' ').next().unwrap_or_default().to_string();
+                match kinds.iter_mut().find(|k| k.0 == op) {
+                    Some(k) => {
+                        k.1 += ms;
+                        k.2 += 1;
+                    }
+                    None => kinds.push((op, *ms, 1)),
+                }
+            }
+            kinds.sort_by(|a, b| b.1.total_cmp(&a.1));
+            for (op, ms, n) in kinds {
+                println!("  {op:18} {ms:6.2} ms in {n} steps");
+            }
+            let mut slowest = steps.clone();
+            slowest.sort_by(|a, b| b.1.total_cmp(&a.1));
+            for (label, ms) in slowest.iter().take(12) {
+                println!("    {ms:6.3} {label}");
+            }
+        }
+    }
+}
+
 fn main() {
     let (models, photo) = common::setup();
+    if std::env::args().any(|a| a == "profile") {
+        profile(models);
+        return;
+    }
     let frames = frames(photo);
     println!(
         "egopat3d-hands on {} frames of 480x480, median ms ({} rayon threads in the pool)",

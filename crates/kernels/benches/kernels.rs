@@ -342,14 +342,26 @@ fn depthwise_section() {
         .expect("finite weights");
         let x = random(&mut rng, side * side * c);
         let mut out = Vec::new();
-        let seconds = seconds_per_call(|| {
-            conv.forward(&x, 1, side, side, &mut out);
+        // MediaPipe's shapes run as the hands engine runs them: inside a one-thread pool.
+        let pool = (blocks == 0).then(|| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .expect("one-thread pool")
         });
+        let mut call = || {
+            conv.forward(&x, 1, side, side, &mut out);
+        };
+        let seconds = match &pool {
+            Some(pool) => pool.install(|| seconds_per_call(&mut call)),
+            None => seconds_per_call(call),
+        };
         let [oh, ow] = conv.output_shape(side, side);
         let gflops = 2.0 * (oh * ow * c * k * k) as f64 / seconds / 1e9;
         println!(
-            "dwconv {k}x{k}/{s} {side}x{side}x{c:<4} {:8.3} ms {gflops:6.1} GFLOP/s",
-            seconds * 1e3
+            "dwconv {k}x{k}/{s} {side}x{side}x{c:<4} {:8.3} ms {gflops:6.1} GFLOP/s{}",
+            seconds * 1e3,
+            if pool.is_some() { " (1 thread)" } else { "" }
         );
         if blocks == 0 {
             continue;

@@ -1,18 +1,17 @@
 //! Depthwise 2D convolution over channels-last (NHWC) buffers.
 //!
-//! The AVX-512 path first copies the input into 16-channel blocks (`[batch, C / 16, H, W, 16]`,
-//! zero-padded), so that one block's taps are contiguous and stay in L1 whatever C is; weights
-//! are kept blocked the same way. Each output row is one rayon task, walked one 16-channel block
-//! at a time. Along a row, the output pixels whose whole `kw` window lies inside the image (the
-//! interior) run eight (or four) at a time, sharing each weight load between their accumulators;
-//! border pixels run one at a time over the clipped tap range (four accumulators over its tap
-//! rows), so no inner loop tests bounds. Without AVX-512 the same walk runs plain loops over the
-//! NHWC input.
+//! Each output row is one rayon task. Along a row, the output pixels whose whole `kw` window lies
+//! inside the image (the interior) run eight (or four) at a time, border pixels one at a time
+//! over their clipped tap range, so no inner loop tests bounds. For a group of pixels the AVX-512
+//! kernel walks every 16-channel block of the pixels in turn (the last one masked), so it reads
+//! each input pixel's channels in memory order and the hardware prefetcher streams them; the
+//! weights, kept as `[kh, kw, C]` padded to whole blocks, stay in L1. The group's pixels share
+//! each weight load, ReLU and clamps are applied in registers before the store. Without AVX-512
+//! the same walk runs plain loops.
 
 use crate::error::{KernelError, check_weights};
 use crate::linear::{Epilogue, activate_inplace};
 use rayon::prelude::*;
-use std::cell::Cell;
 
 /// Output side of a convolution: floor((input + pads - kernel) / stride) + 1.
 pub fn output_size(
@@ -45,26 +44,6 @@ const LANES: usize = 16;
 /// Interior output pixels computed together (one accumulator each, sharing weight loads).
 const GROUP: usize = 8;
 
-#[cfg(target_arch = "x86_64")]
-thread_local! {
-    /// The blocked copy of the input, reused across calls on a thread (taken while in use, so a
-    /// nested call on the same thread just allocates its own).
-    static BLOCKED: Cell<Vec<f32>> = const { Cell::new(Vec::new()) };
-}
-
-/// How [`DepthwiseConv2d::rows`] reads its input.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Path {
-    /// Plain loops over NHWC.
-    Portable,
-    /// AVX-512 over the 16-channel blocked copy.
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    Blocked,
-    /// AVX-512 straight over NHWC (C a multiple of 16).
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    Nhwc,
-}
-
 /// A depthwise convolution (one kxk filter per channel, zero padding).
 #[derive(Debug, Clone)]
 pub struct DepthwiseConv2d {
@@ -75,19 +54,19 @@ pub struct DepthwiseConv2d {
     padding: [usize; 4],
     /// [kh, kw, C].
     weight: Vec<f32>,
-    /// [ceil(C / 16), kh, kw, 16], zero-padded.
-    blocked: Vec<f32>,
+    /// [kh, kw, C rounded up to 16], zero-padded.
+    padded: Vec<f32>,
     bias: Option<Vec<f32>>,
 }
 
 /// The taps of up to [`GROUP`] horizontally adjacent output pixels of one row, as raw pointers into
-/// buffers the caller keeps borrowed, for `lanes` contiguous channels.
+/// buffers the caller keeps borrowed, for all C channels.
 struct Taps {
     /// Input at the first tap (top-left of the clipped window) of the first pixel.
     x: *const f32,
     /// Weight at the first tap.
     w: *const f32,
-    /// The bias of the first lane, or null.
+    /// The bias, or null.
     bias: *const f32,
     /// Output of the first pixel.
     dst: *mut f32,
@@ -100,29 +79,12 @@ struct Taps {
     /// Weight offsets between tap rows and tap columns.
     w_row: usize,
     w_col: usize,
-    /// Input and output offsets between adjacent output pixels.
+    /// Input offset between adjacent output pixels (the output's is C).
     pixel_step: usize,
-    dst_step: usize,
-    /// Channels handled (at most 16 on the AVX-512 path).
-    lanes: usize,
-}
-
-/// Where one image (or one block of it) and its weights lie, for [`DepthwiseConv2d::walk_row`].
-struct Source<'a> {
-    /// `[H, W, pixel]` (from the first channel handled).
-    image: &'a [f32],
-    /// H.
-    height: usize,
-    /// `[kh, kw, pixel]`.
-    weight: &'a [f32],
-    /// Values per input pixel and per weight tap (C for NHWC, 16 for blocks).
-    pixel: usize,
-    /// Bias of the first channel handled, or null.
-    bias: *const f32,
-    /// Channels handled.
-    lanes: usize,
-    /// Largest pixel group to use (1 on the portable path).
-    max_group: usize,
+    /// Channels.
+    channels: usize,
+    /// Clamp applied in registers by the AVX-512 kernel: (min, max), or None.
+    clamp: Option<(f32, f32)>,
 }
 
 /// First and one-past-last kernel tap whose input coordinate `start + tap - pad` is inside
@@ -131,6 +93,15 @@ pub(crate) fn tap_range(start: usize, pad: usize, kernel: usize, size: usize) ->
     let lo = pad.saturating_sub(start).min(kernel);
     let hi = (size + pad).saturating_sub(start).min(kernel);
     [lo, hi.max(lo)]
+}
+
+/// The clamp an epilogue applies in the kernel's registers, and whether a row pass remains.
+fn register_clamp(epilogue: Epilogue) -> (Option<(f32, f32)>, Epilogue) {
+    match epilogue {
+        Epilogue::Relu => (Some((0.0, f32::INFINITY)), Epilogue::None),
+        Epilogue::Clamp { min, max } => (Some((min, max)), Epilogue::None),
+        other => (None, other),
+    }
 }
 
 impl DepthwiseConv2d {
@@ -166,12 +137,10 @@ impl DepthwiseConv2d {
                 detail: format!("kernel {kernel:?} and stride {stride:?} must be positive"),
             });
         }
-        let blocks = channels.div_ceil(LANES);
-        let mut blocked = vec![0.0; blocks * kh * kw * LANES];
+        let stride_c = channels.div_ceil(LANES) * LANES;
+        let mut padded = vec![0.0; kh * kw * stride_c];
         for (tap, values) in weight.chunks_exact(channels.max(1)).enumerate() {
-            for (ch, &v) in values.iter().enumerate() {
-                blocked[((ch / LANES) * kh * kw + tap) * LANES + ch % LANES] = v;
-            }
+            padded[tap * stride_c..tap * stride_c + values.len()].copy_from_slice(values);
         }
         Ok(Self {
             channels,
@@ -179,7 +148,7 @@ impl DepthwiseConv2d {
             stride,
             padding,
             weight: weight.to_vec(),
-            blocked,
+            padded,
             bias: bias.map(<[f32]>::to_vec),
         })
     }
@@ -203,8 +172,8 @@ impl DepthwiseConv2d {
     }
 
     /// [`DepthwiseConv2d::forward`] with `epilogue` (ReLU, GELU or clamp) applied to each output
-    /// row while it is in cache. Panics on [`Epilogue::Accumulate`] (the output is overwritten;
-    /// a caller bug) and on a wrong `x` length.
+    /// while it is in registers or cache. Panics on [`Epilogue::Accumulate`] (the output is
+    /// overwritten; a caller bug) and on a wrong `x` length.
     pub fn forward_with(
         &self,
         x: &[f32],
@@ -243,148 +212,89 @@ impl DepthwiseConv2d {
         }
         #[cfg(target_arch = "x86_64")]
         if is_x86_feature_detected!("avx512f") {
-            if c.is_multiple_of(LANES) {
-                self.rows(x, height, width, out, Path::Nhwc, epilogue);
-                return [oh, ow];
-            }
-            let mut blocked = BLOCKED.take();
-            self.block_input(x, height * width, &mut blocked);
-            self.rows(&blocked, height, width, out, Path::Blocked, epilogue);
-            BLOCKED.set(blocked);
+            self.rows(x, height, width, out, true, epilogue);
             return [oh, ow];
         }
-        self.rows(x, height, width, out, Path::Portable, epilogue);
+        self.rows(x, height, width, out, false, epilogue);
         [oh, ow]
     }
 
-    #[cfg(target_arch = "x86_64")]
-    /// `x` `[batch, plane, C]` -> `blocked` `[batch, ceil(C / 16), plane, 16]`, zero-padded.
-    fn block_input(&self, x: &[f32], plane: usize, blocked: &mut Vec<f32>) {
-        let c = self.channels;
-        let blocks = c.div_ceil(LANES);
-        blocked.resize(x.len() / c * blocks * LANES, 0.0);
-        blocked
-            .par_chunks_mut(plane * LANES)
-            .enumerate()
-            .for_each(|(i, dst)| {
-                let (b, block) = (i / blocks, i % blocks);
-                let lanes = (c - block * LANES).min(LANES);
-                let image = &x[b * plane * c + block * LANES..(b + 1) * plane * c];
-                // SAFETY: AVX-512F is present (the caller's check); `dst` holds `plane` pixels of
-                // 16 and `image` `plane` pixels of `c` from channel `block * 16`, of which the
-                // first `lanes` are read.
-                unsafe { avx512::block_plane(image, c, lanes, dst) };
-            });
-    }
-
-    /// Every output row of `out` (already `[batch, oh, ow, C]`) from `x` (blocked for
-    /// [`Path::Blocked`], NHWC otherwise) along `path`; then `epilogue` on each row.
+    /// Every output row of `out` (already `[batch, oh, ow, C]`) from NHWC `x`, on the AVX-512
+    /// kernel when `simd` (the caller checked for AVX-512F) or in plain loops; then `epilogue`.
     fn rows(
         &self,
         x: &[f32],
         height: usize,
         width: usize,
         out: &mut [f32],
-        path: Path,
+        simd: bool,
         epilogue: Epilogue,
     ) {
         let c = self.channels;
         let [oh, ow] = self.output_shape(height, width);
-        let plane = height * width;
-        let bias = |ch: usize| {
-            self.bias
-                .as_deref()
-                .map_or(std::ptr::null(), |b| b[ch..].as_ptr())
+        let plane = height * width * c;
+        let (clamp, rest) = if simd {
+            register_clamp(epilogue)
+        } else {
+            (None, epilogue)
         };
+        let [kh, kw] = self.kernel;
+        let weight = if simd { &self.padded } else { &self.weight };
+        let w_col = weight.len() / (kh * kw);
         out.par_chunks_mut(ow * c)
             .enumerate()
             .for_each(|(row, dst)| {
                 let (b, oy) = (row / oh, row % oh);
-                if path == Path::Portable {
-                    let source = Source {
-                        image: &x[b * plane * c..(b + 1) * plane * c],
-                        height,
-                        weight: &self.weight,
-                        pixel: c,
-                        bias: bias(0),
-                        lanes: c,
-                        max_group: 1,
-                    };
-                    // SAFETY: the portable pixel kernel reads and writes only what `Taps`
-                    // describes (see `walk_row`).
-                    self.walk_row(&source, width, oy, dst, |t, _| unsafe {
-                        portable_pixels(t)
-                    });
-                    activate_inplace(dst, epilogue);
-                    return;
-                }
-                #[cfg(target_arch = "x86_64")]
-                for block in 0..c.div_ceil(LANES) {
-                    let [kh, kw] = self.kernel;
-                    let taps = kh * kw;
-                    let source = if path == Path::Nhwc {
-                        // Channels `block * 16 ..` of each NHWC pixel and tap (C is a multiple
-                        // of 16, so every 16-lane load stays inside the pixel).
-                        Source {
-                            image: &x[b * plane * c + block * LANES..(b + 1) * plane * c],
-                            height,
-                            weight: &self.weight[block * LANES..],
-                            pixel: c,
-                            bias: bias(block * LANES),
-                            lanes: LANES,
-                            max_group: GROUP,
-                        }
-                    } else {
-                        let image_block = (b * c.div_ceil(LANES) + block) * plane * LANES;
-                        Source {
-                            image: &x[image_block..image_block + plane * LANES],
-                            height,
-                            weight: &self.blocked[block * taps * LANES..(block + 1) * taps * LANES],
-                            pixel: LANES,
-                            bias: bias(block * LANES),
-                            lanes: (c - block * LANES).min(LANES),
-                            max_group: GROUP,
-                        }
-                    };
-                    // SAFETY: AVX-512F is present (not `Path::Portable`); the kernel reads and
-                    // writes only what `Taps` describes (see `walk_row`); the blocked image and
-                    // weights hold whole 16-lane pixels and taps, and on `Path::Nhwc` the 16
-                    // lanes from `block * 16` lie inside each pixel and tap.
-                    self.walk_row(
-                        &source,
-                        width,
-                        oy,
-                        &mut dst[block * LANES..],
-                        |t, group| unsafe {
-                            match group {
-                                GROUP => avx512::pixels::<GROUP, 1>(t),
-                                4 => avx512::pixels::<4, 2>(t),
-                                _ => avx512::pixels::<1, 4>(t),
+                let image = &x[b * plane..(b + 1) * plane];
+                let max_group = if simd { GROUP } else { 1 };
+                let bias = self.bias.as_deref().map_or(std::ptr::null(), <[f32]>::as_ptr);
+                self.walk_row(image, [height, width], weight, w_col, oy, dst, max_group, |t, group| {
+                    let t = Taps { bias, clamp, ..t };
+                    #[cfg(target_arch = "x86_64")]
+                    if simd {
+                        // SAFETY: AVX-512F is present (`simd`); the kernel reads and writes only
+                        // what `Taps` describes (see `walk_row`): the padded weights hold whole
+                        // 16-lane taps, and the input and output are read and written masked.
+                        unsafe {
+                            match (group, t.cols, t.pixel_step / c.max(1)) {
+                                (GROUP, 3, 1) => avx512::interior::<GROUP, 3, 1>(&t),
+                                (GROUP, 3, 2) => avx512::interior::<GROUP, 3, 2>(&t),
+                                (GROUP, 5, 1) => avx512::interior::<GROUP, 5, 1>(&t),
+                                (GROUP, 5, 2) => avx512::interior::<GROUP, 5, 2>(&t),
+                                (GROUP, 7, 1) => avx512::interior::<GROUP, 7, 1>(&t),
+                                (GROUP, _, _) => avx512::pixels::<GROUP, 1>(&t),
+                                (4, _, _) => avx512::pixels::<4, 2>(&t),
+                                _ => avx512::pixels::<1, 4>(&t),
                             }
-                        },
-                    );
-                }
-                activate_inplace(dst, epilogue);
+                        }
+                        return;
+                    }
+                    // SAFETY: as above, for the plain loops over `weight` `[kh, kw, C]`.
+                    unsafe { portable_pixel(&t) }
+                });
+                activate_inplace(dst, rest);
             });
     }
 
-    /// Walks output row `oy` in pixel groups, calling `kernel` with each group's taps and size.
-    /// `dst` starts at the row's first output value handled (`ow` pixels of C values, the last
-    /// one possibly cut to `source.lanes`). The taps handed over are clipped to the image
-    /// (`tap_range`), a group of more than one pixel has all its windows inside the image, and
-    /// each group's outputs lie inside `dst`.
+    /// Walks output row `oy` of one image (`[H, W, C]`) in pixel groups of up to `max_group`,
+    /// calling `kernel` with each group's taps (bias and clamp unset) and size. `dst` is the row
+    /// (`ow` pixels of C values); `weight` is `[kh, kw, w_col]`. The taps handed over are clipped
+    /// to the image (`tap_range`), a group of more than one pixel has all its windows inside the
+    /// image, and each group's outputs lie inside `dst`.
+    #[allow(clippy::too_many_arguments)]
     fn walk_row(
         &self,
-        source: &Source,
-        width: usize,
+        image: &[f32],
+        [height, width]: [usize; 2],
+        weight: &[f32],
+        w_col: usize,
         oy: usize,
         dst: &mut [f32],
-        mut kernel: impl FnMut(&Taps, usize),
+        max_group: usize,
+        mut kernel: impl FnMut(Taps, usize),
     ) {
         let c = self.channels;
-        let p = source.pixel;
-        let height = source.height;
-        let ow = (dst.len() + c - source.lanes) / c;
+        let ow = dst.len() / c;
         let [kh, kw] = self.kernel;
         let [sh, sw] = self.stride;
         let [top, left, _, _] = self.padding;
@@ -392,34 +302,36 @@ impl DepthwiseConv2d {
         let full = |ox: usize| tap_range(ox * sw, left, kw, width) == [0, kw];
         let mut ox = 0;
         while ox < ow {
-            let group = [source.max_group, source.max_group / 2]
+            let group = [max_group, max_group / 2]
                 .into_iter()
                 .find(|&n| n > 1 && ox + n <= ow && full(ox) && full(ox + n - 1))
                 .unwrap_or(1);
             let [kx_lo, kx_hi] = tap_range(ox * sw, left, kw, width);
             let inside = ky_lo < ky_hi && kx_lo < kx_hi;
             let x_offset = if inside {
-                ((oy * sh + ky_lo - top) * width + ox * sw + kx_lo - left) * p
+                ((oy * sh + ky_lo - top) * width + ox * sw + kx_lo - left) * c
             } else {
                 0
             };
-            let taps = Taps {
-                // In bounds: the first tap is inside the image when `inside` (else never read).
-                x: source.image[x_offset..].as_ptr(),
-                w: source.weight[(ky_lo * kw + kx_lo).min(kh * kw - 1) * p..].as_ptr(),
-                bias: source.bias,
-                dst: dst[ox * c..(ox + group - 1) * c + source.lanes].as_mut_ptr(),
-                rows: if inside { ky_hi - ky_lo } else { 0 },
-                cols: kx_hi - kx_lo,
-                x_row: width * p,
-                x_col: p,
-                w_row: kw * p,
-                w_col: p,
-                pixel_step: sw * p,
-                dst_step: c,
-                lanes: source.lanes,
-            };
-            kernel(&taps, group);
+            kernel(
+                Taps {
+                    // In bounds: the first tap is inside the image when `inside` (else never read).
+                    x: image[x_offset..].as_ptr(),
+                    w: weight[(ky_lo * kw + kx_lo).min(kh * kw - 1) * w_col..].as_ptr(),
+                    bias: std::ptr::null(),
+                    dst: dst[ox * c..(ox + group) * c].as_mut_ptr(),
+                    rows: if inside { ky_hi - ky_lo } else { 0 },
+                    cols: kx_hi - kx_lo,
+                    x_row: width * c,
+                    x_col: c,
+                    w_row: kw * w_col,
+                    w_col,
+                    pixel_step: sw * c,
+                    channels: c,
+                    clamp: None,
+                },
+                group,
+            );
             ox += group;
         }
     }
@@ -428,10 +340,10 @@ impl DepthwiseConv2d {
 /// One output pixel in plain loops.
 ///
 /// # Safety
-/// `t` must describe `t.rows` x `t.cols` readable taps of `t.lanes` contiguous values, a writable
-/// `dst` of `t.lanes` values and `t.lanes` bias values unless null.
-unsafe fn portable_pixels(t: &Taps) {
-    let n = t.lanes;
+/// `t` must describe `t.rows` x `t.cols` readable taps of `t.channels` contiguous values, a
+/// writable `dst` of `t.channels` values and `t.channels` bias values unless null.
+unsafe fn portable_pixel(t: &Taps) {
+    let n = t.channels;
     // SAFETY: the caller guarantees `dst` holds `n` values and the bias (if any) `n` values.
     let dst = unsafe { std::slice::from_raw_parts_mut(t.dst, n) };
     match t.bias.is_null() {
@@ -457,84 +369,122 @@ unsafe fn portable_pixels(t: &Taps) {
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    //! The AVX-512 pixel kernel over blocked inputs and weights.
+    //! The AVX-512 pixel kernel over NHWC inputs and block-padded weights.
 
     use super::{LANES, Taps};
     use core::arch::x86_64::*;
 
-    /// Copies `lanes` (<= 16) values from each pixel of `image` (pixel `i` at `i * c`) into the
-    /// 16-value pixels of `dst`, zero-filling the rest (a masked load and a store per pixel: a
-    /// `memcpy` call per pixel costs more than the copy).
+    /// `N` adjacent interior output pixels of a `KW`-wide window at stride `S`, every 16-channel
+    /// block in turn: each input column of a tap row is loaded once and used by every pixel whose
+    /// window holds it, the row's `KW` weights stay in registers.
     ///
     /// # Safety
-    /// AVX-512F must be available; `image` must hold `dst.len() / 16` pixels of `lanes` values
-    /// at stride `c`.
+    /// As [`pixels`], with `t.cols == KW` and `t.pixel_step == S * t.channels`.
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn block_plane(image: &[f32], c: usize, lanes: usize, dst: &mut [f32]) {
-        let mask: __mmask16 = if lanes >= LANES {
-            u16::MAX
-        } else {
-            (1 << lanes) - 1
-        };
-        for (i, pixel) in dst.chunks_exact_mut(LANES).enumerate() {
-            // SAFETY: pixel `i`'s `lanes` values lie in `image` (the caller's guarantee); `pixel`
-            // holds 16.
-            unsafe {
-                let v = _mm512_maskz_loadu_ps(mask, image.as_ptr().add(i * c));
-                _mm512_storeu_ps(pixel.as_mut_ptr(), v);
+    pub(super) unsafe fn interior<const N: usize, const KW: usize, const S: usize>(t: &Taps) {
+        let c = t.channels;
+        let (lo, hi) = t.clamp.unwrap_or((f32::NEG_INFINITY, f32::INFINITY));
+        let (lo, hi) = (_mm512_set1_ps(lo), _mm512_set1_ps(hi));
+        // SAFETY (all loads and stores below): input column `i` of tap row `r` is tap
+        // `i - S * j` of pixel `j` for some pixel, inside the taps the caller guarantees; weights,
+        // bias and outputs as in `pixels`.
+        unsafe {
+            for block in (0..c).step_by(LANES) {
+                let left = c - block;
+                let mask: __mmask16 = if left >= LANES {
+                    u16::MAX
+                } else {
+                    (1 << left) - 1
+                };
+                let mut acc = [_mm512_setzero_ps(); N];
+                if !t.bias.is_null() {
+                    acc = [_mm512_maskz_loadu_ps(mask, t.bias.add(block)); N];
+                }
+                for r in 0..t.rows {
+                    let x_row = t.x.add(r * t.x_row + block);
+                    let w_row = t.w.add(r * t.w_row + block);
+                    let w: [__m512; KW] =
+                        std::array::from_fn(|q| _mm512_loadu_ps(w_row.add(q * t.w_col)));
+                    for i in 0..(N - 1) * S + KW {
+                        let xv = _mm512_maskz_loadu_ps(mask, x_row.add(i * t.x_col));
+                        for (q, wq) in w.iter().enumerate() {
+                            if i >= q && (i - q) % S == 0 && (i - q) / S < N {
+                                let j = (i - q) / S;
+                                acc[j] = _mm512_fmadd_ps(xv, *wq, acc[j]);
+                            }
+                        }
+                    }
+                }
+                for (j, a) in acc.iter().enumerate() {
+                    let sum = _mm512_min_ps(hi, _mm512_max_ps(lo, *a));
+                    _mm512_mask_storeu_ps(t.dst.add(j * c + block), mask, sum);
+                }
             }
         }
     }
 
-    /// `N` adjacent output pixels of one 16-channel block, `N x R` accumulators (pixel `j` sums
-    /// tap row `r` into its accumulator `r % R`; the `N` pixels share each weight load).
+    /// `N` adjacent output pixels, every 16-channel block in turn, `N x R` accumulators per
+    /// block (pixel `j` sums tap row `r` into its accumulator `r % R`; the `N` pixels share each
+    /// weight load).
     ///
     /// # Safety
-    /// AVX-512F must be available; `t` must describe `t.rows` x `t.cols` readable taps of 16
-    /// values for each of the `N` pixels (pixel `j` at `j * t.pixel_step`), `t.lanes` (<= 16)
-    /// writable outputs per pixel (pixel `j` at `j * t.dst_step`) and `t.lanes` bias values
-    /// unless null.
+    /// AVX-512F must be available; `t` must describe `t.rows` x `t.cols` taps of `t.channels`
+    /// readable values for each of the `N` pixels (pixel `j` at `j * t.pixel_step`), weights
+    /// readable for whole 16-lane blocks, `t.channels` writable outputs per pixel (pixel `j` at
+    /// `j * t.channels`) and `t.channels` bias values unless null.
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn pixels<const N: usize, const R: usize>(t: &Taps) {
-        let mask: __mmask16 = if t.lanes >= 16 {
-            u16::MAX
-        } else {
-            (1 << t.lanes) - 1
-        };
-        // SAFETY (all loads and stores below): within the taps, bias lanes and outputs the
-        // caller guarantees.
+        let c = t.channels;
+        let (lo, hi) = t.clamp.unwrap_or((f32::NEG_INFINITY, f32::INFINITY));
+        let (lo, hi) = (_mm512_set1_ps(lo), _mm512_set1_ps(hi));
+        // SAFETY (all loads and stores below): within the taps, weights, bias and outputs the
+        // caller guarantees; input, bias and output accesses are masked to the channels left.
         unsafe {
-            let mut acc = [[_mm512_setzero_ps(); R]; N];
-            if !t.bias.is_null() {
-                let bias = _mm512_maskz_loadu_ps(mask, t.bias);
-                acc.iter_mut().for_each(|a| a[0] = bias);
-            }
-            // Tap row `r` into accumulator `part` of every pixel.
-            let mut tap_row = |r: usize, part: usize| {
-                let x_row = t.x.add(r * t.x_row);
-                let w_row = t.w.add(r * t.w_row);
-                for q in 0..t.cols {
-                    let w = _mm512_loadu_ps(w_row.add(q * t.w_col));
-                    for (j, a) in acc.iter_mut().enumerate() {
-                        let x = _mm512_loadu_ps(x_row.add(q * t.x_col + j * t.pixel_step));
-                        a[part] = _mm512_fmadd_ps(x, w, a[part]);
+            for block in (0..c).step_by(LANES) {
+                let left = c - block;
+                let mask: __mmask16 = if left >= LANES {
+                    u16::MAX
+                } else {
+                    (1 << left) - 1
+                };
+                let (x, w) = (t.x.add(block), t.w.add(block));
+                let mut acc = [[_mm512_setzero_ps(); R]; N];
+                if !t.bias.is_null() {
+                    let bias = _mm512_maskz_loadu_ps(mask, t.bias.add(block));
+                    acc.iter_mut().for_each(|a| a[0] = bias);
+                }
+                // Tap row `r` into accumulator `part` of every pixel.
+                let mut tap_row = |r: usize, part: usize| {
+                    let x_row = x.add(r * t.x_row);
+                    let w_row = w.add(r * t.w_row);
+                    for q in 0..t.cols {
+                        let wv = _mm512_loadu_ps(w_row.add(q * t.w_col));
+                        for (j, a) in acc.iter_mut().enumerate() {
+                            let xv = _mm512_maskz_loadu_ps(
+                                mask,
+                                x_row.add(q * t.x_col + j * t.pixel_step),
+                            );
+                            a[part] = _mm512_fmadd_ps(xv, wv, a[part]);
+                        }
+                    }
+                };
+                // Whole rounds of R rows (a constant `part`, so the accumulators stay in
+                // registers), then the leftover rows.
+                let whole = t.rows / R * R;
+                for r in (0..whole).step_by(R) {
+                    for part in 0..R {
+                        tap_row(r + part, part);
                     }
                 }
-            };
-            // Whole rounds of R rows (a constant `part`, so the accumulators stay in
-            // registers), then the leftover rows.
-            let whole = t.rows / R * R;
-            for r in (0..whole).step_by(R) {
-                for part in 0..R {
-                    tap_row(r + part, part);
+                for r in whole..t.rows {
+                    tap_row(r, 0);
                 }
-            }
-            for r in whole..t.rows {
-                tap_row(r, 0);
-            }
-            for (j, a) in acc.iter().enumerate() {
-                let sum = a[1..].iter().fold(a[0], |s, v| _mm512_add_ps(s, *v));
-                _mm512_mask_storeu_ps(t.dst.add(j * t.dst_step), mask, sum);
+                for (j, a) in acc.iter().enumerate() {
+                    let sum = a[1..].iter().fold(a[0], |s, v| _mm512_add_ps(s, *v));
+                    // max/min with the sum second keep a NaN sum NaN.
+                    let sum = _mm512_min_ps(hi, _mm512_max_ps(lo, sum));
+                    _mm512_mask_storeu_ps(t.dst.add(j * c + block), mask, sum);
+                }
             }
         }
     }
@@ -590,7 +540,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         /// batch, h, w, c, kernel, stride, padding, bias.
         type Case = (usize, usize, usize, usize, usize, usize, [usize; 4], bool);
-        let cases: [Case; 14] = [
+        let cases: [Case; 18] = [
             (2, 14, 13, 96, 7, 1, [3, 3, 3, 3], true),
             (1, 8, 29, 40, 7, 1, [3, 3, 3, 3], false),
             (1, 7, 40, 24, 3, 2, [1, 1, 1, 1], true),
@@ -606,6 +556,12 @@ mod tests {
             // C a multiple of 16: the AVX-512 path reads NHWC directly.
             (2, 12, 11, 32, 5, 2, [1, 2, 2, 1], true),
             (1, 10, 19, 64, 3, 1, [1, 1, 1, 1], false),
+            // Rows wide enough for eight-pixel interior groups of every specialised window, and
+            // one that is not specialised (7x7, stride 2).
+            (1, 6, 27, 48, 5, 1, [2, 2, 2, 2], true),
+            (1, 9, 40, 20, 5, 2, [1, 1, 2, 2], true),
+            (1, 5, 30, 8, 3, 1, [1, 1, 1, 1], true),
+            (1, 9, 44, 16, 7, 2, [3, 3, 3, 3], true),
         ];
         for (batch, h, w, c, k, s, pad, with_bias) in cases {
             let x: Vec<f32> = (0..batch * h * w * c)
@@ -621,7 +577,7 @@ mod tests {
             let mut out = vec![f32::NAN; 3];
             let shape = conv.forward(&x, batch, h, w, &mut out);
             let mut portable = vec![f32::NAN; out.len()];
-            conv.rows(&x, h, w, &mut portable, Path::Portable, Epilogue::None);
+            conv.rows(&x, h, w, &mut portable, false, Epilogue::None);
             // The clamp epilogue, on both paths, against the clamped reference.
             let clamp = Epilogue::Clamp {
                 min: -0.5,
@@ -630,7 +586,7 @@ mod tests {
             let mut clamped = Vec::new();
             conv.forward_with(&x, batch, h, w, &mut clamped, clamp);
             let mut clamped_portable = vec![f32::NAN; out.len()];
-            conv.rows(&x, h, w, &mut clamped_portable, Path::Portable, clamp);
+            conv.rows(&x, h, w, &mut clamped_portable, false, clamp);
             let (want, want_shape) =
                 reference(&x, &weight, bias, [batch, h, w, c], [k, k], [s, s], pad);
             assert_eq!(shape, want_shape, "case {h}x{w}x{c} k{k} s{s} {pad:?}");
@@ -650,6 +606,23 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn nan_survives_the_fused_clamps() {
+        // A corrupt input must stay visible after ReLU / clamp (the hands engine checks outputs).
+        let (h, w, c) = (4, 20, 16);
+        let mut x = vec![0.5f32; h * w * c];
+        x[(2 * w + 10) * c + 3] = f32::NAN;
+        let conv = DepthwiseConv2d::new("dw", &vec![1.0; 9 * c], None, c, [3, 3], [1, 1], [1; 4])
+            .expect("valid weights");
+        for epilogue in [Epilogue::Relu, Epilogue::Clamp { min: 0.0, max: 6.0 }] {
+            let mut out = Vec::new();
+            conv.forward_with(&x, 1, h, w, &mut out, epilogue);
+            assert!(out[(2 * w + 10) * c + 3].is_nan(), "{epilogue:?}");
+            assert!(out[(2 * w + 9) * c + 3].is_nan(), "{epilogue:?}");
+            assert_eq!(out[(2 * w + 10) * c + 4], 4.5, "{epilogue:?}");
         }
     }
 

@@ -127,6 +127,22 @@ impl Network {
         })
     }
 
+    /// Each step of the native engine with its fastest time over `rounds` runs on `input`, in
+    /// milliseconds, on this network's threads; None on tract (or for an input of the wrong length).
+    pub fn profile(&mut self, input: &[f32], rounds: usize) -> Option<Vec<(String, f64)>> {
+        if input.len() != self.input_len {
+            return None;
+        }
+        match &mut self.backend {
+            Backend::Native { exec, pool: None } => Some(exec.profile(input, rounds)),
+            Backend::Native {
+                exec,
+                pool: Some(pool),
+            } => Some(pool.install(|| exec.profile(input, rounds))),
+            Backend::Tract(_) => None,
+        }
+    }
+
     /// Runs the model on one NHWC input; returns each output flattened. Non-finite outputs are an error.
     pub fn run(&mut self, input: Vec<f32>) -> Result<Vec<Vec<f32>>, HandsError> {
         let fail = |reason: String| HandsError::Inference {

@@ -218,6 +218,24 @@ fn lower(cx: &Ctx) -> Result<Lowered, PlanError> {
     }
 }
 
+/// An operator's name with its first input's, weights' (if constant) and output's shapes.
+fn label(cx: &Ctx) -> String {
+    let shape = |i: usize| cx.op.inputs.get(i).map(|&t| cx.shape(t as usize));
+    let weights = match cx.op.code {
+        BuiltinOperator::CONV_2D
+        | BuiltinOperator::DEPTHWISE_CONV_2D
+        | BuiltinOperator::FULLY_CONNECTED => shape(1).map(|s| format!(" w{s:?}")),
+        _ => None,
+    };
+    format!(
+        "{} {:?}{} -> {:?}",
+        cx.name(),
+        shape(0).unwrap_or_default(),
+        weights.unwrap_or_default(),
+        cx.output().map(|t| cx.shape(t)).unwrap_or_default()
+    )
+}
+
 /// The steps that compute `g`, in its operator order.
 pub fn build(g: &Graph) -> Result<Vec<Step>, PlanError> {
     // Readers per tensor; graph outputs count as one more so they are never fused away.
@@ -242,6 +260,7 @@ pub fn build(g: &Graph) -> Result<Vec<Step>, PlanError> {
                     pointwise::push(&mut last.posts, post);
                 }
                 last.output = output;
+                last.label = format!("{} +{}", last.label, cx.name());
             }
             _ => {
                 let Lowered {
@@ -250,6 +269,7 @@ pub fn build(g: &Graph) -> Result<Vec<Step>, PlanError> {
                     posts,
                 } = lower(&cx)?;
                 steps.push(Step {
+                    label: label(&cx),
                     kernel,
                     inputs,
                     output,

@@ -118,6 +118,8 @@ impl Lowered {
 
 /// One step of the plan: a kernel and the elementwise ops fused after it.
 pub struct Step {
+    /// What the step computes, for profiles: operator names and shapes.
+    label: String,
     kernel: Kernel,
     inputs: Vec<usize>,
     output: usize,
@@ -196,10 +198,25 @@ impl Executor {
 
     /// Runs on `input` (exactly the input tensor's length); returns each output flattened.
     pub fn run(&mut self, input: &[f32]) -> Vec<Vec<f32>> {
+        self.run_timed(input, |_, _| {})
+    }
+
+    /// Runs `rounds` times on `input`; each step's label and its fastest time in milliseconds.
+    pub fn profile(&mut self, input: &[f32], rounds: usize) -> Vec<(String, f64)> {
+        let mut best = vec![f64::INFINITY; self.steps.len()];
+        for _ in 0..rounds {
+            self.run_timed(input, |i, ms| best[i] = best[i].min(ms));
+        }
+        self.steps.iter().map(|s| s.label.clone()).zip(best).collect()
+    }
+
+    /// [`Executor::run`], reporting each step's index and wall time in milliseconds to `timed`.
+    fn run_timed(&mut self, input: &[f32], mut timed: impl FnMut(usize, f64)) -> Vec<Vec<f32>> {
         let slot = &mut self.slots[self.input.slot];
         slot.clear();
         slot.extend_from_slice(input);
-        for step in &self.steps {
+        for (i, step) in self.steps.iter().enumerate() {
+            let start = std::time::Instant::now();
             // Every tensor a step reads has a place (checked in `new`), apart from its output's.
             let at = |t: usize| self.places[t].unwrap_or_default();
             let o = at(step.output);
@@ -214,6 +231,7 @@ impl Executor {
                 step.run(&inputs, &mut out, &view);
             }
             self.slots[o.slot] = out;
+            timed(i, start.elapsed().as_secs_f64() * 1e3);
         }
         self.outputs
             .iter()
