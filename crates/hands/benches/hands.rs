@@ -214,10 +214,16 @@ fn profile(models: &Path) {
         ] {
             let shape = [1, side, side, 3];
             let mut net = Network::load_with(path, kind, shape, outs, ENGINES[0].1).expect("model");
-            let input: Vec<f32> = (0..side * side * 3).map(|i| (i % 255) as f32 / 255.0).collect();
+            let input: Vec<f32> = (0..side * side * 3)
+                .map(|i| (i % 255) as f32 / 255.0)
+                .collect();
             let steps = net.profile(&input, 40).expect("native engine");
             let total: f64 = steps.iter().map(|s| s.1).sum();
-            println!("{} {kind}: {total:.2} ms over {} steps", c.name(), steps.len());
+            println!(
+                "{} {kind}: {total:.2} ms over {} steps",
+                c.name(),
+                steps.len()
+            );
             let mut kinds: Vec<(String, f64, usize)> = Vec::new();
             for (label, ms) in &steps {
                 let op = label.split(' ').next().unwrap_or_default().to_string();
@@ -235,7 +241,15 @@ fn profile(models: &Path) {
             }
             let mut slowest = steps.clone();
             slowest.sort_by(|a, b| b.1.total_cmp(&a.1));
-            for (label, ms) in slowest.iter().take(12) {
+            for (label, ms) in
+                slowest
+                    .iter()
+                    .take(if std::env::var_os("EGOPAT3D_PROFILE_ALL").is_some() {
+                        usize::MAX
+                    } else {
+                        12
+                    })
+            {
                 println!("    {ms:6.3} {label}");
             }
         }

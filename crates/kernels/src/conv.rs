@@ -5,7 +5,13 @@
 
 use crate::depthwise::{tap_range, window_output};
 use crate::error::{KernelError, check_weights};
-use crate::linear::{Epilogue, Linear};
+#[cfg(target_arch = "x86_64")]
+use crate::linear::direct::{Panels, Rows, rows_on_panels};
+use crate::linear::{Epilogue, Fused, Linear};
+
+/// The largest window (kh kw Cin) gathered straight into the direct kernel; larger ones (ConvNeXt's
+/// downsampling layers) go through im2col rows and `gemm`.
+const GATHER_MAX_K: usize = 128;
 use crate::precision::Precision;
 use rayon::prelude::*;
 
@@ -95,6 +101,32 @@ impl Conv2d {
         epilogue: Epilogue,
         cols: &mut Vec<f32>,
     ) -> [usize; 2] {
+        self.forward_fused(
+            x,
+            batch,
+            height,
+            width,
+            out,
+            epilogue,
+            Fused::default(),
+            cols,
+        )
+    }
+
+    /// [`Conv2d::forward_with`], then `fused` (a residual `[batch, oh, ow, Cout]`, PReLU slopes
+    /// `[Cout]`) in the product's output pass ([`Linear::forward_fused`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward_fused(
+        &self,
+        x: &[f32],
+        batch: usize,
+        height: usize,
+        width: usize,
+        out: &mut Vec<f32>,
+        epilogue: Epilogue,
+        fused: Fused,
+        cols: &mut Vec<f32>,
+    ) -> [usize; 2] {
         let c = self.inputs;
         assert_eq!(x.len(), batch * height * width * c, "Conv2d input length");
         let [oh, ow] = self.output_shape(height, width);
@@ -102,10 +134,27 @@ impl Conv2d {
         // The product overwrites `out` (or adds to it, which then must already be this long).
         out.resize(m * self.outputs(), 0.0);
         if self.kernel == [1, 1] && self.stride == [1, 1] && self.padding == [0; 4] {
-            self.linear.forward(x, m, out, epilogue);
+            self.linear.forward_fused(x, m, out, epilogue, fused);
             return [oh, ow];
         }
         let k = self.kernel[0] * self.kernel[1] * c;
+        #[cfg(target_arch = "x86_64")]
+        if let Some(panels) = self
+            .linear
+            .direct_panels()
+            .filter(|_| k <= GATHER_MAX_K && m > 0)
+        {
+            self.gathered(
+                panels,
+                x,
+                [batch, height, width],
+                out,
+                epilogue,
+                fused,
+                cols,
+            );
+            return [oh, ow];
+        }
         // Every value is overwritten by `im2col_row`: no need to clear.
         cols.resize(m * k, 0.0);
         if m > 0 && k > 0 {
@@ -118,8 +167,60 @@ impl Conv2d {
                     self.im2col_row(image, height, width, oy, dst);
                 });
         }
-        self.linear.forward(cols, m, out, epilogue);
+        self.linear.forward_fused(cols, m, out, epilogue, fused);
         [oh, ow]
+    }
+
+    /// The product on the direct kernel's panels with each window gathered from a zero-padded
+    /// copy of the input (kept in `padded`) through a table of offsets: no im2col rows.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    fn gathered(
+        &self,
+        panels: &Panels,
+        x: &[f32],
+        [batch, height, width]: [usize; 3],
+        out: &mut [f32],
+        epilogue: Epilogue,
+        fused: Fused,
+        padded: &mut Vec<f32>,
+    ) {
+        let c = self.inputs;
+        let n = self.outputs();
+        let [kh, kw] = self.kernel;
+        let [sh, sw] = self.stride;
+        let [top, left, _, _] = self.padding;
+        let [oh, ow] = self.output_shape(height, width);
+        // Every window lies inside the padded image: rows (oh - 1) sh + kh, columns likewise.
+        let (ph, pw) = ((oh - 1) * sh + kh, (ow - 1) * sw + kw);
+        pad_image(x, [batch, height, width, c], [ph, pw], [top, left], padded);
+        let offsets: Vec<usize> = (0..kh * kw * c)
+            .map(|kk| {
+                let (tap, ci) = (kk / c, kk % c);
+                ((tap / kw) * pw + tap % kw) * c + ci
+            })
+            .collect();
+        let padded = &padded[..];
+        out.par_chunks_mut(ow * n)
+            .enumerate()
+            .for_each(|(row, dst)| {
+                let (b, oy) = (row / oh, row % oh);
+                let input = Rows {
+                    base: padded[(b * ph + oy * sh) * pw * c..].as_ptr(),
+                    step: sw * c,
+                    offsets: Some(&offsets),
+                };
+                let fused = Fused {
+                    residual: fused.residual.map(|r| &r[row * ow * n..(row + 1) * ow * n]),
+                    prelu: fused.prelu,
+                };
+                // SAFETY: AVX-512F is present (`direct_panels`); pixel `ox < ow`, value `kk`
+                // reads padded row `oy sh + kk / (kw c)` < ph and column `ox sw + tap % kw` < pw
+                // of image `b`, inside `padded` `[batch, ph, pw, c]`.
+                unsafe {
+                    rows_on_panels(panels, self.linear.inputs(), n, input, dst, epilogue, fused)
+                };
+            });
     }
 
     /// The im2col rows `dst` `[ow, kh * kw * Cin]` of output row `oy` (zero where padded).
@@ -142,6 +243,29 @@ impl Conv2d {
                 taps[kx_lo * c..kx_hi * c].copy_from_slice(&image[start..start + run]);
                 taps[kx_hi * c..].fill(0.0);
             }
+        }
+    }
+}
+
+/// `x` `[batch, h, w, c]` placed at (`top`, `left`) in zeros of `[batch, ph, pw, c]` (cropped
+/// where the padded image is smaller), written into `padded`.
+#[cfg(target_arch = "x86_64")]
+fn pad_image(
+    x: &[f32],
+    [batch, h, w, c]: [usize; 4],
+    [ph, pw]: [usize; 2],
+    [top, left]: [usize; 2],
+    padded: &mut Vec<f32>,
+) {
+    padded.clear();
+    padded.resize(batch * ph * pw * c, 0.0);
+    // Image columns that land inside the padded width.
+    let cols = w.min(pw.saturating_sub(left));
+    for b in 0..batch {
+        for iy in 0..h.min(ph.saturating_sub(top)) {
+            let src = ((b * h + iy) * w) * c;
+            let dst = ((b * ph + top + iy) * pw + left) * c;
+            padded[dst..dst + cols * c].copy_from_slice(&x[src..src + cols * c]);
         }
     }
 }
@@ -198,12 +322,20 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         /// batch, h, w, cin, cout, kernel, stride, padding.
         type Case = (usize, usize, usize, usize, usize, usize, usize, [usize; 4]);
-        let cases: [Case; 5] = [
+        let cases: [Case; 10] = [
             (2, 16, 12, 3, 8, 4, 4, [0; 4]),
             (1, 8, 8, 6, 10, 2, 2, [0; 4]),
             (1, 9, 7, 5, 4, 3, 2, [1, 1, 1, 1]),
             (1, 6, 5, 7, 3, 1, 1, [0; 4]),
             (2, 7, 9, 4, 6, 3, 1, [0, 1, 2, 1]),
+            // MediaPipe's first layers (TFLite SAME: the odd pixel after), two panels.
+            (1, 20, 22, 3, 33, 5, 2, [1, 1, 2, 2]),
+            (1, 17, 15, 3, 24, 3, 2, [0, 0, 1, 1]),
+            // Image rows and columns no window reaches (the padded copy crops them).
+            (1, 11, 9, 3, 5, 2, 2, [0; 4]),
+            (1, 10, 10, 2, 7, 3, 2, [1, 1, 1, 1]),
+            // A window of more than GATHER_MAX_K values: im2col rows.
+            (1, 9, 10, 16, 40, 3, 1, [1, 1, 1, 1]),
         ];
         for (batch, h, w, cin, cout, k, s, pad) in cases {
             let x: Vec<f32> = (0..batch * h * w * cin)
@@ -238,16 +370,48 @@ mod tests {
             conv.forward(&x, batch, h, w, &mut out, Epilogue::None);
             let mut accumulated = vec![1.0; want.len()];
             conv.forward(&x, batch, h, w, &mut accumulated, Epilogue::Accumulate);
+            // A residual and PReLU slopes fused after the product.
+            let residual: Vec<f32> = (0..want.len())
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let slopes: Vec<f32> = (0..cout).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let fused = Fused {
+                residual: Some(&residual),
+                prelu: Some(&slopes),
+            };
+            let mut with_fused = Vec::new();
+            conv.forward_fused(
+                &x,
+                batch,
+                h,
+                w,
+                &mut with_fused,
+                Epilogue::None,
+                fused,
+                &mut Vec::new(),
+            );
             assert_eq!(out.len(), want.len(), "case k{k} s{s} {pad:?}");
-            for ((got, acc), want) in out.iter().zip(&accumulated).zip(&want) {
+            for (i, want) in want.iter().enumerate() {
                 let tolerance = 1e-4 * (1.0 + want.abs());
+                let (got, acc) = (f64::from(out[i]), f64::from(accumulated[i]));
                 assert!(
-                    (f64::from(*got) - want).abs() <= tolerance,
+                    (got - want).abs() <= tolerance,
                     "k{k} s{s}: {got} vs {want}"
                 );
                 assert!(
-                    (f64::from(*acc) - want - 1.0).abs() <= tolerance,
+                    (acc - want - 1.0).abs() <= tolerance,
                     "accumulate k{k} s{s}"
+                );
+                let v = want + f64::from(residual[i]);
+                let v = if v >= 0.0 {
+                    v
+                } else {
+                    v * f64::from(slopes[i % cout])
+                };
+                let got = f64::from(with_fused[i]);
+                assert!(
+                    (got - v).abs() <= tolerance,
+                    "fused k{k} s{s}: {got} vs {v}"
                 );
             }
         }

@@ -247,31 +247,43 @@ impl DepthwiseConv2d {
                 let (b, oy) = (row / oh, row % oh);
                 let image = &x[b * plane..(b + 1) * plane];
                 let max_group = if simd { GROUP } else { 1 };
-                let bias = self.bias.as_deref().map_or(std::ptr::null(), <[f32]>::as_ptr);
-                self.walk_row(image, [height, width], weight, w_col, oy, dst, max_group, |t, group| {
-                    let t = Taps { bias, clamp, ..t };
-                    #[cfg(target_arch = "x86_64")]
-                    if simd {
-                        // SAFETY: AVX-512F is present (`simd`); the kernel reads and writes only
-                        // what `Taps` describes (see `walk_row`): the padded weights hold whole
-                        // 16-lane taps, and the input and output are read and written masked.
-                        unsafe {
-                            match (group, t.cols, t.pixel_step / c.max(1)) {
-                                (GROUP, 3, 1) => avx512::interior::<GROUP, 3, 1>(&t),
-                                (GROUP, 3, 2) => avx512::interior::<GROUP, 3, 2>(&t),
-                                (GROUP, 5, 1) => avx512::interior::<GROUP, 5, 1>(&t),
-                                (GROUP, 5, 2) => avx512::interior::<GROUP, 5, 2>(&t),
-                                (GROUP, 7, 1) => avx512::interior::<GROUP, 7, 1>(&t),
-                                (GROUP, _, _) => avx512::pixels::<GROUP, 1>(&t),
-                                (4, _, _) => avx512::pixels::<4, 2>(&t),
-                                _ => avx512::pixels::<1, 4>(&t),
+                let bias = self
+                    .bias
+                    .as_deref()
+                    .map_or(std::ptr::null(), <[f32]>::as_ptr);
+                self.walk_row(
+                    image,
+                    [height, width],
+                    weight,
+                    w_col,
+                    oy,
+                    dst,
+                    max_group,
+                    |t, group| {
+                        let t = Taps { bias, clamp, ..t };
+                        #[cfg(target_arch = "x86_64")]
+                        if simd {
+                            // SAFETY: AVX-512F is present (`simd`); the kernel reads and writes only
+                            // what `Taps` describes (see `walk_row`): the padded weights hold whole
+                            // 16-lane taps, and the input and output are read and written masked.
+                            unsafe {
+                                match (group, t.cols, t.pixel_step / c.max(1)) {
+                                    (GROUP, 3, 1) => avx512::interior::<GROUP, 3, 1>(&t),
+                                    (GROUP, 3, 2) => avx512::interior::<GROUP, 3, 2>(&t),
+                                    (GROUP, 5, 1) => avx512::interior::<GROUP, 5, 1>(&t),
+                                    (GROUP, 5, 2) => avx512::interior::<GROUP, 5, 2>(&t),
+                                    (GROUP, 7, 1) => avx512::interior::<GROUP, 7, 1>(&t),
+                                    (GROUP, _, _) => avx512::pixels::<GROUP, 1>(&t),
+                                    (4, _, _) => avx512::pixels::<4, 2>(&t),
+                                    _ => avx512::pixels::<1, 4>(&t),
+                                }
                             }
+                            return;
                         }
-                        return;
-                    }
-                    // SAFETY: as above, for the plain loops over `weight` `[kh, kw, C]`.
-                    unsafe { portable_pixel(&t) }
-                });
+                        // SAFETY: as above, for the plain loops over `weight` `[kh, kw, C]`.
+                        unsafe { portable_pixel(&t) }
+                    },
+                );
                 activate_inplace(dst, rest);
             });
     }

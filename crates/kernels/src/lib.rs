@@ -16,6 +16,6 @@ pub mod precision;
 pub use conv::Conv2d;
 pub use depthwise::DepthwiseConv2d;
 pub use error::KernelError;
-pub use linear::{Epilogue, Linear};
+pub use linear::{Epilogue, Fused, Linear};
 pub use norm::LayerNorm;
 pub use precision::Precision;

@@ -10,7 +10,7 @@
 
 mod amx;
 mod cpu;
-mod direct;
+pub(crate) mod direct;
 mod gemv;
 mod pack;
 
@@ -70,6 +70,38 @@ pub enum Epilogue {
         /// Upper bound.
         max: f32,
     },
+}
+
+/// Elementwise work applied after the epilogue in the same pass over the output: a residual
+/// added, then a per-column PReLU (the CONV -> ADD -> PRELU of MediaPipe's blocks).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Fused<'a> {
+    /// `out += residual`, `[m, N]` like `out`.
+    pub residual: Option<&'a [f32]>,
+    /// Then `max(v, 0) + alpha[j] min(v, 0)`, `[N]`.
+    pub prelu: Option<&'a [f32]>,
+}
+
+impl Fused<'_> {
+    /// Whether there is nothing to do.
+    pub fn is_empty(&self) -> bool {
+        self.residual.is_none() && self.prelu.is_none()
+    }
+
+    /// Applies both to `rows` (`[r, n]`, starting at row `first` of the whole output).
+    pub(crate) fn apply(&self, rows: &mut [f32], first: usize, n: usize) {
+        if let Some(res) = self.residual {
+            let res = &res[first * n..first * n + rows.len()];
+            rows.iter_mut().zip(res).for_each(|(v, r)| *v += r);
+        }
+        if let Some(alpha) = self.prelu {
+            for row in rows.chunks_exact_mut(n) {
+                row.iter_mut()
+                    .zip(alpha)
+                    .for_each(|(v, a)| *v = v.max(0.0) + a * v.min(0.0));
+            }
+        }
+    }
 }
 
 /// The inner kernel a forward call runs; [`Linear::forward`] picks one by rows and CPU.
@@ -186,6 +218,17 @@ impl Linear {
         }
     }
 
+    /// The 32-column panels of [`Kernel::Direct`] when this layer keeps them and the CPU has
+    /// AVX-512 (for products whose rows are gathered, as `Conv2d` does).
+    pub(crate) fn direct_panels(&self) -> Option<&direct::Panels> {
+        match &self.weights {
+            Weights::F32 {
+                panels: Some(p), ..
+            } if cpu::has_avx512() => Some(p),
+            _ => None,
+        }
+    }
+
     /// The kernel [`Linear::forward`] runs for `m` rows.
     pub fn kernel_for(&self, m: usize) -> Kernel {
         let avx512 = cpu::has_avx512();
@@ -211,6 +254,20 @@ impl Linear {
         self.forward_with(self.kernel_for(m), x, m, out, epilogue);
     }
 
+    /// [`Linear::forward`], then `fused` in the same pass over the output where the kernel
+    /// allows (the direct and `gemm` paths), else in one more pass. Panics on wrong lengths of
+    /// the slices, the residual or the PReLU slopes (caller bugs).
+    pub fn forward_fused(
+        &self,
+        x: &[f32],
+        m: usize,
+        out: &mut [f32],
+        epilogue: Epilogue,
+        fused: Fused,
+    ) {
+        self.forward_fused_with(self.kernel_for(m), x, m, out, epilogue, fused);
+    }
+
     /// [`Linear::forward`] through a chosen kernel (benchmarks, tests). Panics if the slice
     /// lengths are wrong or `!self.supports(kernel)` (caller bugs).
     pub fn forward_with(
@@ -221,8 +278,27 @@ impl Linear {
         out: &mut [f32],
         epilogue: Epilogue,
     ) {
+        self.forward_fused_with(kernel, x, m, out, epilogue, Fused::default());
+    }
+
+    /// [`Linear::forward_fused`] through a chosen kernel (benchmarks, tests).
+    pub fn forward_fused_with(
+        &self,
+        kernel: Kernel,
+        x: &[f32],
+        m: usize,
+        out: &mut [f32],
+        epilogue: Epilogue,
+        fused: Fused,
+    ) {
         assert_eq!(x.len(), m * self.k, "Linear input length");
         assert_eq!(out.len(), m * self.n, "Linear output length");
+        if let Some(r) = fused.residual {
+            assert_eq!(r.len(), m * self.n, "Linear residual length");
+        }
+        if let Some(a) = fused.prelu {
+            assert_eq!(a.len(), self.n, "Linear PReLU slopes");
+        }
         assert!(
             self.supports(kernel),
             "Linear kernel {kernel:?} unsupported"
@@ -230,23 +306,41 @@ impl Linear {
         if m == 0 || self.n == 0 {
             return;
         }
-        let (k, n, bias) = (self.k, self.n, self.bias.as_deref());
-        let simd = kernel == Kernel::GemvAvx512;
-        let macs = m * k * n;
+        let (k, n) = (self.k, self.n);
         match (&self.weights, kernel) {
             (
                 Weights::F32 {
                     transposed, dense, ..
                 },
                 Kernel::Gemm,
-            ) => self.gemm(transposed, dense.as_deref(), x, m, out, epilogue),
+            ) => self.gemm(transposed, dense.as_deref(), x, m, out, epilogue, fused),
             #[cfg(target_arch = "x86_64")]
             (
                 Weights::F32 {
                     panels: Some(p), ..
                 },
                 Kernel::Direct,
-            ) => direct::forward(p, k, n, x, m, out, epilogue),
+            ) => direct::forward(p, k, n, x, m, out, epilogue, fused),
+            _ => {
+                self.forward_unfused(kernel, x, m, out, epilogue);
+                fused.apply(out, 0, n);
+            }
+        }
+    }
+
+    /// The kernels that leave [`Fused`] work to one more pass: GEMV and the bf16 ones.
+    fn forward_unfused(
+        &self,
+        kernel: Kernel,
+        x: &[f32],
+        m: usize,
+        out: &mut [f32],
+        epilogue: Epilogue,
+    ) {
+        let (k, n, bias) = (self.k, self.n, self.bias.as_deref());
+        let simd = kernel == Kernel::GemvAvx512;
+        let macs = m * k * n;
+        match (&self.weights, kernel) {
             (Weights::F32 { transposed: w, .. }, _) => gemv::forward(
                 n,
                 m,
@@ -276,7 +370,8 @@ impl Linear {
     }
 
     /// The f32 `gemm` path: `out (+)= x W` in place (on `dense` `W` where kept, else on `W^T`),
-    /// then bias and activation over row chunks.
+    /// then bias, activation and `fused` over row chunks.
+    #[allow(clippy::too_many_arguments)]
     fn gemm(
         &self,
         w: &Transposed,
@@ -285,6 +380,7 @@ impl Linear {
         m: usize,
         out: &mut [f32],
         epilogue: Epilogue,
+        fused: Fused,
     ) {
         let accumulate = epilogue == Epilogue::Accumulate;
         let (rhs, rhs_cs, rhs_rs) = match dense {
@@ -322,22 +418,27 @@ impl Linear {
             epilogue,
             Epilogue::Relu | Epilogue::Gelu | Epilogue::Clamp { .. }
         );
-        if self.bias.is_none() && !activate {
+        if self.bias.is_none() && !activate && fused.is_empty() {
             return;
         }
-        let finish = |chunk: &mut [f32]| {
+        let rows_per_chunk = 16_384usize.div_ceil(self.n).max(1);
+        let finish = |(i, chunk): (usize, &mut [f32])| {
             if let Some(b) = self.bias.as_deref() {
                 for row in chunk.chunks_exact_mut(self.n) {
                     row.iter_mut().zip(b).for_each(|(y, b)| *y += b);
                 }
             }
             activate_inplace(chunk, epilogue);
+            fused.apply(chunk, i * rows_per_chunk, self.n);
         };
-        let rows_per_chunk = 16_384usize.div_ceil(self.n).max(1);
         if out.len() < SERIAL_EPILOGUE_MAX_VALUES || rayon::current_num_threads() == 1 {
-            out.chunks_mut(rows_per_chunk * self.n).for_each(finish);
+            out.chunks_mut(rows_per_chunk * self.n)
+                .enumerate()
+                .for_each(finish);
         } else {
-            out.par_chunks_mut(rows_per_chunk * self.n).for_each(finish);
+            out.par_chunks_mut(rows_per_chunk * self.n)
+                .enumerate()
+                .for_each(finish);
         }
     }
 }

@@ -5,7 +5,7 @@ use egopat3d_kernels::linear::{
     BF16_AMX_MIN_ROWS, DENSE_COPY_MAX_VALUES, DIRECT_MAX_K, DIRECT_MAX_MACS, F32_GEMV_MAX_ROWS,
     Kernel,
 };
-use egopat3d_kernels::{Epilogue, KernelError, Linear, Precision};
+use egopat3d_kernels::{Epilogue, Fused, KernelError, Linear, Precision};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -115,6 +115,27 @@ fn reference(
     (value, scale)
 }
 
+/// The reference `(value, scale)` after `fused`: `+ residual`, then PReLU by column.
+fn with_fused(
+    mut value: Vec<f64>,
+    mut scale: Vec<f64>,
+    fused: Fused,
+    n: usize,
+) -> (Vec<f64>, Vec<f64>) {
+    for (i, (v, s)) in value.iter_mut().zip(&mut scale).enumerate() {
+        if let Some(res) = fused.residual {
+            *v += f64::from(res[i]);
+            *s += f64::from(res[i]).abs();
+        }
+        if let Some(alpha) = fused.prelu {
+            let a = f64::from(alpha[i % n]);
+            *v = if *v >= 0.0 { *v } else { a * *v };
+            *s *= a.abs().max(1.0);
+        }
+    }
+    (value, scale)
+}
+
 /// Asserts `|got - want| <= tol * (scale + 1e-3)` everywhere.
 fn assert_close(got: &[f32], want: &[f64], scale: &[f64], tol: f64, what: &str) {
     for (i, ((&g, &w), &s)) in got.iter().zip(want).zip(scale).enumerate() {
@@ -146,12 +167,14 @@ fn every_kernel_matches_the_f64_reference() {
         let w = random(&mut rng, k * n);
         let b = random(&mut rng, n);
         let out0 = random(&mut rng, m * n);
+        let residual = random(&mut rng, m * n);
+        let slopes = random(&mut rng, n);
         let (xr, wr) = (bf16(&x), bf16(&w));
         for precision in [Precision::F32, Precision::Bf16] {
             let linear = Linear::new("test", &w, Some(&b), k, n, precision).expect("valid");
             for kernel in KERNELS.into_iter().filter(|&kn| linear.supports(kn)) {
                 ran.insert(format!("{precision:?}/{kernel:?}"));
-                for epilogue in EPILOGUES {
+                for (e, epilogue) in EPILOGUES.into_iter().enumerate() {
                     let what = format!("{precision:?} {kernel:?} {epilogue:?} m{m} k{k} n{n}");
                     let mut out = out0.clone();
                     linear.forward_with(kernel, &x, m, &mut out, epilogue);
@@ -164,8 +187,18 @@ fn every_kernel_matches_the_f64_reference() {
                     let (want, scale) = reference(xk, wk, &b, &out0, m, k, n, epilogue);
                     assert_close(&out, &want, &scale, 2e-6, &what);
                     // bf16 stays within bf16 rounding of the exact f32 product.
-                    let (exact, scale) = reference(&x, &w, &b, &out0, m, k, n, epilogue);
-                    assert_close(&out, &exact, &scale, 1e-2, &what);
+                    let (exact, exact_scale) = reference(&x, &w, &b, &out0, m, k, n, epilogue);
+                    assert_close(&out, &exact, &exact_scale, 1e-2, &what);
+                    // The fused residual and PReLU after the epilogue: one of the three
+                    // combinations per epilogue, in turn.
+                    let fused = Fused {
+                        residual: (e % 3 != 1).then_some(&residual[..]),
+                        prelu: (e % 3 != 0).then_some(&slopes[..]),
+                    };
+                    let mut out = out0.clone();
+                    linear.forward_fused_with(kernel, &x, m, &mut out, epilogue, fused);
+                    let (want, scale) = with_fused(want, scale, fused, n);
+                    assert_close(&out, &want, &scale, 2e-6, &format!("{what} {fused:?}"));
                 }
             }
         }

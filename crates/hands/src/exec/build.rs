@@ -7,7 +7,7 @@ use super::conv::{activation, conv2d, depthwise, fully_connected, padding};
 use super::ctx::{Ctx, PlanError};
 use super::layout::{Concat, MaxPool, Mean, Pad, Resize, Window};
 use super::pointwise::{self, Post};
-use super::{Kernel, Lowered, Step};
+use super::{FusedPosts, Kernel, Lowered, Step};
 use crate::tflite::{Graph, Options};
 
 /// The elementwise ops a producer can absorb: which input positions can be the main one.
@@ -273,9 +273,16 @@ pub fn build(g: &Graph) -> Result<Vec<Step>, PlanError> {
                     kernel,
                     inputs,
                     output,
+                    fused: FusedPosts::default(),
                     posts,
                 });
             }
+        }
+    }
+    // Linear and Conv kernels add the residual and apply PRELU in their own output pass.
+    for step in &mut steps {
+        if matches!(step.kernel, Kernel::Linear { .. } | Kernel::Conv { .. }) {
+            step.fused = FusedPosts::take(&mut step.posts);
         }
     }
     Ok(steps)

@@ -150,6 +150,7 @@ pub fn conv2d(cx: &Ctx) -> Result<Lowered, PlanError> {
             conv,
             input: [n, h, wd],
             epilogue,
+            cols: Vec::new(),
         }
     };
     Ok(Lowered {

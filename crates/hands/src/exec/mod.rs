@@ -8,7 +8,7 @@ mod layout;
 mod plan;
 mod pointwise;
 
-use egopat3d_kernels::{Conv2d, DepthwiseConv2d, Epilogue, Linear};
+use egopat3d_kernels::{Conv2d, DepthwiseConv2d, Epilogue, Fused, Linear};
 
 pub use ctx::PlanError;
 use layout::{Concat, MaxPool, Mean, Pad, Resize};
@@ -36,6 +36,8 @@ pub enum Kernel {
         input: [usize; 3],
         /// Fused activation.
         epilogue: Epilogue,
+        /// The im2col rows, kept across runs.
+        cols: Vec<f32>,
     },
     /// DEPTHWISE_CONV_2D.
     Depthwise {
@@ -60,24 +62,67 @@ pub enum Kernel {
     Copy,
 }
 
+/// The residual ADD and PRELU a Linear or Conv kernel applies in its output pass.
+#[derive(Default)]
+pub struct FusedPosts {
+    /// The graph tensor added.
+    residual: Option<usize>,
+    /// Per-channel slopes.
+    prelu: Option<Vec<f32>>,
+}
+
+impl FusedPosts {
+    /// Takes the leading ADD / PRELU / ADD+PRELU of `posts` (the order a kernel applies them).
+    fn take(posts: &mut Vec<Post>) -> FusedPosts {
+        let fused = match posts.first() {
+            Some(Post::Add(t)) => FusedPosts {
+                residual: Some(*t),
+                prelu: None,
+            },
+            Some(Post::Prelu(alpha)) => FusedPosts {
+                residual: None,
+                prelu: Some(alpha.clone()),
+            },
+            Some(Post::AddPrelu(t, alpha)) => FusedPosts {
+                residual: Some(*t),
+                prelu: Some(alpha.clone()),
+            },
+            _ => return FusedPosts::default(),
+        };
+        posts.remove(0);
+        fused
+    }
+}
+
 impl Kernel {
-    fn run(&self, inputs: &[&[f32]], out: &mut Vec<f32>) {
+    fn run<'a>(
+        &mut self,
+        inputs: &[&[f32]],
+        out: &mut Vec<f32>,
+        fused: &FusedPosts,
+        other: &dyn Fn(usize) -> &'a [f32],
+    ) {
         let x = inputs[0];
+        let fused = Fused {
+            residual: fused.residual.map(other),
+            prelu: fused.prelu.as_deref(),
+        };
         match self {
             Kernel::Linear {
                 linear,
                 rows,
                 epilogue,
             } => {
-                out.resize(rows * linear.outputs(), 0.0);
-                linear.forward(x, *rows, out, *epilogue);
+                out.resize(*rows * linear.outputs(), 0.0);
+                linear.forward_fused(x, *rows, out, *epilogue, fused);
             }
             Kernel::Conv {
                 conv,
                 input: [n, h, w],
                 epilogue,
+                cols,
             } => {
-                conv.forward(x, *n, *h, *w, out, *epilogue);
+                conv.forward_fused(x, *n, *h, *w, out, *epilogue, fused, cols);
             }
             Kernel::Depthwise {
                 conv,
@@ -123,14 +168,21 @@ pub struct Step {
     kernel: Kernel,
     inputs: Vec<usize>,
     output: usize,
+    /// The post ops the kernel applies itself (Linear and Conv kernels).
+    fused: FusedPosts,
     posts: Vec<Post>,
 }
 
 impl Step {
     /// Every tensor the step reads (kernel inputs and fused ADD operands).
     /// Runs the kernel, then the post ops on its output.
-    fn run<'a>(&self, inputs: &[&[f32]], out: &mut Vec<f32>, other: &dyn Fn(usize) -> &'a [f32]) {
-        self.kernel.run(inputs, out);
+    fn run<'a>(
+        &mut self,
+        inputs: &[&[f32]],
+        out: &mut Vec<f32>,
+        other: &dyn Fn(usize) -> &'a [f32],
+    ) {
+        self.kernel.run(inputs, out, &self.fused, other);
         pointwise::apply_all(&self.posts, out, other);
     }
 
@@ -138,6 +190,7 @@ impl Step {
         self.inputs
             .iter()
             .copied()
+            .chain(self.fused.residual)
             .chain(self.posts.iter().filter_map(|p| match p {
                 Post::Add(t) | Post::AddPrelu(t, _) => Some(*t),
                 _ => None,
@@ -207,7 +260,11 @@ impl Executor {
         for _ in 0..rounds {
             self.run_timed(input, |i, ms| best[i] = best[i].min(ms));
         }
-        self.steps.iter().map(|s| s.label.clone()).zip(best).collect()
+        self.steps
+            .iter()
+            .map(|s| s.label.clone())
+            .zip(best)
+            .collect()
     }
 
     /// [`Executor::run`], reporting each step's index and wall time in milliseconds to `timed`.
@@ -215,7 +272,7 @@ impl Executor {
         let slot = &mut self.slots[self.input.slot];
         slot.clear();
         slot.extend_from_slice(input);
-        for (i, step) in self.steps.iter().enumerate() {
+        for (i, step) in self.steps.iter_mut().enumerate() {
             let start = std::time::Instant::now();
             // Every tensor a step reads has a place (checked in `new`), apart from its output's.
             let at = |t: usize| self.places[t].unwrap_or_default();
