@@ -94,7 +94,7 @@ const CONVNEXT: [Shape; 12] = [
 ];
 
 /// The network's MLP / LSTM / heads (one row per stream) and MediaPipe hands 1x1 convolutions.
-const OTHERS: [Shape; 19] = [
+const OTHERS: [Shape; 23] = [
     shape("mlp 42->2048", 1, 42, 2048, 1),
     shape("mlp 2048->1024", 1, 2048, 1024, 1),
     shape("lstm gates", 1, 1024, 4096, 1),
@@ -114,6 +114,10 @@ const OTHERS: [Shape; 19] = [
     shape("landmark 1x1", 49, 1152, 192, 1),
     shape("landmark 1x1", 196, 112, 672, 1),
     shape("landmark 1x1", 12544, 16, 64, 1),
+    shape("landmark 1x1", 196, 80, 480, 1),
+    shape("landmark 1x1", 196, 672, 112, 1),
+    shape("landmark 1x1", 3136, 144, 24, 1),
+    shape("palm 1x1", 576, 256, 128, 1),
 ];
 
 /// A Linear shape's layers and input, built once and timed through each path.

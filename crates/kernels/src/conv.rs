@@ -250,7 +250,7 @@ impl Conv2d {
 /// `x` `[batch, h, w, c]` placed at (`top`, `left`) in zeros of `[batch, ph, pw, c]` (cropped
 /// where the padded image is smaller), written into `padded`.
 #[cfg(target_arch = "x86_64")]
-fn pad_image(
+pub(crate) fn pad_image(
     x: &[f32],
     [batch, h, w, c]: [usize; 4],
     [ph, pw]: [usize; 2],

@@ -44,6 +44,20 @@ const LANES: usize = 16;
 /// Interior output pixels computed together (one accumulator each, sharing weight loads).
 const GROUP: usize = 8;
 
+/// Inputs at most this wide (mostly border) run on a zero-padded copy (where the layer pads), so
+/// that every pixel takes the interior kernels, one task per 64 channels walking every row.
+const NARROW_MAX_WIDTH: usize = 16;
+
+/// Channels per task on a narrow image.
+const CHANNEL_CHUNK: usize = 64;
+
+#[cfg(target_arch = "x86_64")]
+thread_local! {
+    /// The zero-padded copy of a narrow input, reused across calls on a thread (taken while in
+    /// use, so a nested call on the same thread just allocates its own).
+    static PADDED: std::cell::Cell<Vec<f32>> = const { std::cell::Cell::new(Vec::new()) };
+}
+
 /// A depthwise convolution (one kxk filter per channel, zero padding).
 #[derive(Debug, Clone)]
 pub struct DepthwiseConv2d {
@@ -60,7 +74,7 @@ pub struct DepthwiseConv2d {
 }
 
 /// The taps of up to [`GROUP`] horizontally adjacent output pixels of one row, as raw pointers into
-/// buffers the caller keeps borrowed, for all C channels.
+/// buffers the caller keeps borrowed, for a range of channels.
 struct Taps {
     /// Input at the first tap (top-left of the clipped window) of the first pixel.
     x: *const f32,
@@ -81,8 +95,10 @@ struct Taps {
     w_col: usize,
     /// Input offset between adjacent output pixels (the output's is C).
     pixel_step: usize,
-    /// Channels.
+    /// Channels (the values per input and output pixel).
     channels: usize,
+    /// The channels computed: `[first, end)`.
+    lanes: [usize; 2],
     /// Clamp applied in registers by the AVX-512 kernel: (min, max), or None.
     clamp: Option<(f32, f32)>,
 }
@@ -212,26 +228,61 @@ impl DepthwiseConv2d {
         }
         #[cfg(target_arch = "x86_64")]
         if is_x86_feature_detected!("avx512f") {
-            self.rows(x, height, width, out, true, epilogue);
+            let narrow = width <= NARROW_MAX_WIDTH;
+            if narrow && self.padding != [0; 4] {
+                // Narrow rows are mostly border: in a zero-padded copy every pixel is interior.
+                let [kh, kw] = self.kernel;
+                let [sh, sw] = self.stride;
+                let (ph, pw) = ((oh - 1) * sh + kh, (ow - 1) * sw + kw);
+                let mut padded = PADDED.take();
+                let [top, left, _, _] = self.padding;
+                crate::conv::pad_image(
+                    x,
+                    [batch, height, width, c],
+                    [ph, pw],
+                    [top, left],
+                    &mut padded,
+                );
+                self.rows(&padded, [ph, pw], [0; 4], out, (true, narrow), epilogue);
+                PADDED.set(padded);
+            } else {
+                self.rows(
+                    x,
+                    [height, width],
+                    self.padding,
+                    out,
+                    (true, narrow),
+                    epilogue,
+                );
+            }
             return [oh, ow];
         }
-        self.rows(x, height, width, out, false, epilogue);
+        self.rows(
+            x,
+            [height, width],
+            self.padding,
+            out,
+            (false, false),
+            epilogue,
+        );
         [oh, ow]
     }
 
-    /// Every output row of `out` (already `[batch, oh, ow, C]`) from NHWC `x`, on the AVX-512
-    /// kernel when `simd` (the caller checked for AVX-512F) or in plain loops; then `epilogue`.
+    /// Every output row of `out` (already `[batch, oh, ow, C]`) from NHWC `x` of `[height,
+    /// width]` under `padding` (the layer's, or none for a padded copy), on the AVX-512 kernels
+    /// when `simd` (the caller checked for AVX-512F) or in plain loops; then `epilogue`. A
+    /// `narrow` image runs one task per image and 64 channels instead of one per row.
     fn rows(
         &self,
         x: &[f32],
-        height: usize,
-        width: usize,
+        [height, width]: [usize; 2],
+        padding: [usize; 4],
         out: &mut [f32],
-        simd: bool,
+        (simd, narrow): (bool, bool),
         epilogue: Epilogue,
     ) {
         let c = self.channels;
-        let [oh, ow] = self.output_shape(height, width);
+        let [oh, ow] = window_output([height, width], self.kernel, self.stride, padding);
         let plane = height * width * c;
         let (clamp, rest) = if simd {
             register_clamp(epilogue)
@@ -241,82 +292,94 @@ impl DepthwiseConv2d {
         let [kh, kw] = self.kernel;
         let weight = if simd { &self.padded } else { &self.weight };
         let w_col = weight.len() / (kh * kw);
-        out.par_chunks_mut(ow * c)
-            .enumerate()
-            .for_each(|(row, dst)| {
-                let (b, oy) = (row / oh, row % oh);
-                let image = &x[b * plane..(b + 1) * plane];
-                let max_group = if simd { GROUP } else { 1 };
-                let bias = self
-                    .bias
-                    .as_deref()
-                    .map_or(std::ptr::null(), <[f32]>::as_ptr);
-                self.walk_row(
-                    image,
-                    [height, width],
-                    weight,
-                    w_col,
-                    oy,
-                    dst,
-                    max_group,
-                    |t, group| {
-                        let t = Taps { bias, clamp, ..t };
-                        #[cfg(target_arch = "x86_64")]
-                        if simd {
-                            // SAFETY: AVX-512F is present (`simd`); the kernel reads and writes only
-                            // what `Taps` describes (see `walk_row`): the padded weights hold whole
-                            // 16-lane taps, and the input and output are read and written masked.
-                            unsafe {
-                                match (group, t.cols, t.pixel_step / c.max(1)) {
-                                    (GROUP, 3, 1) => avx512::interior::<GROUP, 3, 1>(&t),
-                                    (GROUP, 3, 2) => avx512::interior::<GROUP, 3, 2>(&t),
-                                    (GROUP, 5, 1) => avx512::interior::<GROUP, 5, 1>(&t),
-                                    (GROUP, 5, 2) => avx512::interior::<GROUP, 5, 2>(&t),
-                                    (GROUP, 7, 1) => avx512::interior::<GROUP, 7, 1>(&t),
-                                    (GROUP, _, _) => avx512::pixels::<GROUP, 1>(&t),
-                                    (4, _, _) => avx512::pixels::<4, 2>(&t),
-                                    _ => avx512::pixels::<1, 4>(&t),
-                                }
-                            }
-                            return;
-                        }
-                        // SAFETY: as above, for the plain loops over `weight` `[kh, kw, C]`.
-                        unsafe { portable_pixel(&t) }
-                    },
-                );
-                activate_inplace(dst, rest);
+        let dst = OutPtr(out.as_mut_ptr());
+        // Output row `oy` of image `b`, channels `lanes`.
+        let row = |b: usize, oy: usize, lanes: [usize; 2]| {
+            let image = &x[b * plane..(b + 1) * plane];
+            let dst = dst.at((b * oh + oy) * ow * c);
+            let bias = self
+                .bias
+                .as_deref()
+                .map_or(std::ptr::null(), <[f32]>::as_ptr);
+            let max_group = if simd { GROUP } else { 1 };
+            let geometry = RowGeometry {
+                size: [height, width],
+                padding,
+                w_col,
+                oy,
+                ow,
+                lanes,
+                max_group,
+            };
+            // SAFETY: `dst` is output row `oy` of image `b` (`ow * C` values of `out`), whose
+            // channels `lanes` no other task writes.
+            unsafe {
+                self.walk_row(image, weight, &geometry, dst, |t, group| {
+                    let t = Taps { bias, clamp, ..t };
+                    #[cfg(target_arch = "x86_64")]
+                    if simd {
+                        // SAFETY: AVX-512F is present (`simd`); the kernel reads and writes only
+                        // what `Taps` describes (see `walk_row`): the padded weights hold whole
+                        // 16-lane taps, and the input and output are read and written masked.
+                        avx512::dispatch(&t, group, self.stride[1]);
+                        return;
+                    }
+                    // SAFETY: as above, for the plain loops over `weight` `[kh, kw, C]`.
+                    portable_pixel(&t)
+                })
+            };
+        };
+        let batch = out.len() / (oh * ow * c);
+        if narrow {
+            // One task per image and 64 channels, walking every row, so that a task's weights
+            // and input stay in L1.
+            let chunks = c.div_ceil(CHANNEL_CHUNK);
+            (0..batch * chunks).into_par_iter().for_each(|task| {
+                let (b, chunk) = (task / chunks, task % chunks);
+                let lanes = [chunk * CHANNEL_CHUNK, ((chunk + 1) * CHANNEL_CHUNK).min(c)];
+                (0..oh).for_each(|oy| row(b, oy, lanes));
             });
+            activate_inplace(out, rest);
+            return;
+        }
+        (0..batch * oh).into_par_iter().for_each(|r| {
+            row(r / oh, r % oh, [0, c]);
+            // SAFETY: this task's row, written above and by no other task.
+            let written = unsafe { std::slice::from_raw_parts_mut(dst.at(r * ow * c), ow * c) };
+            activate_inplace(written, rest);
+        });
     }
 
-    /// Walks output row `oy` of one image (`[H, W, C]`) in pixel groups of up to `max_group`,
-    /// calling `kernel` with each group's taps (bias and clamp unset) and size. `dst` is the row
-    /// (`ow` pixels of C values); `weight` is `[kh, kw, w_col]`. The taps handed over are clipped
-    /// to the image (`tap_range`), a group of more than one pixel has all its windows inside the
-    /// image, and each group's outputs lie inside `dst`.
-    #[allow(clippy::too_many_arguments)]
-    fn walk_row(
+    /// Walks output row `g.oy` of one image (`[H, W, C]`) in pixel groups of up to
+    /// `g.max_group`, calling `kernel` with each group's taps (bias and clamp unset) and size.
+    /// `weight` is `[kh, kw, g.w_col]`. The taps handed over are clipped to the image
+    /// (`tap_range`), a group of more than one pixel has all its windows inside the image, and
+    /// each group's outputs lie inside the row.
+    ///
+    /// # Safety
+    /// `dst` must be writable for the row's `g.ow * C` values, its channels `g.lanes` by this
+    /// call alone.
+    unsafe fn walk_row(
         &self,
         image: &[f32],
-        [height, width]: [usize; 2],
         weight: &[f32],
-        w_col: usize,
-        oy: usize,
-        dst: &mut [f32],
-        max_group: usize,
+        g: &RowGeometry,
+        dst: *mut f32,
         mut kernel: impl FnMut(Taps, usize),
     ) {
         let c = self.channels;
-        let ow = dst.len() / c;
+        let [height, width] = g.size;
+        let [top, left, _, _] = g.padding;
         let [kh, kw] = self.kernel;
         let [sh, sw] = self.stride;
-        let [top, left, _, _] = self.padding;
+        let oy = g.oy;
         let [ky_lo, ky_hi] = tap_range(oy * sh, top, kh, height);
         let full = |ox: usize| tap_range(ox * sw, left, kw, width) == [0, kw];
         let mut ox = 0;
-        while ox < ow {
-            let group = [max_group, max_group / 2]
+        while ox < g.ow {
+            let group = [g.max_group, g.max_group / 2, g.max_group / 4]
                 .into_iter()
-                .find(|&n| n > 1 && ox + n <= ow && full(ox) && full(ox + n - 1))
+                .find(|&n| n > 1 && ox + n <= g.ow && full(ox) && full(ox + n - 1))
                 .unwrap_or(1);
             let [kx_lo, kx_hi] = tap_range(ox * sw, left, kw, width);
             let inside = ky_lo < ky_hi && kx_lo < kx_hi;
@@ -329,17 +392,19 @@ impl DepthwiseConv2d {
                 Taps {
                     // In bounds: the first tap is inside the image when `inside` (else never read).
                     x: image[x_offset..].as_ptr(),
-                    w: weight[(ky_lo * kw + kx_lo).min(kh * kw - 1) * w_col..].as_ptr(),
+                    w: weight[(ky_lo * kw + kx_lo).min(kh * kw - 1) * g.w_col..].as_ptr(),
                     bias: std::ptr::null(),
-                    dst: dst[ox * c..(ox + group) * c].as_mut_ptr(),
+                    // Inside the row: `ox + group <= ow`.
+                    dst: dst.wrapping_add(ox * c),
                     rows: if inside { ky_hi - ky_lo } else { 0 },
                     cols: kx_hi - kx_lo,
                     x_row: width * c,
                     x_col: c,
-                    w_row: kw * w_col,
-                    w_col,
+                    w_row: kw * g.w_col,
+                    w_col: g.w_col,
                     pixel_step: sw * c,
                     channels: c,
+                    lanes: g.lanes,
                     clamp: None,
                 },
                 group,
@@ -349,18 +414,49 @@ impl DepthwiseConv2d {
     }
 }
 
+/// One output row to walk: its image's size and padding, the weights' tap stride, the row, its
+/// width, the channels computed and the largest pixel group.
+struct RowGeometry {
+    size: [usize; 2],
+    padding: [usize; 4],
+    w_col: usize,
+    oy: usize,
+    ow: usize,
+    lanes: [usize; 2],
+    max_group: usize,
+}
+
+/// The output buffer shared by the row or channel tasks, each writing its own part.
+#[derive(Clone, Copy)]
+struct OutPtr(*mut f32);
+
+impl OutPtr {
+    /// The value `offset` places in (through the whole wrapper, so closures capture it `Sync`).
+    fn at(self, offset: usize) -> *mut f32 {
+        self.0.wrapping_add(offset)
+    }
+}
+
+// SAFETY: tasks write disjoint parts of the buffer (rows, or channel ranges of rows), which stays
+// mutably borrowed for the whole parallel loop.
+unsafe impl Send for OutPtr {}
+// SAFETY: as above.
+unsafe impl Sync for OutPtr {}
+
 /// One output pixel in plain loops.
 ///
 /// # Safety
 /// `t` must describe `t.rows` x `t.cols` readable taps of `t.channels` contiguous values, a
-/// writable `dst` of `t.channels` values and `t.channels` bias values unless null.
+/// writable `dst` of `t.channels` values and `t.channels` bias values unless null (of which
+/// channels `t.lanes` are used).
 unsafe fn portable_pixel(t: &Taps) {
-    let n = t.channels;
-    // SAFETY: the caller guarantees `dst` holds `n` values and the bias (if any) `n` values.
-    let dst = unsafe { std::slice::from_raw_parts_mut(t.dst, n) };
+    let [lo, hi] = t.lanes;
+    let n = hi - lo;
+    // SAFETY: the caller guarantees `dst` holds channels `lanes` and the bias (if any) too.
+    let dst = unsafe { std::slice::from_raw_parts_mut(t.dst.add(lo), n) };
     match t.bias.is_null() {
         // SAFETY: as above.
-        false => dst.copy_from_slice(unsafe { std::slice::from_raw_parts(t.bias, n) }),
+        false => dst.copy_from_slice(unsafe { std::slice::from_raw_parts(t.bias.add(lo), n) }),
         true => dst.fill(0.0),
     }
     for r in 0..t.rows {
@@ -368,8 +464,8 @@ unsafe fn portable_pixel(t: &Taps) {
             // SAFETY: tap (r, q) is one of the caller's readable taps.
             let (x, w) = unsafe {
                 (
-                    std::slice::from_raw_parts(t.x.add(r * t.x_row + q * t.x_col), n),
-                    std::slice::from_raw_parts(t.w.add(r * t.w_row + q * t.w_col), n),
+                    std::slice::from_raw_parts(t.x.add(r * t.x_row + q * t.x_col + lo), n),
+                    std::slice::from_raw_parts(t.w.add(r * t.w_row + q * t.w_col + lo), n),
                 )
             };
             for ((d, xv), wv) in dst.iter_mut().zip(x).zip(w) {
@@ -386,50 +482,118 @@ mod avx512 {
     use super::{LANES, Taps};
     use core::arch::x86_64::*;
 
-    /// `N` adjacent interior output pixels of a `KW`-wide window at stride `S`, every 16-channel
-    /// block in turn: each input column of a tap row is loaded once and used by every pixel whose
-    /// window holds it, the row's `KW` weights stay in registers.
+    /// Runs the kernel for a group of `group` pixels at horizontal stride `stride`: the interior
+    /// kernels for 3 / 5 / 7 tap columns (7 at stride 1 only), else [`pixels`].
     ///
     /// # Safety
-    /// As [`pixels`], with `t.cols == KW` and `t.pixel_step == S * t.channels`.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn interior<const N: usize, const KW: usize, const S: usize>(t: &Taps) {
-        let c = t.channels;
-        let (lo, hi) = t.clamp.unwrap_or((f32::NEG_INFINITY, f32::INFINITY));
-        let (lo, hi) = (_mm512_set1_ps(lo), _mm512_set1_ps(hi));
-        // SAFETY (all loads and stores below): input column `i` of tap row `r` is tap
-        // `i - S * j` of pixel `j` for some pixel, inside the taps the caller guarantees; weights,
-        // bias and outputs as in `pixels`.
+    /// As [`pixels`] for `N = group`; a group of more than one pixel has whole windows.
+    pub(super) unsafe fn dispatch(t: &Taps, group: usize, stride: usize) {
+        // SAFETY: the caller's guarantees; `interior` needs `t.cols == KW` and the pixel step of
+        // `S` pixels, which the match checks.
         unsafe {
-            for block in (0..c).step_by(LANES) {
-                let left = c - block;
-                let mask: __mmask16 = if left >= LANES {
+            match (group, t.cols, stride) {
+                (8, 3, 1) => interior::<8, 1, 3, 1>(t),
+                (8, 3, 2) => interior::<8, 1, 3, 2>(t),
+                (8, 5, 1) => interior::<8, 1, 5, 1>(t),
+                (8, 5, 2) => interior::<8, 1, 5, 2>(t),
+                (8, 7, 1) => interior::<8, 1, 7, 1>(t),
+                (4, 3, 1) => interior::<4, 2, 3, 1>(t),
+                (4, 3, 2) => interior::<4, 2, 3, 2>(t),
+                (4, 5, 1) => interior::<4, 2, 5, 1>(t),
+                (4, 5, 2) => interior::<4, 2, 5, 2>(t),
+                (4, 7, 1) => interior::<4, 2, 7, 1>(t),
+                (2, 3, 1) => interior::<2, 4, 3, 1>(t),
+                (2, 3, 2) => interior::<2, 4, 3, 2>(t),
+                (2, 5, 1) => interior::<2, 4, 5, 1>(t),
+                (2, 5, 2) => interior::<2, 4, 5, 2>(t),
+                (2, 7, 1) => interior::<2, 4, 7, 1>(t),
+                (1, 3, _) => interior::<1, 4, 3, 1>(t),
+                (1, 5, _) => interior::<1, 4, 5, 1>(t),
+                (1, 7, _) => interior::<1, 4, 7, 1>(t),
+                (8, _, _) => pixels::<8, 1>(t),
+                (4, _, _) => pixels::<4, 2>(t),
+                (2, _, _) => pixels::<2, 2>(t),
+                _ => pixels::<1, 4>(t),
+            }
+        }
+    }
+
+    /// `N` adjacent output pixels over `KW` tap columns at stride `S` (whole windows when
+    /// `N > 1`), `B` 16-channel blocks at a time (`N x B` independent sums): each input column of
+    /// a tap row is loaded once and used by every pixel whose window holds it, the row's weights
+    /// stay in registers. Channels left over from whole `B`-block steps run one block at a time.
+    ///
+    /// # Safety
+    /// As [`pixels`], with `t.cols == KW` and `t.pixel_step == S * t.channels` (any step when
+    /// `N == 1`).
+    #[target_feature(enable = "avx512f")]
+    unsafe fn interior<const N: usize, const B: usize, const KW: usize, const S: usize>(t: &Taps) {
+        let [mut ch, end] = t.lanes;
+        // SAFETY: the caller's guarantees, for channel runs inside `t.lanes`.
+        unsafe {
+            while ch + B * LANES <= end {
+                interior_blocks::<N, B, KW, S>(t, ch, u16::MAX);
+                ch += B * LANES;
+            }
+            while ch < end {
+                let left = end - ch;
+                let mask = if left >= LANES {
                     u16::MAX
                 } else {
                     (1 << left) - 1
                 };
-                let mut acc = [_mm512_setzero_ps(); N];
-                if !t.bias.is_null() {
-                    acc = [_mm512_maskz_loadu_ps(mask, t.bias.add(block)); N];
-                }
-                for r in 0..t.rows {
-                    let x_row = t.x.add(r * t.x_row + block);
-                    let w_row = t.w.add(r * t.w_row + block);
+                interior_blocks::<N, 1, KW, S>(t, ch, mask);
+                ch += LANES;
+            }
+        }
+    }
+
+    /// [`interior`] for the `B` blocks from channel `ch`, the last one masked to `last`.
+    ///
+    /// # Safety
+    /// As [`interior`]; the `B` blocks from `ch` lie inside the channels (the last up to `last`).
+    #[target_feature(enable = "avx512f")]
+    unsafe fn interior_blocks<const N: usize, const B: usize, const KW: usize, const S: usize>(
+        t: &Taps,
+        ch: usize,
+        last: __mmask16,
+    ) {
+        let c = t.channels;
+        let mask = |b: usize| if b + 1 == B { last } else { u16::MAX };
+        let (lo, hi) = t.clamp.unwrap_or((f32::NEG_INFINITY, f32::INFINITY));
+        let (lo, hi) = (_mm512_set1_ps(lo), _mm512_set1_ps(hi));
+        // SAFETY (all loads and stores below): input column `i` of tap row `r` is tap
+        // `i - S * j` of pixel `j` for some pixel, inside the taps the caller guarantees; input,
+        // bias and output accesses are masked to the channels; weights hold whole blocks.
+        unsafe {
+            let mut acc = [[_mm512_setzero_ps(); B]; N];
+            if !t.bias.is_null() {
+                let bias: [__m512; B] = std::array::from_fn(|b| {
+                    _mm512_maskz_loadu_ps(mask(b), t.bias.add(ch + b * LANES))
+                });
+                acc = [bias; N];
+            }
+            for r in 0..t.rows {
+                for b in 0..B {
+                    let x_row = t.x.add(r * t.x_row + ch + b * LANES);
+                    let w_row = t.w.add(r * t.w_row + ch + b * LANES);
                     let w: [__m512; KW] =
                         std::array::from_fn(|q| _mm512_loadu_ps(w_row.add(q * t.w_col)));
                     for i in 0..(N - 1) * S + KW {
-                        let xv = _mm512_maskz_loadu_ps(mask, x_row.add(i * t.x_col));
+                        let xv = _mm512_maskz_loadu_ps(mask(b), x_row.add(i * t.x_col));
                         for (q, wq) in w.iter().enumerate() {
                             if i >= q && (i - q) % S == 0 && (i - q) / S < N {
                                 let j = (i - q) / S;
-                                acc[j] = _mm512_fmadd_ps(xv, *wq, acc[j]);
+                                acc[j][b] = _mm512_fmadd_ps(xv, *wq, acc[j][b]);
                             }
                         }
                     }
                 }
-                for (j, a) in acc.iter().enumerate() {
-                    let sum = _mm512_min_ps(hi, _mm512_max_ps(lo, *a));
-                    _mm512_mask_storeu_ps(t.dst.add(j * c + block), mask, sum);
+            }
+            for (j, a) in acc.iter().enumerate() {
+                for (b, v) in a.iter().enumerate() {
+                    let sum = _mm512_min_ps(hi, _mm512_max_ps(lo, *v));
+                    _mm512_mask_storeu_ps(t.dst.add(j * c + ch + b * LANES), mask(b), sum);
                 }
             }
         }
@@ -445,15 +609,15 @@ mod avx512 {
     /// readable for whole 16-lane blocks, `t.channels` writable outputs per pixel (pixel `j` at
     /// `j * t.channels`) and `t.channels` bias values unless null.
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn pixels<const N: usize, const R: usize>(t: &Taps) {
+    unsafe fn pixels<const N: usize, const R: usize>(t: &Taps) {
         let c = t.channels;
         let (lo, hi) = t.clamp.unwrap_or((f32::NEG_INFINITY, f32::INFINITY));
         let (lo, hi) = (_mm512_set1_ps(lo), _mm512_set1_ps(hi));
         // SAFETY (all loads and stores below): within the taps, weights, bias and outputs the
         // caller guarantees; input, bias and output accesses are masked to the channels left.
         unsafe {
-            for block in (0..c).step_by(LANES) {
-                let left = c - block;
+            for block in (t.lanes[0]..t.lanes[1]).step_by(LANES) {
+                let left = t.lanes[1] - block;
                 let mask: __mmask16 = if left >= LANES {
                     u16::MAX
                 } else {
@@ -552,7 +716,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         /// batch, h, w, c, kernel, stride, padding, bias.
         type Case = (usize, usize, usize, usize, usize, usize, [usize; 4], bool);
-        let cases: [Case; 18] = [
+        let cases: [Case; 23] = [
             (2, 14, 13, 96, 7, 1, [3, 3, 3, 3], true),
             (1, 8, 29, 40, 7, 1, [3, 3, 3, 3], false),
             (1, 7, 40, 24, 3, 2, [1, 1, 1, 1], true),
@@ -574,6 +738,13 @@ mod tests {
             (1, 9, 40, 20, 5, 2, [1, 1, 2, 2], true),
             (1, 5, 30, 8, 3, 1, [1, 1, 1, 1], true),
             (1, 9, 44, 16, 7, 2, [3, 3, 3, 3], true),
+            // Inputs wider than NARROW_MAX_WIDTH: border pixels clipped in place.
+            (1, 5, 70, 24, 3, 1, [1, 1, 1, 1], true),
+            (1, 6, 75, 40, 5, 2, [1, 1, 2, 2], true),
+            (1, 4, 40, 16, 5, 1, [2, 2, 2, 2], false),
+            (1, 9, 40, 32, 7, 1, [3, 3, 3, 3], true),
+            // A padded copy that crops the last image row and column.
+            (1, 10, 10, 20, 3, 2, [1, 1, 1, 1], true),
         ];
         for (batch, h, w, c, k, s, pad, with_bias) in cases {
             let x: Vec<f32> = (0..batch * h * w * c)
@@ -589,7 +760,14 @@ mod tests {
             let mut out = vec![f32::NAN; 3];
             let shape = conv.forward(&x, batch, h, w, &mut out);
             let mut portable = vec![f32::NAN; out.len()];
-            conv.rows(&x, h, w, &mut portable, false, Epilogue::None);
+            conv.rows(
+                &x,
+                [h, w],
+                pad,
+                &mut portable,
+                (false, false),
+                Epilogue::None,
+            );
             // The clamp epilogue, on both paths, against the clamped reference.
             let clamp = Epilogue::Clamp {
                 min: -0.5,
@@ -598,7 +776,14 @@ mod tests {
             let mut clamped = Vec::new();
             conv.forward_with(&x, batch, h, w, &mut clamped, clamp);
             let mut clamped_portable = vec![f32::NAN; out.len()];
-            conv.rows(&x, h, w, &mut clamped_portable, false, clamp);
+            conv.rows(
+                &x,
+                [h, w],
+                pad,
+                &mut clamped_portable,
+                (false, false),
+                clamp,
+            );
             let (want, want_shape) =
                 reference(&x, &weight, bias, [batch, h, w, c], [k, k], [s, s], pad);
             assert_eq!(shape, want_shape, "case {h}x{w}x{c} k{k} s{s} {pad:?}");
