@@ -101,6 +101,9 @@ impl Conv2d {
         epilogue: Epilogue,
         cols: &mut Vec<f32>,
     ) -> [usize; 2] {
+        let [oh, ow] = self.output_shape(height, width);
+        // The product overwrites `out` (or adds to it, which then must already be this long).
+        out.resize(batch * oh * ow * self.outputs(), 0.0);
         self.forward_fused(
             x,
             batch,
@@ -113,8 +116,9 @@ impl Conv2d {
         )
     }
 
-    /// [`Conv2d::forward_with`], then `fused` (a residual `[batch, oh, ow, Cout]`, PReLU slopes
-    /// `[Cout]`) in the product's output pass ([`Linear::forward_fused`]).
+    /// [`Conv2d::forward_with`] into `out` of exactly `[batch, oh, ow, Cout]`, then `fused` (a
+    /// residual like `out`, PReLU slopes `[Cout]`) in the product's output pass
+    /// ([`Linear::forward_fused`]). Panics on wrong lengths (caller bugs).
     #[allow(clippy::too_many_arguments)]
     pub fn forward_fused(
         &self,
@@ -122,7 +126,7 @@ impl Conv2d {
         batch: usize,
         height: usize,
         width: usize,
-        out: &mut Vec<f32>,
+        out: &mut [f32],
         epilogue: Epilogue,
         fused: Fused,
         cols: &mut Vec<f32>,
@@ -131,8 +135,7 @@ impl Conv2d {
         assert_eq!(x.len(), batch * height * width * c, "Conv2d input length");
         let [oh, ow] = self.output_shape(height, width);
         let m = batch * oh * ow;
-        // The product overwrites `out` (or adds to it, which then must already be this long).
-        out.resize(m * self.outputs(), 0.0);
+        assert_eq!(out.len(), m * self.outputs(), "Conv2d output length");
         if self.kernel == [1, 1] && self.stride == [1, 1] && self.padding == [0; 4] {
             self.linear.forward_fused(x, m, out, epilogue, fused);
             return [oh, ow];
@@ -193,6 +196,7 @@ impl Conv2d {
         let [oh, ow] = self.output_shape(height, width);
         // Every window lies inside the padded image: rows (oh - 1) sh + kh, columns likewise.
         let (ph, pw) = ((oh - 1) * sh + kh, (ow - 1) * sw + kw);
+        padded.resize(batch * ph * pw * c, 0.0);
         pad_image(x, [batch, height, width, c], [ph, pw], [top, left], padded);
         let offsets: Vec<usize> = (0..kh * kw * c)
             .map(|kk| {
@@ -248,17 +252,17 @@ impl Conv2d {
 }
 
 /// `x` `[batch, h, w, c]` placed at (`top`, `left`) in zeros of `[batch, ph, pw, c]` (cropped
-/// where the padded image is smaller), written into `padded`.
+/// where the padded image is smaller), written into `padded` (exactly that long).
 #[cfg(target_arch = "x86_64")]
 pub(crate) fn pad_image(
     x: &[f32],
     [batch, h, w, c]: [usize; 4],
     [ph, pw]: [usize; 2],
     [top, left]: [usize; 2],
-    padded: &mut Vec<f32>,
+    padded: &mut [f32],
 ) {
-    padded.clear();
-    padded.resize(batch * ph * pw * c, 0.0);
+    assert_eq!(padded.len(), batch * ph * pw * c, "padded image length");
+    padded.fill(0.0);
     // Image columns that land inside the padded width.
     let cols = w.min(pw.saturating_sub(left));
     for b in 0..batch {
@@ -379,7 +383,7 @@ mod tests {
                 residual: Some(&residual),
                 prelu: Some(&slopes),
             };
-            let mut with_fused = Vec::new();
+            let mut with_fused = vec![f32::NAN; want.len()];
             conv.forward_fused(
                 &x,
                 batch,

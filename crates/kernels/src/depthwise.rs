@@ -9,6 +9,8 @@
 //! each weight load, ReLU and clamps are applied in registers before the store. Without AVX-512
 //! the same walk runs plain loops.
 
+#[cfg(target_arch = "x86_64")]
+use crate::buffer::AlignedBuf;
 use crate::error::{KernelError, check_weights};
 use crate::linear::{Epilogue, activate_inplace};
 use rayon::prelude::*;
@@ -55,7 +57,7 @@ const CHANNEL_CHUNK: usize = 64;
 thread_local! {
     /// The zero-padded copy of a narrow input, reused across calls on a thread (taken while in
     /// use, so a nested call on the same thread just allocates its own).
-    static PADDED: std::cell::Cell<Vec<f32>> = const { std::cell::Cell::new(Vec::new()) };
+    static PADDED: std::cell::Cell<AlignedBuf> = std::cell::Cell::new(AlignedBuf::default());
 }
 
 /// A depthwise convolution (one kxk filter per channel, zero padding).
@@ -199,6 +201,23 @@ impl DepthwiseConv2d {
         out: &mut Vec<f32>,
         epilogue: Epilogue,
     ) -> [usize; 2] {
+        let [oh, ow] = self.output_shape(height, width);
+        // Every value is overwritten: no need to clear.
+        out.resize(batch * oh * ow * self.channels, 0.0);
+        self.forward_into(x, batch, height, width, out, epilogue)
+    }
+
+    /// [`DepthwiseConv2d::forward_with`] into `out` of exactly `[batch, oh, ow, C]`. Panics on
+    /// wrong lengths and on [`Epilogue::Accumulate`] (caller bugs).
+    pub fn forward_into(
+        &self,
+        x: &[f32],
+        batch: usize,
+        height: usize,
+        width: usize,
+        out: &mut [f32],
+        epilogue: Epilogue,
+    ) -> [usize; 2] {
         assert!(
             epilogue != Epilogue::Accumulate,
             "DepthwiseConv2d cannot accumulate"
@@ -210,8 +229,11 @@ impl DepthwiseConv2d {
             "DepthwiseConv2d input length"
         );
         let [oh, ow] = self.output_shape(height, width);
-        // Every value is overwritten below: no need to clear.
-        out.resize(batch * oh * ow * c, 0.0);
+        assert_eq!(
+            out.len(),
+            batch * oh * ow * c,
+            "DepthwiseConv2d output length"
+        );
         if out.is_empty() {
             return [oh, ow];
         }
@@ -234,17 +256,12 @@ impl DepthwiseConv2d {
                 let [kh, kw] = self.kernel;
                 let [sh, sw] = self.stride;
                 let (ph, pw) = ((oh - 1) * sh + kh, (ow - 1) * sw + kw);
-                let mut padded = PADDED.take();
+                let mut buf = PADDED.take();
+                let padded = buf.slice_mut(batch * ph * pw * c);
                 let [top, left, _, _] = self.padding;
-                crate::conv::pad_image(
-                    x,
-                    [batch, height, width, c],
-                    [ph, pw],
-                    [top, left],
-                    &mut padded,
-                );
-                self.rows(&padded, [ph, pw], [0; 4], out, (true, narrow), epilogue);
-                PADDED.set(padded);
+                crate::conv::pad_image(x, [batch, height, width, c], [ph, pw], [top, left], padded);
+                self.rows(padded, [ph, pw], [0; 4], out, (true, narrow), epilogue);
+                PADDED.set(buf);
             } else {
                 self.rows(
                     x,

@@ -5,6 +5,7 @@
 //! model and hands crates check every kernel against Burn / tract in parity tests.
 
 pub mod activation;
+pub mod buffer;
 pub mod conv;
 pub mod convnext;
 pub mod depthwise;
@@ -13,6 +14,7 @@ pub mod linear;
 pub mod norm;
 pub mod precision;
 
+pub use buffer::AlignedBuf;
 pub use conv::Conv2d;
 pub use depthwise::DepthwiseConv2d;
 pub use error::KernelError;

@@ -162,7 +162,6 @@ fn mean(cx: &Ctx) -> Result<Lowered, PlanError> {
     }
     Ok(Lowered::plain(
         Kernel::Mean(Mean {
-            batch: n,
             spatial: h * w,
             channels: c,
         }),

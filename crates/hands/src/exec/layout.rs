@@ -12,12 +12,11 @@ pub struct Pad {
 }
 
 impl Pad {
-    /// `out` = `x` placed at `before` inside zeros.
-    pub fn run(&self, x: &[f32], out: &mut Vec<f32>) {
+    /// `out` (the output's length) = `x` placed at `before` inside zeros.
+    pub fn run(&self, x: &[f32], out: &mut [f32]) {
         let [n, h, w, c] = self.input;
         let [_, oh, ow, oc] = self.output;
-        out.clear();
-        out.resize(self.output.iter().product(), 0.0);
+        out.fill(0.0);
         for b in 0..n {
             for y in 0..h {
                 for xx in 0..w {
@@ -41,12 +40,13 @@ pub struct Concat {
 }
 
 impl Concat {
-    /// `out` = the inputs interleaved row by row.
-    pub fn run(&self, inputs: &[&[f32]], out: &mut Vec<f32>) {
-        out.clear();
+    /// `out` (the output's length) = the inputs interleaved row by row.
+    pub fn run(&self, inputs: &[&[f32]], out: &mut [f32]) {
+        let mut at = 0;
         for o in 0..self.outer {
             for (x, &chunk) in inputs.iter().zip(&self.chunks) {
-                out.extend_from_slice(&x[o * chunk..(o + 1) * chunk]);
+                out[at..at + chunk].copy_from_slice(&x[o * chunk..(o + 1) * chunk]);
+                at += chunk;
             }
         }
     }
@@ -70,8 +70,8 @@ pub struct Window {
 pub struct MaxPool(pub Window);
 
 impl MaxPool {
-    /// `out` = windowed channel maxima of `x`.
-    pub fn run(&self, x: &[f32], out: &mut Vec<f32>) {
+    /// `out` (the output's length) = windowed channel maxima of `x`.
+    pub fn run(&self, x: &[f32], out: &mut [f32]) {
         let Window {
             input: [n, h, w, c],
             kernel: [kh, kw],
@@ -79,8 +79,7 @@ impl MaxPool {
             pad: [top, left],
             output: [oh, ow],
         } = self.0;
-        out.clear();
-        out.resize(n * oh * ow * c, f32::NEG_INFINITY);
+        out.fill(f32::NEG_INFINITY);
         for b in 0..n {
             for oy in 0..oh {
                 for ox in 0..ow {
@@ -109,8 +108,6 @@ impl MaxPool {
 
 /// MEAN over the spatial axes of [N, H, W, C] -> [N, C].
 pub struct Mean {
-    /// Batch N.
-    pub batch: usize,
     /// H * W.
     pub spatial: usize,
     /// C.
@@ -118,11 +115,10 @@ pub struct Mean {
 }
 
 impl Mean {
-    /// `out` = per-image channel means of `x`.
-    pub fn run(&self, x: &[f32], out: &mut Vec<f32>) {
+    /// `out` (`[N, C]`) = per-image channel means of `x`.
+    pub fn run(&self, x: &[f32], out: &mut [f32]) {
         let c = self.channels;
-        out.clear();
-        out.resize(self.batch * c, 0.0);
+        out.fill(0.0);
         for (b, dst) in out.chunks_exact_mut(c).enumerate() {
             let image = &x[b * self.spatial * c..(b + 1) * self.spatial * c];
             for row in image.chunks_exact(c) {
@@ -193,10 +189,10 @@ impl Resize {
         }
     }
 
-    /// `out` = `x` resized.
-    pub fn run(&self, x: &[f32], out: &mut Vec<f32>) {
+    /// `out` (the output's length) = `x` resized.
+    pub fn run(&self, x: &[f32], out: &mut [f32]) {
         let ([h, w], c) = (self.input, self.channels);
-        out.clear();
+        let mut pixels = out.chunks_exact_mut(c.max(1));
         for b in 0..self.batch {
             let at = |y: usize, xx: usize| &x[((b * h + y) * w + xx) * c..][..c];
             for r in &self.rows {
@@ -208,12 +204,13 @@ impl Resize {
                         at(r.hi, k.hi),
                     );
                     let (fy, fx) = (r.frac, k.frac);
-                    out.extend((0..c).map(|i| {
-                        a[i] * (1.0 - fy) * (1.0 - fx)
+                    let Some(pixel) = pixels.next() else { return };
+                    for (i, v) in pixel.iter_mut().enumerate() {
+                        *v = a[i] * (1.0 - fy) * (1.0 - fx)
                             + bb[i] * fy * (1.0 - fx)
                             + cc[i] * (1.0 - fy) * fx
-                            + d[i] * fy * fx
-                    }));
+                            + d[i] * fy * fx;
+                    }
                 }
             }
         }

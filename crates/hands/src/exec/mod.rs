@@ -8,7 +8,7 @@ mod layout;
 mod plan;
 mod pointwise;
 
-use egopat3d_kernels::{Conv2d, DepthwiseConv2d, Epilogue, Fused, Linear};
+use egopat3d_kernels::{AlignedBuf, Conv2d, DepthwiseConv2d, Epilogue, Fused, Linear};
 
 pub use ctx::PlanError;
 use layout::{Concat, MaxPool, Mean, Pad, Resize};
@@ -95,10 +95,11 @@ impl FusedPosts {
 }
 
 impl Kernel {
+    /// Computes `out` (exactly the output tensor's length).
     fn run<'a>(
         &mut self,
         inputs: &[&[f32]],
-        out: &mut Vec<f32>,
+        out: &mut [f32],
         fused: &FusedPosts,
         other: &dyn Fn(usize) -> &'a [f32],
     ) {
@@ -112,10 +113,7 @@ impl Kernel {
                 linear,
                 rows,
                 epilogue,
-            } => {
-                out.resize(*rows * linear.outputs(), 0.0);
-                linear.forward_fused(x, *rows, out, *epilogue, fused);
-            }
+            } => linear.forward_fused(x, *rows, out, *epilogue, fused),
             Kernel::Conv {
                 conv,
                 input: [n, h, w],
@@ -129,17 +127,14 @@ impl Kernel {
                 input: [n, h, w],
                 epilogue,
             } => {
-                conv.forward_with(x, *n, *h, *w, out, *epilogue);
+                conv.forward_into(x, *n, *h, *w, out, *epilogue);
             }
             Kernel::Pad(p) => p.run(x, out),
             Kernel::Concat(c) => c.run(inputs, out),
             Kernel::MaxPool(p) => p.run(x, out),
             Kernel::Mean(m) => m.run(x, out),
             Kernel::Resize(r) => r.run(x, out),
-            Kernel::Copy => {
-                out.clear();
-                out.extend_from_slice(x);
-            }
+            Kernel::Copy => out.copy_from_slice(x),
         }
     }
 }
@@ -176,12 +171,7 @@ pub struct Step {
 impl Step {
     /// Every tensor the step reads (kernel inputs and fused ADD operands).
     /// Runs the kernel, then the post ops on its output.
-    fn run<'a>(
-        &mut self,
-        inputs: &[&[f32]],
-        out: &mut Vec<f32>,
-        other: &dyn Fn(usize) -> &'a [f32],
-    ) {
+    fn run<'a>(&mut self, inputs: &[&[f32]], out: &mut [f32], other: &dyn Fn(usize) -> &'a [f32]) {
         self.kernel.run(inputs, out, &self.fused, other);
         pointwise::apply_all(&self.posts, out, other);
     }
@@ -202,7 +192,8 @@ impl Step {
 pub struct Executor {
     steps: Vec<Step>,
     places: Vec<Option<Place>>,
-    slots: Vec<Vec<f32>>,
+    /// Activation buffers, cache-line aligned for the kernels' vector loads and stores.
+    slots: Vec<AlignedBuf>,
     input: Place,
     outputs: Vec<Place>,
 }
@@ -242,7 +233,7 @@ impl Executor {
             slots: plan
                 .capacities
                 .iter()
-                .map(|&c| Vec::with_capacity(c))
+                .map(|&c| AlignedBuf::zeroed(c))
                 .collect(),
             places: plan.places,
             steps,
@@ -269,9 +260,9 @@ impl Executor {
 
     /// [`Executor::run`], reporting each step's index and wall time in milliseconds to `timed`.
     fn run_timed(&mut self, input: &[f32], mut timed: impl FnMut(usize, f64)) -> Vec<Vec<f32>> {
-        let slot = &mut self.slots[self.input.slot];
-        slot.clear();
-        slot.extend_from_slice(input);
+        self.slots[self.input.slot]
+            .slice_mut(self.input.len)
+            .copy_from_slice(input);
         for (i, step) in self.steps.iter_mut().enumerate() {
             let start = std::time::Instant::now();
             // Every tensor a step reads has a place (checked in `new`), apart from its output's.
@@ -282,17 +273,17 @@ impl Executor {
                 let slots = &self.slots;
                 let view = |t: usize| {
                     let p = at(t);
-                    &slots[p.slot][..p.len]
+                    slots[p.slot].slice(p.len)
                 };
                 let inputs: Vec<&[f32]> = step.inputs.iter().map(|&t| view(t)).collect();
-                step.run(&inputs, &mut out, &view);
+                step.run(&inputs, out.slice_mut(o.len), &view);
             }
             self.slots[o.slot] = out;
             timed(i, start.elapsed().as_secs_f64() * 1e3);
         }
         self.outputs
             .iter()
-            .map(|p| self.slots[p.slot][..p.len].to_vec())
+            .map(|p| self.slots[p.slot].slice(p.len).to_vec())
             .collect()
     }
 }
