@@ -6,10 +6,12 @@
 #[repr(C, align(64))]
 struct Line([f32; 16]);
 
-/// f32 values starting on a 64-byte boundary, grown (zero-filled) on demand, never shrunk.
+/// f32 values starting on a 64-byte boundary, grown (zero-filled) on demand, never shrunk; it
+/// derefs to its current length (the last `slice_mut`).
 #[derive(Debug, Clone, Default)]
 pub struct AlignedBuf {
     lines: Vec<Line>,
+    len: usize,
 }
 
 impl AlignedBuf {
@@ -17,6 +19,13 @@ impl AlignedBuf {
     pub fn zeroed(len: usize) -> Self {
         let mut buf = Self::default();
         buf.slice_mut(len);
+        buf
+    }
+
+    /// A buffer holding `values`.
+    pub fn from_slice(values: &[f32]) -> Self {
+        let mut buf = Self::default();
+        buf.slice_mut(values.len()).copy_from_slice(values);
         buf
     }
 
@@ -37,13 +46,29 @@ impl AlignedBuf {
         unsafe { std::slice::from_raw_parts(self.lines.as_ptr().cast::<f32>(), len) }
     }
 
-    /// The first `len` values, mutably, after growing the buffer with zeros if it is shorter.
+    /// The first `len` values, mutably, after growing the buffer with zeros if it is shorter;
+    /// `len` becomes the current length.
     pub fn slice_mut(&mut self, len: usize) -> &mut [f32] {
         if len > self.capacity() {
             self.lines.resize(len.div_ceil(16), Line::default());
         }
+        self.len = len;
         // SAFETY: as in `slice`, through the unique borrow of `self`.
         unsafe { std::slice::from_raw_parts_mut(self.lines.as_mut_ptr().cast::<f32>(), len) }
+    }
+}
+
+impl std::ops::Deref for AlignedBuf {
+    type Target = [f32];
+
+    fn deref(&self) -> &[f32] {
+        self.slice(self.len)
+    }
+}
+
+impl std::ops::DerefMut for AlignedBuf {
+    fn deref_mut(&mut self) -> &mut [f32] {
+        self.slice_mut(self.len)
     }
 }
 
@@ -61,5 +86,11 @@ mod tests {
         assert_eq!(grown.as_ptr() as usize % 64, 0);
         assert_eq!((grown[19], grown[99]), (3.0, 0.0));
         assert_eq!(buf.slice(3).as_ptr() as usize % 64, 0);
+        assert_eq!(buf.len(), 100);
+        let copy = AlignedBuf::from_slice(&[1.0, 2.0, 3.0]);
+        assert_eq!(
+            (&copy[..], copy.as_ptr() as usize % 64),
+            (&[1.0, 2.0, 3.0][..], 0)
+        );
     }
 }

@@ -9,7 +9,6 @@
 //! each weight load, ReLU and clamps are applied in registers before the store. Without AVX-512
 //! the same walk runs plain loops.
 
-#[cfg(target_arch = "x86_64")]
 use crate::buffer::AlignedBuf;
 use crate::error::{KernelError, check_weights};
 use crate::linear::{Epilogue, activate_inplace};
@@ -71,7 +70,7 @@ pub struct DepthwiseConv2d {
     /// [kh, kw, C].
     weight: Vec<f32>,
     /// [kh, kw, C rounded up to 16], zero-padded.
-    padded: Vec<f32>,
+    padded: AlignedBuf,
     bias: Option<Vec<f32>>,
 }
 
@@ -156,7 +155,7 @@ impl DepthwiseConv2d {
             });
         }
         let stride_c = channels.div_ceil(LANES) * LANES;
-        let mut padded = vec![0.0; kh * kw * stride_c];
+        let mut padded = AlignedBuf::zeroed(kh * kw * stride_c);
         for (tap, values) in weight.chunks_exact(channels.max(1)).enumerate() {
             padded[tap * stride_c..tap * stride_c + values.len()].copy_from_slice(values);
         }
@@ -169,6 +168,16 @@ impl DepthwiseConv2d {
             padded,
             bias: bias.map(<[f32]>::to_vec),
         })
+    }
+
+    /// Kernel height and width.
+    pub fn kernel(&self) -> [usize; 2] {
+        self.kernel
+    }
+
+    /// Stride along height and width.
+    pub fn stride(&self) -> [usize; 2] {
+        self.stride
     }
 
     /// Output height and width for an input of `height` x `width`.
@@ -285,6 +294,72 @@ impl DepthwiseConv2d {
         [oh, ow]
     }
 
+    /// The input rows `[first, end)` output row `oy` reads, for an input `height` rows high.
+    pub fn input_rows(&self, height: usize, oy: usize) -> [usize; 2] {
+        let [sh, _] = self.stride;
+        let [top, ..] = self.padding;
+        let [lo, hi] = tap_range(oy * sh, top, self.kernel[0], height);
+        // `oy sh + lo >= top` whenever the window reaches into the image (`tap_range`).
+        [
+            (oy * sh + lo).saturating_sub(top),
+            (oy * sh + hi).saturating_sub(top),
+        ]
+    }
+
+    /// Output rows `oy0..` of one image of `[height, width]` (C channels) into `out` (whole
+    /// output rows), from `band`: the image's rows `first..` (every row those outputs read,
+    /// and no more than the image has). For an input produced band by band, never whole.
+    /// Then `epilogue`, as [`DepthwiseConv2d::forward_into`]. Panics when `band` or `out` is
+    /// not whole rows, or `band` misses a row the outputs read (caller bugs).
+    pub fn forward_band(
+        &self,
+        band: &[f32],
+        first: usize,
+        [height, width]: [usize; 2],
+        oy0: usize,
+        out: &mut [f32],
+        epilogue: Epilogue,
+    ) {
+        assert!(
+            epilogue != Epilogue::Accumulate,
+            "DepthwiseConv2d cannot accumulate"
+        );
+        let c = self.channels;
+        let [oh, ow] = self.output_shape(height, width);
+        let (row_in, row_out) = (width * c, ow * c);
+        assert!(
+            row_in > 0 && row_out > 0 && band.len() % row_in == 0 && out.len() % row_out == 0,
+            "DepthwiseConv2d band of whole rows"
+        );
+        let rows = out.len() / row_out;
+        let end = first + band.len() / row_in;
+        assert!(
+            oy0 + rows <= oh
+                && (rows == 0
+                    || (self.input_rows(height, oy0)[0] >= first
+                        && self.input_rows(height, oy0 + rows - 1)[1] <= end))
+                && end <= height,
+            "DepthwiseConv2d band rows {first}..{end} for output rows {oy0}..{}",
+            oy0 + rows
+        );
+        #[cfg(target_arch = "x86_64")]
+        let simd = is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        let simd = false;
+        let (clamp, rest) = if simd {
+            register_clamp(epilogue)
+        } else {
+            (None, epilogue)
+        };
+        let pass = self.pass(simd, clamp, [height, width], self.padding, first);
+        for (i, dst) in out.chunks_exact_mut(row_out).enumerate() {
+            // SAFETY: `dst` is this output row, written by this call alone; `band` holds every
+            // row it reads (asserted); AVX-512F is present when `simd`.
+            unsafe { self.row(&pass, band, oy0 + i, [0, c], dst.as_mut_ptr()) };
+            activate_inplace(dst, rest);
+        }
+    }
+
     /// Every output row of `out` (already `[batch, oh, ow, C]`) from NHWC `x` of `[height,
     /// width]` under `padding` (the layer's, or none for a padded copy), on the AVX-512 kernels
     /// when `simd` (the caller checked for AVX-512F) or in plain loops; then `epilogue`. A
@@ -306,44 +381,20 @@ impl DepthwiseConv2d {
         } else {
             (None, epilogue)
         };
-        let [kh, kw] = self.kernel;
-        let weight = if simd { &self.padded } else { &self.weight };
-        let w_col = weight.len() / (kh * kw);
+        let pass = self.pass(simd, clamp, [height, width], padding, 0);
         let dst = OutPtr(out.as_mut_ptr());
         // Output row `oy` of image `b`, channels `lanes`.
         let row = |b: usize, oy: usize, lanes: [usize; 2]| {
-            let image = &x[b * plane..(b + 1) * plane];
-            let dst = dst.at((b * oh + oy) * ow * c);
-            let bias = self
-                .bias
-                .as_deref()
-                .map_or(std::ptr::null(), <[f32]>::as_ptr);
-            let max_group = if simd { GROUP } else { 1 };
-            let geometry = RowGeometry {
-                size: [height, width],
-                padding,
-                w_col,
-                oy,
-                ow,
-                lanes,
-                max_group,
-            };
             // SAFETY: `dst` is output row `oy` of image `b` (`ow * C` values of `out`), whose
             // channels `lanes` no other task writes.
             unsafe {
-                self.walk_row(image, weight, &geometry, dst, |t, group| {
-                    let t = Taps { bias, clamp, ..t };
-                    #[cfg(target_arch = "x86_64")]
-                    if simd {
-                        // SAFETY: AVX-512F is present (`simd`); the kernel reads and writes only
-                        // what `Taps` describes (see `walk_row`): the padded weights hold whole
-                        // 16-lane taps, and the input and output are read and written masked.
-                        avx512::dispatch(&t, group, self.stride[1]);
-                        return;
-                    }
-                    // SAFETY: as above, for the plain loops over `weight` `[kh, kw, C]`.
-                    portable_pixel(&t)
-                })
+                self.row(
+                    &pass,
+                    &x[b * plane..(b + 1) * plane],
+                    oy,
+                    lanes,
+                    dst.at((b * oh + oy) * ow * c),
+                )
             };
         };
         let batch = out.len() / (oh * ow * c);
@@ -367,41 +418,97 @@ impl DepthwiseConv2d {
         });
     }
 
-    /// Walks output row `g.oy` of one image (`[H, W, C]`) in pixel groups of up to
-    /// `g.max_group`, calling `kernel` with each group's taps (bias and clamp unset) and size.
-    /// `weight` is `[kh, kw, g.w_col]`. The taps handed over are clipped to the image
-    /// (`tap_range`), a group of more than one pixel has all its windows inside the image, and
-    /// each group's outputs lie inside the row.
+    /// What every output row of one call shares, for [`DepthwiseConv2d::row`]: the path (and
+    /// its clamp in registers), the weights for it, the input's size and padding, and the image
+    /// row the input slice starts at (a band of rows; 0 for whole images).
+    fn pass(
+        &self,
+        simd: bool,
+        clamp: Option<(f32, f32)>,
+        size: [usize; 2],
+        padding: [usize; 4],
+        first: usize,
+    ) -> Pass<'_> {
+        let [kh, kw] = self.kernel;
+        let weight: &[f32] = if simd { &self.padded } else { &self.weight };
+        Pass {
+            simd,
+            clamp,
+            weight,
+            w_col: weight.len() / (kh * kw),
+            size,
+            padding,
+            ow: window_output(size, self.kernel, self.stride, padding)[1],
+            first,
+        }
+    }
+
+    /// Output row `oy`, channels `lanes`, into `dst` from `image` (rows from `pass.first`).
     ///
     /// # Safety
-    /// `dst` must be writable for the row's `g.ow * C` values, its channels `g.lanes` by this
-    /// call alone.
+    /// `dst` must be writable for the row's `ow * C` values, its channels `lanes` by this call
+    /// alone; `image` must hold every row the output row reads; AVX-512F must be present when
+    /// `pass.simd`.
+    unsafe fn row(&self, pass: &Pass, image: &[f32], oy: usize, lanes: [usize; 2], dst: *mut f32) {
+        let bias = self
+            .bias
+            .as_deref()
+            .map_or(std::ptr::null(), <[f32]>::as_ptr);
+        let clamp = pass.clamp;
+        // SAFETY: the caller's guarantees.
+        unsafe {
+            self.walk_row(image, pass, oy, lanes, dst, |t, group| {
+                let t = Taps { bias, clamp, ..t };
+                #[cfg(target_arch = "x86_64")]
+                if pass.simd {
+                    // SAFETY: AVX-512F is present (`simd`); the kernel reads and writes only
+                    // what `Taps` describes (see `walk_row`): the padded weights hold whole
+                    // 16-lane taps, and the input and output are read and written masked.
+                    avx512::dispatch(&t, group, self.stride[1]);
+                    return;
+                }
+                // SAFETY: as above, for the plain loops over `weight` `[kh, kw, C]`.
+                portable_pixel(&t)
+            })
+        }
+    }
+
+    /// Walks output row `oy` of one image (`[H, W, C]`, its slice starting at row
+    /// `pass.first`) in pixel groups (of up to eight on the AVX-512 path), calling `kernel` with
+    /// each group's taps (bias and clamp unset) and size. The taps handed over are clipped to
+    /// the image (`tap_range`), a group of more than one pixel has all its windows inside the
+    /// image, and each group's outputs lie inside the row.
+    ///
+    /// # Safety
+    /// `dst` must be writable for the row's `ow * C` values, its channels `lanes` by this call
+    /// alone; `image` must hold every row the output row reads.
     unsafe fn walk_row(
         &self,
         image: &[f32],
-        weight: &[f32],
-        g: &RowGeometry,
+        pass: &Pass,
+        oy: usize,
+        lanes: [usize; 2],
         dst: *mut f32,
         mut kernel: impl FnMut(Taps, usize),
     ) {
         let c = self.channels;
-        let [height, width] = g.size;
-        let [top, left, _, _] = g.padding;
+        let [height, width] = pass.size;
+        let [top, left, _, _] = pass.padding;
         let [kh, kw] = self.kernel;
         let [sh, sw] = self.stride;
-        let oy = g.oy;
+        let max_group = if pass.simd { GROUP } else { 1 };
         let [ky_lo, ky_hi] = tap_range(oy * sh, top, kh, height);
         let full = |ox: usize| tap_range(ox * sw, left, kw, width) == [0, kw];
         let mut ox = 0;
-        while ox < g.ow {
-            let group = [g.max_group, g.max_group / 2, g.max_group / 4]
+        while ox < pass.ow {
+            let group = [max_group, max_group / 2, max_group / 4]
                 .into_iter()
-                .find(|&n| n > 1 && ox + n <= g.ow && full(ox) && full(ox + n - 1))
+                .find(|&n| n > 1 && ox + n <= pass.ow && full(ox) && full(ox + n - 1))
                 .unwrap_or(1);
             let [kx_lo, kx_hi] = tap_range(ox * sw, left, kw, width);
             let inside = ky_lo < ky_hi && kx_lo < kx_hi;
             let x_offset = if inside {
-                ((oy * sh + ky_lo - top) * width + ox * sw + kx_lo - left) * c
+                ((oy * sh + ky_lo - top - pass.first) * width + ox * sw + kx_lo - left) * c
             } else {
                 0
             };
@@ -409,7 +516,7 @@ impl DepthwiseConv2d {
                 Taps {
                     // In bounds: the first tap is inside the image when `inside` (else never read).
                     x: image[x_offset..].as_ptr(),
-                    w: weight[(ky_lo * kw + kx_lo).min(kh * kw - 1) * g.w_col..].as_ptr(),
+                    w: pass.weight[(ky_lo * kw + kx_lo).min(kh * kw - 1) * pass.w_col..].as_ptr(),
                     bias: std::ptr::null(),
                     // Inside the row: `ox + group <= ow`.
                     dst: dst.wrapping_add(ox * c),
@@ -417,11 +524,11 @@ impl DepthwiseConv2d {
                     cols: kx_hi - kx_lo,
                     x_row: width * c,
                     x_col: c,
-                    w_row: kw * g.w_col,
-                    w_col: g.w_col,
+                    w_row: kw * pass.w_col,
+                    w_col: pass.w_col,
                     pixel_step: sw * c,
                     channels: c,
-                    lanes: g.lanes,
+                    lanes,
                     clamp: None,
                 },
                 group,
@@ -431,16 +538,22 @@ impl DepthwiseConv2d {
     }
 }
 
-/// One output row to walk: its image's size and padding, the weights' tap stride, the row, its
-/// width, the channels computed and the largest pixel group.
-struct RowGeometry {
+/// What every output row of a call shares (see [`DepthwiseConv2d::pass`]).
+struct Pass<'a> {
+    /// The AVX-512 kernels (else plain loops).
+    simd: bool,
+    /// ReLU / clamp applied in registers.
+    clamp: Option<(f32, f32)>,
+    /// `[kh, kw, w_col]`.
+    weight: &'a [f32],
+    w_col: usize,
+    /// Input height and width, and padding.
     size: [usize; 2],
     padding: [usize; 4],
-    w_col: usize,
-    oy: usize,
+    /// Output width.
     ow: usize,
-    lanes: [usize; 2],
-    max_group: usize,
+    /// The image row the input slice starts at.
+    first: usize,
 }
 
 /// The output buffer shared by the row or channel tasks, each writing its own part.
@@ -820,6 +933,47 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn bands_of_rows_give_the_whole_image_output() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        // (h, w, c, kernel, stride, padding, band of output rows)
+        let cases = [
+            (13, 40, 24, 3, 1, [1, 1, 1, 1], 4),
+            (16, 37, 20, 5, 2, [1, 1, 2, 2], 3),
+            (9, 30, 16, 3, 2, [0, 0, 1, 1], 1),
+            (11, 24, 8, 5, 1, [2, 2, 2, 2], 5),
+        ];
+        for (h, w, c, k, s, pad, band) in cases {
+            let x: Vec<f32> = (0..h * w * c)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let weight: Vec<f32> = (0..k * k * c)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let bias: Vec<f32> = (0..c).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let conv = DepthwiseConv2d::new("dw", &weight, Some(&bias), c, [k, k], [s, s], pad)
+                .expect("valid weights");
+            let relu6 = Epilogue::Clamp { min: 0.0, max: 6.0 };
+            let mut whole = Vec::new();
+            let [oh, ow] = conv.forward_with(&x, 1, h, w, &mut whole, relu6);
+            let mut banded = vec![f32::NAN; whole.len()];
+            for oy0 in (0..oh).step_by(band) {
+                let oy1 = (oy0 + band).min(oh);
+                let [first, _] = conv.input_rows(h, oy0);
+                let [_, end] = conv.input_rows(h, oy1 - 1);
+                conv.forward_band(
+                    &x[first * w * c..end * w * c],
+                    first,
+                    [h, w],
+                    oy0,
+                    &mut banded[oy0 * ow * c..oy1 * ow * c],
+                    relu6,
+                );
+            }
+            assert_eq!(banded, whole, "case {h}x{w}x{c} k{k} s{s} band {band}");
         }
     }
 

@@ -30,8 +30,9 @@ const EPILOGUES: [Epilogue; 5] = [
 
 /// (m, k, n): odd sizes, a K of 42 as the model's first MLP, one GEMV and one AMX case big enough
 /// to be split over threads, K = 0 (bias only), and MediaPipe hands 1x1 convolutions (odd N and
-/// K among them; the last one big enough for the direct kernel to split over threads).
-const SHAPES: [(usize, usize, usize); 14] = [
+/// K among them; one big enough for the direct kernel to split over threads, two of at most 16
+/// outputs).
+const SHAPES: [(usize, usize, usize); 16] = [
     (1, 42, 5),
     (3, 42, 5),
     (1, 1, 1),
@@ -46,6 +47,9 @@ const SHAPES: [(usize, usize, usize); 14] = [
     (23, 7, 45),
     (61, 33, 17),
     (2304, 64, 64),
+    // At most 16 outputs: the direct kernel's 16-row, one-vector tiles and their remainder.
+    (37, 20, 16),
+    (50, 24, 9),
 ];
 
 fn random(rng: &mut ChaCha8Rng, len: usize) -> Vec<f32> {

@@ -5,10 +5,12 @@ use tract_tflite::tflite::BuiltinOperator;
 
 use super::conv::{activation, conv2d, depthwise, fully_connected, padding};
 use super::ctx::{Ctx, PlanError};
+use super::expand::{ExpandDepthwise, FUSE_MIN_BYTES};
 use super::layout::{Concat, MaxPool, Mean, Pad, Resize, Window};
 use super::pointwise::{self, Post};
 use super::{FusedPosts, Kernel, Lowered, Step};
 use crate::tflite::{Graph, Options};
+use egopat3d_kernels::AlignedBuf;
 
 /// The elementwise ops a producer can absorb: which input positions can be the main one.
 fn main_positions(code: BuiltinOperator) -> &'static [usize] {
@@ -235,6 +237,24 @@ fn label(cx: &Ctx) -> String {
     )
 }
 
+/// Whether `last` is a 1x1 expansion (a Linear over every pixel, nothing fused after it) whose
+/// output, read by the depthwise op of `cx` alone (`inputs`), is large enough to compute band by
+/// band ([`FUSE_MIN_BYTES`]).
+fn expands_into(last: &Step, inputs: &[usize], readers: &[usize], cx: &Ctx) -> bool {
+    let &[x] = inputs else { return false };
+    let Kernel::Linear { rows, linear, .. } = &last.kernel else {
+        return false;
+    };
+    let shape = cx.shape(x);
+    last.output == x
+        && readers[x] == 1
+        && last.posts.is_empty()
+        && shape.len() == 4
+        && *rows == shape[0] * shape[1] * shape[2]
+        && linear.outputs() == shape[3]
+        && cx.g.tensors[x].elements() * 4 >= FUSE_MIN_BYTES
+}
+
 /// The steps that compute `g`, in its operator order.
 pub fn build(g: &Graph) -> Result<Vec<Step>, PlanError> {
     // Readers per tensor; graph outputs count as one more so they are never fused away.
@@ -267,6 +287,45 @@ pub fn build(g: &Graph) -> Result<Vec<Step>, PlanError> {
                     inputs,
                     posts,
                 } = lower(&cx)?;
+                // The step that computes the input (not necessarily the last one: the ops
+                // between never read it, as it has one reader).
+                let producer = inputs
+                    .first()
+                    .and_then(|&x| steps.iter_mut().rev().find(|s| s.output == x));
+                let kernel = match (kernel, producer) {
+                    (
+                        Kernel::Depthwise {
+                            conv,
+                            input,
+                            epilogue,
+                        },
+                        Some(last),
+                    ) if expands_into(last, &inputs, &readers, &cx) => {
+                        // The expansion and the depthwise op become one banded step, where the
+                        // expansion was.
+                        let Kernel::Linear {
+                            linear,
+                            epilogue: expand_epilogue,
+                            ..
+                        } = std::mem::replace(&mut last.kernel, Kernel::Copy)
+                        else {
+                            unreachable!("checked by expands_into")
+                        };
+                        last.kernel = Kernel::ExpandDepthwise(Box::new(ExpandDepthwise {
+                            expand: linear,
+                            expand_epilogue,
+                            depthwise: conv,
+                            depthwise_epilogue: epilogue,
+                            input,
+                            band: AlignedBuf::default(),
+                        }));
+                        last.output = output;
+                        last.posts = posts;
+                        last.label = format!("{} +{}", last.label, label(&cx));
+                        continue;
+                    }
+                    (kernel, _) => kernel,
+                };
                 steps.push(Step {
                     label: label(&cx),
                     kernel,

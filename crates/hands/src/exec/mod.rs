@@ -4,6 +4,7 @@
 mod build;
 mod conv;
 mod ctx;
+mod expand;
 mod layout;
 mod plan;
 mod pointwise;
@@ -11,6 +12,7 @@ mod pointwise;
 use egopat3d_kernels::{AlignedBuf, Conv2d, DepthwiseConv2d, Epilogue, Fused, Linear};
 
 pub use ctx::PlanError;
+use expand::ExpandDepthwise;
 use layout::{Concat, MaxPool, Mean, Pad, Resize};
 use plan::Place;
 use pointwise::Post;
@@ -48,6 +50,8 @@ pub enum Kernel {
         /// Fused activation.
         epilogue: Epilogue,
     },
+    /// A 1x1 CONV_2D and the DEPTHWISE_CONV_2D over it, band by band.
+    ExpandDepthwise(Box<ExpandDepthwise>),
     /// PAD.
     Pad(Pad),
     /// CONCATENATION.
@@ -129,6 +133,7 @@ impl Kernel {
             } => {
                 conv.forward_into(x, *n, *h, *w, out, *epilogue);
             }
+            Kernel::ExpandDepthwise(f) => f.run(x, out),
             Kernel::Pad(p) => p.run(x, out),
             Kernel::Concat(c) => c.run(inputs, out),
             Kernel::MaxPool(p) => p.run(x, out),

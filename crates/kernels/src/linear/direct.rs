@@ -1,12 +1,14 @@
 //! A register-blocked AVX-512 f32 kernel for many rows of small layers (the 1x1 convolutions of
 //! mobile networks): `W [K, N]` packed once in panels of 32 columns; each microkernel call keeps
-//! up to 8 rows x 32 columns of sums in registers over the whole K, then applies bias and
-//! epilogue before the single store. Small calls run on the calling thread only (rayon and
-//! `gemm` dispatch cost more than the work at these sizes).
+//! up to 8 rows x 32 columns (16 rows x 16 for layers of at most 16 outputs) of sums in registers
+//! over the whole K, then applies bias, epilogue and fused work before the single store. Small
+//! calls run on the calling thread only (rayon and `gemm` dispatch cost more than the work at
+//! these sizes).
 
 use rayon::prelude::*;
 
 use super::{Epilogue, Fused};
+use crate::buffer::AlignedBuf;
 
 /// Columns per packed panel (two AVX-512 vectors).
 pub(super) const PANEL: usize = 32;
@@ -15,6 +17,14 @@ pub(super) const PANEL: usize = 32;
 #[cfg(target_arch = "x86_64")]
 const ROWS: usize = 8;
 
+/// Layers of at most this many outputs run one vector per row ...
+#[cfg(target_arch = "x86_64")]
+const NARROW_MAX_N: usize = 16;
+
+/// ... with this many rows per microkernel call.
+#[cfg(target_arch = "x86_64")]
+const NARROW_ROWS: usize = 16;
+
 /// Multiply-adds below which a call runs on the calling thread only (as every call does on a
 /// one-thread pool).
 const PARALLEL_MIN_MACS: usize = 1 << 22;
@@ -22,7 +32,7 @@ const PARALLEL_MIN_MACS: usize = 1 << 22;
 /// `W [K, N]` as `[ceil(N / 32), K, 32]`, zero-padded, with the bias padded the same way.
 #[derive(Debug, Clone)]
 pub(crate) struct Panels {
-    data: Vec<f32>,
+    data: AlignedBuf,
     bias: Vec<f32>,
 }
 
@@ -30,7 +40,7 @@ impl Panels {
     /// Packs `w` (`[k, n]` row-major) and `bias` (`[n]`, zeros if absent).
     pub(super) fn new(w: &[f32], bias: Option<&[f32]>, k: usize, n: usize) -> Self {
         let panels = n.div_ceil(PANEL);
-        let mut data = vec![0.0; panels * k * PANEL];
+        let mut data = AlignedBuf::zeroed(panels * k * PANEL);
         for (kk, row) in w.chunks_exact(n.max(1)).take(k).enumerate() {
             for (j, &v) in row.iter().enumerate() {
                 data[((j / PANEL) * k + kk) * PANEL + j % PANEL] = v;
@@ -117,8 +127,15 @@ pub(crate) unsafe fn rows_on_panels(
     // GELU runs as a pass after the tiles, so the fused work must follow it there.
     let in_tile = epilogue != Epilogue::Gelu;
     let rows = out.len() / n;
-    for r0 in (0..rows).step_by(ROWS) {
-        let r = (rows - r0).min(ROWS);
+    // A layer of at most 16 outputs runs one vector per row, 16 rows a tile while they last.
+    let narrow = n <= NARROW_MAX_N;
+    let mut r0 = 0;
+    while r0 < rows {
+        let r = if narrow && rows - r0 >= NARROW_ROWS {
+            NARROW_ROWS
+        } else {
+            (rows - r0).min(ROWS)
+        };
         let os = &mut out[r0 * n..(r0 + r) * n];
         let post = avx512::Post {
             residual: match fused.residual {
@@ -134,18 +151,24 @@ pub(crate) unsafe fn rows_on_panels(
             base: input.base.wrapping_add(r0 * input.step),
             ..input
         };
+        let tile = avx512::Tile {
+            p,
+            k,
+            n,
+            x,
+            epilogue,
+            post,
+        };
         for panel in 0..n.div_ceil(PANEL) {
             // SAFETY: AVX-512F is present and the `r` rows of `x` are readable (the caller's
             // guarantees); `os` holds `r` rows of `n`, the panel `k * 32` values and the bias 32
             // from `panel * 32`; the residual (if any) `r` rows of `n` and the slopes `n` values.
             unsafe {
-                match x.offsets {
-                    Some(table) => {
-                        avx512::tile_rows::<true>(r, p, k, n, x, table, os, panel, epilogue, post)
-                    }
-                    None => {
-                        avx512::tile_rows::<false>(r, p, k, n, x, &[], os, panel, epilogue, post)
-                    }
+                match (x.offsets.is_some(), narrow) {
+                    (true, false) => tile.rows::<2, true>(r, os, panel),
+                    (false, false) => tile.rows::<2, false>(r, os, panel),
+                    (true, true) => tile.rows::<1, true>(r, os, panel),
+                    (false, true) => tile.rows::<1, false>(r, os, panel),
                 }
             }
         }
@@ -157,12 +180,13 @@ pub(crate) unsafe fn rows_on_panels(
             };
             fused.apply(os, 0, n);
         }
+        r0 += r;
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    //! The 8 x 32 microkernel.
+    //! The 8 x 32 (and 16 x 16) microkernels.
 
     use super::{Epilogue, PANEL, Panels, Rows};
     use core::arch::x86_64::*;
@@ -175,136 +199,134 @@ mod avx512 {
         pub(super) alpha: *const f32,
     }
 
-    /// [`tile`] for `r` (1 to 8) rows.
-    ///
-    /// # Safety
-    /// As [`tile`] with `R = r`.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) unsafe fn tile_rows<const TABLE: bool>(
-        r: usize,
-        p: &Panels,
-        k: usize,
-        n: usize,
-        x: Rows,
-        table: &[usize],
-        out: &mut [f32],
-        panel: usize,
-        epilogue: Epilogue,
-        post: Post,
-    ) {
-        // SAFETY: the caller's guarantees, for `R = r`.
-        unsafe {
-            match r {
-                8 => tile::<8, TABLE>(p, k, n, x, table, out, panel, epilogue, post),
-                7 => tile::<7, TABLE>(p, k, n, x, table, out, panel, epilogue, post),
-                6 => tile::<6, TABLE>(p, k, n, x, table, out, panel, epilogue, post),
-                5 => tile::<5, TABLE>(p, k, n, x, table, out, panel, epilogue, post),
-                4 => tile::<4, TABLE>(p, k, n, x, table, out, panel, epilogue, post),
-                3 => tile::<3, TABLE>(p, k, n, x, table, out, panel, epilogue, post),
-                2 => tile::<2, TABLE>(p, k, n, x, table, out, panel, epilogue, post),
-                _ => tile::<1, TABLE>(p, k, n, x, table, out, panel, epilogue, post),
-            }
-        }
+    /// One row block's product over a panel: the layer, the rows it reads, the epilogue and the
+    /// fused work.
+    pub(super) struct Tile<'a> {
+        pub(super) p: &'a Panels,
+        pub(super) k: usize,
+        pub(super) n: usize,
+        pub(super) x: Rows<'a>,
+        pub(super) epilogue: Epilogue,
+        pub(super) post: Post,
     }
 
-    /// `R` rows x panel `panel` (32 columns, the last masked to `n`) of `out`, the input rows
-    /// read through `x` (with `table` as its offsets when `TABLE`).
-    ///
-    /// # Safety
-    /// AVX-512F must be available; `x` places `R` readable rows of `k` values (`table` holding
-    /// `k` offsets when `TABLE`), `out` holds `R` rows of `n`, and `panel` is below
-    /// `ceil(n / 32)`; `post`'s pointers are null or hold `R` rows of `n` (residual) and `n`
-    /// values (slopes).
-    #[target_feature(enable = "avx512f")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const R: usize, const TABLE: bool>(
-        p: &Panels,
-        k: usize,
-        n: usize,
-        x: Rows,
-        table: &[usize],
-        out: &mut [f32],
-        panel: usize,
-        epilogue: Epilogue,
-        post: Post,
-    ) {
-        let j0 = panel * PANEL;
-        let width = (n - j0).min(PANEL);
-        let m0: __mmask16 = if width >= 16 {
-            u16::MAX
-        } else {
-            (1u16 << width) - 1
-        };
-        let m1: __mmask16 = if width >= 32 {
-            u16::MAX
-        } else if width > 16 {
-            (1u16 << (width - 16)) - 1
-        } else {
-            0
-        };
-        let w = p.data[panel * k * PANEL..(panel + 1) * k * PANEL].as_ptr();
-        // SAFETY: every load is inside the panel (`k * 32`), the rows `x` places, the padded
-        // bias (`j0 + 32 <= bias.len()`) or, masked to `width`, the rows of `out`.
-        unsafe {
-            let mut acc = [[_mm512_setzero_ps(); 2]; R];
-            for kk in 0..k {
-                let w0 = _mm512_loadu_ps(w.add(kk * PANEL));
-                let w1 = _mm512_loadu_ps(w.add(kk * PANEL + 16));
-                let at = x
-                    .base
-                    .add(if TABLE { *table.get_unchecked(kk) } else { kk });
-                for (r, a) in acc.iter_mut().enumerate() {
-                    let xv = _mm512_set1_ps(*at.add(r * x.step));
-                    a[0] = _mm512_fmadd_ps(xv, w0, a[0]);
-                    a[1] = _mm512_fmadd_ps(xv, w1, a[1]);
+    impl Tile<'_> {
+        /// [`Tile::run`] for `r` rows: 1 to 8, or 16 with one vector per row.
+        ///
+        /// # Safety
+        /// As [`Tile::run`] with `R = r`.
+        pub(super) unsafe fn rows<const V: usize, const TABLE: bool>(
+            &self,
+            r: usize,
+            out: &mut [f32],
+            panel: usize,
+        ) {
+            // SAFETY: the caller's guarantees, for `R = r`.
+            unsafe {
+                match r {
+                    16 if V == 1 => self.run::<16, 1, TABLE>(out, panel),
+                    8 => self.run::<8, V, TABLE>(out, panel),
+                    7 => self.run::<7, V, TABLE>(out, panel),
+                    6 => self.run::<6, V, TABLE>(out, panel),
+                    5 => self.run::<5, V, TABLE>(out, panel),
+                    4 => self.run::<4, V, TABLE>(out, panel),
+                    3 => self.run::<3, V, TABLE>(out, panel),
+                    2 => self.run::<2, V, TABLE>(out, panel),
+                    _ => self.run::<1, V, TABLE>(out, panel),
                 }
             }
-            let b0 = _mm512_loadu_ps(p.bias.as_ptr().add(j0));
-            let b1 = _mm512_loadu_ps(p.bias.as_ptr().add(j0 + 16));
-            let (lo, hi) = match epilogue {
-                Epilogue::Relu => (0.0, f32::INFINITY),
-                Epilogue::Clamp { min, max } => (min, max),
-                _ => (f32::NEG_INFINITY, f32::INFINITY),
-            };
-            let (lo, hi) = (_mm512_set1_ps(lo), _mm512_set1_ps(hi));
-            let clamp = matches!(epilogue, Epilogue::Relu | Epilogue::Clamp { .. });
-            let (a0, a1) = if post.alpha.is_null() {
-                (_mm512_setzero_ps(), _mm512_setzero_ps())
-            } else {
-                (
-                    _mm512_maskz_loadu_ps(m0, post.alpha.add(j0)),
-                    _mm512_maskz_loadu_ps(m1, post.alpha.wrapping_add(j0 + 16)),
-                )
-            };
-            let zero = _mm512_setzero_ps();
-            let o = out.as_mut_ptr();
-            for (r, a) in acc.iter().enumerate() {
-                let mut v0 = _mm512_add_ps(a[0], b0);
-                let mut v1 = _mm512_add_ps(a[1], b1);
-                let dst = o.add(r * n + j0);
-                // The second vector's address may lie past `out` (or the residual, or the
-                // slopes) when `m1` is empty (never touched: masked).
-                if clamp {
-                    // The sum second: a NaN sum stays NaN.
-                    v0 = _mm512_min_ps(hi, _mm512_max_ps(lo, v0));
-                    v1 = _mm512_min_ps(hi, _mm512_max_ps(lo, v1));
+        }
+
+        /// `R` rows x panel `panel` of `out`: `V` vectors of 16 columns (the last masked to
+        /// `n`; one vector when the layer has at most 16 outputs), the input rows read through
+        /// `x` (its table of offsets when `TABLE`).
+        ///
+        /// # Safety
+        /// AVX-512F must be available; `x` places `R` readable rows of `k` values (its table
+        /// holding `k` offsets when `TABLE`), `out` holds `R` rows of `n`, `panel` is below
+        /// `ceil(n / 32)` and `V * 16` covers the panel's columns; `post`'s pointers are null or
+        /// hold `R` rows of `n` (residual) and `n` values (slopes).
+        #[target_feature(enable = "avx512f")]
+        unsafe fn run<const R: usize, const V: usize, const TABLE: bool>(
+            &self,
+            out: &mut [f32],
+            panel: usize,
+        ) {
+            let (p, k, n, x, post) = (self.p, self.k, self.n, self.x, self.post);
+            let j0 = panel * PANEL;
+            let width = (n - j0).min(PANEL);
+            let mask: [__mmask16; V] = std::array::from_fn(|v| {
+                let lanes = width.saturating_sub(16 * v).min(16);
+                if lanes == 16 {
+                    u16::MAX
+                } else {
+                    (1u16 << lanes) - 1
                 }
-                if epilogue == Epilogue::Accumulate {
-                    v0 = _mm512_add_ps(v0, _mm512_maskz_loadu_ps(m0, dst));
-                    v1 = _mm512_add_ps(v1, _mm512_maskz_loadu_ps(m1, dst.wrapping_add(16)));
+            });
+            let w = p.data[panel * k * PANEL..(panel + 1) * k * PANEL].as_ptr();
+            let table = x.offsets.unwrap_or(&[]);
+            // SAFETY: every load is inside the panel (`k * 32`), the rows `x` places, the
+            // padded bias (`j0 + 32 <= bias.len()`) or, masked to `width`, the rows of `out`,
+            // the residual and the slopes (an address past them is never touched: masked).
+            unsafe {
+                let mut acc = [[_mm512_setzero_ps(); V]; R];
+                for kk in 0..k {
+                    let wv: [__m512; V] =
+                        std::array::from_fn(|v| _mm512_loadu_ps(w.add(kk * PANEL + 16 * v)));
+                    let at = x
+                        .base
+                        .add(if TABLE { *table.get_unchecked(kk) } else { kk });
+                    for (r, a) in acc.iter_mut().enumerate() {
+                        let xv = _mm512_set1_ps(*at.add(r * x.step));
+                        for v in 0..V {
+                            a[v] = _mm512_fmadd_ps(xv, wv[v], a[v]);
+                        }
+                    }
                 }
-                if !post.residual.is_null() {
-                    let res = post.residual.add(r * n + j0);
-                    v0 = _mm512_add_ps(v0, _mm512_maskz_loadu_ps(m0, res));
-                    v1 = _mm512_add_ps(v1, _mm512_maskz_loadu_ps(m1, res.wrapping_add(16)));
+                let bias: [__m512; V] =
+                    std::array::from_fn(|v| _mm512_loadu_ps(p.bias.as_ptr().add(j0 + 16 * v)));
+                let (lo, hi) = match self.epilogue {
+                    Epilogue::Relu => (0.0, f32::INFINITY),
+                    Epilogue::Clamp { min, max } => (min, max),
+                    _ => (f32::NEG_INFINITY, f32::INFINITY),
+                };
+                let (lo, hi) = (_mm512_set1_ps(lo), _mm512_set1_ps(hi));
+                let clamp = matches!(self.epilogue, Epilogue::Relu | Epilogue::Clamp { .. });
+                let alpha: [__m512; V] = std::array::from_fn(|v| {
+                    if post.alpha.is_null() {
+                        _mm512_setzero_ps()
+                    } else {
+                        _mm512_maskz_loadu_ps(mask[v], post.alpha.wrapping_add(j0 + 16 * v))
+                    }
+                });
+                let zero = _mm512_setzero_ps();
+                let o = out.as_mut_ptr();
+                for (r, a) in acc.iter().enumerate() {
+                    for v in 0..V {
+                        let mut s = _mm512_add_ps(a[v], bias[v]);
+                        let dst = o.wrapping_add(r * n + j0 + 16 * v);
+                        if clamp {
+                            // The sum second: a NaN sum stays NaN.
+                            s = _mm512_min_ps(hi, _mm512_max_ps(lo, s));
+                        }
+                        if self.epilogue == Epilogue::Accumulate {
+                            s = _mm512_add_ps(s, _mm512_maskz_loadu_ps(mask[v], dst));
+                        }
+                        if !post.residual.is_null() {
+                            let res = post.residual.wrapping_add(r * n + j0 + 16 * v);
+                            s = _mm512_add_ps(s, _mm512_maskz_loadu_ps(mask[v], res));
+                        }
+                        if !post.alpha.is_null() {
+                            // max(s, 0) + alpha min(s, 0), the sum second again.
+                            s = _mm512_fmadd_ps(
+                                alpha[v],
+                                _mm512_min_ps(zero, s),
+                                _mm512_max_ps(zero, s),
+                            );
+                        }
+                        _mm512_mask_storeu_ps(dst, mask[v], s);
+                    }
                 }
-                if !post.alpha.is_null() {
-                    // max(v, 0) + alpha min(v, 0), the sum second again.
-                    v0 = _mm512_fmadd_ps(a0, _mm512_min_ps(zero, v0), _mm512_max_ps(zero, v0));
-                    v1 = _mm512_fmadd_ps(a1, _mm512_min_ps(zero, v1), _mm512_max_ps(zero, v1));
-                }
-                _mm512_mask_storeu_ps(dst, m0, v0);
-                _mm512_mask_storeu_ps(dst.wrapping_add(16), m1, v1);
             }
         }
     }

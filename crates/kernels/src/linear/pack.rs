@@ -4,13 +4,14 @@
 //! of 16 output columns, `[N / 16][K / 2][16][2]` (pairs of K rows interleaved), which is both
 //! the AMX B operand and a contiguous stream for the bf16 GEMV.
 
+use crate::buffer::AlignedBuf;
 use rayon::prelude::*;
 
 /// f32 `W^T`: each of `rows >= n` rows is `stride >= k` values long; padding is zero.
 #[derive(Debug, Clone)]
 pub(super) struct Transposed {
     /// Row `j` (output column `j`) starts at `j * stride`.
-    pub data: Vec<f32>,
+    pub data: AlignedBuf,
     /// Values per row (K rounded up to 16).
     pub stride: usize,
     /// Rows (N rounded up to [`super::gemv::F32_COLUMNS`]).
@@ -22,7 +23,7 @@ impl Transposed {
     pub fn new(weight: &[f32], k: usize, n: usize) -> Self {
         let stride = round_up(k, 16);
         let rows = round_up(n, super::gemv::F32_COLUMNS);
-        let mut data = vec![0.0; stride * rows];
+        let mut data = AlignedBuf::zeroed(stride * rows);
         for j0 in (0..n).step_by(16) {
             let cols = (n - j0).min(16);
             for kk in 0..k {
