@@ -204,6 +204,61 @@ fn run_litert(venv: &Path, litert: &Path, models: &[&Path]) -> Option<serde_json
     run_python(venv, LITERT, &args)
 }
 
+/// Best of 200 calls of `f`, in milliseconds.
+fn best_ms(mut f: impl FnMut()) -> f64 {
+    (0..200)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The graph's work outside the models on one frame: the palm letterbox crop, the rotated
+/// landmark crop, and decoding + NMS of a real palm output.
+fn stages(models: &Path, frame: &RgbImage) {
+    use egopat3d_hands::anchors::{PALM_INPUT, palm_anchors};
+    use egopat3d_hands::detection::{decode, weighted_nms};
+    use egopat3d_hands::warp::{Border, RotatedRect, crop_to_tensor, pad_to_square};
+    let (w, h) = (frame.width() as f32, frame.height() as f32);
+    let mut letterbox = RotatedRect {
+        center_x: w / 2.0,
+        center_y: h / 2.0,
+        width: w,
+        height: h,
+        rotation: 0.0,
+    };
+    pad_to_square(&mut letterbox);
+    let rotated = RotatedRect {
+        center_x: 0.55 * w,
+        center_y: 0.5 * h,
+        width: 0.5 * w,
+        height: 0.5 * w,
+        rotation: 0.4,
+    };
+    let palm_crop = best_ms(|| {
+        crop_to_tensor(frame, &letterbox, PALM_INPUT, Border::Zero).expect("crop");
+    });
+    let landmark_crop = best_ms(|| {
+        crop_to_tensor(frame, &rotated, 224, Border::Replicate).expect("crop");
+    });
+    let files = model_files(models, Complexity::Full).expect("models");
+    let anchors = palm_anchors();
+    let shape = [1, PALM_INPUT, PALM_INPUT, 3];
+    let mut palm = Network::load_with(&files.palm, "palm", shape, &[2016 * 18, 2016], ENGINES[0].1)
+        .expect("model");
+    let input = crop_to_tensor(frame, &letterbox, PALM_INPUT, Border::Zero).expect("crop");
+    let out = palm.run(input).expect("run");
+    let decoding = best_ms(|| {
+        weighted_nms(decode(&out[0], &out[1], &anchors, 0.5));
+    });
+    println!(
+        "outside the models (best of 200): palm letterbox crop {palm_crop:.3} ms, rotated 224 crop \
+         {landmark_crop:.3} ms, palm decoding + NMS {decoding:.3} ms"
+    );
+}
+
 /// The per-step profile of every model on the native engine, 1 thread.
 fn profile(models: &Path) {
     for c in [Complexity::Full, Complexity::Lite] {
@@ -259,6 +314,7 @@ fn profile(models: &Path) {
 fn main() {
     let (models, photo) = common::setup();
     if std::env::args().any(|a| a == "profile") {
+        stages(models, &frames(photo)[0]);
         profile(models);
         return;
     }

@@ -139,9 +139,14 @@ pub fn invert3(m: &[f64; 9]) -> Option<[f64; 9]> {
     ])
 }
 
-/// `cv::saturate_cast<int>(double)`: round half to even, clamped.
+/// `cv::saturate_cast<int>(double)`: round half to even (the FPU's default mode), clamped.
 fn round_int(v: f64) -> i32 {
-    v.clamp(i32::MIN as f64, i32::MAX as f64).round_ties_even() as i32
+    // Adding and taking away 1.5 * 2^52 leaves the nearest integer, ties to even, for any
+    // |v| < 2^51 (which the clamp ensures): what `round_ties_even` gives, without the libm call
+    // it compiles to on baseline x86-64 (two per output pixel).
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let v = v.clamp(i32::MIN as f64, i32::MAX as f64);
+    ((v + MAGIC) - MAGIC) as i32
 }
 
 /// Bilinear sample of one output pixel at integer source (sx, sy) with 1/32 fractions (fx, fy).
@@ -214,13 +219,18 @@ pub fn warp_perspective(
             let x0 = inv[0] * xb as f64 + inv[1] * yf + inv[2];
             let y0 = inv[3] * xb as f64 + inv[4] * yf + inv[5];
             let w0 = inv[6] * xb as f64 + inv[7] * yf + inv[8];
-            for x1 in 0..BLOCK_W.min(out_w - xb) {
-                let w = w0 + inv[6] * x1 as f64;
-                let w = if w != 0.0 {
+            let scale = |w: f64| {
+                if w != 0.0 {
                     INTER_TAB_SIZE as f64 / w
                 } else {
                     0.0
-                };
+                }
+            };
+            // An affine map (the usual crop) has the same divisor for the whole block: the
+            // division is done once, with the same operands, so the result is the same.
+            let affine = (inv[6] == 0.0).then(|| scale(w0 + 0.0));
+            for x1 in 0..BLOCK_W.min(out_w - xb) {
+                let w = affine.unwrap_or_else(|| scale(w0 + inv[6] * x1 as f64));
                 let fx = round_int((x0 + inv[0] * x1 as f64) * w);
                 let fy = round_int((y0 + inv[3] * x1 as f64) * w);
                 let sx = (fx >> INTER_BITS).clamp(i16::MIN as i32, i16::MAX as i32);
@@ -332,6 +342,22 @@ mod tests {
                 assert_eq!(at(x as usize, y as usize, 0), src[0], "({x},{y})");
                 assert_eq!(at(x as usize, y as usize, 1), src[1], "({x},{y})");
             }
+        }
+    }
+
+    #[test]
+    fn round_int_rounds_half_to_even_and_saturates() {
+        let cases = [
+            0.5, 1.5, 2.5, -0.5, -1.5, -2.5, 0.49999999999999994, 1e9 + 0.5, -7.25, 31.75,
+            3e9, -3e9, 2147483647.5, f64::NAN, 0.0, -0.0,
+        ];
+        for v in cases {
+            let want = v.clamp(i32::MIN as f64, i32::MAX as f64).round_ties_even() as i32;
+            assert_eq!(round_int(v), want, "{v}");
+        }
+        for i in -20_000..20_000 {
+            let v = i as f64 / 64.0 + 1e-3 * (i % 7) as f64;
+            assert_eq!(round_int(v), v.round_ties_even() as i32, "{v}");
         }
     }
 
