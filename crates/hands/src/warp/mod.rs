@@ -4,6 +4,9 @@
 
 use image::RgbImage;
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+
 /// A rotated rectangle in pixels, as `cv::RotatedRect` (rotation in radians, counter-clockwise in image axes).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RotatedRect {
@@ -211,8 +214,25 @@ pub fn warp_perspective(
     out_h: usize,
     border: Border,
 ) -> Option<Vec<u8>> {
+    warp(src, m, [out_w, out_h], border, true)
+}
+
+/// [`warp_perspective`], sampling 16 pixels at a time on AVX-512 where the CPU has it and `simd`.
+fn warp(
+    src: &RgbImage,
+    m: &[f64; 9],
+    [out_w, out_h]: [usize; 2],
+    border: Border,
+    simd: bool,
+) -> Option<Vec<u8>> {
     let inv = invert3(m)?;
     let mut out = vec![0u8; out_w * out_h * 3];
+    #[cfg(target_arch = "x86_64")]
+    let simd = simd && avx512::available() && src.as_raw().len() < i32::MAX as usize;
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = simd;
+    // Fixed-point source coordinates of a block's pixels.
+    let (mut fxs, mut fys) = ([0i32; BLOCK_W], [0i32; BLOCK_W]);
     for y in 0..out_h {
         for xb in (0..out_w).step_by(BLOCK_W) {
             let yf = y as f64;
@@ -229,23 +249,52 @@ pub fn warp_perspective(
             // An affine map (the usual crop) has the same divisor for the whole block: the
             // division is done once, with the same operands, so the result is the same.
             let affine = (inv[6] == 0.0).then(|| scale(w0 + 0.0));
-            for x1 in 0..BLOCK_W.min(out_w - xb) {
+            let n = BLOCK_W.min(out_w - xb);
+            for x1 in 0..n {
                 let w = affine.unwrap_or_else(|| scale(w0 + inv[6] * x1 as f64));
-                let fx = round_int((x0 + inv[0] * x1 as f64) * w);
-                let fy = round_int((y0 + inv[3] * x1 as f64) * w);
-                let sx = (fx >> INTER_BITS).clamp(i16::MIN as i32, i16::MAX as i32);
-                let sy = (fy >> INTER_BITS).clamp(i16::MIN as i32, i16::MAX as i32);
-                let px = sample(
-                    src,
-                    sx,
-                    sy,
-                    fx & (INTER_TAB_SIZE - 1),
-                    fy & (INTER_TAB_SIZE - 1),
-                    border,
-                );
-                let o = (y * out_w + xb + x1) * 3;
-                out[o..o + 3].copy_from_slice(&px);
+                fxs[x1] = round_int((x0 + inv[0] * x1 as f64) * w);
+                fys[x1] = round_int((y0 + inv[3] * x1 as f64) * w);
             }
+            let row = &mut out[(y * out_w + xb) * 3..(y * out_w + xb + n) * 3];
+            let scalar = |first: usize, pixels: &mut [u8]| {
+                for (i, px) in pixels.chunks_exact_mut(3).enumerate() {
+                    let (fx, fy) = (fxs[first + i], fys[first + i]);
+                    let sx = (fx >> INTER_BITS).clamp(i16::MIN as i32, i16::MAX as i32);
+                    let sy = (fy >> INTER_BITS).clamp(i16::MIN as i32, i16::MAX as i32);
+                    px.copy_from_slice(&sample(
+                        src,
+                        sx,
+                        sy,
+                        fx & (INTER_TAB_SIZE - 1),
+                        fy & (INTER_TAB_SIZE - 1),
+                        border,
+                    ));
+                }
+            };
+            #[cfg(target_arch = "x86_64")]
+            if simd {
+                // Groups of 16 pixels inside the image on AVX-512, the others one by one.
+                let size = [src.width() as i32, src.height() as i32];
+                let whole = n / avx512::LANES * avx512::LANES;
+                let (groups, tail) = row.split_at_mut(whole * 3);
+                for (g, dst) in groups.chunks_exact_mut(3 * avx512::LANES).enumerate() {
+                    let at = g * avx512::LANES..(g + 1) * avx512::LANES;
+                    let (Ok(fx), Ok(fy), Ok(dst)) = (
+                        fxs[at.clone()].try_into(),
+                        fys[at.clone()].try_into(),
+                        <&mut [u8; 48]>::try_from(&mut *dst),
+                    ) else {
+                        unreachable!("16-pixel groups")
+                    };
+                    // SAFETY: AVX-512F is present and the image under 2^31 bytes (`simd`).
+                    if !unsafe { avx512::sample16(src.as_raw(), size, fx, fy, dst) } {
+                        scalar(at.start, dst);
+                    }
+                }
+                scalar(whole, tail);
+                continue;
+            }
+            scalar(0, row);
         }
     }
     Some(out)
@@ -348,8 +397,22 @@ mod tests {
     #[test]
     fn round_int_rounds_half_to_even_and_saturates() {
         let cases = [
-            0.5, 1.5, 2.5, -0.5, -1.5, -2.5, 0.49999999999999994, 1e9 + 0.5, -7.25, 31.75,
-            3e9, -3e9, 2147483647.5, f64::NAN, 0.0, -0.0,
+            0.5,
+            1.5,
+            2.5,
+            -0.5,
+            -1.5,
+            -2.5,
+            0.49999999999999994,
+            1e9 + 0.5,
+            -7.25,
+            31.75,
+            3e9,
+            -3e9,
+            2147483647.5,
+            f64::NAN,
+            0.0,
+            -0.0,
         ];
         for v in cases {
             let want = v.clamp(i32::MIN as f64, i32::MAX as f64).round_ties_even() as i32;
@@ -358,6 +421,36 @@ mod tests {
         for i in -20_000..20_000 {
             let v = i as f64 / 64.0 + 1e-3 * (i % 7) as f64;
             assert_eq!(round_int(v), v.round_ties_even() as i32, "{v}");
+        }
+    }
+
+    #[test]
+    fn vector_sampling_gives_the_scalar_bytes() {
+        // A noisy image, crops rotated, scaled, partly outside, both borders, a perspective map.
+        let img = RgbImage::from_fn(97, 83, |x, y| {
+            let v = x.wrapping_mul(2_654_435_761) ^ y.wrapping_mul(40_503) ^ (x * y);
+            image::Rgb([v as u8, (v >> 8) as u8, (v >> 16) as u8])
+        });
+        let mut maps: Vec<[f64; 9]> = (0..12)
+            .map(|i| {
+                let roi = RotatedRect {
+                    center_x: 20.0 + 6.0 * i as f32,
+                    center_y: 45.0 - 2.0 * i as f32,
+                    width: 30.0 + 5.0 * i as f32,
+                    height: 30.0 + 5.0 * i as f32,
+                    rotation: 0.37 * i as f32 - 1.0,
+                };
+                let dst = [[0.0, 64.0], [0.0, 0.0], [64.0, 0.0], [64.0, 64.0]];
+                perspective_transform(&roi.box_points(), &dst).expect("regular")
+            })
+            .collect();
+        maps.push([1.1, 0.05, -3.0, -0.02, 0.9, 2.0, 0.0007, -0.0004, 1.0]);
+        for m in &maps {
+            for border in [Border::Zero, Border::Replicate] {
+                let vector = warp(&img, m, [64, 64], border, true).expect("regular");
+                let scalar = warp(&img, m, [64, 64], border, false).expect("regular");
+                assert_eq!(vector, scalar, "{m:?} {border:?}");
+            }
         }
     }
 
