@@ -11,6 +11,7 @@
 mod amx;
 mod cpu;
 pub(crate) mod direct;
+mod finish;
 mod gemv;
 mod pack;
 
@@ -423,13 +424,8 @@ impl Linear {
         }
         let rows_per_chunk = 16_384usize.div_ceil(self.n).max(1);
         let finish = |(i, chunk): (usize, &mut [f32])| {
-            if let Some(b) = self.bias.as_deref() {
-                for row in chunk.chunks_exact_mut(self.n) {
-                    row.iter_mut().zip(b).for_each(|(y, b)| *y += b);
-                }
-            }
-            activate_inplace(chunk, epilogue);
-            fused.apply(chunk, i * rows_per_chunk, self.n);
+            let bias = self.bias.as_deref();
+            finish::rows(chunk, self.n, i * rows_per_chunk, bias, epilogue, fused);
         };
         if out.len() < SERIAL_EPILOGUE_MAX_VALUES || rayon::current_num_threads() == 1 {
             out.chunks_mut(rows_per_chunk * self.n)
