@@ -199,8 +199,10 @@ pub struct Executor {
     places: Vec<Option<Place>>,
     /// Activation buffers, cache-line aligned for the kernels' vector loads and stores.
     slots: Vec<AlignedBuf>,
-    input: Place,
-    outputs: Vec<Place>,
+    /// The input tensor, read straight from the caller's slice.
+    input: usize,
+    /// Each output's tensor and place.
+    outputs: Vec<(usize, Place)>,
 }
 
 impl Executor {
@@ -229,11 +231,12 @@ impl Executor {
                 place(t)?;
             }
         }
+        place(input as usize)?;
         Ok(Executor {
-            input: place(input as usize)?,
+            input: input as usize,
             outputs: outputs
                 .iter()
-                .map(|&t| place(t))
+                .map(|&t| Ok((t, place(t)?)))
                 .collect::<Result<_, _>>()?,
             slots: plan
                 .capacities
@@ -265,9 +268,7 @@ impl Executor {
 
     /// [`Executor::run`], reporting each step's index and wall time in milliseconds to `timed`.
     fn run_timed(&mut self, input: &[f32], mut timed: impl FnMut(usize, f64)) -> Vec<Vec<f32>> {
-        self.slots[self.input.slot]
-            .slice_mut(self.input.len)
-            .copy_from_slice(input);
+        let graph_input = self.input;
         for (i, step) in self.steps.iter_mut().enumerate() {
             let start = std::time::Instant::now();
             // Every tensor a step reads has a place (checked in `new`), apart from its output's.
@@ -277,6 +278,9 @@ impl Executor {
             {
                 let slots = &self.slots;
                 let view = |t: usize| {
+                    if t == graph_input {
+                        return input;
+                    }
                     let p = at(t);
                     slots[p.slot].slice(p.len)
                 };
@@ -288,7 +292,10 @@ impl Executor {
         }
         self.outputs
             .iter()
-            .map(|p| self.slots[p.slot].slice(p.len).to_vec())
+            .map(|&(t, p)| match t == graph_input {
+                true => input.to_vec(),
+                false => self.slots[p.slot].slice(p.len).to_vec(),
+            })
             .collect()
     }
 }
