@@ -80,24 +80,23 @@ impl MaxPool {
             output: [oh, ow],
         } = self.0;
         out.fill(f32::NEG_INFINITY);
+        // The input rows (columns) a window at output row (column) `o` covers.
+        let span = |o: usize, s: usize, k: usize, pad: usize, size: usize| {
+            (o * s).saturating_sub(pad).min(size)..(o * s + k).saturating_sub(pad).min(size)
+        };
         for b in 0..n {
             for oy in 0..oh {
+                let rows = span(oy, sh, kh, top, h);
                 for ox in 0..ow {
                     let o = ((b * oh + oy) * ow + ox) * c;
                     let dst = &mut out[o..o + c];
-                    for ky in 0..kh {
-                        let Some(iy) = (oy * sh + ky).checked_sub(top).filter(|&y| y < h) else {
-                            continue;
-                        };
-                        for kx in 0..kw {
-                            let Some(ix) = (ox * sw + kx).checked_sub(left).filter(|&v| v < w)
-                            else {
-                                continue;
-                            };
+                    for iy in rows.clone() {
+                        for ix in span(ox, sw, kw, left, w) {
                             let i = ((b * h + iy) * w + ix) * c;
+                            // A plain comparison (NaN never wins, as with f32::max) vectorizes.
                             dst.iter_mut()
                                 .zip(&x[i..i + c])
-                                .for_each(|(d, v)| *d = d.max(*v));
+                                .for_each(|(d, v)| *d = if *v > *d { *v } else { *d });
                         }
                     }
                 }
