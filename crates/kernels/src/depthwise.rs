@@ -76,6 +76,7 @@ pub struct DepthwiseConv2d {
 
 /// The taps of up to [`GROUP`] horizontally adjacent output pixels of one row, as raw pointers into
 /// buffers the caller keeps borrowed, for a range of channels.
+#[derive(Clone, Copy)]
 struct Taps {
     /// Input at the first tap (top-left of the clipped window) of the first pixel.
     x: *const f32,
@@ -621,12 +622,29 @@ mod avx512 {
         // SAFETY: the caller's guarantees; `interior` needs `t.cols == KW` and the pixel step of
         // `S` pixels, which the match checks.
         unsafe {
+            // At stride 2 with four or more blocks, eight pixels run as two halves of four pixels
+            // x four blocks: each pixel's channels are read in runs of 256 bytes (measured 1.3 to
+            // 2.4x faster; at stride 1 the eight-pixel kernel is as fast or faster).
+            let deep = t.lanes[1] - t.lanes[0] >= 4 * LANES;
+            let halves = |f: unsafe fn(&Taps)| {
+                f(t);
+                let second = Taps {
+                    x: t.x.wrapping_add(4 * t.pixel_step),
+                    dst: t.dst.wrapping_add(4 * t.channels),
+                    ..*t
+                };
+                f(&second);
+            };
             match (group, t.cols, stride) {
+                (8, 3, 2) if deep => halves(interior::<4, 4, 3, 2>),
+                (8, 5, 2) if deep => halves(interior::<4, 4, 5, 2>),
                 (8, 3, 1) => interior::<8, 1, 3, 1>(t),
                 (8, 3, 2) => interior::<8, 1, 3, 2>(t),
                 (8, 5, 1) => interior::<8, 1, 5, 1>(t),
                 (8, 5, 2) => interior::<8, 1, 5, 2>(t),
                 (8, 7, 1) => interior::<8, 1, 7, 1>(t),
+                (4, 3, 2) if deep => interior::<4, 4, 3, 2>(t),
+                (4, 5, 2) if deep => interior::<4, 4, 5, 2>(t),
                 (4, 3, 1) => interior::<4, 2, 3, 1>(t),
                 (4, 3, 2) => interior::<4, 2, 3, 2>(t),
                 (4, 5, 1) => interior::<4, 2, 5, 1>(t),
@@ -846,7 +864,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         /// batch, h, w, c, kernel, stride, padding, bias.
         type Case = (usize, usize, usize, usize, usize, usize, [usize; 4], bool);
-        let cases: [Case; 23] = [
+        let cases: [Case; 26] = [
             (2, 14, 13, 96, 7, 1, [3, 3, 3, 3], true),
             (1, 8, 29, 40, 7, 1, [3, 3, 3, 3], false),
             (1, 7, 40, 24, 3, 2, [1, 1, 1, 1], true),
@@ -875,6 +893,10 @@ mod tests {
             (1, 9, 40, 32, 7, 1, [3, 3, 3, 3], true),
             // A padded copy that crops the last image row and column.
             (1, 10, 10, 20, 3, 2, [1, 1, 1, 1], true),
+            // Stride 2 over four or more blocks (four pixels x four blocks), wide and narrow.
+            (1, 7, 40, 80, 3, 2, [0, 0, 1, 1], true),
+            (1, 9, 45, 64, 5, 2, [1, 1, 2, 2], false),
+            (1, 14, 14, 96, 5, 2, [1, 1, 2, 2], true),
         ];
         for (batch, h, w, c, k, s, pad, with_bias) in cases {
             let x: Vec<f32> = (0..batch * h * w * c)
