@@ -859,6 +859,11 @@ mod tests {
         (out, [oh, ow])
     }
 
+    /// Input, weights and bias of the given lengths, uniform in [-1, 1).
+    fn random_layer(rng: &mut ChaCha8Rng, lens: [usize; 3]) -> [Vec<f32>; 3] {
+        lens.map(|n| (0..n).map(|_| rng.random_range(-1.0..1.0)).collect())
+    }
+
     #[test]
     fn matches_naive_loops() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
@@ -899,13 +904,7 @@ mod tests {
             (1, 14, 14, 96, 5, 2, [1, 1, 2, 2], true),
         ];
         for (batch, h, w, c, k, s, pad, with_bias) in cases {
-            let x: Vec<f32> = (0..batch * h * w * c)
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect();
-            let weight: Vec<f32> = (0..k * k * c)
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect();
-            let bias: Vec<f32> = (0..c).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let [x, weight, bias] = random_layer(&mut rng, [batch * h * w * c, k * k * c, c]);
             let bias = with_bias.then_some(&bias[..]);
             let conv = DepthwiseConv2d::new("dw", &weight, bias, c, [k, k], [s, s], pad)
                 .expect("valid weights");
@@ -969,13 +968,7 @@ mod tests {
             (11, 24, 8, 5, 1, [2, 2, 2, 2], 5),
         ];
         for (h, w, c, k, s, pad, band) in cases {
-            let x: Vec<f32> = (0..h * w * c)
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect();
-            let weight: Vec<f32> = (0..k * k * c)
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect();
-            let bias: Vec<f32> = (0..c).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let [x, weight, bias] = random_layer(&mut rng, [h * w * c, k * k * c, c]);
             let conv = DepthwiseConv2d::new("dw", &weight, Some(&bias), c, [k, k], [s, s], pad)
                 .expect("valid weights");
             let relu6 = Epilogue::Clamp { min: 0.0, max: 6.0 };

@@ -43,6 +43,18 @@ fn run(g: &Graph, input: &[f32]) -> Vec<f32> {
     exec.run(input).remove(0)
 }
 
+/// CONV_2D options: SAME padding, `stride` both ways, `activation` fused, no dilation.
+fn conv_options(stride: i32, activation: ActivationFunctionType) -> Options {
+    Options::Conv2D(Conv2DOptionsArgs {
+        padding: Padding::SAME,
+        stride_w: stride,
+        stride_h: stride,
+        fused_activation_function: activation,
+        dilation_w_factor: 1,
+        dilation_h_factor: 1,
+    })
+}
+
 /// A 2x2 stride-2 SAME convolution (all-one weights, bias -10) of a 3x3 image holding 1..9, then
 /// PRELU with slope 0.5. SAME pads 1 pixel after (bottom, right), none before.
 fn conv_prelu(out_channels: i32) -> Graph {
@@ -67,16 +79,13 @@ fn conv_prelu(out_channels: i32) -> Graph {
         TensorType::FLOAT32,
         floats(&[0.5]),
     );
-    let conv = Options::Conv2D(Conv2DOptionsArgs {
-        padding: Padding::SAME,
-        stride_w: 2,
-        stride_h: 2,
-        fused_activation_function: ActivationFunctionType::NONE,
-        dilation_w_factor: 1,
-        dilation_h_factor: 1,
-    });
     g.ops = vec![
-        op(BuiltinOperator::CONV_2D, &[0, 1, 2], 3, conv),
+        op(
+            BuiltinOperator::CONV_2D,
+            &[0, 1, 2],
+            3,
+            conv_options(2, ActivationFunctionType::NONE),
+        ),
         op(BuiltinOperator::PRELU, &[3, 5], 4, Options::None),
     ];
     g
@@ -140,14 +149,7 @@ fn expand_depthwise(k: usize, s: usize) -> (Graph, [usize; 4]) {
         TensorType::FLOAT32,
         floats(&values(c, 4)),
     );
-    let conv = Options::Conv2D(Conv2DOptionsArgs {
-        padding: Padding::SAME,
-        stride_w: 1,
-        stride_h: 1,
-        fused_activation_function: ActivationFunctionType::RELU6,
-        dilation_w_factor: 1,
-        dilation_h_factor: 1,
-    });
+    let conv = conv_options(1, ActivationFunctionType::RELU6);
     let depthwise = Options::DepthwiseConv2D(DepthwiseConv2DOptionsArgs {
         padding: Padding::SAME,
         stride_w: s as i32,
