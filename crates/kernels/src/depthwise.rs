@@ -1,13 +1,15 @@
 //! Depthwise 2D convolution over channels-last (NHWC) buffers.
 //!
 //! Each output row is one rayon task. Along a row, the output pixels whose whole `kw` window lies
-//! inside the image (the interior) run eight (or four) at a time, border pixels one at a time
-//! over their clipped tap range, so no inner loop tests bounds. For a group of pixels the AVX-512
-//! kernel walks every 16-channel block of the pixels in turn (the last one masked), so it reads
-//! each input pixel's channels in memory order and the hardware prefetcher streams them; the
-//! weights, kept as `[kh, kw, C]` padded to whole blocks, stay in L1. The group's pixels share
-//! each weight load, ReLU and clamps are applied in registers before the store. Without AVX-512
-//! the same walk runs plain loops.
+//! inside the image (the interior) run in groups of eight, four or two, border pixels one at a
+//! time over their clipped tap range, so no inner loop tests bounds. The AVX-512 kernels walk
+//! every 16-channel block of a pixel group in turn (the last one masked), reading each pixel's
+//! channels in memory order; for 3-, 5- and 7-tap rows an input column is loaded once and used by
+//! every pixel of the group whose window holds it, with the row's weights (`[kh, kw, C]` padded
+//! to whole blocks) in registers, and ReLU / clamps are applied before the store. Inputs at most
+//! 16 wide (mostly border) run on a zero-padded copy, one task per 64 channels walking every row;
+//! [`DepthwiseConv2d::forward_band`] computes output rows from a band of input rows (an input
+//! produced band by band). Without AVX-512 the same walk runs plain loops.
 
 use crate::buffer::AlignedBuf;
 use crate::error::{KernelError, check_weights};
