@@ -75,7 +75,11 @@ fn time_model(
     let input: Vec<f32> = (0..shape.iter().product::<usize>())
         .map(|i| (i % 255) as f32 / 255.0)
         .collect();
-    net.run(input.clone()).expect("warm-up");
+    // Warm up for 0.3 s: right after a Python run the VM can run this core slow for ~0.2 s.
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < 0.3 {
+        net.run(input.clone()).expect("warm-up");
+    }
     median_ms(
         (0..20)
             .map(|_| {
