@@ -115,15 +115,6 @@ pub(crate) fn tap_range(start: usize, pad: usize, kernel: usize, size: usize) ->
     [lo, hi.max(lo)]
 }
 
-/// The clamp an epilogue applies in the kernel's registers, and whether a row pass remains.
-fn register_clamp(epilogue: Epilogue) -> (Option<(f32, f32)>, Epilogue) {
-    match epilogue {
-        Epilogue::Relu => (Some((0.0, f32::INFINITY)), Epilogue::None),
-        Epilogue::Clamp { min, max } => (Some((min, max)), Epilogue::None),
-        other => (None, other),
-    }
-}
-
 impl DepthwiseConv2d {
     /// From `weight` laid out `[kh, kw, C]` (TFLite's `[1, kh, kw, C]`; torch's `[C, 1, kh, kw]`
     /// transposed), `bias` `[C]`, and padding `[top, left, bottom, right]`.
@@ -261,7 +252,7 @@ impl DepthwiseConv2d {
             return [oh, ow];
         }
         #[cfg(target_arch = "x86_64")]
-        if is_x86_feature_detected!("avx512f") {
+        if crate::linear::has_avx512() {
             let narrow = width <= NARROW_MAX_WIDTH;
             if narrow && self.padding != [0; 4] {
                 // Narrow rows are mostly border: in a zero-padded copy every pixel is interior.
@@ -345,16 +336,8 @@ impl DepthwiseConv2d {
             "DepthwiseConv2d band rows {first}..{end} for output rows {oy0}..{}",
             oy0 + rows
         );
-        #[cfg(target_arch = "x86_64")]
-        let simd = is_x86_feature_detected!("avx512f");
-        #[cfg(not(target_arch = "x86_64"))]
-        let simd = false;
-        let (clamp, rest) = if simd {
-            register_clamp(epilogue)
-        } else {
-            (None, epilogue)
-        };
-        let pass = self.pass(simd, clamp, [height, width], self.padding, first);
+        let simd = crate::linear::has_avx512();
+        let (pass, rest) = self.pass(simd, epilogue, [height, width], self.padding, first);
         for (i, dst) in out.chunks_exact_mut(row_out).enumerate() {
             // SAFETY: `dst` is this output row, written by this call alone; `band` holds every
             // row it reads (asserted); AVX-512F is present when `simd`.
@@ -379,12 +362,7 @@ impl DepthwiseConv2d {
         let c = self.channels;
         let [oh, ow] = window_output([height, width], self.kernel, self.stride, padding);
         let plane = height * width * c;
-        let (clamp, rest) = if simd {
-            register_clamp(epilogue)
-        } else {
-            (None, epilogue)
-        };
-        let pass = self.pass(simd, clamp, [height, width], padding, 0);
+        let (pass, rest) = self.pass(simd, epilogue, [height, width], padding, 0);
         let dst = OutPtr(out.as_mut_ptr());
         // Output row `oy` of image `b`, channels `lanes`.
         let row = |b: usize, oy: usize, lanes: [usize; 2]| {
@@ -421,20 +399,26 @@ impl DepthwiseConv2d {
         });
     }
 
-    /// What every output row of one call shares, for [`DepthwiseConv2d::row`]: the path (and
-    /// its clamp in registers), the weights for it, the input's size and padding, and the image
-    /// row the input slice starts at (a band of rows; 0 for whole images).
+    /// What every output row of one call shares, for [`DepthwiseConv2d::row`]: the path, the
+    /// weights for it, the input's size and padding, the image row the input slice starts at (a
+    /// band of rows; 0 for whole images), and the part of `epilogue` applied in registers (ReLU
+    /// and clamps on the AVX-512 path); with the part left for a pass over each output row.
     fn pass(
         &self,
         simd: bool,
-        clamp: Option<(f32, f32)>,
+        epilogue: Epilogue,
         size: [usize; 2],
         padding: [usize; 4],
         first: usize,
-    ) -> Pass<'_> {
+    ) -> (Pass<'_>, Epilogue) {
+        let (clamp, rest) = match epilogue {
+            Epilogue::Relu if simd => (Some((0.0, f32::INFINITY)), Epilogue::None),
+            Epilogue::Clamp { min, max } if simd => (Some((min, max)), Epilogue::None),
+            other => (None, other),
+        };
         let [kh, kw] = self.kernel;
         let weight: &[f32] = if simd { &self.padded } else { &self.weight };
-        Pass {
+        let pass = Pass {
             simd,
             clamp,
             weight,
@@ -443,7 +427,8 @@ impl DepthwiseConv2d {
             padding,
             ow: window_output(size, self.kernel, self.stride, padding)[1],
             first,
-        }
+        };
+        (pass, rest)
     }
 
     /// Output row `oy`, channels `lanes`, into `dst` from `image` (rows from `pass.first`).
@@ -613,6 +598,7 @@ mod avx512 {
     //! The AVX-512 pixel kernel over NHWC inputs and block-padded weights.
 
     use super::{LANES, Taps};
+    use crate::lanes::mask;
     use core::arch::x86_64::*;
 
     /// Runs the kernel for a group of `group` pixels at horizontal stride `stride`: the interior
@@ -686,13 +672,7 @@ mod avx512 {
                 ch += B * LANES;
             }
             while ch < end {
-                let left = end - ch;
-                let mask = if left >= LANES {
-                    u16::MAX
-                } else {
-                    (1 << left) - 1
-                };
-                interior_blocks::<N, 1, KW, S>(t, ch, mask);
+                interior_blocks::<N, 1, KW, S>(t, ch, mask(end - ch));
                 ch += LANES;
             }
         }
@@ -767,12 +747,7 @@ mod avx512 {
         // caller guarantees; input, bias and output accesses are masked to the channels left.
         unsafe {
             for block in (t.lanes[0]..t.lanes[1]).step_by(LANES) {
-                let left = t.lanes[1] - block;
-                let mask: __mmask16 = if left >= LANES {
-                    u16::MAX
-                } else {
-                    (1 << left) - 1
-                };
+                let mask = mask(t.lanes[1] - block);
                 let (x, w) = (t.x.add(block), t.w.add(block));
                 let mut acc = [[_mm512_setzero_ps(); R]; N];
                 if !t.bias.is_null() {

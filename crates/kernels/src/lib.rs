@@ -10,6 +10,7 @@ pub mod conv;
 pub mod convnext;
 pub mod depthwise;
 pub mod error;
+mod lanes;
 pub mod linear;
 pub mod norm;
 pub mod precision;

@@ -10,6 +10,8 @@
 
 mod amx;
 mod cpu;
+
+pub(crate) use cpu::has_avx512;
 pub(crate) mod direct;
 mod finish;
 mod gemv;

@@ -87,16 +87,8 @@ fn normalize(x: &mut [f32], gamma: &[f32], beta: &[f32], eps: f32) {
 mod avx512 {
     //! The AVX-512 token normalization.
 
+    use crate::lanes::mask;
     use core::arch::x86_64::*;
-
-    /// Mask of the first `lanes` (<= 16) lanes.
-    fn mask(lanes: usize) -> __mmask16 {
-        if lanes >= 16 {
-            u16::MAX
-        } else {
-            (1 << lanes) - 1
-        }
-    }
 
     /// One token: `x`, `gamma` and `beta` are `[C]` each.
     #[target_feature(enable = "avx512f")]

@@ -1,9 +1,9 @@
-//! Which instruction sets the Linear kernels may use on this CPU (detected once per process).
+//! Which instruction sets the kernels may use on this CPU (detected once per process).
 
 use std::sync::OnceLock;
 
-/// AVX-512 F (the GEMV kernels' FMA and widening instructions).
-pub(super) fn has_avx512() -> bool {
+/// AVX-512 F (the GEMV, direct, depthwise and output-pass kernels).
+pub(crate) fn has_avx512() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         is_x86_feature_detected!("avx512f")

@@ -255,14 +255,8 @@ mod avx512 {
             let (p, k, n, x, post) = (self.p, self.k, self.n, self.x, self.post);
             let j0 = panel * PANEL;
             let width = (n - j0).min(PANEL);
-            let mask: [__mmask16; V] = std::array::from_fn(|v| {
-                let lanes = width.saturating_sub(16 * v).min(16);
-                if lanes == 16 {
-                    u16::MAX
-                } else {
-                    (1u16 << lanes) - 1
-                }
-            });
+            let mask: [__mmask16; V] =
+                std::array::from_fn(|v| crate::lanes::mask(width.saturating_sub(16 * v)));
             let w = p.data[panel * k * PANEL..(panel + 1) * k * PANEL].as_ptr();
             let table = x.offsets.unwrap_or(&[]);
             // SAFETY: every load is inside the panel (`k * 32`), the rows `x` places, the

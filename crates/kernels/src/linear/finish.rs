@@ -62,12 +62,7 @@ mod avx512 {
                 .residual
                 .map(|res| &res[(first + r) * n..(first + r + 1) * n]);
             for j in (0..n).step_by(16) {
-                let left = n - j;
-                let mask: __mmask16 = if left >= 16 {
-                    u16::MAX
-                } else {
-                    (1 << left) - 1
-                };
+                let mask = crate::lanes::mask(n - j);
                 // SAFETY (all loads and stores): masked to the `left` values from `j` of this row,
                 // the bias, the residual row and the slopes, each `n` long.
                 unsafe {
