@@ -55,6 +55,12 @@ fn clamp(min: f32, max: f32) -> Epilogue {
     Epilogue::Clamp { min, max }
 }
 
+/// TFLite's output-major weights `[N, K...]` as `[K..., N]` (the kernels' layout).
+fn outputs_last(w: &[f32], n: usize) -> Vec<f32> {
+    let k = w.len() / n.max(1);
+    (0..k * n).map(|i| w[(i % n) * k + i / n]).collect()
+}
+
 /// The bias (input 2) as `n` floats.
 fn bias(cx: &Ctx, n: usize) -> Result<Vec<f32>, PlanError> {
     let b = cx.f32s(cx.input(2)?)?;
@@ -116,24 +122,17 @@ pub fn conv2d(cx: &Ctx) -> Result<Lowered, PlanError> {
     cx.check_shape(cx.output()?, &[n, oh, ow, cout])?;
     let (epilogue, post) = activation(cx, o.fused_activation_function, true)?;
     let what = format!("op{}", cx.index);
+    // [Cout, kh, kw, Cin] -> [kh, kw, Cin, Cout] (for 1x1: [Cin, Cout]).
+    let hwio = outputs_last(&w, cout);
     let kernel = if [kh, kw, oh, ow] == [1, 1, h, wd] {
-        // [Cout, Cin] -> [Cin, Cout].
-        let wt: Vec<f32> = (0..cin * cout)
-            .map(|i| w[(i % cout) * cin + i / cout])
-            .collect();
-        let linear =
-            Linear::new(&what, &wt, Some(&b), cin, cout, Precision::F32).map_err(|e| cx.bad(e))?;
+        let linear = Linear::new(&what, &hwio, Some(&b), cin, cout, Precision::F32)
+            .map_err(|e| cx.bad(e))?;
         Kernel::Linear {
             linear,
             rows: n * h * wd,
             epilogue,
         }
     } else {
-        // [Cout, kh, kw, Cin] -> [kh, kw, Cin, Cout].
-        let k = kh * kw * cin;
-        let hwio: Vec<f32> = (0..k * cout)
-            .map(|i| w[(i % cout) * k + i / cout])
-            .collect();
         let conv = Conv2d::new(
             &what,
             &hwio,
@@ -230,10 +229,7 @@ pub fn fully_connected(cx: &Ctx) -> Result<Lowered, PlanError> {
             cx.shape(out)
         )));
     }
-    let w = cx.f32s(w_t)?;
-    let wt: Vec<f32> = (0..k * nout)
-        .map(|i| w[(i % nout) * k + i / nout])
-        .collect();
+    let wt = outputs_last(&cx.f32s(w_t)?, nout);
     let (epilogue, post) = activation(cx, o.fused_activation_function, true)?;
     let linear = Linear::new(
         &format!("op{}", cx.index),
