@@ -91,7 +91,8 @@ impl Fused<'_> {
         self.residual.is_none() && self.prelu.is_none()
     }
 
-    /// Applies both to `rows` (`[r, n]`, starting at row `first` of the whole output).
+    /// Applies both to `rows` (`[r, n]`, starting at row `first` of the whole output), in plain
+    /// loops (`finish::rows` runs them on AVX-512 where it can).
     pub(crate) fn apply(&self, rows: &mut [f32], first: usize, n: usize) {
         if let Some(res) = self.residual {
             let res = &res[first * n..first * n + rows.len()];
@@ -326,7 +327,7 @@ impl Linear {
             ) => direct::forward(p, k, n, x, m, out, epilogue, fused),
             _ => {
                 self.forward_unfused(kernel, x, m, out, epilogue);
-                fused.apply(out, 0, n);
+                finish::rows(out, n, 0, None, Epilogue::None, fused);
             }
         }
     }

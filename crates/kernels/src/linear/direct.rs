@@ -174,11 +174,7 @@ pub(crate) unsafe fn rows_on_panels(
         }
         if !in_tile {
             crate::activation::gelu_inplace(os);
-            let fused = Fused {
-                residual: fused.residual.map(|res| &res[r0 * n..(r0 + r) * n]),
-                prelu: fused.prelu,
-            };
-            fused.apply(os, 0, n);
+            super::finish::rows(os, n, r0, None, Epilogue::None, fused);
         }
         r0 += r;
     }

@@ -1,5 +1,7 @@
-//! The output pass after `gemm`: bias, ReLU / clamp, then the [`Fused`] residual and PReLU, in one
-//! sweep over each row (AVX-512 where present; GELU and other CPUs take the plain loops).
+//! The output pass of the kernels that do not fuse it into their tiles (`gemm`, the GEMV and
+//! bf16 kernels, the direct kernel after GELU): bias, ReLU / clamp, then the [`Fused`] residual
+//! and PReLU, in one sweep over each row (AVX-512 where present; GELU and other CPUs take the
+//! plain loops).
 
 use super::{Epilogue, Fused, activate_inplace};
 
