@@ -174,13 +174,13 @@ pub struct Step {
 }
 
 impl Step {
-    /// Every tensor the step reads (kernel inputs and fused ADD operands).
     /// Runs the kernel, then the post ops on its output.
     fn run<'a>(&mut self, inputs: &[&[f32]], out: &mut [f32], other: &dyn Fn(usize) -> &'a [f32]) {
         self.kernel.run(inputs, out, &self.fused, other);
         pointwise::apply_all(&self.posts, out, other);
     }
 
+    /// Every tensor the step reads (kernel inputs, the fused residual and post ADD operands).
     fn reads(&self) -> impl Iterator<Item = usize> + '_ {
         self.inputs
             .iter()
