@@ -1,6 +1,7 @@
 //! The `egopat3d` command line: one subcommand per pipeline stage.
 
 mod cmd;
+mod workflow;
 
 use clap::{Parser, Subcommand};
 

@@ -45,9 +45,22 @@ pub fn gelu_inplace(values: &mut [f32]) {
     values.iter_mut().for_each(|v| *v = gelu(*v));
 }
 
-/// ReLU in place.
+/// ReLU in place (NaN stays NaN, as on the vector paths: a corrupt input stays visible).
 pub fn relu_inplace(values: &mut [f32]) {
-    values.iter_mut().for_each(|v| *v = v.max(0.0));
+    values
+        .iter_mut()
+        .for_each(|v| *v = clamp(*v, 0.0, f32::INFINITY));
+}
+
+/// `v` clamped to [min, max]; NaN stays NaN (`f32::max` / `f32::min` would drop it).
+pub fn clamp(v: f32, min: f32, max: f32) -> f32 {
+    if v < min {
+        min
+    } else if v > max {
+        max
+    } else {
+        v
+    }
 }
 
 /// Exact GELU of one value (the portable path: the vector path's steps, evaluated in f64 so that

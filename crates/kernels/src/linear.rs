@@ -447,7 +447,9 @@ pub(crate) fn activate_inplace(values: &mut [f32], epilogue: Epilogue) {
     match epilogue {
         Epilogue::Relu => activation::relu_inplace(values),
         Epilogue::Gelu => activation::gelu_inplace(values),
-        Epilogue::Clamp { min, max } => values.iter_mut().for_each(|v| *v = v.max(min).min(max)),
+        Epilogue::Clamp { min, max } => values
+            .iter_mut()
+            .for_each(|v| *v = activation::clamp(*v, min, max)),
         Epilogue::None | Epilogue::Accumulate => {}
     }
 }

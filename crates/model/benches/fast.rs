@@ -9,7 +9,7 @@
 use std::time::Instant;
 
 use burn::tensor::{Device, Distribution, Tensor};
-use egopat3d_model::fast::{FastNet, Precision};
+use egopat3d_model::fast::{FastNet, FastState, Precision};
 use egopat3d_model::hand::LANDMARK_FEATURES;
 use egopat3d_model::head::{Decoder, HeadConfig, Heads};
 use egopat3d_model::model::{ModelConfig, StreamState};
@@ -21,9 +21,36 @@ use common::median_ms;
 const SIZE: usize = 224;
 const FRAMES: usize = 8;
 
+/// A streamed state of either engine.
+#[derive(Clone)]
+enum State {
+    /// Burn's, in tensors.
+    Burn(StreamState),
+    /// The kernels', on the host.
+    Fast(FastState),
+}
+
+impl State {
+    /// Burn's state (each runner gets back only the states it made).
+    fn burn(state: Option<State>) -> Option<StreamState> {
+        state.map(|s| match s {
+            State::Burn(s) => s,
+            State::Fast(_) => panic!("a kernels state given to the Burn runner"),
+        })
+    }
+
+    /// The kernels' state.
+    fn fast(state: Option<State>) -> Option<FastState> {
+        state.map(|s| match s {
+            State::Fast(s) => s,
+            State::Burn(_) => panic!("a Burn state given to a kernels runner"),
+        })
+    }
+}
+
 /// A step from the previous state, an image (or v_t) and the landmarks.
 type Step<'a, const R: usize> =
-    Box<dyn Fn(Option<StreamState>, Tensor<R>, Tensor<2>) -> (StreamState, StepOutput) + 'a>;
+    Box<dyn Fn(Option<State>, Tensor<R>, Tensor<2>) -> (State, StepOutput) + 'a>;
 
 /// One way of running the step.
 struct Runner<'a> {
@@ -76,7 +103,7 @@ fn main() {
     );
     let head = HeadConfig::new();
     let net = ModelConfig::new()
-        .with_heads(Heads::Twr)
+        .with_heads(Heads::Target)
         .init(&head, &device)
         .expect("the default config is valid");
     let decoder = head.decoder(&device).expect("the default head is valid");
@@ -92,7 +119,10 @@ fn main() {
         })
         .collect();
     let burn_step: Step<4> =
-        Box::new(|s, i, l| net.step(s, i, l, Heads::Twr).expect("valid inputs"));
+        Box::new(|s, i, l| {
+            let (s, out) = net.step(State::burn(s), i, l, Heads::Target).expect("valid inputs");
+            (State::Burn(s), out)
+        });
     // Also materializes Burn's lazily initialized parameters before they are packed.
     let reference = stream(&burn_step, &frames);
     let fast = [Precision::F32, Precision::Bf16].map(|precision| {
@@ -107,13 +137,26 @@ fn main() {
         name: "burn (flex)".into(),
         step: burn_step,
         visual: Box::new(|i| net.rgb_backbone.forward(i)),
-        rest: Box::new(|s, v, l| net.step_visual(s, v, l, Heads::Twr).expect("valid inputs")),
+        rest: Box::new(|s, v, l| {
+            let (s, out) = net
+                .step_from_visual_feature(State::burn(s), v, l, Heads::Target)
+                .expect("valid inputs");
+            (State::Burn(s), out)
+        }),
     }];
     runners.extend(fast.iter().map(|f| Runner {
         name: format!("fast {:?}", f.precision()),
-        step: Box::new(move |s, i, l| f.step(s, i, l).expect("valid inputs")),
+        step: Box::new(move |s, i, l| {
+            let (s, out) = f.step(State::fast(s), i, l).expect("valid inputs");
+            (State::Fast(s), out)
+        }),
         visual: Box::new(move |i| f.visual(i).expect("valid inputs")),
-        rest: Box::new(move |s, v, l| f.step_visual(s, v, l).expect("valid inputs")),
+        rest: Box::new(move |s, v, l| {
+            let (s, out) = f
+                .step_from_visual_feature(State::fast(s), v, l)
+                .expect("valid inputs");
+            (State::Fast(s), out)
+        }),
     }));
 
     println!(

@@ -22,9 +22,7 @@ pub enum ModelError {
         got: Vec<usize>,
     },
     /// The loss needs a head the model was built without.
-    #[error(
-        "the full loss needs the {head} head, but the model was built with `model.heads = \"twr\"`"
-    )]
+    #[error("the full loss needs the {head} head, but the model was built without it")]
     MissingHead {
         /// The missing head.
         head: &'static str,
@@ -55,6 +53,12 @@ pub enum ModelError {
         /// Which input.
         what: &'static str,
         /// What was expected.
+        reason: String,
+    },
+    /// Streamed states cannot be batched into one step (or one is of another engine's kind).
+    #[error("cannot batch the streams' states: {reason}")]
+    State {
+        /// What differs.
         reason: String,
     },
     /// A weight could not be read from the Burn module or packed into a kernel.

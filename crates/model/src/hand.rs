@@ -1,4 +1,6 @@
-//! Config section `[hand]`: the 42-number landmark vector fed to the hand MLP and the 2D hand position.
+//! How hand landmarks become the network's input (the 42-number vector fed to the hand MLP) and
+//! the 2D hand position of the hand loss and the post-processing: the feature keys of the
+//! experiment's `[hand]` section.
 
 use burn::prelude::*;
 use egopat3d_data::types::HandLandmarks;
@@ -21,9 +23,10 @@ pub enum LandmarkPairs {
     Xx,
 }
 
-/// How landmarks become network input and hand-position targets.
+/// How landmarks become network input and hand-position targets (`hand.landmark_pairs`,
+/// `hand.position_landmark`).
 #[derive(Config, Debug)]
-pub struct HandConfig {
+pub struct LandmarkFeatures {
     /// (x, y) or the reference's (x, x) per landmark (`hand.landmark_pairs`).
     #[config(default = "LandmarkPairs::Xy")]
     pub landmark_pairs: LandmarkPairs,
@@ -33,7 +36,7 @@ pub struct HandConfig {
     pub position_landmark: usize,
 }
 
-impl HandConfig {
+impl LandmarkFeatures {
     /// Checks that the position landmark is one of the 21.
     pub fn validate(&self) -> Result<(), ModelError> {
         if self.position_landmark >= LANDMARKS {
@@ -116,31 +119,31 @@ mod tests {
     #[test]
     fn landmark_vector_is_xy_or_the_reference_xx() {
         let hand = landmarks();
-        let xy = HandConfig::new().features(Some(&hand));
+        let xy = LandmarkFeatures::new().features(Some(&hand));
         assert_eq!((xy[10], xy[11]), (5.0 / 64.0, 0.5 + 5.0 / 64.0));
-        let xx = HandConfig::new()
+        let xx = LandmarkFeatures::new()
             .with_landmark_pairs(LandmarkPairs::Xx)
             .features(Some(&hand));
         assert_eq!((xx[10], xx[11]), (5.0 / 64.0, 5.0 / 64.0));
-        assert_eq!(HandConfig::new().features(None), [0.0; LANDMARK_FEATURES]);
+        assert_eq!(LandmarkFeatures::new().features(None), [0.0; LANDMARK_FEATURES]);
     }
 
     #[test]
     fn hand_position_is_the_configured_landmark() {
         let hand = landmarks();
         assert_eq!(
-            HandConfig::new().position(Some(&hand)),
+            LandmarkFeatures::new().position(Some(&hand)),
             [5.0 / 64.0, 0.5 + 5.0 / 64.0]
         );
         assert_eq!(
-            HandConfig::new()
+            LandmarkFeatures::new()
                 .with_position_landmark(8)
                 .position(Some(&hand)),
             [8.0 / 64.0, 0.5 + 8.0 / 64.0]
         );
-        assert_eq!(HandConfig::new().position(None), [0.0, 0.0]);
+        assert_eq!(LandmarkFeatures::new().position(None), [0.0, 0.0]);
         assert!(
-            HandConfig::new()
+            LandmarkFeatures::new()
                 .with_position_landmark(21)
                 .validate()
                 .is_err()
@@ -151,7 +154,7 @@ mod tests {
     #[test]
     fn features_tensor_pads_with_zeros() {
         let hand = landmarks();
-        let t = HandConfig::new().features_tensor(&[vec![Some(hand), None]], 3, &Device::default());
+        let t = LandmarkFeatures::new().features_tensor(&[vec![Some(hand), None]], 3, &Device::default());
         assert_eq!(t.dims(), [1, 3, LANDMARK_FEATURES]);
         let v = t.into_data().try_to_vec::<f32>().unwrap();
         assert_eq!(v[11], 0.5 + 5.0 / 64.0);

@@ -19,39 +19,49 @@ pub struct HeadConfig {
 /// Which heads the network has (`model.heads`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Heads {
-    /// x, y, z only (the reference with `LOSS = Ori`).
-    #[serde(rename = "twr")]
-    Twr,
+    /// The action target's x, y, z only (the reference with `LOSS = Ori`; the paper's TWR).
+    #[serde(rename = "target", alias = "twr")]
+    Target,
     /// x, y, z, hand-x and hand-y (Table I's Post+Hand+LHand: hand-position loss only).
-    #[serde(rename = "twr+hand")]
-    TwrHand,
+    #[serde(rename = "target+hand", alias = "twr+hand")]
+    TargetHand,
     /// x, y, z and time (Table I's Post+Hand+LTime: time loss only).
-    #[serde(rename = "twr+time")]
-    TwrTime,
+    #[serde(rename = "target+time", alias = "twr+time")]
+    TargetTime,
     /// x, y, z, hand-x, hand-y and time (the reference with `LOSS = RGB_Ori`).
-    #[serde(rename = "all")]
-    All,
+    #[serde(rename = "target+hand+time", alias = "all")]
+    TargetHandTime,
 }
 
 impl Heads {
     /// The heads for the losses trained: hand-x/hand-y with L^Hand, time with L^Time.
     pub fn for_losses(hand: bool, time: bool) -> Heads {
         match (hand, time) {
-            (false, false) => Heads::Twr,
-            (true, false) => Heads::TwrHand,
-            (false, true) => Heads::TwrTime,
-            (true, true) => Heads::All,
+            (false, false) => Heads::Target,
+            (true, false) => Heads::TargetHand,
+            (false, true) => Heads::TargetTime,
+            (true, true) => Heads::TargetHandTime,
         }
     }
 
     /// Whether the hand-x and hand-y heads exist.
     pub fn hand(self) -> bool {
-        matches!(self, Heads::TwrHand | Heads::All)
+        matches!(self, Heads::TargetHand | Heads::TargetHandTime)
     }
 
     /// Whether the time head exists.
     pub fn time(self) -> bool {
-        matches!(self, Heads::TwrTime | Heads::All)
+        matches!(self, Heads::TargetTime | Heads::TargetHandTime)
+    }
+
+    /// The set's name as configs write it ("target", "target+hand", ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            Heads::Target => "target",
+            Heads::TargetHand => "target+hand",
+            Heads::TargetTime => "target+time",
+            Heads::TargetHandTime => "target+hand+time",
+        }
     }
 
     /// How many heads (3 to 6).

@@ -71,7 +71,7 @@ impl Io {
         net.forward_clip(
             self.tensor("images", device),
             self.tensor("landmarks", device),
-            Heads::All,
+            Heads::TargetHandTime,
         )
         .unwrap()
     }
@@ -272,7 +272,7 @@ fn a_checkpoint_of_another_shape_lists_what_does_not_fit() {
     );
     let err = load_authors_checkpoint(
         &checkpoint(),
-        &model().with_hand_input(false).with_heads(Heads::Twr),
+        &model().with_hand_input(false).with_heads(Heads::Target),
         &head(),
         &device,
     )

@@ -22,7 +22,7 @@ use egopat3d_data::{Dataset, Layout, SynthConfig, SynthPreset};
 use egopat3d_model::temporal::TemporalNet;
 use egopat3d_online::predictor::inference_model;
 use egopat3d_online::{Frame, HandsSetup, InferenceNet, Predictor, PredictorOptions, StreamId};
-use egopat3d_train::config::{ConfigSources, resolve};
+use egopat3d_runtime::config::{ConfigSources, resolve};
 use image::{DynamicImage, RgbImage};
 
 const SIZE: u32 = 224;
@@ -208,7 +208,7 @@ fn split_times(net: &InferenceNet, frames: &[RgbImage], device: &Device) -> (f64
         let _ = v.clone().into_data();
         backbone.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
-        let (next, out) = net.step_visual(state, v, landmarks).expect("step");
+        let (next, out) = net.step_from_visual_feature(state, v, landmarks).expect("step");
         let _ = out.x.into_data();
         state = Some(next);
         rest.push(t.elapsed().as_secs_f64() * 1e3);
@@ -219,10 +219,10 @@ fn split_times(net: &InferenceNet, frames: &[RgbImage], device: &Device) -> (f64
 /// One 224x224 frame as the network's normalized input [1, 3, H, W].
 fn tensor_of(img: &RgbImage, device: &Device) -> Tensor<4> {
     let mut pixels = Vec::new();
-    egopat3d_train::input::append_chw(
+    egopat3d_runtime::pixels::append_chw(
         img.as_raw(),
         SIZE as usize,
-        egopat3d_train::config::Normalize::Imagenet,
+        egopat3d_runtime::config::Normalize::Imagenet,
         &mut pixels,
     );
     Tensor::<4>::from_data(

@@ -7,9 +7,9 @@ use crate::stream::StreamId;
 /// Why a frame, a stream or a source failed.
 #[derive(Debug, thiserror::Error)]
 pub enum OnlineError {
-    /// The config or checkpoint could not be turned into a predictor.
+    /// The config, checkpoint or device could not be turned into a predictor.
     #[error(transparent)]
-    Train(#[from] egopat3d_train::TrainError),
+    Runtime(#[from] egopat3d_runtime::RuntimeError),
     /// The network rejected an input.
     #[error(transparent)]
     Model(#[from] egopat3d_model::error::ModelError),
@@ -55,9 +55,30 @@ pub enum OnlineError {
         /// The number received.
         got: u64,
     },
-    /// A stream already has a frame waiting for the next step.
-    #[error("stream {stream}: a frame is already waiting; call flush() before submitting another")]
-    Busy {
+    /// One call of `Predictor::step` gave a stream more than one frame.
+    #[error("stream {stream}: more than one frame in one step; give each stream one frame per step")]
+    DuplicateFrame {
+        /// The stream.
+        stream: StreamId,
+    },
+    /// The stream was closed or evicted while its frame was in flight.
+    #[error("stream {stream}: closed or evicted while its frame was being predicted")]
+    Evicted {
+        /// The stream.
+        stream: StreamId,
+    },
+    /// The batched network step that held this stream's frame failed.
+    #[error("stream {stream}: the network step failed: {source}")]
+    NetworkStep {
+        /// The stream.
+        stream: StreamId,
+        /// Why the step failed (shared by every stream of the batch).
+        #[source]
+        source: std::sync::Arc<OnlineError>,
+    },
+    /// The thread running MediaPipe Hands beside the backbone panicked.
+    #[error("stream {stream}: the hand detection thread panicked")]
+    HandsThread {
         /// The stream.
         stream: StreamId,
     },

@@ -13,7 +13,7 @@ pub mod profile;
 pub mod source;
 pub mod stream;
 
-pub use egopat3d_train::inference::InferenceNet;
+pub use egopat3d_runtime::InferenceNet;
 pub use error::{OnlineError, Result};
 pub use frame::{Frame, LandmarkInput};
 pub use prediction::Prediction;

@@ -5,19 +5,16 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use burn::nn::LstmState;
 use burn::prelude::*;
 use egopat3d_data::HandLandmarks;
 use egopat3d_hands::{Hands, HandsOptions, ModelFiles, model_files, models_dir};
-use egopat3d_model::hand::{HandConfig, LANDMARK_FEATURES};
+use egopat3d_model::hand::{LANDMARK_FEATURES, LandmarkFeatures};
 use egopat3d_model::head::{Decoder, HeadConfig, Heads};
-use egopat3d_model::model::{Egopat3dNet, StreamState};
+use egopat3d_model::model::Egopat3dNet;
 use egopat3d_model::post::{PostConfig, PostProcessor};
-use egopat3d_model::temporal::TemporalState;
-use egopat3d_train::config::{ExperimentConfig, Normalize};
-use egopat3d_train::inference::InferenceNet;
-use egopat3d_train::input::append_chw;
-use egopat3d_train::{checkpoint, model_config};
+use egopat3d_runtime::config::{ExperimentConfig, Normalize};
+use egopat3d_runtime::pixels::append_chw;
+use egopat3d_runtime::{InferenceNet, InferenceState, checkpoint, model_config};
 use image::RgbImage;
 
 use crate::confidence::confidence;
@@ -91,8 +88,10 @@ struct Prepared {
 // 420 bytes of landmarks beside an image handle: boxing them would save nothing that matters.
 #[allow(clippy::large_enum_variant)]
 enum Landmarks {
-    /// Known (given by the caller, or not needed).
-    Known(Option<HandLandmarks>),
+    /// Given by the caller (None: the caller saw no hand).
+    Given(Option<HandLandmarks>),
+    /// Not needed: the network has no hand input and post-processing is off.
+    NotNeeded,
     /// MediaPipe Hands runs on this 224 x 224 image (beside the backbone), `restart` after a gap.
     Detect { image: RgbImage, restart: bool },
 }
@@ -102,7 +101,7 @@ pub struct Predictor {
     network: InferenceNet,
     decoder: Decoder,
     head: HeadConfig,
-    hand: HandConfig,
+    hand: LandmarkFeatures,
     post: PostConfig,
     size: usize,
     normalize: Normalize,
@@ -145,7 +144,7 @@ impl Predictor {
         let head = model_config::head_config(config);
         let post = model_config::post_config(config);
         post.validate()?;
-        let hand = model_config::hand_config(config);
+        let hand = model_config::landmark_features(config);
         hand.validate()?;
         Ok(Self {
             network: InferenceNet::new(&config.inference, model, device)?,
@@ -216,7 +215,7 @@ impl Predictor {
     pub fn predict(&mut self, stream: StreamId, frame: Frame) -> Result<Prediction> {
         self.step(vec![(stream, frame)])
             .pop()
-            .map_or_else(|| Err(OnlineError::Busy { stream }), |(_, r)| r)
+            .map_or_else(|| Err(OnlineError::Evicted { stream }), |(_, r)| r)
     }
 
     /// The next frame of each of several streams, batched into as few network steps as the
@@ -233,7 +232,7 @@ impl Predictor {
             let seen_before = results[..i].iter().any(|(other, _)| *other == id);
             results.push((id, None));
             let ready = if seen_before {
-                Err(OnlineError::Busy { stream: id })
+                Err(OnlineError::DuplicateFrame { stream: id })
             } else {
                 self.prepare(id, frame)
             };
@@ -261,9 +260,12 @@ impl Predictor {
                     }
                     Err(e) => {
                         tracing::warn!("network step of streams {streams:?} failed: {e}");
-                        let message = e.to_string();
-                        for i in order {
-                            results[i].1 = Some(Err(OnlineError::Source(message.clone())));
+                        let source = std::sync::Arc::new(e);
+                        for (i, stream) in order.into_iter().zip(streams) {
+                            results[i].1 = Some(Err(OnlineError::NetworkStep {
+                                stream,
+                                source: source.clone(),
+                            }));
                         }
                     }
                 }
@@ -271,7 +273,7 @@ impl Predictor {
         }
         results
             .into_iter()
-            .map(|(id, r)| (id, r.unwrap_or(Err(OnlineError::Busy { stream: id }))))
+            .map(|(id, r)| (id, r.unwrap_or(Err(OnlineError::Evicted { stream: id }))))
             .collect()
     }
 
@@ -303,8 +305,8 @@ impl Predictor {
         append_chw(resized.as_raw(), self.size, self.normalize, &mut pixels);
         let needs_hand = self.network.hand_input() || self.post.enabled;
         let landmarks = match frame.landmarks {
-            LandmarkInput::Given(hand) => Landmarks::Known(sanitize(id, hand)),
-            LandmarkInput::Detect if !needs_hand => Landmarks::Known(None),
+            LandmarkInput::Given(hand) => Landmarks::Given(sanitize(id, hand)),
+            LandmarkInput::Detect if !needs_hand => Landmarks::NotNeeded,
             LandmarkInput::Detect if self.options.hands.is_none() => {
                 return Err(OnlineError::NoLandmarkSource { stream: id });
             }
@@ -354,8 +356,8 @@ impl Predictor {
                 let detection = scope.spawn(|| landmarks(streams, options, &batch));
                 let visual = network.visual(image);
                 let hands = detection.join().unwrap_or_else(|_| {
-                    let lost = || Err(OnlineError::Source("hand detection thread panicked".into()));
-                    (batch.iter().map(|_| lost()).collect(), Duration::ZERO)
+                    let lost = |p: &Prepared| Err(OnlineError::HandsThread { stream: p.stream });
+                    (batch.iter().map(lost).collect(), Duration::ZERO)
                 });
                 (visual, hands)
             })
@@ -395,7 +397,7 @@ impl Predictor {
         Ok(out
             .into_iter()
             .zip(&batch)
-            .map(|(p, f)| p.unwrap_or(Err(OnlineError::Busy { stream: f.stream })))
+            .map(|(p, f)| p.unwrap_or(Err(OnlineError::Evicted { stream: f.stream })))
             .collect())
     }
 
@@ -416,11 +418,13 @@ impl Predictor {
             TensorData::new(features, [b, LANDMARK_FEATURES]),
             &self.device,
         );
-        let states: Vec<Option<StreamState>> = ready
+        let states: Vec<Option<InferenceState>> = ready
             .iter()
             .map(|(p, _)| self.streams.get(&p.stream).and_then(|s| s.state.clone()))
             .collect();
-        let (state, output) = self.network.step_visual(join(states), visual, landmarks)?;
+        let (state, output) =
+            self.network
+                .step_from_visual_feature(join(states)?, visual, landmarks)?;
         let decoded = read(output.position(&self.decoder), "decoded positions")?;
         let scores = [&output.x, &output.y, &output.z].map(|t| read(t.clone(), "head scores"));
         let [sx, sy, sz] = scores;
@@ -429,17 +433,16 @@ impl Predictor {
         let started = Instant::now();
         let bins = self.head.bins;
         let mut out = Vec::with_capacity(b);
-        for (i, ((p, hand), next)) in ready.into_iter().zip(split(state, b)).enumerate() {
+        for (i, ((p, hand), mut next)) in ready.into_iter().zip(state.split(b)).enumerate() {
             let raw = [0, 1, 2].map(|c| f64::from(decoded[3 * i + c]));
             let Some(stream) = self.streams.get_mut(&p.stream) else {
+                out.push(Err(OnlineError::Evicted { stream: p.stream }));
                 continue;
             };
             let frame = stream.frame();
             // Streams of an unaligned group sit at different frames: each keeps its own count.
-            stream.state = Some(StreamState {
-                frame: frame + 1,
-                temporal: next.temporal,
-            });
+            next.set_frame(frame + 1);
+            stream.state = Some(next);
             if raw.iter().any(|v| !v.is_finite()) {
                 out.push(Err(OnlineError::NonFinite {
                     stream: p.stream,
@@ -477,8 +480,8 @@ impl Predictor {
 pub fn inference_model(config: &ExperimentConfig, device: &Device) -> Result<Egopat3dNet> {
     let head = model_config::head_config(config);
     let model = model_config::model_config(config)
-        .map_err(egopat3d_train::TrainError::from)?
-        .with_heads(Heads::Twr);
+        .map_err(egopat3d_runtime::RuntimeError::from)?
+        .with_heads(Heads::Target);
     Ok(model.init(&head, device)?)
 }
 
@@ -494,11 +497,12 @@ fn landmarks(
     let found = batch
         .iter()
         .map(|p| match &p.landmarks {
-            Landmarks::Known(hand) => Ok(hand.clone()),
+            Landmarks::Given(hand) => Ok(hand.clone()),
+            Landmarks::NotNeeded => Ok(None),
             Landmarks::Detect { image, restart } => {
                 let stream = streams
                     .get_mut(&p.stream)
-                    .ok_or(OnlineError::Busy { stream: p.stream })?;
+                    .ok_or(OnlineError::Evicted { stream: p.stream })?;
                 detect(stream, p.stream, options, image, *restart).map(|h| sanitize(p.stream, h))
             }
         })
@@ -545,71 +549,17 @@ fn read<const D: usize>(t: Tensor<D>, what: &'static str) -> Result<Vec<f32>> {
         })
 }
 
-/// The batch state of streams of one group (all at their first frame, or all past it).
-fn join(states: Vec<Option<StreamState>>) -> Option<StreamState> {
-    let states: Vec<StreamState> = states.into_iter().collect::<Option<Vec<_>>>()?;
-    let frame = states.first()?.frame;
-    let temporal: Vec<TemporalState> = states.into_iter().map(|s| s.temporal).collect();
-    let temporal = match temporal.first()? {
-        TemporalState::Lstm(first) => {
-            let layers = first.len();
-            let per_stream: Vec<Vec<LstmState<2>>> = temporal
-                .into_iter()
-                .filter_map(|t| match t {
-                    TemporalState::Lstm(l) => Some(l),
-                    TemporalState::Transformer(_) => None,
-                })
-                .collect();
-            TemporalState::Lstm(
-                (0..layers)
-                    .map(|k| {
-                        LstmState::new(
-                            Tensor::cat(per_stream.iter().map(|s| s[k].cell.clone()).collect(), 0),
-                            Tensor::cat(
-                                per_stream.iter().map(|s| s[k].hidden.clone()).collect(),
-                                0,
-                            ),
-                        )
-                    })
-                    .collect(),
-            )
+/// The batch state of streams of one group: none when all are at their first frame (the
+/// grouping never mixes first frames with later ones; a mix is an error, never a silent restart).
+fn join(states: Vec<Option<InferenceState>>) -> Result<Option<InferenceState>> {
+    if states.iter().all(Option::is_none) {
+        return Ok(None);
+    }
+    let Some(states) = states.into_iter().collect::<Option<Vec<_>>>() else {
+        return Err(egopat3d_model::error::ModelError::State {
+            reason: "streams at their first frame batched with streams past it".into(),
         }
-        TemporalState::Transformer(first) => {
-            let frames = first.len();
-            let per_stream: Vec<Vec<Tensor<3>>> = temporal
-                .into_iter()
-                .filter_map(|t| match t {
-                    TemporalState::Transformer(h) => Some(h),
-                    TemporalState::Lstm(_) => None,
-                })
-                .collect();
-            TemporalState::Transformer(
-                (0..frames)
-                    .map(|t| Tensor::cat(per_stream.iter().map(|s| s[t].clone()).collect(), 0))
-                    .collect(),
-            )
-        }
+        .into());
     };
-    Some(StreamState { frame, temporal })
-}
-
-/// The per-stream states of a batch state of `b` streams.
-fn split(state: StreamState, b: usize) -> Vec<StreamState> {
-    let row = |t: &Tensor<2>, i| t.clone().narrow(0, i, 1);
-    (0..b)
-        .map(|i| StreamState {
-            frame: state.frame,
-            temporal: match &state.temporal {
-                TemporalState::Lstm(layers) => TemporalState::Lstm(
-                    layers
-                        .iter()
-                        .map(|l| LstmState::new(row(&l.cell, i), row(&l.hidden, i)))
-                        .collect(),
-                ),
-                TemporalState::Transformer(history) => TemporalState::Transformer(
-                    history.iter().map(|h| h.clone().narrow(0, i, 1)).collect(),
-                ),
-            },
-        })
-        .collect()
+    Ok(Some(InferenceState::join(states)?))
 }

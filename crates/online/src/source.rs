@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use egopat3d_data::{Cache, Clip, Dataset, RecordingLandmarks};
-use egopat3d_train::config::ExperimentConfig;
+use egopat3d_runtime::config::ExperimentConfig;
 use image::DynamicImage;
 
 use crate::error::{OnlineError, Result, io};

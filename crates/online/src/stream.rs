@@ -4,8 +4,8 @@ use std::fmt;
 use std::time::Instant;
 
 use egopat3d_hands::Hands;
-use egopat3d_model::model::StreamState;
 use egopat3d_model::post::PostProcessor;
+use egopat3d_runtime::InferenceState;
 
 /// Names one independent stream (one camera, one wearer) of a [`crate::Predictor`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
@@ -20,7 +20,7 @@ impl fmt::Display for StreamId {
 /// What a stream carries from one frame to the next.
 pub(crate) struct Stream {
     /// The network's temporal state (None before the first frame of an action).
-    pub(crate) state: Option<StreamState>,
+    pub(crate) state: Option<InferenceState>,
     /// Streaming post-processing of the current action.
     pub(crate) post: PostProcessor,
     /// This stream's MediaPipe tracker, created at its first frame without landmarks.
@@ -45,7 +45,7 @@ impl Stream {
 
     /// Index (0-based) of the next frame in the current action.
     pub(crate) fn frame(&self) -> usize {
-        self.state.as_ref().map_or(0, |s| s.frame)
+        self.state.as_ref().map_or(0, InferenceState::frame)
     }
 
     /// Forgets the action: the next frame is its first (the hand tracker starts over too).

@@ -202,7 +202,7 @@ fn a_bad_stream_does_not_stop_the_others() {
     assert!(out[0].1.is_ok() && out[2].1.is_ok());
     assert!(matches!(out[1].1, Err(OnlineError::EmptyImage { .. })));
     assert!(
-        matches!(out[3].1, Err(OnlineError::Busy { .. })),
+        matches!(out[3].1, Err(OnlineError::DuplicateFrame { .. })),
         "same stream twice in a step"
     );
     assert!(matches!(

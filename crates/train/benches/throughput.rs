@@ -16,8 +16,9 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use egopat3d_model::head::Heads;
 use egopat3d_model::loss::ClipTargets;
-use egopat3d_train::config::{ConfigSources, resolve};
-use egopat3d_train::{model_config, trainer};
+use egopat3d_runtime::config::{ConfigSources, resolve};
+use egopat3d_runtime::model_config::{self, init_model};
+use egopat3d_runtime::optimizer::optimizer;
 
 fn env(name: &str, default: usize) -> usize {
     std::env::var(name)
@@ -51,8 +52,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let decoder = model_config::head_config(&config).decoder(&device)?;
         // Training: batch x frames clips, full loss, one Adam step each.
         let autodiff = device.clone().autodiff();
-        let mut model = trainer::init_model(&config, &autodiff)?;
-        let mut optim = trainer::optimizer(&config);
+        let mut model = init_model(&config, &autodiff)?;
+        let mut optim = optimizer(&config);
         let loss = model_config::loss_config(&config);
         let heads = model_config::heads(&config);
         let mut times = Vec::new();
@@ -117,7 +118,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 Tensor::<4>::random([1, 3, size, size], Distribution::Normal(0.0, 1.0), &device);
             let landmarks = Tensor::<2>::random([1, 42], Distribution::Uniform(0.0, 1.0), &device);
             let started = Instant::now();
-            let (next, output) = model.step(state, image, landmarks, Heads::Twr)?;
+            let (next, output) = model.step(state, image, landmarks, Heads::Target)?;
             let _ = output.position(&decoder).into_data();
             state = Some(next);
             if t > 0 {

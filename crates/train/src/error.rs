@@ -1,40 +1,16 @@
-//! Errors of training, testing and tables: each names the file, key or clip it is about.
+//! Errors of training and testing: each names the file, key or clip it is about.
 
-use std::path::PathBuf;
+use egopat3d_runtime::RuntimeError;
+use egopat3d_runtime::config::ConfigError;
 
-use crate::config::ConfigError;
+pub(crate) use egopat3d_runtime::error::io;
 
-/// Why a training, test or table run stopped.
+/// Why a training or test run stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
-    /// The experiment config is bad.
+    /// A config, checkpoint, file, dataset or model error (see [`RuntimeError`]).
     #[error(transparent)]
-    Config(#[from] ConfigError),
-    /// Reading the dataset or a cache failed.
-    #[error(transparent)]
-    Data(#[from] egopat3d_data::DataError),
-    /// The model rejected a config or an input.
-    #[error(transparent)]
-    Model(#[from] egopat3d_model::error::ModelError),
-    /// A file could not be read or written.
-    #[error("{path}: {action}: {source}")]
-    Io {
-        /// The file or folder.
-        path: PathBuf,
-        /// What was being done.
-        action: &'static str,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// A checkpoint is missing, incomplete or does not match the config.
-    #[error("checkpoint {path}: {message}")]
-    Checkpoint {
-        /// The checkpoint folder or file.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
+    Runtime(#[from] RuntimeError),
     /// A recording has no landmark cache entry for the configured landmark source.
     #[error(
         "no hand landmarks cached for {scene}/{recording} (landmark source `{params}`); fill the \
@@ -98,26 +74,31 @@ pub enum TrainError {
         /// The loss value.
         value: f64,
     },
-    /// The synthetic benchmark could not be generated or read.
-    #[error("synthetic benchmark: {0}")]
-    Synth(String),
-    /// Evaluation of a result folder failed.
-    #[error("evaluation: {0}")]
-    Eval(String),
+    /// The synthetic benchmark's ground truth could not be read.
+    #[error(transparent)]
+    Synth(#[from] egopat3d_data::SynthError),
+    /// A result folder could not be written.
+    #[error(transparent)]
+    ResultFolder(#[from] egopat3d_eval::EvalError),
 }
 
 /// Result of this crate.
 pub type Result<T, E = TrainError> = std::result::Result<T, E>;
 
-/// Wraps an I/O error with its path and action.
-pub(crate) fn io(
-    path: impl Into<PathBuf>,
-    action: &'static str,
-) -> impl FnOnce(std::io::Error) -> TrainError {
-    let path = path.into();
-    move |source| TrainError::Io {
-        path,
-        action,
-        source,
+impl From<ConfigError> for TrainError {
+    fn from(e: ConfigError) -> Self {
+        Self::Runtime(e.into())
+    }
+}
+
+impl From<egopat3d_data::DataError> for TrainError {
+    fn from(e: egopat3d_data::DataError) -> Self {
+        Self::Runtime(e.into())
+    }
+}
+
+impl From<egopat3d_model::error::ModelError> for TrainError {
+    fn from(e: egopat3d_model::error::ModelError) -> Self {
+        Self::Runtime(e.into())
     }
 }

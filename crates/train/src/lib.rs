@@ -1,23 +1,15 @@
-//! Experiment configs and presets, training, checkpoints and testing of EgoPAT3Dv2.
+//! Training and testing of EgoPAT3Dv2: the input pipeline, the training loop with a checkpoint per
+//! epoch (resumed bit-identically) and the tester that writes the authors' result folders.
 
-pub mod config;
 pub mod error;
-pub mod inference;
 pub mod input;
-pub mod model_config;
-
-pub use error::{Result, TrainError};
-pub mod checkpoint;
-pub mod metrics;
 pub mod synthetic;
+pub mod tester;
 pub mod trainer;
 
-pub use trainer::{TrainOptions, TrainRun, train};
-pub mod tester;
-
+pub use error::{Result, TrainError};
 pub use tester::{TestOptions, TestRun, test};
+pub use trainer::{TrainOptions, TrainRun, train};
 
-pub mod demo;
 #[cfg(test)]
 mod resume_tests;
-pub mod table;

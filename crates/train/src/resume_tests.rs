@@ -8,8 +8,9 @@ use burn::prelude::*;
 use burn::store::ModuleSnapshot;
 use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
 
-use crate::config::{ConfigSources, ExperimentConfig, resolve};
-use crate::{checkpoint, synthetic, trainer};
+use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
+use crate::{synthetic, trainer};
+use egopat3d_runtime::checkpoint;
 
 /// The tiny set, generated once per test process, with its landmark cache filled.
 fn tiny() -> &'static (tempfile::TempDir, SynthOutput) {
@@ -63,7 +64,7 @@ fn run(config: &ExperimentConfig, out: &Path, resume: bool) -> trainer::TrainRun
 /// Every tensor of a checkpoint's model, by path.
 fn weights(run: &Path, config: &ExperimentConfig) -> Vec<(String, Vec<u8>)> {
     let dir = checkpoint::latest(run).unwrap().unwrap();
-    let model = checkpoint::load_model(&dir, trainer::init_model(config, &Device::flex()).unwrap())
+    let model = checkpoint::load_model(&dir, egopat3d_runtime::model_config::init_model(config, &Device::flex()).unwrap())
         .unwrap();
     tensors(&model)
 }
@@ -126,7 +127,7 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
         assert!(x == y, "{name} differs");
     }
     // Training moved the weights away from the initialization.
-    let fresh = trainer::init_model(&config(2), &Device::flex()).unwrap();
+    let fresh = egopat3d_runtime::model_config::init_model(&config(2), &Device::flex()).unwrap();
     let init = tensors(&fresh);
     let name = "x.fc2.weight";
     let find = |v: &[(String, Vec<u8>)]| v.iter().find(|t| t.0 == name).map(|t| t.1.clone());
@@ -142,11 +143,11 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
         checkpoint::MODEL_FILE,
         checkpoint::OPTIMIZER_FILE,
         checkpoint::STATE_FILE,
-        crate::config::SAVED_CONFIG,
+        egopat3d_runtime::config::SAVED_CONFIG,
     ] {
         assert!(newest.join(f).is_file(), "{f}");
     }
-    let log = std::fs::read_to_string(split.join(crate::metrics::METRICS_FILE)).unwrap();
+    let log = std::fs::read_to_string(split.join(egopat3d_runtime::metrics::METRICS_FILE)).unwrap();
     assert_eq!(log.lines().count(), 2);
 
     // Testing the checkpoint writes a result folder the evaluator scores, with the config beside it.
@@ -169,5 +170,5 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
     let scored = egopat3d_eval::evaluate_dir(&results).unwrap();
     assert_eq!(scored.clips, tested.clips);
     assert!(scored.overall.is_finite() && scored.overall > 0.0);
-    assert!(results.join(crate::config::SAVED_CONFIG).is_file());
+    assert!(results.join(egopat3d_runtime::config::SAVED_CONFIG).is_file());
 }

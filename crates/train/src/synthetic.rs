@@ -3,14 +3,14 @@
 
 use egopat3d_data::{Cache, RecordingLandmarks, SynthOutput, synth};
 
-use crate::config::SYNTHETIC_LANDMARKS;
-use crate::error::{Result, TrainError};
+use egopat3d_runtime::config::SYNTHETIC_LANDMARKS;
+use crate::error::Result;
 
 /// Writes every recording's sidecar landmarks of `output` into `cache`.
 pub fn fill_landmark_cache(output: &SynthOutput, cache: &Cache) -> Result<usize> {
     for r in &output.recordings {
         let frames = synth::read_landmarks_sidecar(&output.landmarks, &r.scene, &r.recording)
-            .map_err(|e| TrainError::Synth(e.to_string()))?;
+            ?;
         cache.put_landmarks(
             &output.source,
             &r.scene,

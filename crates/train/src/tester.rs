@@ -9,12 +9,11 @@ use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::checkpoint;
-use crate::config::ExperimentConfig;
+use egopat3d_runtime::config::ExperimentConfig;
+use egopat3d_runtime::{InferenceNet, RuntimeError, checkpoint, model_config};
+
 use crate::error::{Result, TrainError, io};
-use crate::inference::InferenceNet;
 use crate::input::{ClipLoader, collate};
-use crate::model_config;
 
 /// What to test and where to write.
 #[derive(Debug, Clone)]
@@ -92,8 +91,7 @@ pub fn test(
             clip.end,
             &points,
             &sample.target,
-        )
-        .map_err(|e| TrainError::Eval(e.to_string()))?;
+        )?;
         frames += sample.len;
         bar.inc(1);
     }
@@ -110,16 +108,18 @@ pub fn test(
 /// Creates `out`; refuses one that already holds clip results unless `overwrite`.
 fn prepare_out(out: &Path, overwrite: bool) -> Result<()> {
     if out.is_dir() && !overwrite && egopat3d_eval::list_clips(out).is_ok_and(|c| !c.is_empty()) {
-        return Err(TrainError::Io {
+        return Err(RuntimeError::Io {
             path: out.to_path_buf(),
             action: "writing test results",
             source: std::io::Error::new(
                 std::io::ErrorKind::AlreadyExists,
                 "the folder already holds clip results (remove it or choose another --out)",
             ),
-        });
+        }
+        .into());
     }
-    std::fs::create_dir_all(out).map_err(io(out, "creating the result folder"))
+    std::fs::create_dir_all(out).map_err(io(out, "creating the result folder"))?;
+    Ok(())
 }
 
 /// The test progress bar.

@@ -5,8 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::decay::WeightDecayConfig;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use egopat3d_data::{Cache, Clip, Dataset};
 use egopat3d_model::head::Decoder;
@@ -14,15 +13,16 @@ use egopat3d_model::loss::LossConfig;
 use egopat3d_model::model::Egopat3dNet;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::checkpoint::{self, TrainState};
-use crate::config::ExperimentConfig;
+use egopat3d_runtime::checkpoint::{self, TrainState};
+use egopat3d_runtime::config::ExperimentConfig;
+use egopat3d_runtime::metrics::{EpochMetrics, write_log};
+use egopat3d_runtime::model_config::{self, init_model};
+use egopat3d_runtime::optimizer::optimizer;
+
+use egopat3d_runtime::RuntimeError;
+
 use crate::error::{Result, TrainError, io};
 use crate::input::{ClipLoader, batches, collate, epoch_order, mix_seed};
-use crate::metrics::{EpochMetrics, write_log};
-use crate::model_config;
-
-/// Adam's epsilon, torch.optim.Adam's default (Burn's default is 1e-5).
-pub const ADAM_EPSILON: f32 = 1e-8;
 
 /// Where and how to train.
 #[derive(Debug, Clone)]
@@ -42,24 +42,6 @@ pub struct TrainRun {
     pub checkpoint: PathBuf,
     /// Metrics of every epoch (including those of a resumed-from run).
     pub metrics: Vec<EpochMetrics>,
-}
-
-/// The network of `config` on `device`, its parameters initialized from the config's seed.
-pub fn init_model(config: &ExperimentConfig, device: &Device) -> Result<Egopat3dNet> {
-    device.seed(mix_seed(&[config.train.seed, 0x494E_4954]));
-    let head = model_config::head_config(config);
-    Ok(model_config::model_config(config)?.init(&head, device)?)
-}
-
-/// Adam as torch.optim.Adam(lr, betas, weight_decay): L2 decay added to the gradient.
-pub fn optimizer(config: &ExperimentConfig) -> ModuleOptimizer {
-    let t = &config.train;
-    AdamConfig::new()
-        .with_beta_1(t.betas[0] as f32)
-        .with_beta_2(t.betas[1] as f32)
-        .with_epsilon(ADAM_EPSILON)
-        .with_weight_decay(Some(WeightDecayConfig::new(t.weight_decay as f32)))
-        .init()
 }
 
 /// The train split's clips that fit the clip window, and the validation split's clips.
@@ -133,12 +115,13 @@ pub fn train(
             state.epochs_done
         );
     } else if checkpoint::latest(run)?.is_some() {
-        return Err(TrainError::Checkpoint {
+        return Err(RuntimeError::Checkpoint {
             path: run.clone(),
             message:
                 "already holds checkpoints; pass --resume to continue, or choose another --out"
                     .into(),
-        });
+        }
+        .into());
     }
     config.save_beside(run)?;
 
@@ -269,10 +252,11 @@ fn check_resumable(dir: &Path, config: &ExperimentConfig) -> Result<()> {
     saved.train.epochs = config.train.epochs;
     saved.data = config.data.clone();
     if saved != *config {
-        return Err(TrainError::Checkpoint {
+        return Err(RuntimeError::Checkpoint {
             path: dir.to_path_buf(),
             message: "was trained with another config (only train.epochs and [data] may change on --resume)".into(),
-        });
+        }
+        .into());
     }
     Ok(())
 }

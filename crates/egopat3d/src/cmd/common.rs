@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use burn::prelude::Device;
 use egopat3d_data::DatasetSource;
 
 /// A dataset on the command line: `--data FILE` (v1) or `--rgb FILE --annotations FILE` (v2).
@@ -35,5 +36,23 @@ impl DatasetArgs {
                 "no dataset given: pass --data FILE (v1) or --rgb FILE --annotations FILE (v2)"
             )
         })
+    }
+}
+
+/// `--device` of the commands that run the network.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct DeviceArgs {
+    /// Device to compute on: flex, wgpu[:N|:cpu], vulkan[:N|:cpu] or cuda[:N], as built in
+    /// (default: $BURN_DEVICE, else a built-in GPU backend, else flex).
+    #[arg(long, value_name = "DEVICE")]
+    pub device: Option<String>,
+}
+
+impl DeviceArgs {
+    /// The device named (logged).
+    pub fn choose(&self) -> anyhow::Result<Device> {
+        let device = egopat3d_runtime::device::choose(self.device.as_deref())?;
+        tracing::info!("device: {device:?}");
+        Ok(device)
     }
 }

@@ -1,14 +1,18 @@
-//! `egopat3d demo`: the README's main job. With no dataset: synth `tiny` -> frame and landmark
-//! caches -> Random baseline -> the paper's 10-stage table and its plot; with a dataset
-//! (`--data` or `--rgb --annotations`) the Random baseline on its test splits, scored. With
-//! `--train`, synth `small` and the default preset trained at CPU scale beside Random.
+//! `egopat3d demo`: the README's main job. With no dataset: synth `small` -> landmark cache from
+//! its ground truth -> the default preset trained at demo scale (about 3 minutes on 2 cores, the
+//! run kept for the next time) -> tested and scored beside Random in the paper's 10-stage table
+//! and plot -> one test clip streamed through the online predictor, drawn as a picture strip.
+//! `--baseline`: synth `tiny` -> caches -> the Random baseline alone on its three test splits;
+//! with a dataset (`--data` or `--rgb --annotations`) the Random baseline on its test splits.
+//! `--train`: the default preset at full CPU scale (longer) beside Random.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use egopat3d_data::{Cache, DEFAULT_FRAME_SIZE, Dataset, Layout, SynthConfig, SynthPreset};
 
-use super::common::DatasetArgs;
+use super::common::{DatasetArgs, DeviceArgs};
+use crate::workflow::demo::DemoScale;
 use egopat3d_eval::{
     EvalResult, evaluate_dir, json_lines, markdown_table, run_random_baseline, write_reports,
 };
@@ -19,9 +23,13 @@ const DEMO_SPLITS: [&str; 3] = ["annotest", "annotest_unseen", "annotest_unseen_
 /// Flags of `egopat3d demo`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Train the default preset at CPU scale on synth `small`, test it and score it beside Random.
-    #[arg(long)]
+    /// Train the default preset at full CPU scale (`--scale cpu`, 15 epochs) on synth `small`,
+    /// test it and score it beside Random.
+    #[arg(long, conflicts_with = "baseline")]
     pub train: bool,
+    /// The Random baseline alone (synth `tiny`, or the given dataset), no training.
+    #[arg(long)]
+    pub baseline: bool,
     /// Seed of the synthetic set, the training run and the Random baseline.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -31,10 +39,13 @@ pub struct Args {
     /// Layout the synthetic set is written in.
     #[arg(long, value_enum, default_value = "v2")]
     pub layout: LayoutArg,
-    /// Folder for the synthetic set, the caches, the result folders and the reports
-    /// (default runs/demo/seed-N, or runs/demo-train/seed-N with --train).
+    /// Folder for the synthetic set, the caches, the runs, the result folders and the reports
+    /// (default runs/demo/seed-N, runs/demo-baseline/seed-N with --baseline, or
+    /// runs/demo-train/seed-N with --train).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// A released dataset to run on instead of the built-in synthetic one.
     #[command(flatten)]
     pub dataset: DatasetArgs,
@@ -51,21 +62,28 @@ pub enum LayoutArg {
 
 /// Runs `egopat3d demo`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    let trains = !args.baseline && args.dataset.source().is_none();
+    if trains {
+        let (folder, scale) = if args.train {
+            ("runs/demo-train", DemoScale::Cpu)
+        } else {
+            ("runs/demo", DemoScale::Demo)
+        };
+        let root = args
+            .out
+            .unwrap_or_else(|| PathBuf::from(folder).join(format!("seed-{}", args.seed)));
+        let device = args.device.choose()?;
+        return super::train::demo_train((args.seed, args.json), root, scale, &device);
+    }
     if args.train {
-        if args.dataset.source().is_some() {
-            anyhow::bail!(
-                "demo --train runs on its own synthetic set; train on a dataset with `egopat3d train`"
-            );
-        }
-        let root = args.out.unwrap_or_else(|| {
-            PathBuf::from("runs/demo-train").join(format!("seed-{}", args.seed))
-        });
-        return super::train::demo_train(args.seed, args.json, root);
+        anyhow::bail!(
+            "demo --train runs on its own synthetic set; train on a dataset with `egopat3d train`"
+        );
     }
     let root = args
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from("runs/demo").join(format!("seed-{}", args.seed)));
+        .unwrap_or_else(|| PathBuf::from("runs/demo-baseline").join(format!("seed-{}", args.seed)));
     let (results, what) = match args.dataset.source() {
         Some(source) => (
             dataset_demo(&Dataset::open(&source)?, args.seed, &root)?,

@@ -1,10 +1,14 @@
-//! `egopat3d model summary`: parameter counts of a backbone or of the whole network.
+//! `egopat3d model summary`: parameter counts of a backbone, or of the network a preset or
+//! config builds.
 
 use anyhow::Context;
 use burn::prelude::Device;
 use egopat3d_model::backbone::{BackboneConfig, BackboneName};
-use egopat3d_model::head::{HeadConfig, Heads};
-use egopat3d_model::model::ModelConfig;
+use egopat3d_runtime::config::presets;
+use egopat3d_runtime::model_config;
+
+use super::common::DatasetArgs;
+use super::train::ConfigArgs;
 
 /// Flags of `egopat3d model`.
 #[derive(clap::Args, Debug)]
@@ -22,27 +26,16 @@ enum Command {
 /// Flags of `egopat3d model summary`.
 #[derive(clap::Args, Debug)]
 struct Summary {
-    /// Backbone name (convnext_tiny, resnet50, ...; convnext_mini is the CPU-scale one).
-    #[arg(long, default_value = "convnext_tiny")]
-    backbone: String,
-    /// Keep torchvision's 1000-class classifier (the counts torchvision publishes).
-    #[arg(long, conflicts_with = "network")]
+    /// Count a backbone alone (convnext_tiny, resnet50, ...; convnext_mini and resnet_mini are
+    /// the CPU-scale ones) instead of the network a config builds.
+    #[arg(long, conflicts_with_all = ["preset", "config", "sets", "scale"])]
+    backbone: Option<String>,
+    /// With --backbone: keep torchvision's 1000-class classifier (the counts torchvision publishes).
+    #[arg(long, requires = "backbone")]
     classifier: bool,
-    /// Count the whole EgoPAT3Dv2 network instead of the backbone alone.
-    #[arg(long)]
-    network: bool,
-    /// Without the hand-landmark input (the ablations' u_t = v_t).
-    #[arg(long, requires = "network")]
-    no_hand: bool,
-    /// Which heads: twr (x, y, z) or all (+ hand-x, hand-y, time).
-    #[arg(long, default_value = "all", requires = "network")]
-    heads: String,
-    /// Feature width D.
-    #[arg(long, default_value_t = 1024, requires = "network")]
-    width: usize,
-    /// Bins per head G.
-    #[arg(long, default_value_t = 5120, requires = "network")]
-    bins: usize,
+    /// The network of this config (default: the default preset).
+    #[command(flatten)]
+    config: ConfigArgs,
 }
 
 /// Runs `egopat3d model`.
@@ -53,10 +46,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn summary(s: Summary) -> anyhow::Result<()> {
-    let backbone: BackboneName = s.backbone.parse()?;
     // Parameters are created lazily: counting allocates nothing.
-    let device = Device::default();
-    if !s.network {
+    let device = Device::flex();
+    if let Some(backbone) = &s.backbone {
+        let backbone: BackboneName = backbone.parse()?;
         let net = BackboneConfig::new(backbone, 1024, s.classifier).init(&device);
         let what = if s.classifier {
             "1000-class classifier"
@@ -69,30 +62,33 @@ fn summary(s: Summary) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    let heads = match s.heads.as_str() {
-        "twr" => Heads::Twr,
-        "all" => Heads::All,
-        other => anyhow::bail!("--heads must be `twr` or `all`, got `{other}`"),
-    };
-    let config = ModelConfig::new()
-        .with_backbone(backbone)
-        .with_width(s.width)
-        .with_hand_input(!s.no_hand)
-        .with_heads(heads);
-    let head = HeadConfig::new().with_bins(s.bins);
-    let net = config
+    let config = s.config.resolve(&DatasetArgs::default())?;
+    if s.config.print_if_asked(&config) {
+        return Ok(());
+    }
+    let model = model_config::model_config(&config)?;
+    let head = model_config::head_config(&config);
+    let heads = model.heads;
+    let net = model
         .init(&head, &device)
         .context("building the network")?;
-    let hand = if s.no_hand {
-        "no hand input"
-    } else {
+    let name = match (&s.config.preset, &s.config.config) {
+        (_, Some(file)) => file.display().to_string(),
+        (Some(preset), None) => preset.clone(),
+        (None, None) => presets::DEFAULT.to_string(),
+    };
+    let hand = if config.model.hand_input {
         "hand input"
+    } else {
+        "no hand input"
     };
     println!(
-        "EgoPAT3Dv2 network, {backbone}, {hand}, heads {}, D = {}, G = {}: {} parameters",
-        s.heads,
-        s.width,
-        s.bins,
+        "{name}: {}, {hand}, {:?} temporal model, heads {}, D = {}, G = {}: {} parameters",
+        config.model.backbone,
+        config.model.temporal,
+        heads.name(),
+        config.model.width,
+        config.head.bins,
         group(net.parameter_count())
     );
     Ok(())

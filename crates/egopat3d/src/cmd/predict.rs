@@ -5,19 +5,18 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use burn::tensor::Device;
 use egopat3d_online::LandmarkInput;
 use egopat3d_online::draw::{draw_prediction, save_png};
 use egopat3d_online::{
     Frame, FrameSource, HandsSetup, Prediction, Predictor, PredictorOptions, StreamId,
 };
-use egopat3d_train::checkpoint;
-use egopat3d_train::config::HandSource;
-use egopat3d_train::model_config::post_config;
+use egopat3d_runtime::checkpoint;
+use egopat3d_runtime::config::HandSource;
+use egopat3d_runtime::model_config::post_config;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-use super::common::DatasetArgs;
+use super::common::{DatasetArgs, DeviceArgs};
 use super::train::{ConfigArgs, open_data};
 
 /// Flags of `egopat3d predict`.
@@ -29,6 +28,8 @@ pub struct Args {
     /// Dataset of `--split/--clip`.
     #[command(flatten)]
     pub dataset: DatasetArgs,
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// Checkpoint folder, its model.bpk, a run folder (its newest checkpoint), or the authors' .pth / .safetensors.
     #[arg(long)]
     pub checkpoint: PathBuf,
@@ -102,7 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         hands: HandsSetup::find(args.models.as_deref().or(config.hand.models_dir.as_deref())),
         ..Default::default()
     };
-    let device = Device::default();
+    let device = args.device.choose()?;
     let mut predictor = Predictor::from_checkpoint(&config, &args.checkpoint, options, &device)?;
     let intrinsics = post_config(&config).intrinsics;
     let bar = ProgressBar::new(source.len() as u64);

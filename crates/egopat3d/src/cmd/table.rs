@@ -2,11 +2,10 @@
 
 use std::path::PathBuf;
 
-use burn::tensor::Device;
-use egopat3d_train::config::{ConfigSources, resolve};
-use egopat3d_train::table::{TableEntry, TableOptions, run_table};
+use egopat3d_runtime::config::{ConfigSources, resolve};
+use crate::workflow::table::{TableEntry, TableOptions, run_table};
 
-use super::common::DatasetArgs;
+use super::common::{DatasetArgs, DeviceArgs};
 use super::train::open_data;
 
 /// Flags of `egopat3d table`.
@@ -32,6 +31,8 @@ pub struct Args {
     pub split: String,
     #[command(flatten)]
     pub dataset: DatasetArgs,
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// Root of the runs: {out}/{name}/seed-{seed}/ (finished runs there are reused).
     #[arg(long, default_value = "runs/table")]
     pub out: PathBuf,
@@ -78,7 +79,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         split: args.split,
         progress: !args.json,
     };
-    let rows = run_table(&entries, &options, &dataset, &cache, &Device::default())?;
+    let rows = run_table(&entries, &options, &dataset, &cache, &args.device.choose()?)?;
     if args.json {
         print!("{}", egopat3d_eval::json_lines(&rows));
     } else {

@@ -2,10 +2,9 @@
 
 use std::path::PathBuf;
 
-use burn::tensor::Device;
 use egopat3d_train::{TestOptions, test};
 
-use super::common::DatasetArgs;
+use super::common::{DatasetArgs, DeviceArgs};
 use super::train::{ConfigArgs, open_data};
 
 /// Flags of `egopat3d test`.
@@ -15,6 +14,8 @@ pub struct Args {
     pub config: ConfigArgs,
     #[command(flatten)]
     pub dataset: DatasetArgs,
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// Checkpoint folder, its model.bpk, or a run folder (its newest checkpoint).
     #[arg(long, required_unless_present = "print_config")]
     pub checkpoint: Option<PathBuf>,
@@ -50,7 +51,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         overwrite: args.overwrite,
         progress: true,
     };
-    let run = test(&config, &dataset, &cache, &options, &Device::default())?;
+    let run = test(&config, &dataset, &cache, &options, &args.device.choose()?)?;
     println!(
         "{} clips, {} frames, {:.1} frames/s; results in {}",
         run.clips,

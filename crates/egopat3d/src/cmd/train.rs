@@ -5,11 +5,12 @@ use std::path::PathBuf;
 use anyhow::Context;
 use burn::tensor::Device;
 use egopat3d_data::{Cache, Dataset};
-use egopat3d_train::config::{ConfigSources, ExperimentConfig, resolve};
-use egopat3d_train::demo::{DemoOptions, run_demo};
+use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
+use crate::workflow::demo::{DEMO_SPLIT, DemoOptions, DemoScale, run_demo};
+use crate::workflow::strip::stream_clip_strip;
 use egopat3d_train::{TrainOptions, train};
 
-use super::common::DatasetArgs;
+use super::common::{DatasetArgs, DeviceArgs};
 
 /// How an experiment config is picked: preset, file, overlays, overrides.
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -83,6 +84,8 @@ pub struct Args {
     pub config: ConfigArgs,
     #[command(flatten)]
     pub dataset: DatasetArgs,
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// Run folder: resolved config, metrics.jsonl, checkpoints/.
     #[arg(long, required_unless_present = "print_config")]
     pub out: Option<PathBuf>,
@@ -104,7 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         resume: args.resume,
         progress: true,
     };
-    let run = train(&config, &dataset, &cache, &options, &Device::default())?;
+    let run = train(&config, &dataset, &cache, &options, &args.device.choose()?)?;
     if let Some(last) = run.metrics.last() {
         println!(
             "trained {} epochs: train loss {:.4}, val loss {:.4}; checkpoint {}",
@@ -117,27 +120,77 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `egopat3d demo --train`: synth `small` from `seed`, train the default preset at CPU scale,
-/// test, and score it beside the Random baseline; a table, or JSON lines with `json`.
-pub fn demo_train(seed: u64, json: bool, root: PathBuf) -> anyhow::Result<()> {
+/// `egopat3d demo` / `demo --train`: synth `small` from `seed`, the default preset trained at
+/// `scale`, tested and scored beside the Random baseline (a table and its plot, or JSON lines with
+/// `json`), then the longest test clip streamed through the online predictor as a picture strip.
+pub fn demo_train(
+    (seed, json): (u64, bool),
+    root: PathBuf,
+    scale: DemoScale,
+    device: &Device,
+) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let options = DemoOptions {
         seed,
         root,
-        presets: vec![egopat3d_train::config::presets::DEFAULT.to_string()],
+        presets: vec![egopat3d_runtime::config::presets::DEFAULT.to_string()],
         sets: Vec::new(),
+        scale,
         progress: !json,
     };
-    let rows = run_demo(&options, &Device::default())?;
+    let outcome = run_demo(&options, device)?;
+    let rows = &outcome.rows;
+    let files = egopat3d_eval::write_reports(rows, &options.root)
+        .context("writing the demo's reports")?;
+    let run = outcome.runs.first().context("the demo trained no preset")?;
+    let clips = outcome.dataset.clips(DEMO_SPLIT)?.clips;
+    let longest = (0..clips.len())
+        .max_by_key(|&i| clips[i].len())
+        .context("the synthetic set has no test clip")?;
+    let strip_file = options.root.join("stream.png");
+    let streamed = stream_clip_strip(
+        &run.config,
+        &run.run,
+        outcome.dataset.clone(),
+        &outcome.cache,
+        (DEMO_SPLIT, longest),
+        &strip_file,
+    )?;
     if json {
-        print!("{}", egopat3d_eval::json_lines(&rows));
-    } else {
-        print!("{}", egopat3d_eval::markdown_table(&rows));
+        print!("{}", egopat3d_eval::json_lines(rows));
+        return Ok(());
+    }
+    println!(
+        "{} trained on synthetic `small` (seed {seed}), tested on {DEMO_SPLIT}; prediction error in cm:\n",
+        run.preset
+    );
+    print!("{}", egopat3d_eval::markdown_table(rows));
+    if let (Some(model), Some(random)) = (rows.first(), rows.last()) {
         println!(
-            "(demo --train took {:.0} s; runs in {})",
-            started.elapsed().as_secs_f64(),
-            options.root.display()
+            "\n{}: Overall {:.2} cm, {:.2}x Random's {:.2} cm ({:.1}x lower).",
+            model.name,
+            model.overall,
+            model.overall / random.overall,
+            random.overall,
+            random.overall / model.overall
         );
     }
+    println!(
+        "streamed {} ({} frames) through the online predictor: {:.1} ms/frame, error {:.1} cm at \
+         the first frame, {:.1} cm at the last",
+        streamed.name,
+        streamed.frames,
+        streamed.ms_per_frame,
+        100.0 * streamed.first_last_error[0],
+        100.0 * streamed.first_last_error[1]
+    );
+    println!(
+        "\ntable:  {}\nplot:   {}\nstream: {} (green: predicted target, blue: true target)\nrun:    {}\n(demo took {:.0} s)",
+        files.json.display(),
+        files.png.display(),
+        strip_file.display(),
+        run.run.display(),
+        started.elapsed().as_secs_f64(),
+    );
     Ok(())
 }

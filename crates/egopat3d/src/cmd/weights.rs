@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args as ClapArgs, Subcommand};
 use egopat3d_model::weights::{export_safetensors, inspect_file};
-use egopat3d_train::{checkpoint, model_config, trainer};
+use egopat3d_runtime::{checkpoint, model_config};
 
 /// Arguments of `egopat3d weights`.
 #[derive(Debug, ClapArgs)]
@@ -63,7 +63,7 @@ fn export(checkpoint: PathBuf, out: PathBuf) -> Result<()> {
     let device = burn::tensor::Device::default();
     let dir = checkpoint::locate(&checkpoint)?;
     let config = checkpoint::saved_config(&dir)?;
-    let net = checkpoint::load_model(&dir, trainer::init_model(&config, &device)?)?;
+    let net = checkpoint::load_model(&dir, model_config::init_model(&config, &device)?)?;
     let backbone = model_config::model_config(&config)?.backbone;
     let summary = export_safetensors(&net, backbone, &out)
         .with_context(|| format!("exporting {}", dir.display()))?;

@@ -8,16 +8,8 @@ use egopat3d_kernels::convnext::LinearWeights;
 use egopat3d_kernels::{Epilogue, Linear, Precision};
 
 use super::extract;
+use super::state::HostState;
 use crate::error::ModelError;
-
-/// (cell, hidden) of one layer, [B, D] each, on the host.
-#[derive(Debug, Clone)]
-pub(crate) struct HostState {
-    /// Cell state c.
-    pub(crate) cell: Vec<f32>,
-    /// Hidden state h.
-    pub(crate) hidden: Vec<f32>,
-}
 
 /// One LSTM layer: gates = x W_x + (b_x + b_h) + h W_h.
 #[derive(Debug, Clone)]

@@ -1,5 +1,5 @@
 //! The trained network at inference through the CPU kernels of `egopat3d-kernels`: the same
-//! streaming step as [`Egopat3dNet::step`] with `Heads::Twr` (BatchNorm with its running
+//! streaming step as [`Egopat3dNet::step`] with `Heads::Target` (BatchNorm with its running
 //! statistics, as on a non-autodiff device), its weights packed once in f32 or bf16.
 //!
 //! ConvNeXt backbones run on the kernels' channels-last executor, ResNets stay on Burn; the hand
@@ -11,21 +11,23 @@ mod backbone;
 mod extract;
 mod lstm;
 mod mlp;
+mod state;
 
 pub use backbone::convnext_weights;
+pub use state::FastState;
 pub use egopat3d_kernels::Precision;
 
-use burn::nn::LstmState;
 use burn::prelude::*;
 
 use crate::error::{ModelError, check_shape};
 use crate::mlp::Mlp;
-use crate::model::{Egopat3dNet, StreamState, check_step_inputs};
+use crate::model::{Egopat3dNet, check_step_inputs};
 use crate::output::StepOutput;
 use crate::positional;
-use crate::temporal::{TemporalNet, TemporalState};
+use crate::temporal::TemporalNet;
 use backbone::FastBackbone;
-use lstm::{FastLstm, HostState};
+use lstm::FastLstm;
+use state::HostState;
 use mlp::FastMlp;
 
 /// phi and the fusion MLP: u_t = fine(v_t ++ hand(LM_t)).
@@ -149,16 +151,17 @@ impl FastNet {
         self.positional_encoding
     }
 
-    /// One streamed frame, exactly as [`Egopat3dNet::step`] with `Heads::Twr` (the auxiliary
+    /// One streamed frame, exactly as [`Egopat3dNet::step`] with `Heads::Target` (the auxiliary
     /// outputs are `None`): image [B, 3, H, W] and landmarks [B, 42] -> state and x/y/z [B, G].
+    /// The state stays on the host ([`FastState`]).
     pub fn step(
         &self,
-        state: Option<StreamState>,
+        state: Option<FastState>,
         image: Tensor<4>,
         landmarks: Tensor<2>,
-    ) -> Result<(StreamState, StepOutput), ModelError> {
+    ) -> Result<(FastState, StepOutput), ModelError> {
         let visual = self.visual(image)?;
-        self.step_visual(state, visual, landmarks)
+        self.step_from_visual_feature(state, visual, landmarks)
     }
 
     /// v_t [B, D] of images [B, 3, H, W], on the images' device (a ConvNeXt backbone needs
@@ -171,12 +174,12 @@ impl FastNet {
     }
 
     /// The rest of [`FastNet::step`] from v_t [B, D] and the landmarks [B, 42].
-    pub fn step_visual(
+    pub fn step_from_visual_feature(
         &self,
-        state: Option<StreamState>,
+        state: Option<FastState>,
         visual: Tensor<2>,
         landmarks: Tensor<2>,
-    ) -> Result<(StreamState, StepOutput), ModelError> {
+    ) -> Result<(FastState, StepOutput), ModelError> {
         let [batch, _] = visual.dims();
         let d = self.width;
         check_step_inputs(&visual, &landmarks, d)?;
@@ -188,9 +191,9 @@ impl FastNet {
             frame,
             batch,
         );
-        let previous = match state.map(|s| s.temporal) {
-            Some(TemporalState::Lstm(states)) => self.host_states(&states, batch)?,
-            _ => self.initial_state(&fused, batch),
+        let previous = match state {
+            Some(state) => self.check_state(state, batch)?,
+            None => self.initial_state(&fused, batch),
         };
         let mut x = fused;
         let mut next = Vec::with_capacity(self.lstm.len());
@@ -203,16 +206,10 @@ impl FastNet {
             .heads
             .each_ref()
             .map(|head| host_tensor(head.forward(&x, batch), [batch, head.outputs()], &device));
-        let states = next
-            .into_iter()
-            .map(|s| {
-                let tensor = |v| host_tensor(v, [batch, d], &device);
-                LstmState::new(tensor(s.cell), tensor(s.hidden))
-            })
-            .collect();
-        let state = StreamState {
+        let state = FastState {
             frame: frame + 1,
-            temporal: TemporalState::Lstm(states),
+            batch,
+            layers: next,
         };
         let output = StepOutput {
             x: sx,
@@ -263,36 +260,27 @@ impl FastNet {
             .collect()
     }
 
-    /// A streamed LSTM state on the host, checking one (cell, hidden) pair [B, D] per layer.
-    fn host_states(
-        &self,
-        states: &[LstmState<2>],
-        batch: usize,
-    ) -> Result<Vec<HostState>, ModelError> {
+    /// A streamed state's layers, checked: one (cell, hidden) pair [B, D] per LSTM layer.
+    fn check_state(&self, state: FastState, batch: usize) -> Result<Vec<HostState>, ModelError> {
         let layers = self.lstm.len();
-        if states.len() != layers {
+        if state.layers.len() != layers {
             return Err(ModelError::Shape {
                 what: "LSTM state",
                 expected: format!("{layers} layers"),
-                got: vec![states.len()],
+                got: vec![state.layers.len()],
             });
         }
-        let expected = [Some(batch), Some(self.width)];
-        states
-            .iter()
-            .map(|s| {
-                for (what, t) in [
-                    ("LSTM cell state", &s.cell),
-                    ("LSTM hidden state", &s.hidden),
-                ] {
-                    check_shape(what, &t.dims(), &expected, "[B, D] (B as the image)")?;
-                }
-                Ok(HostState {
-                    cell: extract::input_values("LSTM cell state", &s.cell)?,
-                    hidden: extract::input_values("LSTM hidden state", &s.hidden)?,
-                })
-            })
-            .collect()
+        let rows = batch * self.width;
+        for l in &state.layers {
+            if state.batch != batch || l.cell.len() != rows || l.hidden.len() != rows {
+                return Err(ModelError::Shape {
+                    what: "LSTM state",
+                    expected: format!("[{batch}, {}] per layer (B as the image)", self.width),
+                    got: vec![state.batch, l.cell.len() / state.batch.max(1)],
+                });
+            }
+        }
+        Ok(state.layers)
     }
 }
 

@@ -12,7 +12,7 @@ use crate::hand::LANDMARK_FEATURES;
 use crate::head::{HeadConfig, Heads};
 use crate::mlp::Mlp;
 use crate::model::ModelConfig;
-use crate::temporal::{Temporal, TransformerConfig};
+use crate::temporal::{Temporal, TemporalState, TransformerConfig};
 
 const D: usize = 64;
 const G: usize = 512;
@@ -58,7 +58,7 @@ fn config(backbone: BackboneName, hand_input: bool, positional_encoding: bool) -
         .with_width(D)
         .with_hand_input(hand_input)
         .with_positional_encoding(positional_encoding)
-        .with_heads(Heads::Twr)
+        .with_heads(Heads::Target)
 }
 
 fn model(config: &ModelConfig, device: &Device) -> Egopat3dNet {
@@ -111,7 +111,7 @@ fn stream_difference(net: &Egopat3dNet, fast: &FastNet, batch: usize, device: &D
                 burn_state.take(),
                 image.clone(),
                 landmarks.clone(),
-                Heads::Twr,
+                Heads::Target,
             )
             .unwrap();
         let (f_next, f_out) = fast.step(fast_state.take(), image, landmarks).unwrap();
@@ -125,15 +125,14 @@ fn stream_difference(net: &Egopat3dNet, fast: &FastNet, batch: usize, device: &D
         ] {
             worst = worst.max(relative(f, b));
         }
-        let (TemporalState::Lstm(fs), TemporalState::Lstm(bs)) =
-            (&f_next.temporal, &b_next.temporal)
-        else {
+        let TemporalState::Lstm(bs) = &b_next.temporal else {
             panic!("LSTM models carry LSTM states");
         };
-        assert_eq!(fs.len(), bs.len());
-        for (f, b) in fs.iter().zip(bs) {
-            worst = worst.max(relative(&f.cell, &b.cell));
-            worst = worst.max(relative(&f.hidden, &b.hidden));
+        assert_eq!(f_next.layers.len(), bs.len());
+        for (f, b) in f_next.layers.iter().zip(bs) {
+            let host = |v: &Vec<f32>| super::host_tensor(v.clone(), b.cell.dims(), device);
+            worst = worst.max(relative(&host(&f.cell), &b.cell));
+            worst = worst.max(relative(&host(&f.hidden), &b.hidden));
         }
         (burn_state, fast_state) = (Some(b_next), Some(f_next));
     }
@@ -227,7 +226,7 @@ fn wrong_inputs_and_states_are_errors() {
     let fast = FastNet::from_model(&net, Precision::F32).unwrap();
     let image = || Tensor::<4>::zeros([2, 3, SIZE, SIZE], &device);
     let landmarks = |b| Tensor::<2>::zeros([b, LANDMARK_FEATURES], &device);
-    let shape_error = |r: Result<(StreamState, StepOutput), ModelError>| match r {
+    let shape_error = |r: Result<(FastState, StepOutput), ModelError>| match r {
         Err(ModelError::Shape { what, .. }) => what,
         other => panic!("expected a shape error, got {other:?}"),
     };
@@ -247,7 +246,7 @@ fn wrong_inputs_and_states_are_errors() {
     let one = Tensor::<4>::zeros([1, 3, SIZE, SIZE], &device);
     assert_eq!(
         shape_error(fast.step(Some(state), one, landmarks(1))),
-        "LSTM cell state"
+        "LSTM state"
     );
 }
 

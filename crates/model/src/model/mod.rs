@@ -6,6 +6,10 @@
 use burn::nn::LstmState;
 use burn::prelude::*;
 
+mod state;
+
+pub use state::StreamState;
+
 use crate::backbone::{Backbone, BackboneConfig, BackboneName, keys};
 use crate::error::{ModelError, check_shape};
 use crate::hand::LANDMARK_FEATURES;
@@ -36,8 +40,8 @@ pub struct ModelConfig {
     /// reference's Transformer always adds it, its LSTM only when configured).
     #[config(default = false)]
     pub positional_encoding: bool,
-    /// Which heads exist (`model.heads`): "twr" (x, y, z), "twr+hand", "twr+time" or "all".
-    #[config(default = "Heads::All")]
+    /// Which heads exist: "target" (x, y, z), "target+hand", "target+time" or "target+hand+time".
+    #[config(default = "Heads::TargetHandTime")]
     pub heads: Heads,
     /// The Transformer variant's shape (`model.transformer.*`).
     #[config(default = "TransformerConfig::new()")]
@@ -79,15 +83,6 @@ pub struct Egopat3dNet {
     pub positional_encoding: bool,
     /// D.
     pub width: usize,
-}
-
-/// What streaming carries between frames.
-#[derive(Debug, Clone)]
-pub struct StreamState {
-    /// Index (0-based) of the next frame.
-    pub frame: usize,
-    /// The temporal model's memory.
-    pub temporal: TemporalState,
 }
 
 /// Per-frame features before the temporal model.
@@ -171,7 +166,7 @@ impl Egopat3dNet {
     }
 
     /// Whole clip: images [B, T, 3, H, W] and landmark vectors [B, T, 42] -> head scores [B, T, G].
-    /// `heads = Twr` skips the hand and time heads (not needed at inference).
+    /// `heads = Target` skips the hand and time heads (not needed at inference).
     pub fn forward_clip(
         &self,
         images: Tensor<5>,
@@ -246,12 +241,12 @@ impl Egopat3dNet {
             "[B, 3, H, W]",
         )?;
         let visual = self.rgb_backbone.forward(image);
-        self.step_visual(state, visual, landmarks, heads)
+        self.step_from_visual_feature(state, visual, landmarks, heads)
     }
 
     /// [`Egopat3dNet::step`] from the backbone's output v_t [B, D] (so that the backbone can run
     /// while the landmarks are still being detected).
-    pub fn step_visual(
+    pub fn step_from_visual_feature(
         &self,
         state: Option<StreamState>,
         visual: Tensor<2>,

@@ -48,7 +48,7 @@ fn streamed(net: &Egopat3dNet, images: &Tensor<5>, landmarks: &Tensor<3>) -> Vec
         .map(|t| {
             let image = images.clone().narrow(1, t, 1).squeeze_dim(1);
             let lm = landmarks.clone().narrow(1, t, 1).squeeze_dim(1);
-            let (next, out) = net.step(state.take(), image, lm, Heads::All).unwrap();
+            let (next, out) = net.step(state.take(), image, lm, Heads::TargetHandTime).unwrap();
             state = Some(next);
             out
         })
@@ -60,7 +60,7 @@ fn assert_stream_equals_clip(temporal: Temporal) {
     let net = small(temporal).init(&head(), &device).unwrap();
     let (images, landmarks) = inputs(2, 5, &device);
     let clip = net
-        .forward_clip(images.clone(), landmarks.clone(), Heads::All)
+        .forward_clip(images.clone(), landmarks.clone(), Heads::TargetHandTime)
         .unwrap();
     let steps = streamed(&net, &images, &landmarks);
     let frame = |scores: &Tensor<3>, t: usize| scores.clone().narrow(1, t, 1).squeeze_dim::<2>(1);
@@ -99,7 +99,7 @@ fn first_lstm_state_comes_from_the_initial_mlps_of_u1() {
         .unwrap();
     let (images, landmarks) = inputs(2, 1, &device);
     let clip = net
-        .forward_clip(images.clone(), landmarks.clone(), Heads::Twr)
+        .forward_clip(images.clone(), landmarks.clone(), Heads::Target)
         .unwrap();
 
     // u_1 by hand from the parts: fine(v ++ hand(LM)).
@@ -141,14 +141,14 @@ fn inference_can_skip_the_auxiliary_heads_and_ablations_drop_modules() {
     let net = small(Temporal::Lstm).init(&head(), &device).unwrap();
     let (images, landmarks) = inputs(1, 2, &device);
     let out = net
-        .forward_clip(images.clone(), landmarks.clone(), Heads::Twr)
+        .forward_clip(images.clone(), landmarks.clone(), Heads::Target)
         .unwrap();
     assert!(out.hand_x.is_none() && out.hand_y.is_none() && out.time.is_none());
     assert_eq!(out.x.dims(), [1, 2, G]);
 
     let ablated = small(Temporal::Lstm)
         .with_hand_input(false)
-        .with_heads(Heads::Twr)
+        .with_heads(Heads::Target)
         .init(&head(), &device)
         .unwrap();
     assert!(
@@ -157,7 +157,7 @@ fn inference_can_skip_the_auxiliary_heads_and_ablations_drop_modules() {
             && ablated.handx.is_none()
             && ablated.time.is_none()
     );
-    let out = ablated.forward_clip(images, landmarks, Heads::All).unwrap();
+    let out = ablated.forward_clip(images, landmarks, Heads::TargetHandTime).unwrap();
     assert!(out.time.is_none());
 }
 
@@ -168,7 +168,7 @@ fn wrong_shapes_and_configs_are_errors() {
     let (images, _) = inputs(1, 2, &device);
     let landmarks = Tensor::zeros([1, 2, 40], &device);
     assert!(matches!(
-        net.forward_clip(images, landmarks, Heads::All),
+        net.forward_clip(images, landmarks, Heads::TargetHandTime),
         Err(ModelError::Shape {
             what: "landmarks",
             ..
@@ -195,12 +195,12 @@ fn training_mode_uses_per_frame_batch_statistics_and_gradients_reach_every_part(
     let net = small(Temporal::Lstm).init(&head(), &device).unwrap();
     let (images, landmarks) = inputs(3, 2, &device);
     let out = net
-        .forward_clip(images.clone(), landmarks.clone(), Heads::All)
+        .forward_clip(images.clone(), landmarks.clone(), Heads::TargetHandTime)
         .unwrap();
     // Frame 0's hand heads see only frame 0 (v_0 and its own BatchNorm batch).
     let (images2, _) = inputs(3, 2, &device);
     let images2 = Tensor::cat(vec![images.narrow(1, 0, 1), images2.narrow(1, 1, 1)], 1);
-    let out2 = net.forward_clip(images2, landmarks, Heads::All).unwrap();
+    let out2 = net.forward_clip(images2, landmarks, Heads::TargetHandTime).unwrap();
     let first = |t: &Option<Tensor<3>>| t.clone().unwrap().narrow(1, 0, 1);
     assert!(max_diff(first(&out.hand_x), first(&out2.hand_x)) < 1e-6);
     // ... which folding frames into one BatchNorm batch would break.
@@ -240,26 +240,26 @@ fn training_mode_uses_per_frame_batch_statistics_and_gradients_reach_every_part(
 fn parameter_counts_match_the_reference_module() {
     let device = Device::default();
     let rows = [
-        (BackboneName::ConvnextTiny, true, Heads::All, 260_614_240),
-        (BackboneName::ConvnextTiny, false, Heads::All, 255_274_080),
-        (BackboneName::ConvnextTiny, true, Heads::Twr, 166_180_960),
-        (BackboneName::ConvnextTiny, false, Heads::Twr, 160_840_800),
-        (BackboneName::Resnet50, true, Heads::All, 257_612_864),
-        (BackboneName::Resnet50, false, Heads::Twr, 157_839_424),
-        (BackboneName::Resnet101, true, Heads::All, 276_604_992),
+        (BackboneName::ConvnextTiny, true, Heads::TargetHandTime, 260_614_240),
+        (BackboneName::ConvnextTiny, false, Heads::TargetHandTime, 255_274_080),
+        (BackboneName::ConvnextTiny, true, Heads::Target, 166_180_960),
+        (BackboneName::ConvnextTiny, false, Heads::Target, 160_840_800),
+        (BackboneName::Resnet50, true, Heads::TargetHandTime, 257_612_864),
+        (BackboneName::Resnet50, false, Heads::Target, 157_839_424),
+        (BackboneName::Resnet101, true, Heads::TargetHandTime, 276_604_992),
         // Single-loss rows (Post+Hand+LHand, Post+Hand+LTime): the 3-head count plus one head
         // Linear(D, 5D) + BN(5D) + Linear(5D, G) = 31,477,760 (= (260,614,240 - 166,180,960) / 3)
         // per extra head.
         (
             BackboneName::ConvnextTiny,
             true,
-            Heads::TwrHand,
+            Heads::TargetHand,
             166_180_960 + 2 * 31_477_760,
         ),
         (
             BackboneName::ConvnextTiny,
             true,
-            Heads::TwrTime,
+            Heads::TargetTime,
             166_180_960 + 31_477_760,
         ),
     ];

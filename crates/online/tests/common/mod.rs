@@ -1,15 +1,21 @@
 //! The synth tiny set with its landmark cache, a tiny-width config and a random-init checkpoint
-//! written by the train crate's checkpoint writer, shared by the integration tests.
+//! written by the runtime's checkpoint writer, shared by the integration tests (the online
+//! crate's and, through `#[path]`, the binary's predict-equals-test check).
 
 #![allow(dead_code)]
 
 use std::path::PathBuf;
 
 use burn::prelude::*;
-use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
-use egopat3d_train::checkpoint::{self, TrainState};
-use egopat3d_train::config::{ConfigSources, ExperimentConfig, IntrinsicsSection, resolve};
-use egopat3d_train::{synthetic, trainer};
+use egopat3d_data::{
+    Cache, Dataset, Layout, RecordingLandmarks, SynthConfig, SynthOutput, SynthPreset,
+};
+use egopat3d_runtime::checkpoint::{self, TrainState};
+use egopat3d_runtime::config::{
+    ConfigSources, ExperimentConfig, IntrinsicsSection, SYNTHETIC_LANDMARKS, resolve,
+};
+use egopat3d_runtime::model_config::init_model;
+use egopat3d_runtime::optimizer::optimizer;
 
 /// A synth tiny set, its cache, a config and a checkpoint of a random-init model.
 pub struct Fixture {
@@ -71,17 +77,26 @@ fn generate(dir: &tempfile::TempDir) -> SynthOutput {
 pub fn fixture(sets: &[&str]) -> Fixture {
     let dir = tempfile::tempdir().unwrap();
     let set = generate(&dir);
-    synthetic::fill_landmark_cache(&set, &Cache::new(dir.path().join("cache"))).unwrap();
+    let cache = Cache::new(dir.path().join("cache"));
+    for r in &set.recordings {
+        let frames =
+            egopat3d_data::synth::read_landmarks_sidecar(&set.landmarks, &r.scene, &r.recording)
+                .unwrap();
+        let landmarks = RecordingLandmarks { frames };
+        cache
+            .put_landmarks(&set.source, &r.scene, &r.recording, SYNTHETIC_LANDMARKS, &landmarks)
+            .unwrap();
+    }
     let config = tiny_config(&set, sets);
     let run = dir.path().join("run");
-    let model = trainer::init_model(&config, &Device::flex()).unwrap();
+    let model = init_model(&config, &Device::flex()).unwrap();
     let state = TrainState {
         epochs_done: 1,
         steps: 0,
         seed: config.train.seed,
         metrics: Vec::new(),
     };
-    checkpoint::save(&run, &model, &trainer::optimizer(&config), &state, &config).unwrap();
+    checkpoint::save(&run, &model, &optimizer(&config), &state, &config).unwrap();
     Fixture {
         dir,
         set,

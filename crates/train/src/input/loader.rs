@@ -5,10 +5,10 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use egopat3d_data::{Cache, Clip, Dataset, HandLandmarks, RecordingLandmarks};
-use egopat3d_model::hand::{HandConfig as ModelHand, LANDMARK_FEATURES};
+use egopat3d_model::hand::{LANDMARK_FEATURES, LandmarkFeatures};
 
-use super::pixels::append_chw;
-use crate::config::{ExperimentConfig, Normalize};
+use egopat3d_runtime::pixels::append_chw;
+use egopat3d_runtime::config::{ExperimentConfig, Normalize};
 use crate::error::{Result, TrainError};
 
 /// One clip, ready to batch: T frames of pixels, landmark features, hand positions and targets.
@@ -32,7 +32,7 @@ pub struct ClipLoader<'a> {
     cache: &'a Cache,
     size: usize,
     normalize: Normalize,
-    hand: ModelHand,
+    hand: LandmarkFeatures,
     params: Option<String>,
     recordings: HashMap<(String, String), Arc<RecordingLandmarks>>,
 }
@@ -45,7 +45,7 @@ impl<'a> ClipLoader<'a> {
             cache,
             size: config.input.size,
             normalize: config.input.normalize,
-            hand: crate::model_config::hand_config(config),
+            hand: egopat3d_runtime::model_config::landmark_features(config),
             params: config.hand.cache_params(),
             recordings: HashMap::new(),
         }

@@ -4,9 +4,7 @@
 mod batch;
 mod loader;
 mod order;
-mod pixels;
 
 pub use batch::{ClipBatch, collate};
 pub use loader::{ClipLoader, ClipSample};
 pub use order::{batches, epoch_order, mix_seed};
-pub use pixels::{IMAGENET_MEAN, IMAGENET_STD, append_chw};

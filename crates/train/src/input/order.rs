@@ -5,17 +5,7 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
-/// Mixes words into one 64-bit seed (SplitMix64 finalizer over a running sum).
-pub fn mix_seed(words: &[u64]) -> u64 {
-    let mut h: u64 = 0x9E37_79B9_7F4A_7C15;
-    for &w in words {
-        h = h.wrapping_add(w).wrapping_add(0x9E37_79B9_7F4A_7C15);
-        h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        h ^= h >> 31;
-    }
-    h
-}
+pub use egopat3d_runtime::seed::mix_seed;
 
 /// Clip indices of epoch `epoch` (0-based) of `n` clips, shuffled from (seed, epoch).
 pub fn epoch_order(seed: u64, epoch: usize, n: usize) -> Vec<usize> {

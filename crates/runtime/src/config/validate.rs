@@ -92,7 +92,7 @@ fn model_checks(c: &ExperimentConfig) -> Result<(), ConfigError> {
     crate::model_config::model_config(c)?
         .validate(&head)
         .map_err(as_config)?;
-    crate::model_config::hand_config(c)
+    crate::model_config::landmark_features(c)
         .validate()
         .map_err(as_config)?;
     crate::model_config::post_config(c)

@@ -48,7 +48,10 @@ const PRESETS: &[(&str, &str)] = &[
 ];
 
 /// (name, TOML text) of every shipped overlay (`--scale NAME`).
-const OVERLAYS: &[(&str, &str)] = &[("cpu", include_str!("../../../../presets/overlays/cpu.toml"))];
+const OVERLAYS: &[(&str, &str)] = &[
+    ("cpu", include_str!("../../../../presets/overlays/cpu.toml")),
+    ("demo", include_str!("../../../../presets/overlays/demo.toml")),
+];
 
 /// Canonical form of a preset name: lower case, `_`/`-`/` ` between words, `+` kept
 /// (so `Post+Hand`, `post+hand` and `EgoPAT3Dv2_Transformer` all resolve).

@@ -2,12 +2,13 @@
 //! `egopat3d test` writes for that clip (+ post-processing) to 1e-6, with each inference engine
 //! (Burn's whole-clip forward; the kernels' streaming step, f32 and bf16); and the engines agree.
 
+#[path = "../../online/tests/common/mod.rs"]
 mod common;
 
 use burn::prelude::*;
 use egopat3d_eval::{list_clips, read_clip};
 use egopat3d_online::{Frame, FrameSource, Predictor, PredictorOptions, StreamId};
-use egopat3d_train::config::{Engine, InferencePrecision, InferenceSection};
+use egopat3d_runtime::config::{Engine, InferencePrecision, InferenceSection};
 use egopat3d_train::{TestOptions, test};
 
 fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {

@@ -7,11 +7,11 @@ use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset};
 use egopat3d_eval::{EvalResult, evaluate_dir, overall};
 
-use crate::checkpoint;
-use crate::config::ExperimentConfig;
-use crate::error::{Result, TrainError};
-use crate::tester::{TestOptions, test};
-use crate::trainer::{TrainOptions, train};
+use anyhow::{Context, Result};
+use egopat3d_runtime::checkpoint;
+use egopat3d_runtime::config::ExperimentConfig;
+use egopat3d_runtime::optimizer::optimizer;
+use egopat3d_train::{TestOptions, TrainOptions, test, train};
 
 /// One row of the table: a name and its config (seed taken from the run, not the config).
 #[derive(Debug, Clone)]
@@ -70,7 +70,7 @@ pub fn train_and_score(
     } = target;
     let finished = match checkpoint::latest(run)? {
         Some(dir) => {
-            let (_, state) = checkpoint::load_training(&dir, crate::trainer::optimizer(config))?;
+            let (_, state) = checkpoint::load_training(&dir, optimizer(config))?;
             state.epochs_done >= config.train.epochs
         }
         None => false,
@@ -100,7 +100,7 @@ pub fn train_and_score(
         tested.clips,
         tested.frames_per_second
     );
-    let mut result = evaluate_dir(&out).map_err(|e| TrainError::Eval(e.to_string()))?;
+    let mut result = evaluate_dir(&out).with_context(|| format!("scoring {}", out.display()))?;
     result.name = name.to_string();
     Ok(result)
 }

@@ -3,14 +3,78 @@
 //! overlap them: the backbone needs only the image, the rest of the step the landmarks too.
 
 use burn::prelude::*;
-use egopat3d_model::fast::{FastNet, Precision};
+use egopat3d_model::error::ModelError;
+use egopat3d_model::fast::{FastNet, FastState, Precision};
 use egopat3d_model::head::{Decoder, Heads};
 use egopat3d_model::model::{Egopat3dNet, StreamState};
 use egopat3d_model::output::StepOutput;
 use egopat3d_model::temporal::TemporalNet;
 
 use crate::config::{Engine, InferencePrecision, InferenceSection};
-use crate::error::{Result, TrainError};
+use crate::error::{Result, RuntimeError};
+
+/// What a stream carries between frames: Burn's tensors or the kernels' host buffers, as the
+/// engine that made it.
+#[derive(Debug, Clone)]
+pub enum InferenceState {
+    /// Burn's LSTM or Transformer state.
+    Burn(StreamState),
+    /// The kernels' LSTM state, on the host.
+    Kernels(FastState),
+}
+
+impl InferenceState {
+    /// Index (0-based) of the stream's next frame.
+    pub fn frame(&self) -> usize {
+        match self {
+            Self::Burn(s) => s.frame,
+            Self::Kernels(s) => s.frame,
+        }
+    }
+
+    /// Sets the index of the next frame (streams batched at different frames keep their own).
+    pub fn set_frame(&mut self, frame: usize) {
+        match self {
+            Self::Burn(s) => s.frame = frame,
+            Self::Kernels(s) => s.frame = frame,
+        }
+    }
+
+    /// The batch state of several streams (all of one engine), rows in their order.
+    pub fn join(states: Vec<InferenceState>) -> Result<InferenceState> {
+        let kernels = matches!(states.first(), Some(Self::Kernels(_)));
+        let mixed = || ModelError::State {
+            reason: "states of the Burn and the kernels engines in one batch".into(),
+        };
+        if kernels {
+            let states = states
+                .into_iter()
+                .map(|s| match s {
+                    Self::Kernels(s) => Ok(s),
+                    Self::Burn(_) => Err(mixed()),
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(Self::Kernels(FastState::join(states)?))
+        } else {
+            let states = states
+                .into_iter()
+                .map(|s| match s {
+                    Self::Burn(s) => Ok(s),
+                    Self::Kernels(_) => Err(mixed()),
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(Self::Burn(StreamState::join(states)?))
+        }
+    }
+
+    /// The per-stream states of a batch state of `b` streams.
+    pub fn split(self, b: usize) -> Vec<InferenceState> {
+        match self {
+            Self::Burn(s) => s.split(b).into_iter().map(Self::Burn).collect(),
+            Self::Kernels(s) => s.split().into_iter().map(Self::Kernels).collect(),
+        }
+    }
+}
 
 /// A trained network ready for inference (x, y, z heads).
 pub enum InferenceNet {
@@ -80,15 +144,37 @@ impl InferenceNet {
     }
 
     /// The rest of the step from v_t [B, D] and the landmark vectors [B, 42].
-    pub fn step_visual(
+    pub fn step_from_visual_feature(
         &self,
-        state: Option<StreamState>,
+        state: Option<InferenceState>,
         visual: Tensor<2>,
         landmarks: Tensor<2>,
-    ) -> Result<(StreamState, StepOutput)> {
+    ) -> Result<(InferenceState, StepOutput)> {
+        let other = || ModelError::State {
+            reason: format!(
+                "a state of another engine given to the {} engine",
+                self.describe()
+            ),
+        };
         match self {
-            Self::Burn(m) => Ok(m.step_visual(state, visual, landmarks, Heads::Twr)?),
-            Self::Kernels(net) => Ok(net.step_visual(state, visual, landmarks)?),
+            Self::Burn(m) => {
+                let state = match state {
+                    None => None,
+                    Some(InferenceState::Burn(s)) => Some(s),
+                    Some(InferenceState::Kernels(_)) => return Err(other().into()),
+                };
+                let (s, out) = m.step_from_visual_feature(state, visual, landmarks, Heads::Target)?;
+                Ok((InferenceState::Burn(s), out))
+            }
+            Self::Kernels(net) => {
+                let state = match state {
+                    None => None,
+                    Some(InferenceState::Kernels(s)) => Some(s),
+                    Some(InferenceState::Burn(_)) => return Err(other().into()),
+                };
+                let (s, out) = net.step_from_visual_feature(state, visual, landmarks)?;
+                Ok((InferenceState::Kernels(s), out))
+            }
         }
     }
 
@@ -103,18 +189,17 @@ impl InferenceNet {
     ) -> Result<Vec<f32>> {
         let positions = match self {
             Self::Burn(m) => m
-                .forward_clip(images, landmarks, Heads::Twr)?
+                .forward_clip(images, landmarks, Heads::Target)?
                 .position(decoder)
                 .into_data(),
-            Self::Kernels(_) => {
+            Self::Kernels(net) => {
                 let [_, frames, _, _, _] = images.dims();
                 let mut state = None;
                 let mut steps = Vec::with_capacity(frames);
                 for t in 0..frames {
                     let image = images.clone().narrow(1, t, 1).squeeze_dim(1);
                     let landmark = landmarks.clone().narrow(1, t, 1).squeeze_dim(1);
-                    let visual = self.visual(image)?;
-                    let (next, output) = self.step_visual(state, visual, landmark)?;
+                    let (next, output) = net.step(state, image, landmark)?;
                     state = Some(next);
                     steps.push(output.position(decoder));
                 }
@@ -123,6 +208,9 @@ impl InferenceNet {
         };
         positions
             .try_to_vec::<f32>()
-            .map_err(|e| TrainError::Eval(format!("{e:?}")))
+            .map_err(|e| RuntimeError::TensorRead {
+                what: "decoded positions",
+                message: format!("{e:?}"),
+            })
     }
 }

@@ -1,17 +1,21 @@
 //! Conversions from the experiment config into the model crate's config structs.
 
 use egopat3d_model::backbone::BackboneName;
-use egopat3d_model::hand::HandConfig;
+use egopat3d_model::hand::LandmarkFeatures;
 use egopat3d_model::head::{HeadConfig, Heads};
 use egopat3d_model::loss::{LossConfig, LossKind};
-use egopat3d_model::model::ModelConfig;
+use burn::prelude::Device;
+use egopat3d_model::model::{Egopat3dNet, ModelConfig};
 use egopat3d_model::post::{Intrinsics, PostConfig};
+use egopat3d_model::temporal::TransformerConfig;
 
 use crate::config::{ConfigError, ExperimentConfig};
+use crate::error::Result;
+use crate::seed::mix_seed;
 
 /// `[hand]` -> the model's landmark features and hand position.
-pub fn hand_config(c: &ExperimentConfig) -> HandConfig {
-    HandConfig::new()
+pub fn landmark_features(c: &ExperimentConfig) -> LandmarkFeatures {
+    LandmarkFeatures::new()
         .with_landmark_pairs(c.hand.landmark_pairs)
         .with_position_landmark(c.hand.position_landmark)
 }
@@ -63,6 +67,16 @@ pub fn post_config(c: &ExperimentConfig) -> PostConfig {
         .with_intrinsics(intrinsics)
 }
 
+/// `[model.transformer]` -> the Transformer variant's shape.
+pub fn transformer_config(c: &ExperimentConfig) -> TransformerConfig {
+    let t = &c.model.transformer;
+    TransformerConfig::new()
+        .with_layers(t.layers)
+        .with_n_heads(t.n_heads)
+        .with_d_ff(t.d_ff)
+        .with_dropout(t.dropout)
+}
+
 /// `[model]` (+ the heads the losses need) -> the network's architecture.
 pub fn model_config(c: &ExperimentConfig) -> Result<ModelConfig, ConfigError> {
     let backbone = c
@@ -79,5 +93,13 @@ pub fn model_config(c: &ExperimentConfig) -> Result<ModelConfig, ConfigError> {
         .with_hand_input(c.model.hand_input)
         .with_temporal(c.model.temporal)
         .with_positional_encoding(c.model.positional_encoding)
+        .with_transformer(transformer_config(c))
         .with_heads(heads(c)))
+}
+
+/// The network of `config` on `device`, its parameters initialized from the config's seed.
+pub fn init_model(config: &ExperimentConfig, device: &Device) -> Result<Egopat3dNet> {
+    device.seed(mix_seed(&[config.train.seed, 0x494E_4954]));
+    let head = head_config(config);
+    Ok(model_config(config)?.init(&head, device)?)
 }

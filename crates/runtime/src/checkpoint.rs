@@ -16,7 +16,7 @@ use burn::store::{BurnpackStore, ModuleSnapshot};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ExperimentConfig;
-use crate::error::{Result, TrainError, io};
+use crate::error::{Result, RuntimeError, io};
 use crate::metrics::EpochMetrics;
 
 /// The model file inside a checkpoint folder.
@@ -70,7 +70,7 @@ pub fn latest(run: &Path) -> Result<Option<PathBuf>> {
 /// A checkpoint folder given on the command line: the folder itself, its `model.bpk`, or a run
 /// folder (its newest checkpoint).
 pub fn locate(path: &Path) -> Result<PathBuf> {
-    let bad = |message: &str| TrainError::Checkpoint {
+    let bad = |message: &str| RuntimeError::Checkpoint {
         path: path.to_path_buf(),
         message: message.to_string(),
     };
@@ -109,17 +109,17 @@ pub fn save<M: Module>(
         let mut store = BurnpackStore::from_file(tmp.join(MODEL_FILE)).overwrite(true);
         model
             .save_into(&mut store)
-            .map_err(|e| TrainError::Checkpoint {
+            .map_err(|e| RuntimeError::Checkpoint {
                 path: tmp.join(MODEL_FILE),
                 message: format!("writing the model: {e}"),
             })?;
         optimizer
             .save(tmp.join(OPTIMIZER_FILE))
-            .map_err(|e| TrainError::Checkpoint {
+            .map_err(|e| RuntimeError::Checkpoint {
                 path: tmp.join(OPTIMIZER_FILE),
                 message: format!("writing the optimizer state: {e}"),
             })?;
-        let json = serde_json::to_vec_pretty(state).map_err(|e| TrainError::Checkpoint {
+        let json = serde_json::to_vec_pretty(state).map_err(|e| RuntimeError::Checkpoint {
             path: tmp.join(STATE_FILE),
             message: e.to_string(),
         })?;
@@ -164,19 +164,19 @@ pub fn load_network(
         let model = crate::model_config::model_config(config)?;
         let head = crate::model_config::head_config(config);
         return egopat3d_model::weights::load_authors_checkpoint(path, &model, &head, device)
-            .map_err(|e| TrainError::Checkpoint {
+            .map_err(|e| RuntimeError::Checkpoint {
                 path: path.to_path_buf(),
                 message: e.to_string(),
             });
     }
-    load_model(&locate(path)?, crate::trainer::init_model(config, device)?)
+    load_model(&locate(path)?, crate::model_config::init_model(config, device)?)
 }
 
 /// Loads a checkpoint's model weights into `model` (built from the same config).
 pub fn load_model<M: Module>(dir: &Path, mut model: M) -> Result<M> {
     let file = dir.join(MODEL_FILE);
     if !file.is_file() {
-        return Err(TrainError::Checkpoint {
+        return Err(RuntimeError::Checkpoint {
             path: file,
             message: "missing".into(),
         });
@@ -184,7 +184,7 @@ pub fn load_model<M: Module>(dir: &Path, mut model: M) -> Result<M> {
     let mut store = BurnpackStore::from_file(&file);
     model
         .load_from(&mut store)
-        .map_err(|e| TrainError::Checkpoint {
+        .map_err(|e| RuntimeError::Checkpoint {
             path: file.clone(),
             message: format!("does not fit the model of this config: {e}"),
         })?;
@@ -197,13 +197,13 @@ pub fn load_training(
     optimizer: ModuleOptimizer,
 ) -> Result<(ModuleOptimizer, TrainState)> {
     let file = dir.join(OPTIMIZER_FILE);
-    let optimizer = optimizer.load(&file).map_err(|e| TrainError::Checkpoint {
+    let optimizer = optimizer.load(&file).map_err(|e| RuntimeError::Checkpoint {
         path: file.clone(),
         message: format!("reading the optimizer state: {e}"),
     })?;
     let file = dir.join(STATE_FILE);
     let text = std::fs::read(&file).map_err(io(&file, "reading the training state"))?;
-    let state = serde_json::from_slice(&text).map_err(|e| TrainError::Checkpoint {
+    let state = serde_json::from_slice(&text).map_err(|e| RuntimeError::Checkpoint {
         path: file,
         message: format!("not a training state: {e}"),
     })?;

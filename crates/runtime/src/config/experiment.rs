@@ -21,7 +21,7 @@ pub struct ExperimentConfig {
     /// Frame size and normalization.
     pub input: InputConfig,
     /// Where hand landmarks come from and how they become features.
-    pub hand: HandConfig,
+    pub hand: HandSection,
     /// Backbone, width, hand branch and temporal model.
     pub model: ModelSection,
     /// Decoding of the bin heads.
@@ -83,7 +83,7 @@ pub enum Normalize {
 /// `[hand]`: the landmark source and the hand features.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct HandConfig {
+pub struct HandSection {
     /// Where the landmarks come from.
     pub source: HandSource,
     /// Which landmark pass of the cache is read.
@@ -134,6 +134,37 @@ pub struct ModelSection {
     pub temporal: Temporal,
     /// Sinusoidal positional encoding of the temporal input.
     pub positional_encoding: bool,
+    /// The Transformer variant's shape (`model.temporal = "transformer"`; the reference's
+    /// defaults when absent).
+    #[serde(default)]
+    pub transformer: TransformerSection,
+}
+
+/// `[model.transformer]`: the causal Transformer encoder of `EgoPAT3Dv2_Transformer`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransformerSection {
+    /// Encoder layers.
+    pub layers: usize,
+    /// Attention heads (must divide `model.width`).
+    pub n_heads: usize,
+    /// Feed-forward width.
+    pub d_ff: usize,
+    /// Dropout on the input and inside every layer.
+    pub dropout: f64,
+}
+
+impl Default for TransformerSection {
+    /// The reference's: 2 layers, 8 heads, feed-forward 2048, dropout 0.5.
+    fn default() -> Self {
+        let t = egopat3d_model::temporal::TransformerConfig::new();
+        Self {
+            layers: t.layers,
+            n_heads: t.n_heads,
+            d_ff: t.d_ff,
+            dropout: t.dropout,
+        }
+    }
 }
 
 /// `[head]`: the bin heads' decoding.
@@ -289,7 +320,7 @@ impl DataConfig {
     }
 }
 
-impl HandConfig {
+impl HandSection {
     /// The landmark cache entry name (`params`) of this config, None when `hand.source = "none"`.
     pub fn cache_params(&self) -> Option<String> {
         match self.source {

@@ -1,0 +1,13 @@
+//! Seeds derived from words: every random draw of a run is a function of (seed, epoch, step, ...).
+
+/// Mixes words into one 64-bit seed (SplitMix64 finalizer over a running sum).
+pub fn mix_seed(words: &[u64]) -> u64 {
+    let mut h: u64 = 0x9E37_79B9_7F4A_7C15;
+    for &w in words {
+        h = h.wrapping_add(w).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        h ^= h >> 31;
+    }
+    h
+}
