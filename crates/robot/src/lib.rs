@@ -4,8 +4,17 @@
 //! behaviours with their guards and watchdog, and the HRI evaluation of both settings.
 //! A leaf crate: it takes timestamped 3D points with a confidence and knows nothing of the model.
 
+pub mod behaviour;
+pub mod calibration;
+pub mod fake;
+pub mod guards;
+pub mod hri;
 pub mod kinematics;
 pub mod limits;
+pub mod picture;
 pub mod pose;
+pub mod rtde;
 pub mod script;
+pub mod separation;
 pub mod sim;
+pub mod wire;

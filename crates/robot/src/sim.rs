@@ -5,7 +5,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::kinematics::Arm;
+use std::f64::consts::PI;
+
+use crate::kinematics::{Arm, tool_down};
 use crate::limits::Limits;
 use crate::pose::{Pose, Transform, Vec3, add, dist, finite, mat_mul, mat_to_rotvec, norm, rotvec_to_mat, scale, sub, transpose};
 use crate::script::Command;
@@ -22,6 +24,9 @@ pub const SAFETY_MODE_PROTECTIVE_STOP: i32 = 3;
 pub const RUNTIME_STOPPED: u32 = 1;
 /// `runtime_state` PLAYING.
 pub const RUNTIME_PLAYING: u32 = 2;
+
+/// A ready pose: the arm in front of the base (along -y), elbow up, tool down.
+pub const READY_Q: [f64; 6] = [1.33, -1.48, 1.97, -2.08, -PI / 2.0, 2.9];
 
 /// What the RTDE interface reports each cycle.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -155,6 +160,16 @@ impl Simulator {
             runtime_state: RUNTIME_STOPPED,
             stop_reason: None,
         })
+    }
+
+    /// A controller at rest with its TCP at `tcp`, tool pointing down, in the elbow-up
+    /// configuration nearest [`READY_Q`].
+    pub fn at_tcp(arm: Arm, limits: Limits, tcp: Vec3) -> Result<Simulator, SimError> {
+        let goal = Transform { rot: tool_down(), trans: tcp };
+        let q = arm
+            .ik_nearest(&goal, &READY_Q)
+            .ok_or_else(|| SimError::Limit(format!("start TCP {tcp:?} has no inverse kinematics")))?;
+        Simulator::new(arm, limits, q)
     }
 
     /// The arm.
