@@ -44,19 +44,19 @@ pub struct HriOptions {
     pub control_hz: f64,
 }
 
-impl Default for HriOptions {
-    /// The UR10e with default limits and behaviours, targets at (0, -0.7, 0.1), TCP at r/2
-    /// above, arrival within 5 cm, control at 125 Hz.
-    fn default() -> HriOptions {
-        HriOptions {
-            arm: Arm::ur10e(),
-            limits: Limits::default(),
-            behaviour: BehaviourConfig::default(),
-            placement: [0.0, -0.7, 0.1],
-            start_fraction: 0.5,
-            arrival_tolerance: 0.05,
-            control_hz: 125.0,
-        }
+impl HriOptions {
+    /// The UR10e with default limits and behaviours, r the ISO/TS 15066 separation distance at
+    /// `latency_s` of prediction latency (stopping measured on the simulator), targets at
+    /// (0, -0.7, 0.1), the TCP r/2 above, arrival within 5 cm, control at 125 Hz.
+    pub fn new(latency_s: f64) -> Result<HriOptions, HriError> {
+        let (arm, limits, mut behaviour) = (Arm::ur10e(), Limits::default(), BehaviourConfig::default());
+        let placement = [0.0, -0.7, 0.1];
+        let sim = Simulator::at_tcp(arm, limits, add(placement, [0.0, 0.0, 0.3])).map_err(|e| HriError::Input(e.to_string()))?;
+        let s = crate::separation::Separation::measure(sim, behaviour.speed, behaviour.accel, latency_s)
+            .map_err(|e| HriError::Input(format!("measuring the stopping distance: {e}")))?;
+        tracing::info!("HRI: separation distance {s}");
+        behaviour.radius = s.distance();
+        Ok(HriOptions { arm, limits, behaviour, placement, start_fraction: 0.5, arrival_tolerance: 0.05, control_hz: 125.0 })
     }
 }
 

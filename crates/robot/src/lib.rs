@@ -6,6 +6,7 @@
 
 pub mod behaviour;
 pub mod calibration;
+pub mod commands;
 pub mod fake;
 pub mod guards;
 pub mod hri;

@@ -39,7 +39,7 @@ impl Default for Limits {
         Limits {
             workspace: Workspace {
                 min: [-0.8, -1.1, 0.02],
-                max: [0.8, -0.3, 1.0],
+                max: [0.8, -0.3, 1.2],
             },
             max_tcp_speed: 1.0,
             max_tcp_accel: 2.5,

@@ -251,6 +251,10 @@ fn parse(line: &str) -> Result<Command, String> {
     }
     let mut p = Parser { s: line.as_bytes(), i: 0 };
     let name = p.ident().ok_or("expected a function name")?.to_string();
+    let not_ours = || format!("'{name}' is not a command this controller runs (movel, speedl, stopl)");
+    if !["movel", "speedl", "stopl"].contains(&name.as_str()) {
+        return Err(not_ours());
+    }
     if !p.eat(b'(') {
         return Err(format!("'{name}' is not a call"));
     }
@@ -288,7 +292,7 @@ fn parse(line: &str) -> Result<Command, String> {
             let a = positive(scalar(v.next().flatten(), "a", None)?, "a")?;
             Command::StopL { a }
         }
-        other => return Err(format!("'{other}' is not a command this controller runs (movel, speedl, stopl)")),
+        _ => return Err(not_ours()),
     };
     Ok(cmd)
 }
