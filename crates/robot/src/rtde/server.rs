@@ -4,7 +4,7 @@
 
 use std::io::{ErrorKind, Read, Write};
 use std::net::TcpStream;
-use std::sync::Arc;
+use std::sync::{Arc, mpsc};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -59,39 +59,66 @@ pub fn serve(mut stream: TcpStream, shared: Arc<Shared>) {
     }
 }
 
-fn session(stream: &mut TcpStream, shared: &Shared) -> std::io::Result<()> {
-    stream.set_nodelay(true)?;
-    stream.set_read_timeout(Some(Duration::from_micros(500)))?;
-    stream.set_write_timeout(Some(Duration::from_secs(2)))?;
+/// Reads whole packages on its own thread (socket timeouts are too coarse to pace 500 Hz).
+fn reader(mut stream: TcpStream, tx: mpsc::Sender<Result<Package, String>>, shared: Arc<Shared>) {
     let mut buf: Vec<u8> = Vec::new();
     let mut chunk = [0u8; 4096];
-    let mut s = Session { outputs: None, started: false, next: Instant::now(), reported: shared.reports_len() };
     while !shared.stop.load(Ordering::Relaxed) {
         match stream.read(&mut chunk) {
-            Ok(0) => return Ok(()),
+            Ok(0) => return,
             Ok(n) => buf.extend(&chunk[..n]),
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
-            Err(e) => return Err(e),
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => continue,
+            Err(_) => return,
         }
         while buf.len() >= codec::HEADER {
             let size = u16::from_be_bytes([buf[0], buf[1]]) as usize;
             if size < codec::HEADER {
-                return Err(std::io::Error::other(format!("package size {size} below the header")));
+                let _ = tx.send(Err(format!("package size {size} below the header")));
+                return;
             }
             if buf.len() < size {
                 break;
             }
-            let reply = match Package::decode(buf[2], &buf[codec::HEADER..size], From::Client) {
-                Ok(p) => answer(p, &mut s),
-                Err(e) => {
-                    tracing::warn!("RTDE server: {e}");
-                    Some(text(&e.to_string(), 1))
-                }
-            };
+            let p = Package::decode(buf[2], &buf[codec::HEADER..size], From::Client).map_err(|e| e.to_string());
             buf.drain(..size);
-            if let Some(r) = reply {
-                stream.write_all(&r.encode())?;
+            if tx.send(p).is_err() {
+                return;
             }
+        }
+    }
+}
+
+fn session(stream: &mut TcpStream, shared: &Arc<Shared>) -> std::io::Result<()> {
+    stream.set_nodelay(true)?;
+    stream.set_read_timeout(Some(Duration::from_millis(50)))?;
+    stream.set_write_timeout(Some(Duration::from_secs(2)))?;
+    let (tx, rx) = mpsc::channel();
+    let (read_half, s2) = (stream.try_clone()?, shared.clone());
+    let reader = std::thread::spawn(move || reader(read_half, tx, s2));
+    let mut s = Session { outputs: None, started: false, next: Instant::now(), reported: shared.reports_len() };
+    let result = loop {
+        if shared.stop.load(Ordering::Relaxed) {
+            break Ok(());
+        }
+        let incoming = if s.started {
+            let wait = s.next.saturating_duration_since(Instant::now());
+            rx.recv_timeout(wait.min(Duration::from_millis(20)))
+        } else {
+            rx.recv_timeout(Duration::from_millis(20))
+        };
+        let reply = match incoming {
+            Ok(Ok(p)) => answer(p, &mut s),
+            // a malformed package is answered with a text message; a broken frame also ends
+            // the reader, and with it the session
+            Ok(Err(e)) => {
+                tracing::warn!("RTDE server: {e}");
+                Some(text(&e, 1))
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => None,
+            Err(mpsc::RecvTimeoutError::Disconnected) => break Ok(()),
+        };
+        if let Some(r) = reply {
+            stream.write_all(&r.encode())?;
         }
         if s.started {
             for m in shared.reports_since(&mut s.reported) {
@@ -110,8 +137,10 @@ fn session(stream: &mut TcpStream, shared: &Shared) -> std::io::Result<()> {
                 }
             }
         }
-    }
-    Ok(())
+    };
+    let _ = stream.shutdown(std::net::Shutdown::Both);
+    let _ = reader.join();
+    result
 }
 
 fn text(message: &str, level: u8) -> Package {
