@@ -3,6 +3,7 @@
 
 mod fake;
 mod kinematics;
+mod peer;
 mod rtde;
 mod script;
 mod sim;
