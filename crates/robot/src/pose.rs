@@ -223,7 +223,15 @@ pub fn mat_to_rotvec(m: &Mat3) -> Vec3 {
         }
     }
     let k = scale(k, 1.0 / norm(k));
-    let sign = if dot(k, axis_sin) < 0.0 { -1.0 } else { 1.0 };
+    // within 1e-9 of pi both signs are the same rotation (to 2e-9 rad): the one with its
+    // largest component positive, so that the same orientation always prints the same
+    let sign = if std::f64::consts::PI - angle < 1e-9 {
+        if k[i] < 0.0 { -1.0 } else { 1.0 }
+    } else if dot(k, axis_sin) < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
     scale(k, sign * angle)
 }
 

@@ -34,9 +34,10 @@ pub enum Command {
     },
 }
 
-/// A number as the lines carry it: six decimals, trailing zeros dropped, no `-0`.
+/// A number as the lines carry it: ten decimals (a rotation of pi survives the round trip),
+/// trailing zeros dropped, no `-0`.
 pub fn num(x: f64) -> String {
-    let s = format!("{x:.6}");
+    let s = format!("{x:.10}");
     let s = s.trim_end_matches('0');
     let s = if s.ends_with('.') { format!("{s}0") } else { s.to_string() };
     if s == "-0.0" { "0.0".into() } else { s }

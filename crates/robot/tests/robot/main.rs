@@ -1,6 +1,7 @@
 //! The robot crate's tests: kinematics, simulator, wire formats, fake controller, behaviours,
 //! the HRI harness.
 
+mod behaviours;
 mod fake;
 mod kinematics;
 mod peer;

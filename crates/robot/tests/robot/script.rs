@@ -7,7 +7,7 @@ use proptest::prelude::*;
 #[test]
 fn commands_print_as_urscript() {
     let m = Command::MoveL { pose: Pose::from_array([0.1, -0.7, 0.3, 3.14159265, 0.0, -0.0]), a: 1.2, v: 0.25 };
-    assert_eq!(m.to_string(), "movel(p[0.1,-0.7,0.3,3.141593,0.0,0.0], a=1.2, v=0.25)");
+    assert_eq!(m.to_string(), "movel(p[0.1,-0.7,0.3,3.14159265,0.0,0.0], a=1.2, v=0.25)");
     let s = Command::SpeedL { xd: [0.0, 0.0, 0.5, 0.0, 0.0, 0.0], a: 1.5, t: 0.1 };
     assert_eq!(s.to_string(), "speedl([0.0,0.0,0.5,0.0,0.0,0.0], 1.5, 0.1)");
     assert_eq!(Command::StopL { a: 1.5 }.to_string(), "stopl(1.5)");
