@@ -79,23 +79,52 @@ fn view<DB: DrawingBackend>(
     mesh.draw()?;
     let pt = |p: &[f64; 3]| (p[0], p[j]);
     chart.draw_series(std::iter::once(Rectangle::new([(ws.min[0], ws.min[j]), (ws.max[0], ws.max[j])], BLACK.stroke_width(2))))?;
+    let grey = RGBColor(150, 150, 150);
+    let (orange, blue, red) = (RGBColor(255, 127, 14), RGBColor(31, 119, 180), RGBColor(214, 39, 40));
     if ball && let Some(t) = traces.first() {
         let r = opts.behaviour.radius;
         let circle = (0..=120).map(|k| {
             let a = k as f64 / 120.0 * std::f64::consts::TAU;
             (t.start[0] + r * a.cos(), t.start[j] + r * a.sin())
         });
-        chart.draw_series(std::iter::once(PathElement::new(circle.collect::<Vec<_>>(), RGBColor(150, 150, 150).stroke_width(1))))?;
+        let s = chart.draw_series(std::iter::once(PathElement::new(circle.collect::<Vec<_>>(), grey.stroke_width(1))))?;
+        if text {
+            s.label(format!("ball r = {r:.3} m around the TCP's start"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+        }
     }
-    for t in traces {
-        chart.draw_series(std::iter::once(PathElement::new(t.hand.iter().map(|(_, p)| pt(p)).collect::<Vec<_>>(), RGBColor(255, 127, 14).stroke_width(2))))?;
-        chart.draw_series(std::iter::once(PathElement::new(t.tcp.iter().map(|(_, p)| pt(p)).collect::<Vec<_>>(), RGBColor(31, 119, 180).stroke_width(2))))?;
+    for (k, t) in traces.iter().enumerate() {
+        let first = k == 0 && text;
+        let s = chart.draw_series(std::iter::once(PathElement::new(t.hand.iter().map(|(_, p)| pt(p)).collect::<Vec<_>>(), orange.stroke_width(2))))?;
+        if first {
+            s.label("hand path").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], orange.stroke_width(2)));
+        }
         let n = t.predictions.len().max(1) as f64;
-        chart.draw_series(t.predictions.iter().enumerate().map(|(k, p)| {
+        let s = chart.draw_series(t.predictions.iter().enumerate().map(|(k, p)| {
             let shade = (200.0 * (1.0 - k as f64 / n)) as u8;
-            Circle::new(pt(p), 2, RGBColor(shade, 160u8.saturating_add(shade / 3), shade).filled())
+            Circle::new(pt(p), 3, RGBColor(shade, 160u8.saturating_add(shade / 3), shade).filled())
         }))?;
-        chart.draw_series(std::iter::once(Cross::new(pt(&t.target), 7, RGBColor(214, 39, 40).stroke_width(3))))?;
+        if first {
+            s.label("predicted targets (light: early, dark: late)")
+                .legend(move |(x, y)| Circle::new((x + 10, y), 3, RGBColor(40, 160, 40).filled()));
+        }
+        let s = chart.draw_series(std::iter::once(PathElement::new(t.tcp.iter().map(|(_, p)| pt(p)).collect::<Vec<_>>(), blue.stroke_width(3))))?;
+        if first {
+            s.label("TCP path").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue.stroke_width(3)));
+        }
+        let s = chart.draw_series(std::iter::once(Cross::new(pt(&t.target), 7, red.stroke_width(3))))?;
+        if first {
+            s.label("true target").legend(move |(x, y)| Cross::new((x + 10, y), 5, red.stroke_width(2)));
+        }
+    }
+    if text {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 13))
+            .draw()?;
     }
     Ok(())
 }

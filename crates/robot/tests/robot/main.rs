@@ -2,7 +2,9 @@
 //! the HRI harness.
 
 mod behaviours;
+mod calibration;
 mod fake;
+mod hri;
 mod kinematics;
 mod peer;
 mod rtde;
