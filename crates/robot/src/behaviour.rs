@@ -148,7 +148,11 @@ impl Behaviour {
         }
         self.reported_stop = false;
         let Some((arrived, p)) = self.newest else {
-            return if self.ended { self.stop("the stream ended") } else { None };
+            return if self.ended {
+                self.stop("the stream ended")
+            } else {
+                None
+            };
         };
         if self.ended {
             return self.stop("the stream ended");
@@ -180,7 +184,10 @@ impl Behaviour {
         let tcp = state.tcp();
         let d = dist(tcp, target);
         if !self.retreating && d < self.cfg.radius {
-            tracing::info!("avoid: target {d:.3} m from the TCP, inside r = {:.3}: retreating", self.cfg.radius);
+            tracing::info!(
+                "avoid: target {d:.3} m from the TCP, inside r = {:.3}: retreating",
+                self.cfg.radius
+            );
             self.retreating = true;
         }
         if self.retreating && d > self.cfg.radius + self.cfg.hysteresis {
@@ -189,14 +196,22 @@ impl Behaviour {
         if !self.retreating {
             return None;
         }
-        let away = if d > 1e-6 { scale(sub(tcp, target), 1.0 / d) } else { [0.0, 0.0, 1.0] };
+        let away = if d > 1e-6 {
+            scale(sub(tcp, target), 1.0 / d)
+        } else {
+            [0.0, 0.0, 1.0]
+        };
         let mut v = scale(away, self.cfg.speed);
         // slide along the workspace box: drop the components that would leave it before the arm
         // can stop
         let ws = &self.guards.limits.workspace;
-        let margin = self.cfg.speed * self.cfg.speedl_t + self.cfg.speed * self.cfg.speed / (2.0 * self.cfg.accel) + 1e-3;
+        let margin = self.cfg.speed * self.cfg.speedl_t
+            + self.cfg.speed * self.cfg.speed / (2.0 * self.cfg.accel)
+            + 1e-3;
         for i in 0..3 {
-            if (v[i] > 0.0 && tcp[i] + margin > ws.max[i]) || (v[i] < 0.0 && tcp[i] - margin < ws.min[i]) {
+            if (v[i] > 0.0 && tcp[i] + margin > ws.max[i])
+                || (v[i] < 0.0 && tcp[i] - margin < ws.min[i])
+            {
                 v[i] = 0.0;
             }
         }
@@ -204,7 +219,11 @@ impl Behaviour {
             return self.stop("cornered against the workspace box");
         }
         let v = scale(v, self.cfg.speed / norm(v));
-        Some(Command::SpeedL { xd: [v[0], v[1], v[2], 0.0, 0.0, 0.0], a: self.cfg.accel, t: self.cfg.speedl_t })
+        Some(Command::SpeedL {
+            xd: [v[0], v[1], v[2], 0.0, 0.0, 0.0],
+            a: self.cfg.accel,
+            t: self.cfg.speedl_t,
+        })
     }
 
     fn reach(&mut self, state: &RobotState, p: &Prediction) -> Option<Command> {
@@ -212,13 +231,19 @@ impl Behaviour {
             return None;
         }
         let goal = add(p.target, self.cfg.approach_offset);
-        if self.goal.is_some_and(|g| dist(g, goal) <= self.cfg.retarget) {
+        if self
+            .goal
+            .is_some_and(|g| dist(g, goal) <= self.cfg.retarget)
+        {
             return None;
         }
         self.goal = Some(goal);
         let r = state.actual_tcp_pose;
         Some(Command::MoveL {
-            pose: Pose { pos: goal, rotvec: [r[3], r[4], r[5]] },
+            pose: Pose {
+                pos: goal,
+                rotvec: [r[3], r[4], r[5]],
+            },
             a: self.cfg.accel,
             v: self.cfg.speed,
         })

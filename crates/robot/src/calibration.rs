@@ -18,7 +18,10 @@ pub struct CalibrationError {
 }
 
 fn err(path: &Path, message: impl Into<String>) -> CalibrationError {
-    CalibrationError { path: path.to_path_buf(), message: message.into() }
+    CalibrationError {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
 }
 
 /// A 4x4 homogeneous matrix checked to be a rigid transform.
@@ -30,16 +33,28 @@ pub fn from_matrix(m: &[[f64; 4]; 4]) -> Result<Transform, String> {
     if (last[0].abs() + last[1].abs() + last[2].abs() + (last[3] - 1.0).abs()) > 1e-9 {
         return Err(format!("the last row is {last:?}, not [0, 0, 0, 1]"));
     }
-    let rot = [[m[0][0], m[0][1], m[0][2]], [m[1][0], m[1][1], m[1][2]], [m[2][0], m[2][1], m[2][2]]];
+    let rot = [
+        [m[0][0], m[0][1], m[0][2]],
+        [m[1][0], m[1][1], m[1][2]],
+        [m[2][0], m[2][1], m[2][2]],
+    ];
     let rtr = mat_mul(&transpose(&rot), &rot);
-    let off: f64 = (0..3).flat_map(|i| (0..3).map(move |j| (i, j))).map(|(i, j)| (rtr[i][j] - (i == j) as u8 as f64).abs()).fold(0.0, f64::max);
+    let off: f64 = (0..3)
+        .flat_map(|i| (0..3).map(move |j| (i, j)))
+        .map(|(i, j)| (rtr[i][j] - (i == j) as u8 as f64).abs())
+        .fold(0.0, f64::max);
     let det = rot[0][0] * (rot[1][1] * rot[2][2] - rot[1][2] * rot[2][1])
         - rot[0][1] * (rot[1][0] * rot[2][2] - rot[1][2] * rot[2][0])
         + rot[0][2] * (rot[1][0] * rot[2][1] - rot[1][1] * rot[2][0]);
     if off > 1e-6 || det < 0.0 {
-        return Err(format!("the 3x3 block is not a rotation (|R^T R - I| = {off:.2e}, det = {det:.3})"));
+        return Err(format!(
+            "the 3x3 block is not a rotation (|R^T R - I| = {off:.2e}, det = {det:.3})"
+        ));
     }
-    Ok(Transform { rot, trans: [m[0][3], m[1][3], m[2][3]] })
+    Ok(Transform {
+        rot,
+        trans: [m[0][3], m[1][3], m[2][3]],
+    })
 }
 
 /// The transform of a position and a quaternion (x, y, z, w), normalised when within 1e-3 of unit.
@@ -51,7 +66,10 @@ pub fn from_xyz_quat(xyz: Vec3, q: [f64; 4]) -> Result<Transform, String> {
     if (n - 1.0).abs() > 1e-3 {
         return Err(format!("the quaternion's norm is {n}, not 1"));
     }
-    Ok(Transform { rot: quat_to_mat(q.map(|v| v / n)), trans: xyz })
+    Ok(Transform {
+        rot: quat_to_mat(q.map(|v| v / n)),
+        trans: xyz,
+    })
 }
 
 /// Reads a calibration file: the camera (or head-pose reference) frame to the robot base.
@@ -60,25 +78,38 @@ pub fn from_xyz_quat(xyz: Vec3, q: [f64; 4]) -> Result<Transform, String> {
 /// `{"matrix": 4x4}`; anything else: 16 numbers, row by row.
 pub fn load(path: &Path) -> Result<Transform, CalibrationError> {
     let text = std::fs::read_to_string(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "yaml" | "yml" => yaml(&text).map_err(|m| err(path, m)),
         "json" => {
-            let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| err(path, format!("not JSON: {e}")))?;
+            let v: serde_json::Value =
+                serde_json::from_str(&text).map_err(|e| err(path, format!("not JSON: {e}")))?;
             let m = v.get("matrix").unwrap_or(&v);
-            let m: [[f64; 4]; 4] = serde_json::from_value(m.clone()).map_err(|e| err(path, format!("not a 4x4 matrix: {e}")))?;
+            let m: [[f64; 4]; 4] = serde_json::from_value(m.clone())
+                .map_err(|e| err(path, format!("not a 4x4 matrix: {e}")))?;
             from_matrix(&m).map_err(|m| err(path, m))
         }
         _ => {
             let nums: Vec<f64> = text
                 .split(|c: char| c.is_whitespace() || c == ',')
                 .filter(|s| !s.is_empty())
-                .map(|s| s.parse::<f64>().map_err(|_| err(path, format!("{s:?} is not a number"))))
+                .map(|s| {
+                    s.parse::<f64>()
+                        .map_err(|_| err(path, format!("{s:?} is not a number")))
+                })
                 .collect::<Result<_, _>>()?;
             if nums.len() != 16 {
-                return Err(err(path, format!("{} numbers, a 4x4 matrix needs 16", nums.len())));
+                return Err(err(
+                    path,
+                    format!("{} numbers, a 4x4 matrix needs 16", nums.len()),
+                ));
             }
-            let m: [[f64; 4]; 4] = std::array::from_fn(|r| std::array::from_fn(|c| nums[4 * r + c]));
+            let m: [[f64; 4]; 4] =
+                std::array::from_fn(|r| std::array::from_fn(|c| nums[4 * r + c]));
             from_matrix(&m).map_err(|m| err(path, m))
         }
     }
@@ -107,13 +138,23 @@ fn yaml(text: &str) -> Result<Transform, String> {
             stack.push((indent, key));
             continue;
         }
-        let full = stack.iter().map(|(_, k)| k.as_str()).chain([key.as_str()]).collect::<Vec<_>>().join(".");
+        let full = stack
+            .iter()
+            .map(|(_, k)| k.as_str())
+            .chain([key.as_str()])
+            .collect::<Vec<_>>()
+            .join(".");
         if let Ok(x) = value.parse::<f64>() {
             values.push((full, x));
         }
     }
     let get = |names: &[&str]| -> Option<f64> {
-        names.iter().find_map(|n| values.iter().find(|(k, _)| k == n || k.ends_with(&format!(".{n}"))).map(|v| v.1))
+        names.iter().find_map(|n| {
+            values
+                .iter()
+                .find(|(k, _)| k == n || k.ends_with(&format!(".{n}")))
+                .map(|v| v.1)
+        })
     };
     let need = |names: &[&str]| get(names).ok_or(format!("no '{}' in the YAML", names[0]));
     let xyz = [
@@ -139,14 +180,19 @@ pub struct HeadPoses {
 impl HeadPoses {
     /// Reads JSON lines `{"t": seconds, "matrix": [[4x4]]}` (in time order).
     pub fn load(path: &Path) -> Result<HeadPoses, CalibrationError> {
-        let text = std::fs::read_to_string(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
         #[derive(serde::Deserialize)]
         struct Line {
             t: f64,
             matrix: [[f64; 4]; 4],
         }
         let mut poses: Vec<(f64, Transform)> = Vec::new();
-        for (no, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        for (no, line) in text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+        {
             let at = |m: String| err(path, format!("line {}: {m}", no + 1));
             let l: Line = serde_json::from_str(line).map_err(|e| at(e.to_string()))?;
             if !l.t.is_finite() || poses.last().is_some_and(|(t, _)| *t > l.t) {

@@ -64,7 +64,11 @@ pub struct StateOptions {
 impl StateOptions {
     /// Port 30004, 2 s timeout.
     pub fn new(host: &str) -> StateOptions {
-        StateOptions { host: host.into(), rtde_port: 30004, timeout: Duration::from_secs(2) }
+        StateOptions {
+            host: host.into(),
+            rtde_port: 30004,
+            timeout: Duration::from_secs(2),
+        }
     }
 }
 
@@ -148,7 +152,12 @@ impl RunOptions {
     /// The separation distance at these settings (stopping measured on the simulator).
     pub fn separation(&self) -> Result<Separation, RobotError> {
         let sim = Simulator::at_tcp(self.arm, self.limits, FakeOptions::default().start_tcp)?;
-        Ok(Separation::measure(sim, self.behaviour.speed, self.behaviour.accel, self.latency_s)?)
+        Ok(Separation::measure(
+            sim,
+            self.behaviour.speed,
+            self.behaviour.accel,
+            self.latency_s,
+        )?)
     }
 }
 
@@ -167,7 +176,10 @@ pub struct RunSummary {
 
 /// Reads a predictions file: JSON lines `{"t": s, "target": [x, y, z], "confidence": c}`.
 pub fn read_predictions(path: &Path) -> Result<Vec<Prediction>, RobotError> {
-    let bad = |message: String| RobotError::Predictions { path: path.into(), message };
+    let bad = |message: String| RobotError::Predictions {
+        path: path.into(),
+        message,
+    };
     let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read: {e}")))?;
     text.lines()
         .enumerate()
@@ -178,16 +190,25 @@ pub fn read_predictions(path: &Path) -> Result<Vec<Prediction>, RobotError> {
 
 /// Runs `opts.setting` against the controller with `predictions` (camera frame) until the
 /// stream has ended and the arm is at rest.
-pub fn run(opts: &RunOptions, predictions: impl Iterator<Item = Prediction> + Send + 'static) -> Result<RunSummary, RobotError> {
+pub fn run(
+    opts: &RunOptions,
+    predictions: impl Iterator<Item = Prediction> + Send + 'static,
+) -> Result<RunSummary, RobotError> {
     let to_base = CameraToBase {
         calibration: match &opts.calibration {
             Some(p) => crate::calibration::load(p)?,
             None => {
-                tracing::warn!("robot run: no calibration: predictions are taken as base-frame points");
+                tracing::warn!(
+                    "robot run: no calibration: predictions are taken as base-frame points"
+                );
                 Transform::IDENTITY
             }
         },
-        head: opts.head_poses.as_deref().map(HeadPoses::load).transpose()?,
+        head: opts
+            .head_poses
+            .as_deref()
+            .map(HeadPoses::load)
+            .transpose()?,
     };
     let mut cfg = opts.behaviour;
     cfg.radius = match opts.radius {
@@ -198,12 +219,22 @@ pub fn run(opts: &RunOptions, predictions: impl Iterator<Item = Prediction> + Se
             s.distance()
         }
     };
-    let mut summary = RunSummary { radius_m: cfg.radius, ..RunSummary::default() };
+    let mut summary = RunSummary {
+        radius_m: cfg.radius,
+        ..RunSummary::default()
+    };
     let mut rtde = RtdeClient::connect(&opts.host, opts.rtde_port, opts.timeout)?;
     rtde.setup_outputs(&STATE_VARIABLES, 125.0)?;
     rtde.start()?;
     let mut script = ScriptSender::connect(&opts.host, opts.script_port, opts.timeout)?;
-    let mut behaviour = Behaviour::new(opts.setting, cfg, Guards { arm: opts.arm, limits: opts.limits });
+    let mut behaviour = Behaviour::new(
+        opts.setting,
+        cfg,
+        Guards {
+            arm: opts.arm,
+            limits: opts.limits,
+        },
+    );
 
     let (tx, rx) = mpsc::channel::<Prediction>();
     let pace = opts.pace;
@@ -246,7 +277,10 @@ pub fn run(opts: &RunOptions, predictions: impl Iterator<Item = Prediction> + Se
                     }
                     None => {
                         summary.dropped += 1;
-                        tracing::warn!("robot run: no head pose at t = {}: prediction dropped", p.t);
+                        tracing::warn!(
+                            "robot run: no head pose at t = {}: prediction dropped",
+                            p.t
+                        );
                     }
                 },
                 Err(mpsc::TryRecvError::Empty) => break,
@@ -267,7 +301,11 @@ pub fn run(opts: &RunOptions, predictions: impl Iterator<Item = Prediction> + Se
             }
             summary.commands += 1;
         }
-        let speed = norm([state.actual_tcp_speed[0], state.actual_tcp_speed[1], state.actual_tcp_speed[2]]);
+        let speed = norm([
+            state.actual_tcp_speed[0],
+            state.actual_tcp_speed[1],
+            state.actual_tcp_speed[2],
+        ]);
         if ended && speed < 1e-6 && !behaviour.retreating() {
             break Ok(());
         }

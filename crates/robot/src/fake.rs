@@ -127,22 +127,30 @@ pub enum FakeError {
 
 fn listen(host: &str, port: u16) -> Result<TcpListener, FakeError> {
     let addr = format!("{host}:{port}");
-    let l = TcpListener::bind(&addr).map_err(|source| FakeError::Bind { addr: addr.clone(), source })?;
-    l.set_nonblocking(true).map_err(|source| FakeError::Bind { addr, source })?;
+    let l = TcpListener::bind(&addr).map_err(|source| FakeError::Bind {
+        addr: addr.clone(),
+        source,
+    })?;
+    l.set_nonblocking(true)
+        .map_err(|source| FakeError::Bind { addr, source })?;
     Ok(l)
 }
 
 impl FakeController {
     /// Binds the three ports and starts the simulator and the servers.
     pub fn start(opts: FakeOptions) -> Result<FakeController, FakeError> {
-        let sim = Simulator::at_tcp(opts.arm, opts.limits, opts.start_tcp).map_err(|e| FakeError::Start(e.to_string()))?;
+        let sim = Simulator::at_tcp(opts.arm, opts.limits, opts.start_tcp)
+            .map_err(|e| FakeError::Start(e.to_string()))?;
         let log = match &opts.log {
             Some(path) => Some(Mutex::new(
                 File::options()
                     .create(true)
                     .append(true)
                     .open(path)
-                    .map_err(|source| FakeError::Log { path: path.clone(), source })?,
+                    .map_err(|source| FakeError::Log {
+                        path: path.clone(),
+                        source,
+                    })?,
             )),
             None => None,
         };
@@ -161,7 +169,10 @@ impl FakeController {
         let s = shared.clone();
         threads.push(std::thread::spawn(move || run_simulator(&s)));
         for (listener, serve) in [
-            (rtde, crate::rtde::server::serve as fn(TcpStream, Arc<Shared>)),
+            (
+                rtde,
+                crate::rtde::server::serve as fn(TcpStream, Arc<Shared>),
+            ),
             (script, serve_script),
             (dashboard, serve_dashboard),
         ] {
@@ -169,7 +180,13 @@ impl FakeController {
             threads.push(std::thread::spawn(move || accept(listener, s, serve)));
         }
         tracing::info!("fake controller: RTDE on {ra}, URScript on {sa}, Dashboard on {da}");
-        Ok(FakeController { shared, threads, rtde: ra, script: sa, dashboard: da })
+        Ok(FakeController {
+            shared,
+            threads,
+            rtde: ra,
+            script: sa,
+            dashboard: da,
+        })
     }
 
     /// The RTDE port bound.
@@ -223,7 +240,9 @@ fn accept(listener: TcpListener, shared: Arc<Shared>, serve: fn(TcpStream, Arc<S
                 let s = shared.clone();
                 conns.push(std::thread::spawn(move || serve(stream, s)));
             }
-            Err(e) if e.kind() == ErrorKind::WouldBlock => std::thread::sleep(Duration::from_millis(2)),
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_millis(2))
+            }
             Err(e) => {
                 tracing::warn!("fake controller: accept: {e}");
                 std::thread::sleep(Duration::from_millis(20));
@@ -255,7 +274,9 @@ fn run_simulator(shared: &Shared) {
 /// Reads lines with a short timeout so the thread sees `stop`.
 fn lines(stream: TcpStream, shared: &Shared, mut each: impl FnMut(&str, &mut TcpStream) -> bool) {
     let _ = stream.set_read_timeout(Some(Duration::from_millis(20)));
-    let Ok(mut out) = stream.try_clone() else { return };
+    let Ok(mut out) = stream.try_clone() else {
+        return;
+    };
     let mut reader = BufReader::new(stream);
     let mut line = Vec::new();
     while !shared.stop.load(Ordering::Relaxed) {
@@ -314,8 +335,14 @@ pub fn dashboard_reply(command: &str, sim: &mut Simulator) -> Option<String> {
         }
         "pause" => "Pausing program".into(),
         "robotmode" => "Robotmode: RUNNING".into(),
-        "safetystatus" => format!("Safetystatus: {}", if stopped { "PROTECTIVE_STOP" } else { "NORMAL" }),
-        "safetymode" => format!("Safetymode: {}", if stopped { "PROTECTIVE_STOP" } else { "NORMAL" }),
+        "safetystatus" => format!(
+            "Safetystatus: {}",
+            if stopped { "PROTECTIVE_STOP" } else { "NORMAL" }
+        ),
+        "safetymode" => format!(
+            "Safetymode: {}",
+            if stopped { "PROTECTIVE_STOP" } else { "NORMAL" }
+        ),
         "unlock protective stop" => {
             sim.unlock();
             "Protective stop releasing".into()
@@ -328,14 +355,21 @@ pub fn dashboard_reply(command: &str, sim: &mut Simulator) -> Option<String> {
         "polyscopeversion" => "URSoftware 5.11.0 (egopat3d fake controller)".into(),
         "programstate" => format!(
             "{} <unnamed>",
-            if sim.state().runtime_state == crate::sim::RUNTIME_PLAYING { "PLAYING" } else { "STOPPED" }
+            if sim.state().runtime_state == crate::sim::RUNTIME_PLAYING {
+                "PLAYING"
+            } else {
+                "STOPPED"
+            }
         ),
         _ => format!("could not understand: '{c}'"),
     })
 }
 
 fn serve_dashboard(mut stream: TcpStream, shared: Arc<Shared>) {
-    if stream.write_all(b"Connected: Universal Robots Dashboard Server\n").is_err() {
+    if stream
+        .write_all(b"Connected: Universal Robots Dashboard Server\n")
+        .is_err()
+    {
         return;
     }
     lines(stream, &shared, |line, out| {

@@ -33,7 +33,10 @@ const SAMPLES: usize = 24;
 impl Guards {
     /// Ok when `cmd`, started from `state`, stays within every limit.
     pub fn check(&self, cmd: &Command, state: &RobotState) -> Result<(), GuardError> {
-        self.reason(cmd, state).map_err(|reason| GuardError { command: cmd.to_string(), reason })
+        self.reason(cmd, state).map_err(|reason| GuardError {
+            command: cmd.to_string(),
+            reason,
+        })
     }
 
     fn reason(&self, cmd: &Command, state: &RobotState) -> Result<(), String> {
@@ -42,10 +45,17 @@ impl Guards {
             Command::MoveL { a, .. } | Command::SpeedL { a, .. } | Command::StopL { a } => *a,
         };
         if !(accel.is_finite() && accel > 0.0 && accel <= lim.max_tcp_accel) {
-            return Err(format!("acceleration {accel} outside (0, {}] m/s^2", lim.max_tcp_accel));
+            return Err(format!(
+                "acceleration {accel} outside (0, {}] m/s^2",
+                lim.max_tcp_accel
+            ));
         }
         let current = Transform {
-            rot: crate::pose::rotvec_to_mat([state.actual_tcp_pose[3], state.actual_tcp_pose[4], state.actual_tcp_pose[5]]),
+            rot: crate::pose::rotvec_to_mat([
+                state.actual_tcp_pose[3],
+                state.actual_tcp_pose[4],
+                state.actual_tcp_pose[5],
+            ]),
             trans: state.tcp(),
         };
         match *cmd {
@@ -61,7 +71,7 @@ impl Guards {
                 self.line(&current, &goal, v, &state.actual_q)
             }
             Command::SpeedL { xd, a, t } => {
-                if !finite(&xd) || !(t.is_finite() && t > 0.0) {
+                if !(finite(&xd) && t.is_finite() && t > 0.0) {
                     return Err("non-finite velocity or time".into());
                 }
                 let lin: Vec3 = [xd[0], xd[1], xd[2]];
@@ -74,7 +84,13 @@ impl Guards {
                 }
                 // the farthest the TCP goes: t at speed plus the stop
                 let reach = speed * t + speed * speed / (2.0 * a);
-                let end = Transform { rot: current.rot, trans: add(current.trans, scale(lin, if speed > 0.0 { reach / speed } else { 0.0 })) };
+                let end = Transform {
+                    rot: current.rot,
+                    trans: add(
+                        current.trans,
+                        scale(lin, if speed > 0.0 { reach / speed } else { 0.0 }),
+                    ),
+                };
                 self.line(&current, &end, speed.max(1e-3), &state.actual_q)
             }
         }
@@ -85,28 +101,44 @@ impl Guards {
     fn line(&self, from: &Transform, to: &Transform, v: f64, q0: &[f64; 6]) -> Result<(), String> {
         let ws = &self.limits.workspace;
         if !ws.contains(to.trans) {
-            return Err(format!("target {:?} outside the workspace box {:?}..{:?}", to.trans, ws.min, ws.max));
+            return Err(format!(
+                "target {:?} outside the workspace box {:?}..{:?}",
+                to.trans, ws.min, ws.max
+            ));
         }
         let length = dist(from.trans, to.trans);
         let dt = length / SAMPLES as f64 / v;
         let mut q = *q0;
         for k in 1..=SAMPLES {
             let f = k as f64 / SAMPLES as f64;
-            let p = Transform { rot: to.rot, trans: add(from.trans, scale(sub(to.trans, from.trans), f)) };
-            let next = self
-                .arm
-                .ik_nearest(&p, &q)
-                .ok_or_else(|| format!("no inverse kinematics within the joint limits at {:?}", p.trans))?;
+            let p = Transform {
+                rot: to.rot,
+                trans: add(from.trans, scale(sub(to.trans, from.trans), f)),
+            };
+            let next = self.arm.ik_nearest(&p, &q).ok_or_else(|| {
+                format!(
+                    "no inverse kinematics within the joint limits at {:?}",
+                    p.trans
+                )
+            })?;
             if dt > 0.0 {
                 for i in 0..6 {
                     let w = (next[i] - q[i]).abs() / dt;
                     if w > self.arm.qd_max[i] {
-                        return Err(format!("joint {} would need {w:.2} rad/s near {:?} (limit {:.2})", i + 1, p.trans, self.arm.qd_max[i]));
+                        return Err(format!(
+                            "joint {} would need {w:.2} rad/s near {:?} (limit {:.2})",
+                            i + 1,
+                            p.trans,
+                            self.arm.qd_max[i]
+                        ));
                     }
                 }
             }
             if joint_distance(&next, &q) > 1.0 {
-                return Err(format!("the arm would flip configuration near {:?}", p.trans));
+                return Err(format!(
+                    "the arm would flip configuration near {:?}",
+                    p.trans
+                ));
             }
             q = next;
         }

@@ -49,14 +49,29 @@ impl HriOptions {
     /// `latency_s` of prediction latency (stopping measured on the simulator), targets at
     /// (0, -0.7, 0.1), the TCP r/2 above, arrival within 5 cm, control at 125 Hz.
     pub fn new(latency_s: f64) -> Result<HriOptions, HriError> {
-        let (arm, limits, mut behaviour) = (Arm::ur10e(), Limits::default(), BehaviourConfig::default());
+        let (arm, limits, mut behaviour) =
+            (Arm::ur10e(), Limits::default(), BehaviourConfig::default());
         let placement = [0.0, -0.7, 0.1];
-        let sim = Simulator::at_tcp(arm, limits, add(placement, [0.0, 0.0, 0.3])).map_err(|e| HriError::Input(e.to_string()))?;
-        let s = crate::separation::Separation::measure(sim, behaviour.speed, behaviour.accel, latency_s)
-            .map_err(|e| HriError::Input(format!("measuring the stopping distance: {e}")))?;
+        let sim = Simulator::at_tcp(arm, limits, add(placement, [0.0, 0.0, 0.3]))
+            .map_err(|e| HriError::Input(e.to_string()))?;
+        let s = crate::separation::Separation::measure(
+            sim,
+            behaviour.speed,
+            behaviour.accel,
+            latency_s,
+        )
+        .map_err(|e| HriError::Input(format!("measuring the stopping distance: {e}")))?;
         tracing::info!("HRI: separation distance {s}");
         behaviour.radius = s.distance();
-        Ok(HriOptions { arm, limits, behaviour, placement, start_fraction: 0.5, arrival_tolerance: 0.05, control_hz: 125.0 })
+        Ok(HriOptions {
+            arm,
+            limits,
+            behaviour,
+            placement,
+            start_fraction: 0.5,
+            arrival_tolerance: 0.05,
+            control_hz: 125.0,
+        })
     }
 }
 
@@ -139,7 +154,10 @@ fn hand_at(hand: &[(f64, Vec3)], t: f64) -> Vec3 {
 fn arrival(hand: &[(f64, Vec3)], target: Vec3, tol: f64) -> f64 {
     hand.iter()
         .find(|(_, p)| dist(*p, target) <= tol)
-        .or_else(|| hand.iter().min_by(|a, b| dist(a.1, target).total_cmp(&dist(b.1, target))))
+        .or_else(|| {
+            hand.iter()
+                .min_by(|a, b| dist(a.1, target).total_cmp(&dist(b.1, target)))
+        })
         .map_or(0.0, |h| h.0)
 }
 
@@ -148,10 +166,16 @@ fn validate(k: usize, c: &Clip) -> Result<(), HriError> {
     if c.hand.is_empty() {
         return bad("no hand path");
     }
-    if !crate::pose::finite(&c.target) || c.hand.iter().any(|(t, p)| !t.is_finite() || !crate::pose::finite(p)) {
+    if !crate::pose::finite(&c.target)
+        || c.hand
+            .iter()
+            .any(|(t, p)| !t.is_finite() || !crate::pose::finite(p))
+    {
         return bad("non-finite target or hand path");
     }
-    if c.hand.windows(2).any(|w| w[1].0 < w[0].0) || c.predictions.windows(2).any(|w| w[1].t < w[0].t) {
+    if c.hand.windows(2).any(|w| w[1].0 < w[0].0)
+        || c.predictions.windows(2).any(|w| w[1].t < w[0].t)
+    {
         return bad("times out of order");
     }
     Ok(())
@@ -165,10 +189,19 @@ pub fn run_clip(clip: &Clip, setting: Setting, opts: &HriOptions) -> Result<Trac
     let start = add(opts.placement, [0.0, 0.0, opts.start_fraction * r]);
     let mut sim = Simulator::at_tcp(opts.arm, opts.limits, start)
         .map_err(|e| HriError::Input(format!("cannot place the TCP at {start:?}: {e}")))?;
-    let guards = Guards { arm: opts.arm, limits: opts.limits };
+    let guards = Guards {
+        arm: opts.arm,
+        limits: opts.limits,
+    };
     let mut b = Behaviour::new(setting, opts.behaviour, guards);
-    let t0 = clip.hand[0].0.min(clip.predictions.first().map_or(f64::INFINITY, |p| p.t));
-    let end = clip.hand.last().map_or(t0, |h| h.0).max(clip.predictions.last().map_or(t0, |p| p.t));
+    let t0 = clip.hand[0]
+        .0
+        .min(clip.predictions.first().map_or(f64::INFINITY, |p| p.t));
+    let end = clip
+        .hand
+        .last()
+        .map_or(t0, |h| h.0)
+        .max(clip.predictions.last().map_or(t0, |p| p.t));
     let every = ((1.0 / opts.control_hz) / DT).round().max(1.0) as u64;
     let mut trace = Trace {
         hand: clip.hand.iter().map(|(t, p)| (*t, place(*p))).collect(),
@@ -184,13 +217,19 @@ pub fn run_clip(clip: &Clip, setting: Setting, opts: &HriOptions) -> Result<Trac
         let now = t0 + sim.time();
         while next_pred < clip.predictions.len() && clip.predictions[next_pred].t <= now {
             let p = clip.predictions[next_pred];
-            b.on_prediction(now, Prediction { target: place(p.target), ..p });
+            b.on_prediction(
+                now,
+                Prediction {
+                    target: place(p.target),
+                    ..p
+                },
+            );
             next_pred += 1;
         }
         if now > end {
             b.on_end();
         }
-        if cycle % every == 0 {
+        if cycle.is_multiple_of(every) {
             let state = sim.state();
             trace.tcp.push((now, state.tcp()));
             if let Some(cmd) = b.tick(now, &state)
@@ -217,11 +256,18 @@ fn median(v: &[f64]) -> f64 {
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
     let n = s.len();
-    if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) }
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
 }
 
 /// Runs every clip in both settings; returns the figures and the traces (avoid, reach).
-pub fn evaluate(clips: &[Clip], opts: &HriOptions) -> Result<(AvoidReport, ReachReport, Vec<Trace>, Vec<Trace>), HriError> {
+pub fn evaluate(
+    clips: &[Clip],
+    opts: &HriOptions,
+) -> Result<(AvoidReport, ReachReport, Vec<Trace>, Vec<Trace>), HriError> {
     if clips.is_empty() {
         return Err(HriError::Input("no clips".into()));
     }
@@ -231,19 +277,33 @@ pub fn evaluate(clips: &[Clip], opts: &HriOptions) -> Result<(AvoidReport, Reach
     let r = opts.behaviour.radius;
     let mut avoid = Vec::new();
     let mut reach = Vec::new();
-    let (mut outside, mut closest, mut finals, mut last_err) = (0usize, Vec::new(), Vec::new(), 0.0);
+    let (mut outside, mut closest, mut finals, mut last_err) =
+        (0usize, Vec::new(), Vec::new(), 0.0);
     for c in clips {
         let a = run_clip(c, Setting::Avoid, opts)?;
         let ta = arrival(&a.hand, a.target, opts.arrival_tolerance);
-        let tcp_at = |tr: &Trace, t: f64| tr.tcp.iter().min_by(|x, y| (x.0 - t).abs().total_cmp(&(y.0 - t).abs())).map_or(tr.start, |s| s.1);
+        let tcp_at = |tr: &Trace, t: f64| {
+            tr.tcp
+                .iter()
+                .min_by(|x, y| (x.0 - t).abs().total_cmp(&(y.0 - t).abs()))
+                .map_or(tr.start, |s| s.1)
+        };
         if dist(tcp_at(&a, ta), hand_at(&a.hand, ta)) > r {
             outside += 1;
         }
-        closest.push(a.tcp.iter().map(|(t, p)| dist(*p, hand_at(&a.hand, *t))).fold(f64::INFINITY, f64::min));
+        closest.push(
+            a.tcp
+                .iter()
+                .map(|(t, p)| dist(*p, hand_at(&a.hand, *t)))
+                .fold(f64::INFINITY, f64::min),
+        );
         let g = run_clip(c, Setting::Reach, opts)?;
         let goal = add(g.target, opts.behaviour.approach_offset);
         finals.push(g.tcp.last().map_or(f64::NAN, |s| dist(s.1, goal)));
-        last_err += c.predictions.last().map_or(f64::NAN, |p| dist(p.target, c.target));
+        last_err += c
+            .predictions
+            .last()
+            .map_or(f64::NAN, |p| dist(p.target, c.target));
         avoid.push(a);
         reach.push(g);
     }
@@ -268,9 +328,25 @@ pub fn evaluate(clips: &[Clip], opts: &HriOptions) -> Result<(AvoidReport, Reach
 }
 
 /// Runs [`evaluate`] and writes `hri_avoid.png` and `hri_reach.png` into `dir`.
-pub fn evaluate_and_draw(clips: &[Clip], opts: &HriOptions, dir: &Path) -> Result<(AvoidReport, ReachReport), HriError> {
+pub fn evaluate_and_draw(
+    clips: &[Clip],
+    opts: &HriOptions,
+    dir: &Path,
+) -> Result<(AvoidReport, ReachReport), HriError> {
     let (a, r, ta, tr) = evaluate(clips, opts)?;
-    crate::picture::draw(&dir.join("hri_avoid.png"), "setting 1: avoid", &ta, opts, true)?;
-    crate::picture::draw(&dir.join("hri_reach.png"), "setting 2: reach", &tr, opts, false)?;
+    crate::picture::draw(
+        &dir.join("hri_avoid.png"),
+        "setting 1: avoid",
+        &ta,
+        opts,
+        true,
+    )?;
+    crate::picture::draw(
+        &dir.join("hri_reach.png"),
+        "setting 2: reach",
+        &tr,
+        opts,
+        false,
+    )?;
     Ok((a, r))
 }

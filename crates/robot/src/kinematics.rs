@@ -186,13 +186,18 @@ impl Arm {
 
     /// True when every joint is within its position limit.
     pub fn within_limits(&self, q: &[f64; 6]) -> bool {
-        q.iter().zip(self.q_max).all(|(v, m)| v.is_finite() && v.abs() <= m)
+        q.iter()
+            .zip(self.q_max)
+            .all(|(v, m)| v.is_finite() && v.abs() <= m)
     }
 }
 
 /// The largest absolute joint difference.
 pub fn joint_distance(a: &[f64; 6], b: &[f64; 6]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 /// An angle wrapped into (-pi, pi].

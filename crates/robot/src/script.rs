@@ -39,7 +39,11 @@ pub enum Command {
 pub fn num(x: f64) -> String {
     let s = format!("{x:.10}");
     let s = s.trim_end_matches('0');
-    let s = if s.ends_with('.') { format!("{s}0") } else { s.to_string() };
+    let s = if s.ends_with('.') {
+        format!("{s}0")
+    } else {
+        s.to_string()
+    };
     if s == "-0.0" { "0.0".into() } else { s }
 }
 
@@ -107,7 +111,9 @@ impl Parser<'_> {
     fn ident(&mut self) -> Option<&str> {
         self.ws();
         let start = self.i;
-        while self.i < self.s.len() && (self.s[self.i].is_ascii_alphanumeric() || self.s[self.i] == b'_') {
+        while self.i < self.s.len()
+            && (self.s[self.i].is_ascii_alphanumeric() || self.s[self.i] == b'_')
+        {
             self.i += 1;
         }
         (self.i > start)
@@ -118,11 +124,18 @@ impl Parser<'_> {
     fn number(&mut self) -> Result<f64, String> {
         self.ws();
         let start = self.i;
-        while self.i < self.s.len() && matches!(self.s[self.i], b'0'..=b'9' | b'.' | b'-' | b'+' | b'e' | b'E') {
+        while self.i < self.s.len()
+            && matches!(
+                self.s[self.i],
+                b'0'..=b'9' | b'.' | b'-' | b'+' | b'e' | b'E'
+            )
+        {
             self.i += 1;
         }
         let text = std::str::from_utf8(&self.s[start..self.i]).unwrap_or("");
-        let x: f64 = text.parse().map_err(|_| format!("expected a number at byte {start}"))?;
+        let x: f64 = text
+            .parse()
+            .map_err(|_| format!("expected a number at byte {start}"))?;
         if !x.is_finite() {
             return Err(format!("non-finite number at byte {start}"));
         }
@@ -188,10 +201,7 @@ impl Parser<'_> {
 }
 
 /// Binds positional and named arguments to the parameter names of a function.
-fn bind(
-    args: Vec<(Option<String>, Value)>,
-    params: &[&str],
-) -> Result<Vec<Option<Value>>, String> {
+fn bind(args: Vec<(Option<String>, Value)>, params: &[&str]) -> Result<Vec<Option<Value>>, String> {
     let mut out: Vec<Option<Value>> = params.iter().map(|_| None).collect();
     let mut named = false;
     for (k, (name, value)) in args.into_iter().enumerate() {
@@ -234,7 +244,11 @@ fn six(v: Option<Value>, name: &str, pose: bool) -> Result<[f64; 6], String> {
 }
 
 fn positive(x: f64, name: &str) -> Result<f64, String> {
-    if x > 0.0 { Ok(x) } else { Err(format!("'{name}' must be > 0, got {x}")) }
+    if x > 0.0 {
+        Ok(x)
+    } else {
+        Err(format!("'{name}' must be > 0, got {x}"))
+    }
 }
 
 /// Parses one line of URScript into a [`Command`], or says why it is not one egopat3d runs.
@@ -250,9 +264,13 @@ fn parse(line: &str) -> Result<Command, String> {
     if line.is_empty() {
         return Err("empty line".into());
     }
-    let mut p = Parser { s: line.as_bytes(), i: 0 };
+    let mut p = Parser {
+        s: line.as_bytes(),
+        i: 0,
+    };
     let name = p.ident().ok_or("expected a function name")?.to_string();
-    let not_ours = || format!("'{name}' is not a command this controller runs (movel, speedl, stopl)");
+    let not_ours =
+        || format!("'{name}' is not a command this controller runs (movel, speedl, stopl)");
     if !["movel", "speedl", "stopl"].contains(&name.as_str()) {
         return Err(not_ours());
     }

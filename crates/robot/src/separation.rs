@@ -57,9 +57,18 @@ impl Separation {
 
     /// The terms with the stopping time and distance measured by running the simulator at
     /// `speed` along +x from `sim`'s pose and sending `stopl(accel)`.
-    pub fn measure(mut sim: Simulator, speed: f64, accel: f64, latency_s: f64) -> Result<Separation, SimError> {
+    pub fn measure(
+        mut sim: Simulator,
+        speed: f64,
+        accel: f64,
+        latency_s: f64,
+    ) -> Result<Separation, SimError> {
         let lim: Limits = *sim.limits();
-        sim.command(&Command::SpeedL { xd: [speed, 0.0, 0.0, 0.0, 0.0, 0.0], a: lim.max_tcp_accel, t: 10.0 })?;
+        sim.command(&Command::SpeedL {
+            xd: [speed, 0.0, 0.0, 0.0, 0.0, 0.0],
+            a: lim.max_tcp_accel,
+            t: 10.0,
+        })?;
         while sim.state().actual_tcp_speed[0] < speed - 1e-9 {
             sim.step()?;
         }

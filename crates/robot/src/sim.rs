@@ -9,7 +9,10 @@ use std::f64::consts::PI;
 
 use crate::kinematics::{Arm, tool_down};
 use crate::limits::Limits;
-use crate::pose::{Pose, Transform, Vec3, add, dist, finite, mat_mul, mat_to_rotvec, norm, rotvec_to_mat, scale, sub, transpose};
+use crate::pose::{
+    Pose, Transform, Vec3, add, dist, finite, mat_mul, mat_to_rotvec, norm, rotvec_to_mat, scale,
+    sub, transpose,
+};
 use crate::script::Command;
 
 /// The controller's cycle (s): 500 Hz.
@@ -58,7 +61,11 @@ pub struct RobotState {
 impl RobotState {
     /// The TCP position (m).
     pub fn tcp(&self) -> Vec3 {
-        [self.actual_tcp_pose[0], self.actual_tcp_pose[1], self.actual_tcp_pose[2]]
+        [
+            self.actual_tcp_pose[0],
+            self.actual_tcp_pose[1],
+            self.actual_tcp_pose[2],
+        ]
     }
 }
 
@@ -100,7 +107,11 @@ enum Motion {
 /// Duration of a trapezoidal profile over `length` with acceleration `a` and cruise speed `v`
 /// (a triangle when `v` is never reached).
 pub fn trapezoid_duration(length: f64, a: f64, v: f64) -> f64 {
-    if length >= v * v / a { length / v + v / a } else { 2.0 * (length / a).sqrt() }
+    if length >= v * v / a {
+        length / v + v / a
+    } else {
+        2.0 * (length / a).sqrt()
+    }
 }
 
 /// Distance covered after `t` seconds of that profile.
@@ -142,11 +153,15 @@ impl Simulator {
     /// outside the workspace.
     pub fn new(arm: Arm, limits: Limits, q: [f64; 6]) -> Result<Simulator, SimError> {
         if !arm.within_limits(&q) {
-            return Err(SimError::Limit(format!("start joints {q:?} outside the joint limits")));
+            return Err(SimError::Limit(format!(
+                "start joints {q:?} outside the joint limits"
+            )));
         }
         let tcp = arm.fk(&q).trans;
         if !limits.workspace.contains(tcp) {
-            return Err(SimError::Limit(format!("start TCP {tcp:?} outside the workspace")));
+            return Err(SimError::Limit(format!(
+                "start TCP {tcp:?} outside the workspace"
+            )));
         }
         Ok(Simulator {
             arm,
@@ -165,10 +180,13 @@ impl Simulator {
     /// A controller at rest with its TCP at `tcp`, tool pointing down, in the elbow-up
     /// configuration nearest [`READY_Q`].
     pub fn at_tcp(arm: Arm, limits: Limits, tcp: Vec3) -> Result<Simulator, SimError> {
-        let goal = Transform { rot: tool_down(), trans: tcp };
-        let q = arm
-            .ik_nearest(&goal, &READY_Q)
-            .ok_or_else(|| SimError::Limit(format!("start TCP {tcp:?} has no inverse kinematics")))?;
+        let goal = Transform {
+            rot: tool_down(),
+            trans: tcp,
+        };
+        let q = arm.ik_nearest(&goal, &READY_Q).ok_or_else(|| {
+            SimError::Limit(format!("start TCP {tcp:?} has no inverse kinematics"))
+        })?;
         Simulator::new(arm, limits, q)
     }
 
@@ -239,7 +257,9 @@ impl Simulator {
     /// The Dashboard's `stop`: decelerate at the TCP limit and leave the program stopped.
     pub fn halt(&mut self) {
         if !self.at_rest() {
-            self.motion = Motion::Stop { a: self.limits.max_tcp_accel };
+            self.motion = Motion::Stop {
+                a: self.limits.max_tcp_accel,
+            };
         }
         self.runtime_state = RUNTIME_STOPPED;
     }
@@ -253,7 +273,10 @@ impl Simulator {
         let lim = self.limits;
         let accel = |a: f64| -> Result<(), String> {
             if a > lim.max_tcp_accel * (1.0 + 1e-9) {
-                Err(format!("acceleration {a} m/s^2 over the limit {}", lim.max_tcp_accel))
+                Err(format!(
+                    "acceleration {a} m/s^2 over the limit {}",
+                    lim.max_tcp_accel
+                ))
             } else {
                 Ok(())
             }
@@ -262,14 +285,20 @@ impl Simulator {
             Command::MoveL { pose, a, v } => accel(a)
                 .and_then(|_| {
                     if v > lim.max_tcp_speed * (1.0 + 1e-9) {
-                        return Err(format!("speed {v} m/s over the limit {}", lim.max_tcp_speed));
+                        return Err(format!(
+                            "speed {v} m/s over the limit {}",
+                            lim.max_tcp_speed
+                        ));
                     }
                     if !finite(&pose.to_array()) || !lim.workspace.contains(pose.pos) {
                         return Err(format!("movel target {:?} outside the workspace", pose.pos));
                     }
                     let goal = pose.transform();
                     if self.arm.ik_nearest(&goal, &self.q).is_none() {
-                        return Err(format!("movel target {:?} has no inverse kinematics within the joint limits", pose.pos));
+                        return Err(format!(
+                            "movel target {:?} has no inverse kinematics within the joint limits",
+                            pose.pos
+                        ));
                     }
                     Ok(())
                 })
@@ -279,14 +308,29 @@ impl Simulator {
                     let turn = mat_to_rotvec(&mat_mul(&transpose(&start.rot), &goal.rot));
                     let d = dist(start.trans, goal.trans);
                     let length = if d > 1e-9 { d } else { norm(turn) };
-                    Motion::Line { start, goal, turn, length, a, v, elapsed: 0.0 }
+                    Motion::Line {
+                        start,
+                        goal,
+                        turn,
+                        length,
+                        a,
+                        v,
+                        elapsed: 0.0,
+                    }
                 }),
             Command::SpeedL { xd, a, t } => accel(a).and_then(|_| {
                 let v = norm([xd[0], xd[1], xd[2]]);
                 if !finite(&xd) || v > lim.max_tcp_speed * (1.0 + 1e-9) {
-                    Err(format!("speedl speed {v} m/s over the limit {}", lim.max_tcp_speed))
+                    Err(format!(
+                        "speedl speed {v} m/s over the limit {}",
+                        lim.max_tcp_speed
+                    ))
                 } else {
-                    Ok(Motion::Speed { target: xd, a, remaining: t })
+                    Ok(Motion::Speed {
+                        target: xd,
+                        a,
+                        remaining: t,
+                    })
                 }
             }),
             Command::StopL { a } => accel(a).map(|_| Motion::Stop { a }),
@@ -312,7 +356,15 @@ impl Simulator {
                 self.xd = [0.0; 6];
                 return Ok(());
             }
-            Motion::Line { start, goal, turn, length, a, v, elapsed } => {
+            Motion::Line {
+                start,
+                goal,
+                turn,
+                length,
+                a,
+                v,
+                elapsed,
+            } => {
                 *elapsed += DT;
                 let s = trapezoid_s(*length, *a, *v, *elapsed);
                 let f = if *length > 0.0 { s / *length } else { 1.0 };
@@ -325,7 +377,11 @@ impl Simulator {
                 }
                 next
             }
-            Motion::Speed { target, a, remaining } => {
+            Motion::Speed {
+                target,
+                a,
+                remaining,
+            } => {
                 let goal = if *remaining > 0.0 { *target } else { [0.0; 6] };
                 *remaining -= DT;
                 let xd = approach(self.xd, goal, *a * DT);
@@ -350,7 +406,10 @@ impl Simulator {
             return Err(self.raise(format!("TCP would leave the workspace at {:?}", next.trans)));
         }
         let Some(q) = self.arm.ik_nearest(next, &self.q) else {
-            return Err(self.raise(format!("no inverse kinematics within the joint limits at {:?}", next.trans)));
+            return Err(self.raise(format!(
+                "no inverse kinematics within the joint limits at {:?}",
+                next.trans
+            )));
         };
         let qd: Vec<f64> = q.iter().zip(&self.q).map(|(a, b)| (a - b) / DT).collect();
         if let Some(i) = (0..6).find(|&i| qd[i].abs() > self.arm.qd_max[i] * (1.0 + 1e-6)) {
@@ -365,7 +424,10 @@ impl Simulator {
         if norm(lin) > self.limits.max_tcp_speed * (1.0 + 1e-6) {
             return Err(self.raise(format!("TCP speed {:.3} m/s over the limit", norm(lin))));
         }
-        let ang = scale(mat_to_rotvec(&mat_mul(&next.rot, &transpose(&now.rot))), 1.0 / DT);
+        let ang = scale(
+            mat_to_rotvec(&mat_mul(&next.rot, &transpose(&now.rot))),
+            1.0 / DT,
+        );
         self.qd = std::array::from_fn(|i| qd[i]);
         self.q = q;
         self.xd = [lin[0], lin[1], lin[2], ang[0], ang[1], ang[2]];
@@ -390,7 +452,11 @@ impl Simulator {
 fn approach(from: [f64; 6], to: [f64; 6], dv: f64) -> [f64; 6] {
     let gap = norm([to[0] - from[0], to[1] - from[1], to[2] - from[2]]);
     let rot_gap = norm([to[3] - from[3], to[4] - from[4], to[5] - from[5]]);
-    let f = if gap <= dv && rot_gap <= dv { 1.0 } else { (dv / gap.max(rot_gap)).min(1.0) };
+    let f = if gap <= dv && rot_gap <= dv {
+        1.0
+    } else {
+        (dv / gap.max(rot_gap)).min(1.0)
+    };
     if f >= 1.0 {
         return to;
     }
@@ -400,7 +466,10 @@ fn approach(from: [f64; 6], to: [f64; 6], dv: f64) -> [f64; 6] {
 /// The pose after one cycle at velocity `xd` (angular velocity in the base frame).
 fn integrate(now: &Transform, xd: [f64; 6]) -> Transform {
     Transform {
-        rot: mat_mul(&rotvec_to_mat([xd[3] * DT, xd[4] * DT, xd[5] * DT]), &now.rot),
+        rot: mat_mul(
+            &rotvec_to_mat([xd[3] * DT, xd[4] * DT, xd[5] * DT]),
+            &now.rot,
+        ),
         trans: add(now.trans, [xd[0] * DT, xd[1] * DT, xd[2] * DT]),
     }
 }

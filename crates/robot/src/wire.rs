@@ -21,8 +21,15 @@ pub struct WireError {
 
 fn resolve(host: &str, port: u16, what: &'static str) -> Result<SocketAddr, WireError> {
     let addr = format!("{host}:{port}");
-    let err = |source| WireError { what, addr: addr.clone(), source };
-    addr.to_socket_addrs().map_err(err)?.next().ok_or_else(|| err(std::io::Error::other("no address")))
+    let err = |source| WireError {
+        what,
+        addr: addr.clone(),
+        source,
+    };
+    addr.to_socket_addrs()
+        .map_err(err)?
+        .next()
+        .ok_or_else(|| err(std::io::Error::other("no address")))
 }
 
 fn open(addr: SocketAddr, timeout: Duration) -> std::io::Result<TcpStream> {
@@ -49,7 +56,11 @@ impl ScriptSender {
             addr: addr.to_string(),
             source,
         })?;
-        Ok(ScriptSender { addr, timeout, stream: Some(stream) })
+        Ok(ScriptSender {
+            addr,
+            timeout,
+            stream: Some(stream),
+        })
     }
 
     /// Sends one command as one line; on a broken link it reconnects once and sends again.
@@ -63,7 +74,11 @@ impl ScriptSender {
         }
         tracing::warn!("URScript: link to {} lost, reconnecting", self.addr);
         self.stream = None;
-        let err = |source| WireError { what: "URScript interface", addr: self.addr.to_string(), source };
+        let err = |source| WireError {
+            what: "URScript interface",
+            addr: self.addr.to_string(),
+            source,
+        };
         let mut s = open(self.addr, self.timeout).map_err(err)?;
         drain_and_write(&mut s, line.as_bytes()).map_err(err)?;
         self.stream = Some(s);
@@ -77,7 +92,12 @@ fn drain_and_write(s: &mut TcpStream, bytes: &[u8]) -> std::io::Result<()> {
     let mut sink = [0u8; 4096];
     let drained = loop {
         match s.read(&mut sink) {
-            Ok(0) => break Err(std::io::Error::new(ErrorKind::UnexpectedEof, "closed by the controller")),
+            Ok(0) => {
+                break Err(std::io::Error::new(
+                    ErrorKind::UnexpectedEof,
+                    "closed by the controller",
+                ));
+            }
             Ok(_) => continue,
             Err(e) if e.kind() == ErrorKind::WouldBlock => break Ok(()),
             Err(e) => break Err(e),
@@ -99,26 +119,44 @@ impl DashboardClient {
     /// Connects to `host:port` (29999) and reads the greeting.
     pub fn connect(host: &str, port: u16, timeout: Duration) -> Result<DashboardClient, WireError> {
         let addr = resolve(host, port, "Dashboard server")?;
-        let mut c = DashboardClient { addr, timeout, reader: BufReader::new(Self::open(addr, timeout)?) };
+        let mut c = DashboardClient {
+            addr,
+            timeout,
+            reader: BufReader::new(Self::open(addr, timeout)?),
+        };
         c.read_line()?;
         Ok(c)
     }
 
     fn open(addr: SocketAddr, timeout: Duration) -> Result<TcpStream, WireError> {
-        open(addr, timeout).map_err(|source| WireError { what: "Dashboard server", addr: addr.to_string(), source })
+        open(addr, timeout).map_err(|source| WireError {
+            what: "Dashboard server",
+            addr: addr.to_string(),
+            source,
+        })
     }
 
     fn read_line(&mut self) -> Result<String, WireError> {
         let mut line = String::new();
-        let n = self.reader.read_line(&mut line).map_err(|source| self.err(source))?;
+        let n = self
+            .reader
+            .read_line(&mut line)
+            .map_err(|source| self.err(source))?;
         if n == 0 {
-            return Err(self.err(std::io::Error::new(ErrorKind::UnexpectedEof, "closed by the controller")));
+            return Err(self.err(std::io::Error::new(
+                ErrorKind::UnexpectedEof,
+                "closed by the controller",
+            )));
         }
         Ok(line.trim_end().to_string())
     }
 
     fn err(&self, source: std::io::Error) -> WireError {
-        WireError { what: "Dashboard server", addr: self.addr.to_string(), source }
+        WireError {
+            what: "Dashboard server",
+            addr: self.addr.to_string(),
+            source,
+        }
     }
 
     /// Sends `command` and returns the reply line; reconnects once on a broken link.
@@ -136,7 +174,10 @@ impl DashboardClient {
                 tracing::warn!("{e}; reconnecting");
                 self.reader = BufReader::new(Self::open(self.addr, self.timeout)?);
                 self.read_line()?;
-                self.reader.get_mut().write_all(line.as_bytes()).map_err(|e| self.err(e))?;
+                self.reader
+                    .get_mut()
+                    .write_all(line.as_bytes())
+                    .map_err(|e| self.err(e))?;
                 self.read_line()
             }
         }

@@ -5,7 +5,7 @@
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::time::Duration;
 
-use super::codec::{self, CodecError, From, Package, VarType, Value};
+use super::codec::{self, CodecError, From, Package, Value, VarType};
 use crate::sim::RobotState;
 
 /// The variables of [`RobotState`], the recipe of [`RtdeClient::receive_state`].
@@ -63,14 +63,24 @@ impl RtdeClient {
     /// every read and write then times out after `timeout`.
     pub fn connect(host: &str, port: u16, timeout: Duration) -> Result<RtdeClient, RtdeError> {
         let name = format!("{host}:{port}");
-        let connect_err = |source| RtdeError::Connect { addr: name.clone(), source };
+        let connect_err = |source| RtdeError::Connect {
+            addr: name.clone(),
+            source,
+        };
         let addr = name
             .to_socket_addrs()
             .map_err(connect_err)?
             .next()
             .ok_or_else(|| connect_err(std::io::Error::other("no address")))?;
         let stream = open(addr, timeout).map_err(connect_err)?;
-        let mut c = RtdeClient { stream, addr, timeout, version: [0; 4], outputs: None, started: false };
+        let mut c = RtdeClient {
+            stream,
+            addr,
+            timeout,
+            version: [0; 4],
+            outputs: None,
+            started: false,
+        };
         c.handshake()?;
         Ok(c)
     }
@@ -78,7 +88,9 @@ impl RtdeClient {
     fn handshake(&mut self) -> Result<(), RtdeError> {
         match self.request(Package::RequestProtocolVersion(codec::PROTOCOL_VERSION))? {
             Package::ProtocolVersionReply(true) => {}
-            Package::ProtocolVersionReply(false) => return Err(RtdeError::Refused("protocol version 2".into())),
+            Package::ProtocolVersionReply(false) => {
+                return Err(RtdeError::Refused("protocol version 2".into()));
+            }
             other => return Err(unexpected("V", &other)),
         }
         match self.request(Package::GetUrcontrolVersion)? {
@@ -104,7 +116,11 @@ impl RtdeClient {
     fn next_reply(&mut self) -> Result<Package, RtdeError> {
         loop {
             match codec::read(&mut self.stream, From::Controller)? {
-                Package::Text { message, source, level } => {
+                Package::Text {
+                    message,
+                    source,
+                    level,
+                } => {
                     tracing::info!("RTDE text from {source} (level {level}): {message}")
                 }
                 p => return Ok(p),
@@ -116,15 +132,29 @@ impl RtdeClient {
     /// are an error naming them.
     pub fn setup_outputs(&mut self, names: &[&str], frequency: f64) -> Result<(), RtdeError> {
         if !(frequency > 0.0 && frequency <= 500.0) {
-            return Err(RtdeError::Protocol(format!("output frequency {frequency} Hz outside (0, 500]")));
+            return Err(RtdeError::Protocol(format!(
+                "output frequency {frequency} Hz outside (0, 500]"
+            )));
         }
         let names: Vec<String> = names.iter().map(|s| s.to_string()).collect();
-        let reply = self.request(Package::SetupOutputs { frequency, names: names.clone() })?;
-        let Package::SetupReply { kind: codec::SETUP_OUTPUTS, recipe_id, types } = reply else {
+        let reply = self.request(Package::SetupOutputs {
+            frequency,
+            names: names.clone(),
+        })?;
+        let Package::SetupReply {
+            kind: codec::SETUP_OUTPUTS,
+            recipe_id,
+            types,
+        } = reply
+        else {
             return Err(unexpected("O", &reply));
         };
         if types.len() != names.len() {
-            return Err(RtdeError::Protocol(format!("{} types for {} outputs", types.len(), names.len())));
+            return Err(RtdeError::Protocol(format!(
+                "{} types for {} outputs",
+                types.len(),
+                names.len()
+            )));
         }
         let missing: Vec<String> = names
             .iter()
@@ -146,11 +176,17 @@ impl RtdeClient {
     /// Starts the data stream.
     pub fn start(&mut self) -> Result<(), RtdeError> {
         match self.request(Package::Start)? {
-            Package::Accepted { kind: codec::START, ok: true } => {
+            Package::Accepted {
+                kind: codec::START,
+                ok: true,
+            } => {
                 self.started = true;
                 Ok(())
             }
-            Package::Accepted { kind: codec::START, ok: false } => Err(RtdeError::Refused("start".into())),
+            Package::Accepted {
+                kind: codec::START,
+                ok: false,
+            } => Err(RtdeError::Refused("start".into())),
             other => Err(unexpected("S", &other)),
         }
     }
@@ -158,13 +194,22 @@ impl RtdeClient {
     /// Pauses the data stream (data packages already on their way are skipped).
     pub fn pause(&mut self) -> Result<(), RtdeError> {
         use std::io::Write;
-        self.stream.write_all(&Package::Pause.encode()).map_err(CodecError::Io)?;
+        self.stream
+            .write_all(&Package::Pause.encode())
+            .map_err(CodecError::Io)?;
         loop {
             match self.next_reply()? {
                 Package::Data { .. } => continue,
-                Package::Accepted { kind: codec::PAUSE, ok } => {
+                Package::Accepted {
+                    kind: codec::PAUSE,
+                    ok,
+                } => {
                     self.started = !ok;
-                    return if ok { Ok(()) } else { Err(RtdeError::Refused("pause".into())) };
+                    return if ok {
+                        Ok(())
+                    } else {
+                        Err(RtdeError::Refused("pause".into()))
+                    };
                 }
                 other => return Err(unexpected("P", &other)),
             }
@@ -178,7 +223,9 @@ impl RtdeClient {
         };
         let (id, types) = (*id, types.clone());
         match self.next_reply()? {
-            Package::Data { recipe_id, payload } if recipe_id == id => Ok(codec::unpack(&types, &payload)?),
+            Package::Data { recipe_id, payload } if recipe_id == id => {
+                Ok(codec::unpack(&types, &payload)?)
+            }
             other => Err(unexpected("U", &other)),
         }
     }
@@ -190,7 +237,9 @@ impl RtdeClient {
             .as_ref()
             .is_some_and(|(_, _, n, _)| n.iter().map(String::as_str).eq(STATE_VARIABLES));
         if !names_ok {
-            return Err(RtdeError::Protocol("receive_state needs the STATE_VARIABLES recipe".into()));
+            return Err(RtdeError::Protocol(
+                "receive_state needs the STATE_VARIABLES recipe".into(),
+            ));
         }
         state_of(&self.receive()?)
     }
@@ -223,12 +272,16 @@ fn open(addr: SocketAddr, timeout: Duration) -> std::io::Result<TcpStream> {
 }
 
 fn unexpected(wanted: &str, got: &Package) -> RtdeError {
-    RtdeError::Protocol(format!("expected a {wanted:?} reply, got {:?} package", got.kind() as char))
+    RtdeError::Protocol(format!(
+        "expected a {wanted:?} reply, got {:?} package",
+        got.kind() as char
+    ))
 }
 
 /// The [`RobotState`] of values in the order of [`STATE_VARIABLES`].
 pub fn state_of(v: &[Value]) -> Result<RobotState, RtdeError> {
-    let wrong = |i: usize| RtdeError::Protocol(format!("{} has the wrong type", STATE_VARIABLES[i]));
+    let wrong =
+        |i: usize| RtdeError::Protocol(format!("{} has the wrong type", STATE_VARIABLES[i]));
     let f = |i: usize| match v.get(i) {
         Some(Value::Double(x)) => Ok(*x),
         _ => Err(wrong(i)),

@@ -92,7 +92,11 @@ const TYPE_NAMES: [(VarType, &str); 10] = [
 impl VarType {
     /// The name the setup reply carries.
     pub fn name(self) -> &'static str {
-        TYPE_NAMES.iter().find(|(t, _)| *t == self).map(|v| v.1).unwrap_or("NOT_FOUND")
+        TYPE_NAMES
+            .iter()
+            .find(|(t, _)| *t == self)
+            .map(|v| v.1)
+            .unwrap_or("NOT_FOUND")
     }
 
     /// The type of a name in a setup reply (`NOT_FOUND` and `IN_USE` are not types).
@@ -200,7 +204,9 @@ impl Value {
             VarType::Double => Value::Double(f64_at(0)),
             VarType::Vector3d => Value::Vector3d(std::array::from_fn(|k| f64_at(8 * k))),
             VarType::Vector6d => Value::Vector6d(std::array::from_fn(|k| f64_at(8 * k))),
-            VarType::Vector6Int32 => Value::Vector6Int32(std::array::from_fn(|k| u32_at(4 * k) as i32)),
+            VarType::Vector6Int32 => {
+                Value::Vector6Int32(std::array::from_fn(|k| u32_at(4 * k) as i32))
+            }
             VarType::Vector6Uint32 => Value::Vector6Uint32(std::array::from_fn(|k| u32_at(4 * k))),
         }
     }
@@ -311,7 +317,9 @@ impl Package {
     /// The type byte.
     pub fn kind(&self) -> u8 {
         match self {
-            Package::RequestProtocolVersion(_) | Package::ProtocolVersionReply(_) => REQUEST_PROTOCOL_VERSION,
+            Package::RequestProtocolVersion(_) | Package::ProtocolVersionReply(_) => {
+                REQUEST_PROTOCOL_VERSION
+            }
             Package::GetUrcontrolVersion | Package::UrcontrolVersion(_) => GET_URCONTROL_VERSION,
             Package::SetupOutputs { .. } => SETUP_OUTPUTS,
             Package::SetupInputs(_) => SETUP_INPUTS,
@@ -336,7 +344,9 @@ impl Package {
                 p.extend(names.join(",").as_bytes());
             }
             Package::SetupInputs(names) => p.extend(names.join(",").as_bytes()),
-            Package::SetupReply { recipe_id, types, .. } => {
+            Package::SetupReply {
+                recipe_id, types, ..
+            } => {
                 p.push(*recipe_id);
                 p.extend(types.join(",").as_bytes());
             }
@@ -344,7 +354,11 @@ impl Package {
                 p.push(*recipe_id);
                 p.extend(payload);
             }
-            Package::Text { message, source, level } => {
+            Package::Text {
+                message,
+                source,
+                level,
+            } => {
                 short_str(&mut p, message);
                 short_str(&mut p, source);
                 p.push(*level);
@@ -360,17 +374,27 @@ impl Package {
 
     /// Decodes a payload of type `kind` sent by `from`.
     pub fn decode(kind: u8, payload: &[u8], from: From) -> Result<Package, CodecError> {
-        let bad = |message: String| CodecError::BadPayload { kind: kind as char, message };
+        let bad = |message: String| CodecError::BadPayload {
+            kind: kind as char,
+            message,
+        };
         let exact = |n: usize| {
             if payload.len() == n {
                 Ok(())
             } else {
-                Err(bad(format!("{} payload bytes, {n} expected", payload.len())))
+                Err(bad(format!(
+                    "{} payload bytes, {n} expected",
+                    payload.len()
+                )))
             }
         };
         let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
         let names = |b: &[u8]| -> Vec<String> {
-            if b.is_empty() { Vec::new() } else { text(b).split(',').map(str::to_string).collect() }
+            if b.is_empty() {
+                Vec::new()
+            } else {
+                text(b).split(',').map(str::to_string).collect()
+            }
         };
         Ok(match (kind, from) {
             (REQUEST_PROTOCOL_VERSION, From::Client) => {
@@ -401,7 +425,10 @@ impl Package {
                 if n.last().is_some_and(|s| s.is_empty()) {
                     n.pop();
                 }
-                Package::SetupOutputs { frequency, names: n }
+                Package::SetupOutputs {
+                    frequency,
+                    names: n,
+                }
             }
             (SETUP_INPUTS, From::Client) => {
                 let mut n = names(payload);
@@ -414,7 +441,11 @@ impl Package {
                 if payload.is_empty() {
                     return Err(bad("no recipe id".into()));
                 }
-                Package::SetupReply { kind, recipe_id: payload[0], types: names(&payload[1..]) }
+                Package::SetupReply {
+                    kind,
+                    recipe_id: payload[0],
+                    types: names(&payload[1..]),
+                }
             }
             (START, From::Client) => {
                 exact(0)?;
@@ -426,19 +457,27 @@ impl Package {
             }
             (START | PAUSE, From::Controller) => {
                 exact(1)?;
-                Package::Accepted { kind, ok: payload[0] != 0 }
+                Package::Accepted {
+                    kind,
+                    ok: payload[0] != 0,
+                }
             }
             (DATA_PACKAGE, _) => {
                 if payload.is_empty() {
                     return Err(bad("no recipe id".into()));
                 }
-                Package::Data { recipe_id: payload[0], payload: payload[1..].to_vec() }
+                Package::Data {
+                    recipe_id: payload[0],
+                    payload: payload[1..].to_vec(),
+                }
             }
             (TEXT_MESSAGE, _) => {
                 let mut at = 0;
                 let mut field = |what: &str| -> Result<String, CodecError> {
                     let n = *payload.get(at).ok_or(bad(format!("no {what} length")))? as usize;
-                    let s = payload.get(at + 1..at + 1 + n).ok_or(bad(format!("{what} cut short")))?;
+                    let s = payload
+                        .get(at + 1..at + 1 + n)
+                        .ok_or(bad(format!("{what} cut short")))?;
                     at += 1 + n;
                     Ok(text(s))
                 };
@@ -448,7 +487,11 @@ impl Package {
                 if at + 1 != payload.len() {
                     return Err(bad("bytes after the warning level".into()));
                 }
-                Package::Text { message, source, level }
+                Package::Text {
+                    message,
+                    source,
+                    level,
+                }
             }
             (other, _) => return Err(CodecError::UnknownType(other)),
         })

@@ -4,11 +4,11 @@
 
 use std::io::{ErrorKind, Read, Write};
 use std::net::TcpStream;
-use std::sync::{Arc, mpsc};
 use std::sync::atomic::Ordering;
+use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 
-use super::codec::{self, From, Package, VarType, Value};
+use super::codec::{self, From, Package, Value, VarType};
 use super::vars::{input_type, output_type};
 use crate::fake::Shared;
 use crate::sim::{RUNTIME_PLAYING, RobotState, SAFETY_MODE_NORMAL, SAFETY_MODE_PROTECTIVE_STOP};
@@ -21,7 +21,11 @@ pub fn output_value(name: &str, t: VarType, s: &RobotState) -> Value {
     let playing = s.runtime_state == RUNTIME_PLAYING;
     match name {
         "timestamp" => Value::Double(s.timestamp),
-        "actual_q" | "target_q" => Value::Vector6d(if name == "actual_q" { s.actual_q } else { s.target_q }),
+        "actual_q" | "target_q" => Value::Vector6d(if name == "actual_q" {
+            s.actual_q
+        } else {
+            s.target_q
+        }),
         "actual_qd" | "target_qd" => Value::Vector6d(s.actual_qd),
         "actual_TCP_pose" | "target_TCP_pose" => Value::Vector6d(s.actual_tcp_pose),
         "actual_TCP_speed" | "target_TCP_speed" => Value::Vector6d(s.actual_tcp_speed),
@@ -38,7 +42,8 @@ pub fn output_value(name: &str, t: VarType, s: &RobotState) -> Value {
         "robot_status_bits" => Value::Uint32(1 | (playing as u32) << 1),
         // normal mode, protective stop
         "safety_status_bits" => Value::Uint32(
-            (s.safety_mode == SAFETY_MODE_NORMAL) as u32 | ((s.safety_mode == SAFETY_MODE_PROTECTIVE_STOP) as u32) << 2,
+            (s.safety_mode == SAFETY_MODE_NORMAL) as u32
+                | ((s.safety_mode == SAFETY_MODE_PROTECTIVE_STOP) as u32) << 2,
         ),
         _ => Value::zero(t),
     }
@@ -53,7 +58,10 @@ struct Session {
 
 /// Serves one RTDE connection until the client leaves, a framing error, or the fake stops.
 pub fn serve(mut stream: TcpStream, shared: Arc<Shared>) {
-    let peer = stream.peer_addr().map(|a| a.to_string()).unwrap_or_default();
+    let peer = stream
+        .peer_addr()
+        .map(|a| a.to_string())
+        .unwrap_or_default();
     if let Err(e) = session(&mut stream, &shared) {
         tracing::info!("RTDE server: connection {peer} ended: {e}");
     }
@@ -79,7 +87,8 @@ fn reader(mut stream: TcpStream, tx: mpsc::Sender<Result<Package, String>>, shar
             if buf.len() < size {
                 break;
             }
-            let p = Package::decode(buf[2], &buf[codec::HEADER..size], From::Client).map_err(|e| e.to_string());
+            let p = Package::decode(buf[2], &buf[codec::HEADER..size], From::Client)
+                .map_err(|e| e.to_string());
             buf.drain(..size);
             if tx.send(p).is_err() {
                 return;
@@ -95,7 +104,12 @@ fn session(stream: &mut TcpStream, shared: &Arc<Shared>) -> std::io::Result<()> 
     let (tx, rx) = mpsc::channel();
     let (read_half, s2) = (stream.try_clone()?, shared.clone());
     let reader = std::thread::spawn(move || reader(read_half, tx, s2));
-    let mut s = Session { outputs: None, started: false, next: Instant::now(), reported: shared.reports_len() };
+    let mut s = Session {
+        outputs: None,
+        started: false,
+        next: Instant::now(),
+        reported: shared.reports_len(),
+    };
     let result = loop {
         if shared.stop.load(Ordering::Relaxed) {
             break Ok(());
@@ -128,8 +142,17 @@ fn session(stream: &mut TcpStream, shared: &Arc<Shared>) -> std::io::Result<()> 
                 let now = Instant::now();
                 if now >= s.next {
                     let state = shared.state();
-                    let values: Vec<Value> = recipe.iter().map(|(n, t)| output_value(n, *t, &state)).collect();
-                    stream.write_all(&Package::Data { recipe_id: 1, payload: codec::pack(&values) }.encode())?;
+                    let values: Vec<Value> = recipe
+                        .iter()
+                        .map(|(n, t)| output_value(n, *t, &state))
+                        .collect();
+                    stream.write_all(
+                        &Package::Data {
+                            recipe_id: 1,
+                            payload: codec::pack(&values),
+                        }
+                        .encode(),
+                    )?;
                     s.next += *period;
                     if s.next < now {
                         s.next = now + *period;
@@ -144,24 +167,40 @@ fn session(stream: &mut TcpStream, shared: &Arc<Shared>) -> std::io::Result<()> 
 }
 
 fn text(message: &str, level: u8) -> Package {
-    Package::Text { message: message.into(), source: "egopat3d fake controller".into(), level }
+    Package::Text {
+        message: message.into(),
+        source: "egopat3d fake controller".into(),
+        level,
+    }
 }
 
 fn answer(p: Package, s: &mut Session) -> Option<Package> {
     Some(match p {
-        Package::RequestProtocolVersion(v) => Package::ProtocolVersionReply(v == codec::PROTOCOL_VERSION || v == 1),
+        Package::RequestProtocolVersion(v) => {
+            Package::ProtocolVersionReply(v == codec::PROTOCOL_VERSION || v == 1)
+        }
         Package::GetUrcontrolVersion => Package::UrcontrolVersion(URCONTROL_VERSION),
         Package::SetupOutputs { frequency, names } => {
             let types: Vec<Option<VarType>> = names.iter().map(|n| output_type(n)).collect();
-            let ok = !names.is_empty() && types.iter().all(Option::is_some) && frequency > 0.0 && frequency <= 500.0;
+            let ok = !names.is_empty()
+                && types.iter().all(Option::is_some)
+                && frequency > 0.0
+                && frequency <= 500.0;
             if ok && !s.started {
-                let recipe = names.iter().cloned().zip(types.iter().flatten().copied()).collect();
+                let recipe = names
+                    .iter()
+                    .cloned()
+                    .zip(types.iter().flatten().copied())
+                    .collect();
                 s.outputs = Some((recipe, Duration::from_secs_f64(1.0 / frequency)));
             }
             Package::SetupReply {
                 kind: codec::SETUP_OUTPUTS,
                 recipe_id: if ok { 1 } else { 0 },
-                types: types.iter().map(|t| t.map_or("NOT_FOUND", |t| t.name()).to_string()).collect(),
+                types: types
+                    .iter()
+                    .map(|t| t.map_or("NOT_FOUND", |t| t.name()).to_string())
+                    .collect(),
             }
         }
         Package::SetupInputs(names) => {
@@ -170,20 +209,35 @@ fn answer(p: Package, s: &mut Session) -> Option<Package> {
             Package::SetupReply {
                 kind: codec::SETUP_INPUTS,
                 recipe_id: if ok { 1 } else { 0 },
-                types: types.iter().map(|t| t.map_or("NOT_FOUND", |t| t.name()).to_string()).collect(),
+                types: types
+                    .iter()
+                    .map(|t| t.map_or("NOT_FOUND", |t| t.name()).to_string())
+                    .collect(),
             }
         }
         Package::Start => {
             s.started = s.outputs.is_some();
             s.next = Instant::now();
-            Package::Accepted { kind: codec::START, ok: s.started }
+            Package::Accepted {
+                kind: codec::START,
+                ok: s.started,
+            }
         }
         Package::Pause => {
             s.started = false;
-            Package::Accepted { kind: codec::PAUSE, ok: true }
+            Package::Accepted {
+                kind: codec::PAUSE,
+                ok: true,
+            }
         }
         // input data packages and text messages are taken without a reply
         Package::Data { .. } | Package::Text { .. } => return None,
-        other => text(&format!("unexpected package {:?} from a client", other.kind() as char), 1),
+        other => text(
+            &format!(
+                "unexpected package {:?} from a client",
+                other.kind() as char
+            ),
+            1,
+        ),
     })
 }

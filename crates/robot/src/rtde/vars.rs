@@ -98,7 +98,11 @@ const INPUTS: &[(&str, VarType)] = &[
 /// `prefix` followed by a number in `range`.
 fn indexed(name: &str, prefix: &str, range: std::ops::RangeInclusive<u32>) -> bool {
     name.strip_prefix(prefix)
-        .filter(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()) && (n.len() == 1 || !n.starts_with('0')))
+        .filter(|n| {
+            !n.is_empty()
+                && n.bytes().all(|b| b.is_ascii_digit())
+                && (n.len() == 1 || !n.starts_with('0'))
+        })
         .and_then(|n| n.parse::<u32>().ok())
         .is_some_and(|n| range.contains(&n))
 }
@@ -129,7 +133,11 @@ pub fn output_type(name: &str) -> Option<VarType> {
 
 /// The documented type of input variable `name`, or None (`NOT_FOUND`).
 pub fn input_type(name: &str) -> Option<VarType> {
-    INPUTS.iter().find(|(n, _)| *n == name).map(|v| v.1).or_else(|| register(name, "input"))
+    INPUTS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|v| v.1)
+        .or_else(|| register(name, "input"))
 }
 
 /// Every named output variable of the table (registers not expanded).

@@ -16,7 +16,13 @@ use super::fake::{fake, wait_until};
 
 /// Predictions every 1/30 s from `t0` for `secs`, at `target`.
 fn stream(t0: f64, secs: f64, target: [f64; 3], confidence: f64) -> Vec<Prediction> {
-    (0..(secs * 30.0).round() as usize).map(|k| Prediction { t: t0 + k as f64 / 30.0, target, confidence }).collect()
+    (0..(secs * 30.0).round() as usize)
+        .map(|k| Prediction {
+            t: t0 + k as f64 / 30.0,
+            target,
+            confidence,
+        })
+        .collect()
 }
 
 fn options(setting: Setting, f: &egopat3d_robot::fake::FakeController) -> RunOptions {
@@ -27,7 +33,11 @@ fn options(setting: Setting, f: &egopat3d_robot::fake::FakeController) -> RunOpt
 }
 
 fn log_lines(p: &Path) -> Vec<String> {
-    std::fs::read_to_string(p).unwrap().lines().map(str::to_string).collect()
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect()
 }
 
 #[test]
@@ -43,12 +53,20 @@ fn avoid_retreats_with_speedl_each_cycle_then_stops() {
     let lines = log_lines(&log);
     let (last, speedl) = lines.split_last().unwrap();
     assert!(speedl.len() >= 5, "{lines:?}");
-    assert!(speedl.iter().all(|l| l == "speedl([0.0,0.0,0.5,0.0,0.0,0.0], 1.5, 0.1)"), "{lines:?}");
+    assert!(
+        speedl
+            .iter()
+            .all(|l| l == "speedl([0.0,0.0,0.5,0.0,0.0,0.0], 1.5, 0.1)"),
+        "{lines:?}"
+    );
     assert_eq!(last, "stopl(1.5)");
     assert_eq!(summary.commands, lines.len());
     wait_until("rest", 2.0, || f.state().actual_tcp_speed[2].abs() < 1e-9);
     let d = dist(f.state().tcp(), target);
-    eprintln!("avoid over loopback: {} speedl then stopl; TCP ends {d:.3} m from the target (r = 0.3, +0.05)", speedl.len());
+    eprintln!(
+        "avoid over loopback: {} speedl then stopl; TCP ends {d:.3} m from the target (r = 0.3, +0.05)",
+        speedl.len()
+    );
     assert!(d > 0.35, "{d}");
 }
 
@@ -62,8 +80,22 @@ fn reach_sends_movel_retargets_and_ignores_low_confidence() {
     let (a, b) = ([0.1, -0.7, 0.3], [0.1, -0.8, 0.3]);
     let mut preds = stream(0.0, 0.6, a, 0.9);
     // a confident-less outlier and a 1 cm wobble change nothing
-    preds.insert(5, Prediction { t: preds[5].t, target: [0.4, -0.5, 0.3], confidence: 0.1 });
-    preds.insert(8, Prediction { t: preds[8].t, target: [0.1, -0.71, 0.3], confidence: 0.9 });
+    preds.insert(
+        5,
+        Prediction {
+            t: preds[5].t,
+            target: [0.4, -0.5, 0.3],
+            confidence: 0.1,
+        },
+    );
+    preds.insert(
+        8,
+        Prediction {
+            t: preds[8].t,
+            target: [0.1, -0.71, 0.3],
+            confidence: 0.9,
+        },
+    );
     preds.extend(stream(0.6, 1.2, b, 0.9));
     run(&options(Setting::Reach, &f), preds.into_iter()).unwrap();
     assert_eq!(
@@ -87,11 +119,21 @@ fn the_watchdog_stops_on_a_stale_stream_and_at_its_end() {
     let mut preds = stream(0.0, 0.3, a, 0.9);
     preds.extend(stream(0.9, 0.3, a, 0.9));
     // a NaN prediction is dropped, never sent
-    preds.insert(3, Prediction { t: 0.1, target: [f64::NAN, 0.0, 0.0], confidence: 0.9 });
+    preds.insert(
+        3,
+        Prediction {
+            t: 0.1,
+            target: [f64::NAN, 0.0, 0.0],
+            confidence: 0.9,
+        },
+    );
     run(&options(Setting::Reach, &f), preds.into_iter()).unwrap();
     let lines = log_lines(&log);
     assert_eq!(lines.len(), 4, "{lines:?}");
-    assert!(lines[0].starts_with("movel(p[0.2,-0.7,0.2,") && lines[2] == lines[0], "{lines:?}");
+    assert!(
+        lines[0].starts_with("movel(p[0.2,-0.7,0.2,") && lines[2] == lines[0],
+        "{lines:?}"
+    );
     assert_eq!(lines[1], "stopl(1.5)");
     assert_eq!(lines[3], "stopl(1.5)");
 }
@@ -100,9 +142,17 @@ fn the_watchdog_stops_on_a_stale_stream_and_at_its_end() {
 fn a_protective_stop_ends_the_run_with_an_error() {
     let f = fake(None);
     let mut raw = std::net::TcpStream::connect(("127.0.0.1", f.script_port())).unwrap();
-    std::io::Write::write_all(&mut raw, b"movel(p[0.0,-0.7,-0.5,3.141593,0.0,0.0], a=1.2, v=0.25)\n").unwrap();
+    std::io::Write::write_all(
+        &mut raw,
+        b"movel(p[0.0,-0.7,-0.5,3.141593,0.0,0.0], a=1.2, v=0.25)\n",
+    )
+    .unwrap();
     wait_until("the protective stop", 2.0, || f.state().safety_mode == 3);
-    let e = run(&options(Setting::Reach, &f), stream(0.0, 0.3, [0.1, -0.7, 0.3], 0.9).into_iter()).unwrap_err();
+    let e = run(
+        &options(Setting::Reach, &f),
+        stream(0.0, 0.3, [0.1, -0.7, 0.3], 0.9).into_iter(),
+    )
+    .unwrap_err();
     assert!(matches!(e, RobotError::ProtectiveStop), "{e}");
 }
 
@@ -112,17 +162,39 @@ fn guards_hold_back_unreachable_targets() {
     let sim = Simulator::at_tcp(arm, limits, [0.0, -0.7, 0.4]).unwrap();
     let state = sim.state();
     for target in [
-        [0.0, -0.7, -0.3],  // below the table
-        [2.0, -0.7, 0.3],   // outside the box
-        [0.8, -1.1, 1.2],   // in the box, beyond the arm's reach
+        [0.0, -0.7, -0.3], // below the table
+        [2.0, -0.7, 0.3],  // outside the box
+        [0.8, -1.1, 1.2],  // in the box, beyond the arm's reach
     ] {
-        let mut b = Behaviour::new(Setting::Reach, BehaviourConfig::default(), Guards { arm, limits });
-        b.on_prediction(0.0, Prediction { t: 0.0, target, confidence: 0.9 });
+        let mut b = Behaviour::new(
+            Setting::Reach,
+            BehaviourConfig::default(),
+            Guards { arm, limits },
+        );
+        b.on_prediction(
+            0.0,
+            Prediction {
+                t: 0.0,
+                target,
+                confidence: 0.9,
+            },
+        );
         assert_eq!(b.tick(0.01, &state), None, "{target:?}");
     }
     // a reachable one passes
-    let mut b = Behaviour::new(Setting::Reach, BehaviourConfig::default(), Guards { arm, limits });
-    b.on_prediction(0.0, Prediction { t: 0.0, target: [0.2, -0.8, 0.3], confidence: 0.9 });
+    let mut b = Behaviour::new(
+        Setting::Reach,
+        BehaviourConfig::default(),
+        Guards { arm, limits },
+    );
+    b.on_prediction(
+        0.0,
+        Prediction {
+            t: 0.0,
+            target: [0.2, -0.8, 0.3],
+            confidence: 0.9,
+        },
+    );
     assert!(b.tick(0.01, &state).is_some());
 }
 
@@ -134,6 +206,17 @@ fn a_malformed_predictions_file_names_its_line() {
     let e = read_predictions(&p).unwrap_err().to_string();
     assert!(e.contains("p.jsonl") && e.contains("line 2"), "{e}");
     let ok = dir.path().join("ok.jsonl");
-    std::fs::write(&ok, "{\"t\": 0.5, \"target\": [0.1, -0.7, 0.3], \"confidence\": 0.8}\n").unwrap();
-    assert_eq!(read_predictions(&ok).unwrap(), [Prediction { t: 0.5, target: [0.1, -0.7, 0.3], confidence: 0.8 }]);
+    std::fs::write(
+        &ok,
+        "{\"t\": 0.5, \"target\": [0.1, -0.7, 0.3], \"confidence\": 0.8}\n",
+    )
+    .unwrap();
+    assert_eq!(
+        read_predictions(&ok).unwrap(),
+        [Prediction {
+            t: 0.5,
+            target: [0.1, -0.7, 0.3],
+            confidence: 0.8
+        }]
+    );
 }

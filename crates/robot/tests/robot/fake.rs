@@ -32,7 +32,10 @@ pub fn fake(log: Option<&Path>) -> FakeController {
 pub fn wait_until(what: &str, secs: f64, mut f: impl FnMut() -> bool) {
     let start = Instant::now();
     while !f() {
-        assert!(start.elapsed().as_secs_f64() < secs, "timed out waiting for {what}");
+        assert!(
+            start.elapsed().as_secs_f64() < secs,
+            "timed out waiting for {what}"
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
 }
@@ -72,8 +75,14 @@ fn not_found_variables_and_refused_connections_are_errors() {
         other => panic!("{:?}", other.err()),
     }
     // a port nobody listens on
-    let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let e = RtdeClient::connect("127.0.0.1", port, T).err().expect("refused");
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let e = RtdeClient::connect("127.0.0.1", port, T)
+        .err()
+        .expect("refused");
     assert!(matches!(e, RtdeError::Connect { .. }), "{e}");
     assert!(ScriptSender::connect("127.0.0.1", port, T).is_err());
     assert!(DashboardClient::connect("127.0.0.1", port, T).is_err());
@@ -89,8 +98,15 @@ fn rogue(then: Vec<u8>) -> u16 {
         for reply in [
             Package::ProtocolVersionReply(true),
             Package::UrcontrolVersion([5, 11, 0, 0]),
-            Package::SetupReply { kind: b'O', recipe_id: 1, types: vec!["DOUBLE".into()] },
-            Package::Accepted { kind: b'S', ok: true },
+            Package::SetupReply {
+                kind: b'O',
+                recipe_id: 1,
+                types: vec!["DOUBLE".into()],
+            },
+            Package::Accepted {
+                kind: b'S',
+                ok: true,
+            },
         ] {
             let _ = s.read(&mut buf);
             s.write_all(&reply.encode()).unwrap();
@@ -110,16 +126,26 @@ fn a_dropped_link_and_an_unknown_package_type_are_errors() {
         c
     };
     // one good package, then the link drops
-    let mut good = Package::Data { recipe_id: 1, payload: 2.5f64.to_be_bytes().to_vec() }.encode();
+    let mut good = Package::Data {
+        recipe_id: 1,
+        payload: 2.5f64.to_be_bytes().to_vec(),
+    }
+    .encode();
     let mut c = connect(rogue(good.clone()));
-    assert_eq!(c.receive().unwrap(), [egopat3d_robot::rtde::codec::Value::Double(2.5)]);
+    assert_eq!(
+        c.receive().unwrap(),
+        [egopat3d_robot::rtde::codec::Value::Double(2.5)]
+    );
     let e = c.receive().unwrap_err();
     assert!(matches!(e, RtdeError::Codec(CodecError::Io(_))), "{e}");
     // an unknown type byte
     good.clear();
     let mut c = connect(rogue(vec![0x00, 0x03, b'Z']));
     let e = c.receive().unwrap_err();
-    assert!(matches!(e, RtdeError::Codec(CodecError::UnknownType(b'Z'))), "{e}");
+    assert!(
+        matches!(e, RtdeError::Codec(CodecError::UnknownType(b'Z'))),
+        "{e}"
+    );
 }
 
 #[test]
@@ -130,16 +156,27 @@ fn urscript_lines_move_the_arm_and_bad_lines_are_rejected_with_the_reason() {
     let mut s = ScriptSender::connect("127.0.0.1", f.script_port(), T).unwrap();
     let mut goal = Pose::from_array(f.state().actual_tcp_pose);
     goal.pos[0] += 0.1;
-    let cmd = Command::MoveL { pose: goal, a: 1.2, v: 0.25 };
+    let cmd = Command::MoveL {
+        pose: goal,
+        a: 1.2,
+        v: 0.25,
+    };
     s.send(&cmd).unwrap();
     wait_until("the movel", 5.0, || dist(f.state().tcp(), goal.pos) < 1e-9);
     // anything else: rejected, reported, logged
     let mut raw = std::net::TcpStream::connect(("127.0.0.1", f.script_port())).unwrap();
     raw.write_all(b"set_digital_out(1, True)\n").unwrap();
     wait_until("the report", 2.0, || !f.reports().is_empty());
-    assert!(f.reports()[0].contains("'set_digital_out' is not a command"), "{:?}", f.reports());
+    assert!(
+        f.reports()[0].contains("'set_digital_out' is not a command"),
+        "{:?}",
+        f.reports()
+    );
     let text = std::fs::read_to_string(&log).unwrap();
-    assert_eq!(text.lines().collect::<Vec<_>>(), [cmd.to_string().as_str(), "set_digital_out(1, True)"]);
+    assert_eq!(
+        text.lines().collect::<Vec<_>>(),
+        [cmd.to_string().as_str(), "set_digital_out(1, True)"]
+    );
     // the rejection reaches RTDE clients as a text message, logged by the client
 }
 
@@ -150,17 +187,32 @@ fn a_protective_stop_shows_on_rtde_and_the_dashboard() {
     assert_eq!(d.robot_mode().unwrap(), "Robotmode: RUNNING");
     assert_eq!(d.safety_status().unwrap(), "Safetystatus: NORMAL");
     assert_eq!(d.play().unwrap(), "Starting program");
-    assert_eq!(d.command("make coffee").unwrap(), "could not understand: 'make coffee'");
+    assert_eq!(
+        d.command("make coffee").unwrap(),
+        "could not understand: 'make coffee'"
+    );
     // a movel below the table, sent raw (the behaviours' guards would hold it back)
     let mut raw = std::net::TcpStream::connect(("127.0.0.1", f.script_port())).unwrap();
-    raw.write_all(b"movel(p[0.0,-0.7,-0.5,3.141593,0.0,0.0], a=1.2, v=0.25)\n").unwrap();
+    raw.write_all(b"movel(p[0.0,-0.7,-0.5,3.141593,0.0,0.0], a=1.2, v=0.25)\n")
+        .unwrap();
     let mut c = RtdeClient::connect("127.0.0.1", f.rtde_port(), T).unwrap();
     c.setup_outputs(&STATE_VARIABLES, 125.0).unwrap();
     c.start().unwrap();
-    wait_until("the protective stop", 2.0, || c.receive_state().unwrap().safety_mode == SAFETY_MODE_PROTECTIVE_STOP);
+    wait_until("the protective stop", 2.0, || {
+        c.receive_state().unwrap().safety_mode == SAFETY_MODE_PROTECTIVE_STOP
+    });
     assert_eq!(d.safety_status().unwrap(), "Safetystatus: PROTECTIVE_STOP");
-    assert!(f.reports().iter().any(|r| r.contains("outside the workspace")), "{:?}", f.reports());
-    assert_eq!(d.command("unlock protective stop").unwrap(), "Protective stop releasing");
+    assert!(
+        f.reports()
+            .iter()
+            .any(|r| r.contains("outside the workspace")),
+        "{:?}",
+        f.reports()
+    );
+    assert_eq!(
+        d.command("unlock protective stop").unwrap(),
+        "Protective stop releasing"
+    );
     assert_eq!(d.safety_status().unwrap(), "Safetystatus: NORMAL");
     assert_eq!(d.stop().unwrap(), "Stopped");
 }

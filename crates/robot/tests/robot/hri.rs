@@ -11,11 +11,25 @@ fn clip(from: [f64; 3], target: [f64; 3]) -> Clip {
         .map(|k| {
             let t = k as f64 / 30.0;
             let f = (t / 2.0).min(1.0);
-            (t, std::array::from_fn(|i| from[i] + (target[i] - from[i]) * f))
+            (
+                t,
+                std::array::from_fn(|i| from[i] + (target[i] - from[i]) * f),
+            )
         })
         .collect::<Vec<_>>();
-    let predictions = hand.iter().map(|(t, _)| Prediction { t: *t, target, confidence: 0.9 }).collect();
-    Clip { predictions, hand, target }
+    let predictions = hand
+        .iter()
+        .map(|(t, _)| Prediction {
+            t: *t,
+            target,
+            confidence: 0.9,
+        })
+        .collect();
+    Clip {
+        predictions,
+        hand,
+        target,
+    }
 }
 
 #[test]
@@ -27,7 +41,11 @@ fn exact_predictions_clear_the_ball_and_reach_the_target() {
         .map(|k| {
             let a = k as f64 * std::f64::consts::TAU / 8.0;
             let target = [0.3 * k as f64, -0.2, 0.5 + 0.1 * k as f64];
-            let from = [target[0] + 0.6 * a.cos(), target[1] + 0.6 * a.sin(), target[2] + 0.25];
+            let from = [
+                target[0] + 0.6 * a.cos(),
+                target[1] + 0.6 * a.sin(),
+                target[2] + 0.25,
+            ];
             clip(from, target)
         })
         .collect();
@@ -35,19 +53,34 @@ fn exact_predictions_clear_the_ball_and_reach_the_target() {
     let (avoid, reach) = evaluate_and_draw(&clips, &opts, dir.path()).unwrap();
     if let Some(keep) = std::env::var_os("EGOPAT3D_KEEP_PICTURES") {
         for name in ["hri_avoid.png", "hri_reach.png"] {
-            std::fs::copy(dir.path().join(name), std::path::Path::new(&keep).join(name)).unwrap();
+            std::fs::copy(
+                dir.path().join(name),
+                std::path::Path::new(&keep).join(name),
+            )
+            .unwrap();
         }
     }
     let json = serde_json::to_value(&avoid).unwrap();
-    eprintln!("r = {r:.3} m\n{json}\n{}", serde_json::to_value(&reach).unwrap());
+    eprintln!(
+        "r = {r:.3} m\n{json}\n{}",
+        serde_json::to_value(&reach).unwrap()
+    );
     assert_eq!(json["setting"], "avoid");
     assert_eq!(json["clips"], 8);
     assert_eq!(avoid.outside_ball_at_arrival, 1.0);
     assert_eq!(avoid.closest_hand_tcp_m.len(), 8);
     assert_eq!(reach.setting, "reach");
     assert_eq!(reach.model_100_stage_cm, 0.0);
-    assert!(reach.median_final_distance_m < 1e-6, "{}", reach.median_final_distance_m);
-    assert!(reach.final_distance_m.iter().all(|d| *d < 1e-6), "{:?}", reach.final_distance_m);
+    assert!(
+        reach.median_final_distance_m < 1e-6,
+        "{}",
+        reach.median_final_distance_m
+    );
+    assert!(
+        reach.final_distance_m.iter().all(|d| *d < 1e-6),
+        "{:?}",
+        reach.final_distance_m
+    );
     for name in ["hri_avoid.png", "hri_reach.png"] {
         let img = image::open(dir.path().join(name)).unwrap();
         assert_eq!((img.width(), img.height()), (1400, 700));
@@ -63,8 +96,14 @@ fn late_or_wrong_predictions_show_in_the_figures() {
     for p in &mut c.predictions {
         p.target = [0.3, 0.0, 0.0];
     }
-    let (_, reach) = egopat3d_robot::hri::evaluate(&[c], &opts).map(|(a, r, _, _)| (a, r)).unwrap();
-    assert!((reach.final_distance_m[0] - 0.3).abs() < 1e-6, "{:?}", reach.final_distance_m);
+    let (_, reach) = egopat3d_robot::hri::evaluate(&[c], &opts)
+        .map(|(a, r, _, _)| (a, r))
+        .unwrap();
+    assert!(
+        (reach.final_distance_m[0] - 0.3).abs() < 1e-6,
+        "{:?}",
+        reach.final_distance_m
+    );
     assert!((reach.model_100_stage_cm - 30.0).abs() < 1e-9);
     // no predictions at all: the robot never moves; the hand arrives inside the ball
     let mut c = clip([0.6, 0.0, 0.2], target);
@@ -74,6 +113,8 @@ fn late_or_wrong_predictions_show_in_the_figures() {
     // bad input is named
     let mut c = clip([0.6, 0.0, 0.2], target);
     c.hand[3].1[0] = f64::NAN;
-    let e = egopat3d_robot::hri::evaluate(&[c], &opts).unwrap_err().to_string();
+    let e = egopat3d_robot::hri::evaluate(&[c], &opts)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("clip 0") && e.contains("non-finite"), "{e}");
 }

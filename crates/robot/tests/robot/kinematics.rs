@@ -37,7 +37,12 @@ const ALPHA: [f64; 6] = [PI / 2.0, 0.0, 0.0, PI / 2.0, -PI / 2.0, 0.0];
 fn assert_matrix(got: [[f64; 4]; 4], want: [[f64; 4]; 4], what: &str) {
     for r in 0..4 {
         for c in 0..4 {
-            assert!((got[r][c] - want[r][c]).abs() < 1e-12, "{what}: [{r}][{c}] {} vs {}", got[r][c], want[r][c]);
+            assert!(
+                (got[r][c] - want[r][c]).abs() < 1e-12,
+                "{what}: [{r}][{c}] {} vs {}",
+                got[r][c],
+                want[r][c]
+            );
         }
     }
 }
@@ -46,16 +51,27 @@ fn assert_matrix(got: [[f64; 4]; 4], want: [[f64; 4]; 4], what: &str) {
 fn zero_pose_and_home_match_the_dh_product() {
     let arm = Arm::ur10e();
     let zero = [0.0; 6];
-    assert_matrix(arm.fk(&zero).matrix(), dh_product(UR10E_A, UR10E_D, ALPHA, zero), "zero");
+    assert_matrix(
+        arm.fk(&zero).matrix(),
+        dh_product(UR10E_A, UR10E_D, ALPHA, zero),
+        "zero",
+    );
     // the zero pose in closed form: arm stretched along -x, flange pointing along -y
     let t = arm.fk(&zero).trans;
     let want = [-0.6127 - 0.57155, -0.17415 - 0.11655, 0.1807 - 0.11985];
     for i in 0..3 {
-        assert!((t[i] - want[i]).abs() < 1e-12, "zero pose {t:?} vs {want:?}");
+        assert!(
+            (t[i] - want[i]).abs() < 1e-12,
+            "zero pose {t:?} vs {want:?}"
+        );
     }
     // UR's home: upright
     let home = [0.0, -PI / 2.0, 0.0, -PI / 2.0, 0.0, 0.0];
-    assert_matrix(arm.fk(&home).matrix(), dh_product(UR10E_A, UR10E_D, ALPHA, home), "home");
+    assert_matrix(
+        arm.fk(&home).matrix(),
+        dh_product(UR10E_A, UR10E_D, ALPHA, home),
+        "home",
+    );
     let t = arm.fk(&home).trans;
     let want = [0.0, -0.17415 - 0.11655, 0.1807 + 0.6127 + 0.57155 + 0.11985];
     for i in 0..3 {
@@ -87,11 +103,20 @@ fn round_trip(arm: &Arm, n: usize, seed: u64) -> (f64, f64, usize) {
         let q = rng.joints();
         let target = arm.fk(&q);
         let sols = arm.ik(&target, q[5]);
-        assert!(!sols.is_empty(), "{:?}: no IK solution for the reachable q {q:?}", arm.model);
+        assert!(
+            !sols.is_empty(),
+            "{:?}: no IK solution for the reachable q {q:?}",
+            arm.model
+        );
         // the generating joints are among the solutions (up to 2 pi)
-        let near = arm.ik_nearest(&target, &q).expect("a solution within the limits");
+        let near = arm
+            .ik_nearest(&target, &q)
+            .expect("a solution within the limits");
         let (p, r) = pose_error(&arm.fk(&near), &target);
-        assert!(p < 1e-9 && r < 1e-9, "nearest solution off by {p} m {r} rad");
+        assert!(
+            p < 1e-9 && r < 1e-9,
+            "nearest solution off by {p} m {r} rad"
+        );
         for s in &sols {
             let (p, r) = pose_error(&arm.fk(s), &target);
             ep = ep.max(p);
@@ -113,13 +138,29 @@ fn ik_round_trips_over_ten_thousand_random_ur10e_poses() {
 #[test]
 fn other_e_series_arms_round_trip_and_match_the_dh_product() {
     for (model, a, d) in [
-        (Model::Ur3e, [0.0, -0.24355, -0.2132, 0.0, 0.0, 0.0], [0.15185, 0.0, 0.0, 0.13105, 0.08535, 0.0921]),
-        (Model::Ur5e, [0.0, -0.425, -0.3922, 0.0, 0.0, 0.0], [0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996]),
-        (Model::Ur16e, [0.0, -0.4784, -0.36, 0.0, 0.0, 0.0], [0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655]),
+        (
+            Model::Ur3e,
+            [0.0, -0.24355, -0.2132, 0.0, 0.0, 0.0],
+            [0.15185, 0.0, 0.0, 0.13105, 0.08535, 0.0921],
+        ),
+        (
+            Model::Ur5e,
+            [0.0, -0.425, -0.3922, 0.0, 0.0, 0.0],
+            [0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996],
+        ),
+        (
+            Model::Ur16e,
+            [0.0, -0.4784, -0.36, 0.0, 0.0, 0.0],
+            [0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655],
+        ),
     ] {
         let arm = Arm::new(model);
         let q = [0.3, -1.1, 0.7, -0.4, 1.2, -2.0];
-        assert_matrix(arm.fk(&q).matrix(), dh_product(a, d, ALPHA, q), &format!("{model:?}"));
+        assert_matrix(
+            arm.fk(&q).matrix(),
+            dh_product(a, d, ALPHA, q),
+            &format!("{model:?}"),
+        );
         let (ep, er, _) = round_trip(&arm, 1000, 11);
         assert!(ep < 1e-9 && er < 1e-9, "{model:?}: {ep} m {er} rad");
     }
@@ -131,11 +172,16 @@ fn wrist_singularity_and_unreachable_targets() {
     // q5 = 0: the wrist is singular; the solution keeps the hinted q6 and still reaches the pose
     let q = [0.2, -1.2, 1.0, -1.4, 0.0, 0.5];
     let target = arm.fk(&q);
-    let s = arm.ik_nearest(&target, &q).expect("a solution at the singularity");
+    let s = arm
+        .ik_nearest(&target, &q)
+        .expect("a solution at the singularity");
     let (p, r) = pose_error(&arm.fk(&s), &target);
     assert!(p < 1e-9 && r < 1e-9, "{p} {r}");
     // 3 m away: no solution
-    let far = Transform { trans: [3.0, 0.0, 0.5], ..arm.fk(&q) };
+    let far = Transform {
+        trans: [3.0, 0.0, 0.5],
+        ..arm.fk(&q)
+    };
     assert!(arm.ik(&far, 0.0).is_empty());
     assert!(arm.ik_nearest(&far, &q).is_none());
 }
@@ -144,5 +190,8 @@ fn wrist_singularity_and_unreachable_targets() {
 fn speed_limits_of_the_ur10e() {
     let arm = Arm::ur10e();
     let deg = PI / 180.0;
-    assert_eq!(arm.qd_max.map(|v| (v / deg).round()), [120.0, 120.0, 180.0, 180.0, 180.0, 180.0]);
+    assert_eq!(
+        arm.qd_max.map(|v| (v / deg).round()),
+        [120.0, 120.0, 180.0, 180.0, 180.0, 180.0]
+    );
 }

@@ -10,7 +10,9 @@ use egopat3d_robot::fake::{FakeController, FakeOptions};
 fn venv_python() -> PathBuf {
     let venv = std::env::var_os("EGOPAT3D_TEST_VENV")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.cache/test-venv"));
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.cache/test-venv")
+        });
     let py = venv.join("bin/python");
     assert!(
         py.exists(),
@@ -22,8 +24,17 @@ fn venv_python() -> PathBuf {
 
 fn read_with_ur_rtde(variables: &str) -> serde_json::Value {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ur_rtde_peer.py");
-    let out = Command::new(venv_python()).arg(&script).args(["127.0.0.1", "500", variables]).output().unwrap();
-    assert!(out.status.success(), "ur_rtde failed: {}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(venv_python())
+        .arg(&script)
+        .args(["127.0.0.1", "500", variables])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "ur_rtde failed: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     let last = stdout.lines().last().unwrap_or("");
     serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {stdout}"))
@@ -32,13 +43,20 @@ fn read_with_ur_rtde(variables: &str) -> serde_json::Value {
 /// Doubles sent as the hex of their bits (exact, unlike decimal JSON).
 fn doubles(v: &serde_json::Value) -> Vec<f64> {
     let hex: Vec<String> = serde_json::from_value(v.clone()).unwrap();
-    hex.iter().map(|h| f64::from_bits(u64::from_str_radix(h, 16).unwrap())).collect()
+    hex.iter()
+        .map(|h| f64::from_bits(u64::from_str_radix(h, 16).unwrap()))
+        .collect()
 }
 
 #[test]
 fn ur_rtde_receive_interface_reads_the_fake() {
     // ur_rtde's receive interface always uses port 30004
-    let f = FakeController::start(FakeOptions { script_port: 0, dashboard_port: 0, ..FakeOptions::default() }).unwrap();
+    let f = FakeController::start(FakeOptions {
+        script_port: 0,
+        dashboard_port: 0,
+        ..FakeOptions::default()
+    })
+    .unwrap();
     let want = f.state();
     for variables in ["timestamp,actual_q,actual_TCP_pose", ""] {
         let got = read_with_ur_rtde(variables);
