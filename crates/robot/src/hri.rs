@@ -350,3 +350,24 @@ pub fn evaluate_and_draw(
     )?;
     Ok((a, r))
 }
+
+/// The per-clip tables `demo --hri` prints: one for each setting.
+pub fn table(avoid: &AvoidReport, reach: &ReachReport, radius: f64) -> String {
+    let mut out = format!(
+        "setting 1: avoid (r = {radius:.3} m): TCP outside the ball at arrival in {:.1}% of {} clips\nclip  closest hand-TCP (m)\n",
+        100.0 * avoid.outside_ball_at_arrival,
+        avoid.clips
+    );
+    for (k, d) in avoid.closest_hand_tcp_m.iter().enumerate() {
+        out += &format!("{k:>4}  {d:>10.3}\n");
+    }
+    out += &format!(
+        "setting 2: reach: median final TCP distance {:.2} cm (the model's 100%-stage error {:.2} cm)\nclip  final distance (cm)\n",
+        100.0 * reach.median_final_distance_m,
+        reach.model_100_stage_cm
+    );
+    for (k, d) in reach.final_distance_m.iter().enumerate() {
+        out += &format!("{k:>4}  {:>10.2}\n", 100.0 * d);
+    }
+    out
+}

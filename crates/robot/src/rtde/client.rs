@@ -173,6 +173,46 @@ impl RtdeClient {
         Ok(())
     }
 
+    /// Sets up an input recipe of `names`; returns its id for [`RtdeClient::send_inputs`].
+    /// Names the controller does not know, or another client holds, are an error naming them.
+    pub fn setup_inputs(&mut self, names: &[&str]) -> Result<(u8, Vec<VarType>), RtdeError> {
+        let reply = self.request(Package::SetupInputs(
+            names.iter().map(|s| s.to_string()).collect(),
+        ))?;
+        let Package::SetupReply {
+            kind: codec::SETUP_INPUTS,
+            recipe_id,
+            types,
+        } = reply
+        else {
+            return Err(unexpected("I", &reply));
+        };
+        let refused: Vec<String> = names
+            .iter()
+            .zip(&types)
+            .filter(|(_, t)| VarType::parse(t).is_none())
+            .map(|(n, t)| format!("{n} ({t})"))
+            .collect();
+        if !refused.is_empty() || types.len() != names.len() || recipe_id == 0 {
+            return Err(RtdeError::NotFound(refused));
+        }
+        Ok((
+            recipe_id,
+            types.iter().filter_map(|t| VarType::parse(t)).collect(),
+        ))
+    }
+
+    /// Sends one data package of input recipe `recipe_id` (values in its order).
+    pub fn send_inputs(&mut self, recipe_id: u8, values: &[Value]) -> Result<(), RtdeError> {
+        use std::io::Write;
+        let p = Package::Data {
+            recipe_id,
+            payload: codec::pack(values),
+        };
+        self.stream.write_all(&p.encode()).map_err(CodecError::Io)?;
+        Ok(())
+    }
+
     /// Starts the data stream.
     pub fn start(&mut self) -> Result<(), RtdeError> {
         match self.request(Package::Start)? {

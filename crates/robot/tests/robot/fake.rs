@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use egopat3d_robot::fake::{FakeController, FakeOptions};
 use egopat3d_robot::pose::{Pose, dist};
 use egopat3d_robot::rtde::client::{RtdeClient, RtdeError, STATE_VARIABLES};
-use egopat3d_robot::rtde::codec::{CodecError, Package};
+use egopat3d_robot::rtde::codec::{CodecError, Package, Value, VarType};
 use egopat3d_robot::script::Command;
 use egopat3d_robot::sim::{SAFETY_MODE_NORMAL, SAFETY_MODE_PROTECTIVE_STOP};
 use egopat3d_robot::wire::{DashboardClient, ScriptSender};
@@ -64,12 +64,30 @@ fn rtde_client_reads_the_simulator_state_at_500_hz() {
     assert_eq!(last.safety_mode, SAFETY_MODE_NORMAL);
     assert_eq!(last.robot_mode, 7);
     c.pause().unwrap();
+    // `robot state --json`
+    let mut o = egopat3d_robot::commands::StateOptions::new("127.0.0.1");
+    o.rtde_port = f.rtde_port();
+    let s = egopat3d_robot::commands::state(&o).unwrap();
+    let json = egopat3d_robot::commands::state_json(&s);
+    let keys: Vec<&String> = json.as_object().unwrap().keys().collect();
+    assert_eq!(keys, ["actual_TCP_pose", "actual_q", "robot_mode", "safety_mode"]);
+    assert_eq!(json["actual_q"], serde_json::json!(f.state().actual_q));
 }
 
 #[test]
 fn not_found_variables_and_refused_connections_are_errors() {
     let f = fake(None);
     let mut c = RtdeClient::connect("127.0.0.1", f.rtde_port(), T).unwrap();
+    // inputs: a documented one takes a recipe, an output name is NOT_FOUND
+    let (id, types) = c
+        .setup_inputs(&["speed_slider_mask", "speed_slider_fraction"])
+        .unwrap();
+    assert_eq!(types, [VarType::Uint32, VarType::Double]);
+    c.send_inputs(id, &[Value::Uint32(1), Value::Double(0.5)])
+        .unwrap();
+    assert!(
+        matches!(c.setup_inputs(&["actual_q"]), Err(RtdeError::NotFound(n)) if n == ["actual_q (NOT_FOUND)"])
+    );
     match c.setup_outputs(&["actual_q", "no_such_variable"], 125.0) {
         Err(RtdeError::NotFound(names)) => assert_eq!(names, ["no_such_variable"]),
         other => panic!("{:?}", other.err()),
@@ -126,20 +144,16 @@ fn a_dropped_link_and_an_unknown_package_type_are_errors() {
         c
     };
     // one good package, then the link drops
-    let mut good = Package::Data {
+    let good = Package::Data {
         recipe_id: 1,
         payload: 2.5f64.to_be_bytes().to_vec(),
     }
     .encode();
-    let mut c = connect(rogue(good.clone()));
-    assert_eq!(
-        c.receive().unwrap(),
-        [egopat3d_robot::rtde::codec::Value::Double(2.5)]
-    );
+    let mut c = connect(rogue(good));
+    assert_eq!(c.receive().unwrap(), [Value::Double(2.5)]);
     let e = c.receive().unwrap_err();
     assert!(matches!(e, RtdeError::Codec(CodecError::Io(_))), "{e}");
     // an unknown type byte
-    good.clear();
     let mut c = connect(rogue(vec![0x00, 0x03, b'Z']));
     let e = c.receive().unwrap_err();
     assert!(
@@ -177,7 +191,6 @@ fn urscript_lines_move_the_arm_and_bad_lines_are_rejected_with_the_reason() {
         text.lines().collect::<Vec<_>>(),
         [cmd.to_string().as_str(), "set_digital_out(1, True)"]
     );
-    // the rejection reaches RTDE clients as a text message, logged by the client
 }
 
 #[test]

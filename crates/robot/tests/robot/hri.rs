@@ -65,6 +65,9 @@ fn exact_predictions_clear_the_ball_and_reach_the_target() {
         "r = {r:.3} m\n{json}\n{}",
         serde_json::to_value(&reach).unwrap()
     );
+    let table = egopat3d_robot::hri::table(&avoid, &reach, r);
+    eprintln!("{table}");
+    assert_eq!(table.lines().count(), 2 + 8 + 2 + 8);
     assert_eq!(json["setting"], "avoid");
     assert_eq!(json["clips"], 8);
     assert_eq!(avoid.outside_ball_at_arrival, 1.0);
