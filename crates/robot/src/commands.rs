@@ -45,6 +45,9 @@ pub enum RobotError {
         /// What is wrong, with the line.
         message: String,
     },
+    /// The control loop's thread died.
+    #[error("the robot control loop ended abnormally")]
+    ControlLoop,
     /// The robot reported a protective stop; the run stopped sending.
     #[error("the robot reports a protective stop (safety_mode 3); nothing more was sent")]
     ProtectiveStop,
@@ -192,7 +195,7 @@ pub fn read_predictions(path: &Path) -> Result<Vec<Prediction>, RobotError> {
 /// stream has ended and the arm is at rest.
 pub fn run(
     opts: &RunOptions,
-    predictions: impl Iterator<Item = Prediction> + Send + 'static,
+    predictions: impl Iterator<Item = Prediction>,
 ) -> Result<RunSummary, RobotError> {
     let to_base = CameraToBase {
         calibration: match &opts.calibration {
@@ -237,80 +240,82 @@ pub fn run(
     );
 
     let (tx, rx) = mpsc::channel::<Prediction>();
-    let pace = opts.pace;
-    let feeder = std::thread::spawn(move || {
-        let start = Instant::now();
-        let mut first = None;
-        for p in predictions {
-            if pace {
-                let t0 = *first.get_or_insert(p.t);
-                let due = start + Duration::from_secs_f64((p.t - t0).max(0.0));
-                if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                    std::thread::sleep(wait);
+    let clock = Instant::now();
+    // the control loop on its own thread; the predictions (which need not be Send: a live
+    // predictor) are pulled on the caller's
+    let control = std::thread::spawn(move || {
+        let mut ended = false;
+        let result = loop {
+            let state = match rtde.receive_state() {
+                Ok(s) => s,
+                Err(e) => {
+                    tracing::error!("robot run: {e}");
+                    if let Err(e) = rtde.reconnect() {
+                        break Err(e.into());
+                    }
+                    continue;
+                }
+            };
+            let now = clock.elapsed().as_secs_f64();
+            loop {
+                match rx.try_recv() {
+                    Ok(p) => match to_base.map(p.t, p.target) {
+                        Some(target) => {
+                            summary.predictions += 1;
+                            behaviour.on_prediction(now, Prediction { target, ..p });
+                        }
+                        None => {
+                            summary.dropped += 1;
+                            tracing::warn!(
+                                "robot run: no head pose at t = {}: prediction dropped",
+                                p.t
+                            );
+                        }
+                    },
+                    Err(mpsc::TryRecvError::Empty) => break,
+                    Err(mpsc::TryRecvError::Disconnected) => {
+                        ended = true;
+                        behaviour.on_end();
+                        break;
+                    }
                 }
             }
-            if tx.send(p).is_err() {
-                return;
+            if state.safety_mode == SAFETY_MODE_PROTECTIVE_STOP {
+                tracing::error!("robot run: protective stop reported; stopping");
+                break Err(RobotError::ProtectiveStop);
             }
-        }
-    });
-    let clock = Instant::now();
-    let mut ended = false;
-    let result = loop {
-        let state = match rtde.receive_state() {
-            Ok(s) => s,
-            Err(e) => {
-                tracing::error!("robot run: {e}");
-                if let Err(e) = rtde.reconnect() {
+            if let Some(cmd) = behaviour.tick(now, &state) {
+                if let Err(e) = script.send(&cmd) {
                     break Err(e.into());
                 }
-                continue;
+                summary.commands += 1;
+            }
+            let speed = norm([
+                state.actual_tcp_speed[0],
+                state.actual_tcp_speed[1],
+                state.actual_tcp_speed[2],
+            ]);
+            if ended && speed < 1e-6 && !behaviour.retreating() {
+                break Ok(());
             }
         };
-        let now = clock.elapsed().as_secs_f64();
-        loop {
-            match rx.try_recv() {
-                Ok(p) => match to_base.map(p.t, p.target) {
-                    Some(target) => {
-                        summary.predictions += 1;
-                        behaviour.on_prediction(now, Prediction { target, ..p });
-                    }
-                    None => {
-                        summary.dropped += 1;
-                        tracing::warn!(
-                            "robot run: no head pose at t = {}: prediction dropped",
-                            p.t
-                        );
-                    }
-                },
-                Err(mpsc::TryRecvError::Empty) => break,
-                Err(mpsc::TryRecvError::Disconnected) => {
-                    ended = true;
-                    behaviour.on_end();
-                    break;
-                }
+        result.map(|_| summary)
+    });
+    let start = Instant::now();
+    let mut first = None;
+    for p in predictions {
+        if opts.pace {
+            let t0 = *first.get_or_insert(p.t);
+            let due = start + Duration::from_secs_f64((p.t - t0).max(0.0));
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
             }
         }
-        if state.safety_mode == SAFETY_MODE_PROTECTIVE_STOP {
-            tracing::error!("robot run: protective stop reported; stopping");
-            break Err(RobotError::ProtectiveStop);
+        // the control loop has ended (an error): stop feeding
+        if tx.send(p).is_err() {
+            break;
         }
-        if let Some(cmd) = behaviour.tick(now, &state) {
-            if let Err(e) = script.send(&cmd) {
-                break Err(e.into());
-            }
-            summary.commands += 1;
-        }
-        let speed = norm([
-            state.actual_tcp_speed[0],
-            state.actual_tcp_speed[1],
-            state.actual_tcp_speed[2],
-        ]);
-        if ended && speed < 1e-6 && !behaviour.retreating() {
-            break Ok(());
-        }
-    };
-    drop(rx);
-    let _ = feeder.join();
-    result.map(|_| summary)
+    }
+    drop(tx);
+    control.join().unwrap_or(Err(RobotError::ControlLoop))
 }
