@@ -90,8 +90,7 @@ enum Motion {
         turn: Vec3,
         /// Path length: metres, or radians for a pure rotation.
         length: f64,
-        a: f64,
-        v: f64,
+        profile: Trapezoid,
         elapsed: f64,
     },
     Speed {
@@ -104,31 +103,91 @@ enum Motion {
     },
 }
 
-/// Duration of a trapezoidal profile over `length` with acceleration `a` and cruise speed `v`
-/// (a triangle when `v` is never reached).
-pub fn trapezoid_duration(length: f64, a: f64, v: f64) -> f64 {
-    if length >= v * v / a {
-        length / v + v / a
-    } else {
-        2.0 * (length / a).sqrt()
-    }
+/// A trapezoidal speed profile over a straight line: from speed `v0` up to (at most) `v` with
+/// acceleration `a`, then down to rest at the end. When even braking at once would overshoot,
+/// it brakes harder, just enough.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Trapezoid {
+    length: f64,
+    a: f64,
+    v0: f64,
+    /// Peak speed.
+    vp: f64,
+    /// End of the speed-up, start of the brake, end (s).
+    t1: f64,
+    t2: f64,
+    total: f64,
+    /// The brake's deceleration.
+    brake: f64,
 }
 
-/// Distance covered after `t` seconds of that profile.
-fn trapezoid_s(length: f64, a: f64, v: f64, t: f64) -> f64 {
-    let total = trapezoid_duration(length, a, v);
-    if t >= total {
-        return length;
+impl Trapezoid {
+    /// The profile over `length` starting at speed `v0`.
+    pub fn new(length: f64, a: f64, v: f64, v0: f64) -> Trapezoid {
+        let v0 = v0.clamp(0.0, v);
+        if length <= 0.0 {
+            return Trapezoid {
+                length: 0.0,
+                a,
+                v0: 0.0,
+                vp: 0.0,
+                t1: 0.0,
+                t2: 0.0,
+                total: 0.0,
+                brake: a,
+            };
+        }
+        if v0 * v0 / (2.0 * a) >= length {
+            // brake at once
+            let brake = v0 * v0 / (2.0 * length);
+            let total = v0 / brake;
+            return Trapezoid {
+                length,
+                a,
+                v0,
+                vp: v0,
+                t1: 0.0,
+                t2: 0.0,
+                total,
+                brake,
+            };
+        }
+        let vp = v.min(((2.0 * a * length + v0 * v0) / 2.0).sqrt());
+        let t1 = (vp - v0) / a;
+        let d1 = (vp * vp - v0 * v0) / (2.0 * a);
+        let d3 = vp * vp / (2.0 * a);
+        let t2 = t1 + (length - d1 - d3).max(0.0) / vp;
+        Trapezoid {
+            length,
+            a,
+            v0,
+            vp,
+            t1,
+            t2,
+            total: t2 + vp / a,
+            brake: a,
+        }
     }
-    let vp = v.min((length * a).sqrt());
-    let ta = vp / a;
-    if t < ta {
-        0.5 * a * t * t
-    } else if t < total - ta {
-        0.5 * a * ta * ta + vp * (t - ta)
-    } else {
-        let r = total - t;
-        length - 0.5 * a * r * r
+
+    /// Its duration (s).
+    pub fn duration(&self) -> f64 {
+        self.total
+    }
+
+    /// Distance covered after `t` seconds.
+    pub fn s(&self, t: f64) -> f64 {
+        if t >= self.total {
+            return self.length;
+        }
+        if t < self.t1 {
+            self.v0 * t + 0.5 * self.a * t * t
+        } else if t < self.t2 {
+            let d1 = self.v0 * self.t1 + 0.5 * self.a * self.t1 * self.t1;
+            d1 + self.vp * (t - self.t1)
+        } else {
+            let r = self.total - t;
+            self.length - 0.5 * self.brake * r * r
+        }
     }
 }
 
@@ -308,13 +367,20 @@ impl Simulator {
                     let turn = mat_to_rotvec(&mat_mul(&transpose(&start.rot), &goal.rot));
                     let d = dist(start.trans, goal.trans);
                     let length = if d > 1e-9 { d } else { norm(turn) };
+                    // issued while moving: the current speed along the new line carries on
+                    // (the part across it is dropped)
+                    let v0 = if d > 1e-9 {
+                        let dir = scale(sub(goal.trans, start.trans), 1.0 / d);
+                        self.xd[0] * dir[0] + self.xd[1] * dir[1] + self.xd[2] * dir[2]
+                    } else {
+                        0.0
+                    };
                     Motion::Line {
                         start,
                         goal,
                         turn,
                         length,
-                        a,
-                        v,
+                        profile: Trapezoid::new(length, a, v, v0),
                         elapsed: 0.0,
                     }
                 }),
@@ -361,18 +427,17 @@ impl Simulator {
                 goal,
                 turn,
                 length,
-                a,
-                v,
+                profile,
                 elapsed,
             } => {
                 *elapsed += DT;
-                let s = trapezoid_s(*length, *a, *v, *elapsed);
+                let s = profile.s(*elapsed);
                 let f = if *length > 0.0 { s / *length } else { 1.0 };
                 let next = Transform {
                     rot: mat_mul(&start.rot, &rotvec_to_mat(scale(*turn, f))),
                     trans: add(start.trans, scale(sub(goal.trans, start.trans), f)),
                 };
-                if *elapsed >= trapezoid_duration(*length, *a, *v) {
+                if *elapsed >= profile.duration() {
                     self.motion = Motion::Idle;
                 }
                 next

@@ -121,3 +121,44 @@ fn late_or_wrong_predictions_show_in_the_figures() {
         .to_string();
     assert!(e.contains("clip 0") && e.contains("non-finite"), "{e}");
 }
+
+#[test]
+fn noisy_converging_predictions_meet_the_issue_criteria() {
+    let opts = HriOptions::new(0.1).unwrap();
+    // a deterministic noise: errors shrinking from 30 cm to 3 cm over the clip
+    let mut seed = 12345u64;
+    let mut noise = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    let clips: Vec<Clip> = (0..20)
+        .map(|k| {
+            let a = k as f64 * 0.9;
+            let target = [0.0, 0.0, 0.0];
+            let mut c = clip([0.6 * a.cos(), 0.6 * a.sin(), 0.3], target);
+            let n = c.predictions.len() as f64;
+            for (i, p) in c.predictions.iter_mut().enumerate() {
+                let scale = 0.3 - 0.27 * (i as f64 / (n - 1.0)).min(1.0);
+                let d = [noise(), noise(), noise()];
+                p.target = std::array::from_fn(|j| target[j] + scale * d[j] / 3f64.sqrt());
+            }
+            c
+        })
+        .collect();
+    let (avoid, reach, _, _) = egopat3d_robot::hri::evaluate(&clips, &opts).unwrap();
+    let mut closest = avoid.closest_hand_tcp_m.clone();
+    closest.sort_by(f64::total_cmp);
+    eprintln!(
+        "noisy: avoid outside {:.2}, closest hand-TCP min {:.3} median {:.3} max {:.3}; reach median {:.2} cm vs 100%-stage {:.2} cm",
+        avoid.outside_ball_at_arrival,
+        closest[0],
+        closest[10],
+        closest[19],
+        100.0 * reach.median_final_distance_m,
+        reach.model_100_stage_cm
+    );
+    assert!(avoid.outside_ball_at_arrival >= 0.95);
+    assert!(100.0 * reach.median_final_distance_m <= reach.model_100_stage_cm + 1.0);
+}

@@ -175,3 +175,46 @@ fn separation_distance_at_default_settings() {
         + 0.001;
     assert!((s.distance() - by_hand).abs() < 1e-12);
 }
+
+#[test]
+fn a_movel_issued_while_moving_carries_the_speed_on() {
+    let mut s = sim();
+    let mut goal = Pose::from_transform(&s.tcp());
+    goal.pos[0] += 0.4;
+    s.command(&Command::MoveL {
+        pose: goal,
+        a: 1.5,
+        v: 0.25,
+    })
+    .unwrap();
+    for _ in 0..500 {
+        s.step().unwrap();
+    }
+    assert!((s.state().actual_tcp_speed[0] - 0.25).abs() < 1e-9);
+    // re-targeted further along the same line: no dip, and the closed form of a profile that
+    // starts at cruise speed
+    let from = s.tcp().trans[0];
+    goal.pos[0] += 0.1;
+    let length = goal.pos[0] - from;
+    s.command(&Command::MoveL {
+        pose: goal,
+        a: 1.5,
+        v: 0.25,
+    })
+    .unwrap();
+    let t0 = s.time();
+    let mut slowest: f64 = 1.0;
+    while !s.at_rest() {
+        s.step().unwrap();
+        if s.tcp().trans[0] < goal.pos[0] - 0.25 * 0.25 / 3.0 - 0.01 {
+            slowest = slowest.min(s.state().actual_tcp_speed[0]);
+        }
+    }
+    let want = (length - 0.25 * 0.25 / 3.0) / 0.25 + 0.25 / 1.5;
+    assert!((slowest - 0.25).abs() < 1e-6, "{slowest}");
+    assert!(
+        (s.time() - t0 - want).abs() <= DT + 1e-9,
+        "{} vs {want}",
+        s.time() - t0
+    );
+}
