@@ -80,6 +80,8 @@ pub enum SimError {
     Limit(String),
 }
 
+// one Motion per simulator: its size does not matter
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug)]
 enum Motion {
     Idle,
