@@ -56,6 +56,8 @@ pub struct RtdeClient {
     /// The output recipe: (id, frequency, names, types).
     outputs: Option<(u8, f64, Vec<String>, Vec<VarType>)>,
     started: bool,
+    /// Text messages received, not yet taken.
+    messages: Vec<String>,
 }
 
 impl RtdeClient {
@@ -80,6 +82,7 @@ impl RtdeClient {
             version: [0; 4],
             outputs: None,
             started: false,
+            messages: Vec::new(),
         };
         c.handshake()?;
         Ok(c)
@@ -121,11 +124,17 @@ impl RtdeClient {
                     source,
                     level,
                 } => {
-                    tracing::info!("RTDE text from {source} (level {level}): {message}")
+                    tracing::info!("RTDE text from {source} (level {level}): {message}");
+                    self.messages.push(message);
                 }
                 p => return Ok(p),
             }
         }
+    }
+
+    /// The controller's text messages received so far (logged as they came), emptied.
+    pub fn take_messages(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.messages)
     }
 
     /// Sets up the output recipe: `names` at `frequency` Hz. Names the controller does not know

@@ -183,6 +183,9 @@ fn urscript_lines_move_the_arm_and_bad_lines_are_rejected_with_the_reason() {
     s.send(&cmd).unwrap();
     wait_until("the movel", 5.0, || dist(f.state().tcp(), goal.pos) < 1e-9);
     // anything else: rejected, reported, logged
+    let mut c = RtdeClient::connect("127.0.0.1", f.rtde_port(), T).unwrap();
+    c.setup_outputs(&["timestamp"], 125.0).unwrap();
+    c.start().unwrap();
     let mut raw = std::net::TcpStream::connect(("127.0.0.1", f.script_port())).unwrap();
     raw.write_all(b"set_digital_out(1, True)\n").unwrap();
     wait_until("the report", 2.0, || !f.reports().is_empty());
@@ -191,6 +194,14 @@ fn urscript_lines_move_the_arm_and_bad_lines_are_rejected_with_the_reason() {
         "{:?}",
         f.reports()
     );
+    // and reaches RTDE clients as a text message
+    let mut texts = Vec::new();
+    wait_until("the text message", 2.0, || {
+        c.receive().unwrap();
+        texts.extend(c.take_messages());
+        !texts.is_empty()
+    });
+    assert!(texts[0].contains("set_digital_out"), "{texts:?}");
     let text = std::fs::read_to_string(&log).unwrap();
     assert_eq!(
         text.lines().collect::<Vec<_>>(),
