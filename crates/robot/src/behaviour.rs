@@ -86,6 +86,8 @@ pub struct Behaviour {
     retreating: bool,
     goal: Option<Vec3>,
     reported_stop: bool,
+    /// The last guard refusal logged.
+    last_refusal: Option<String>,
 }
 
 impl Behaviour {
@@ -101,6 +103,7 @@ impl Behaviour {
             retreating: false,
             goal: None,
             reported_stop: false,
+            last_refusal: None,
         }
     }
 
@@ -166,11 +169,16 @@ impl Behaviour {
         };
         match self.guards.check(&cmd, state) {
             Ok(()) => {
+                self.last_refusal = None;
                 self.moving = !matches!(cmd, Command::StopL { .. });
                 Some(cmd)
             }
             Err(e) => {
-                tracing::warn!("behaviour: {e}");
+                // logged once per reason, not every cycle
+                if self.last_refusal.as_ref() != Some(&e.reason) {
+                    tracing::warn!("behaviour: {e}");
+                    self.last_refusal = Some(e.reason.clone());
+                }
                 // a refused reach goal is not retried until the prediction moves
                 let refused = self.goal;
                 let stop = self.stop("a guard held the command back");

@@ -4,6 +4,8 @@
 //! behaviours with their guards and watchdog, and the HRI evaluation of both settings.
 //! A leaf crate: it takes timestamped 3D points with a confidence and knows nothing of the model.
 
+#![warn(missing_docs)]
+
 pub mod behaviour;
 pub mod calibration;
 pub mod commands;
