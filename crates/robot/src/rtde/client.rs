@@ -5,7 +5,7 @@
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::time::Duration;
 
-use super::codec::{self, CodecError, From, Package, Value, VarType};
+use super::codec::{self, CodecError, Package, Side, Value, VarType};
 use crate::sim::RobotState;
 
 /// The variables of [`RobotState`], the recipe of [`RtdeClient::receive_state`].
@@ -118,7 +118,7 @@ impl RtdeClient {
 
     fn next_reply(&mut self) -> Result<Package, RtdeError> {
         loop {
-            match codec::read(&mut self.stream, From::Controller)? {
+            match codec::read(&mut self.stream, Side::Controller)? {
                 Package::Text {
                     message,
                     source,

@@ -300,7 +300,7 @@ pub enum Package {
 
 /// Which side sent the bytes (the same type byte means a request one way, a reply the other).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum From {
+pub enum Side {
     /// Bytes a client sends.
     Client,
     /// Bytes the controller sends.
@@ -373,7 +373,7 @@ impl Package {
     }
 
     /// Decodes a payload of type `kind` sent by `from`.
-    pub fn decode(kind: u8, payload: &[u8], from: From) -> Result<Package, CodecError> {
+    pub fn decode(kind: u8, payload: &[u8], from: Side) -> Result<Package, CodecError> {
         let bad = |message: String| CodecError::BadPayload {
             kind: kind as char,
             message,
@@ -397,25 +397,25 @@ impl Package {
             }
         };
         Ok(match (kind, from) {
-            (REQUEST_PROTOCOL_VERSION, From::Client) => {
+            (REQUEST_PROTOCOL_VERSION, Side::Client) => {
                 exact(2)?;
                 Package::RequestProtocolVersion(u16::from_be_bytes([payload[0], payload[1]]))
             }
-            (REQUEST_PROTOCOL_VERSION, From::Controller) => {
+            (REQUEST_PROTOCOL_VERSION, Side::Controller) => {
                 exact(1)?;
                 Package::ProtocolVersionReply(payload[0] != 0)
             }
-            (GET_URCONTROL_VERSION, From::Client) => {
+            (GET_URCONTROL_VERSION, Side::Client) => {
                 exact(0)?;
                 Package::GetUrcontrolVersion
             }
-            (GET_URCONTROL_VERSION, From::Controller) => {
+            (GET_URCONTROL_VERSION, Side::Controller) => {
                 exact(16)?;
                 Package::UrcontrolVersion(std::array::from_fn(|k| {
                     u32::from_be_bytes(std::array::from_fn(|j| payload[4 * k + j]))
                 }))
             }
-            (SETUP_OUTPUTS, From::Client) => {
+            (SETUP_OUTPUTS, Side::Client) => {
                 if payload.len() < 8 {
                     return Err(bad("no frequency".into()));
                 }
@@ -430,14 +430,14 @@ impl Package {
                     names: n,
                 }
             }
-            (SETUP_INPUTS, From::Client) => {
+            (SETUP_INPUTS, Side::Client) => {
                 let mut n = names(payload);
                 if n.last().is_some_and(|s| s.is_empty()) {
                     n.pop();
                 }
                 Package::SetupInputs(n)
             }
-            (SETUP_OUTPUTS | SETUP_INPUTS, From::Controller) => {
+            (SETUP_OUTPUTS | SETUP_INPUTS, Side::Controller) => {
                 if payload.is_empty() {
                     return Err(bad("no recipe id".into()));
                 }
@@ -447,15 +447,15 @@ impl Package {
                     types: names(&payload[1..]),
                 }
             }
-            (START, From::Client) => {
+            (START, Side::Client) => {
                 exact(0)?;
                 Package::Start
             }
-            (PAUSE, From::Client) => {
+            (PAUSE, Side::Client) => {
                 exact(0)?;
                 Package::Pause
             }
-            (START | PAUSE, From::Controller) => {
+            (START | PAUSE, Side::Controller) => {
                 exact(1)?;
                 Package::Accepted {
                     kind,
@@ -499,7 +499,7 @@ impl Package {
 }
 
 /// Splits the first whole package off `buf`: Ok(None) while it is incomplete.
-pub fn split(buf: &[u8], from: From) -> Result<Option<(Package, usize)>, CodecError> {
+pub fn split(buf: &[u8], from: Side) -> Result<Option<(Package, usize)>, CodecError> {
     if buf.len() < HEADER {
         return Ok(None);
     }
@@ -515,7 +515,7 @@ pub fn split(buf: &[u8], from: From) -> Result<Option<(Package, usize)>, CodecEr
 }
 
 /// Reads one whole package from a blocking reader.
-pub fn read(r: &mut impl Read, from: From) -> Result<Package, CodecError> {
+pub fn read(r: &mut impl Read, from: Side) -> Result<Package, CodecError> {
     let mut head = [0u8; HEADER];
     r.read_exact(&mut head)?;
     let size = u16::from_be_bytes([head[0], head[1]]);

@@ -8,7 +8,7 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 
-use super::codec::{self, From, Package, Value, VarType};
+use super::codec::{self, Package, Side, Value, VarType};
 use super::vars::{input_type, output_type};
 use crate::fake::Shared;
 use crate::sim::{RUNTIME_PLAYING, RobotState, SAFETY_MODE_NORMAL, SAFETY_MODE_PROTECTIVE_STOP};
@@ -87,7 +87,7 @@ fn reader(mut stream: TcpStream, tx: mpsc::Sender<Result<Package, String>>, shar
             if buf.len() < size {
                 break;
             }
-            let p = Package::decode(buf[2], &buf[codec::HEADER..size], From::Client)
+            let p = Package::decode(buf[2], &buf[codec::HEADER..size], Side::Client)
                 .map_err(|e| e.to_string());
             buf.drain(..size);
             if tx.send(p).is_err() {

@@ -139,8 +139,3 @@ pub fn input_type(name: &str) -> Option<VarType> {
         .map(|v| v.1)
         .or_else(|| register(name, "input"))
 }
-
-/// Every named output variable of the table (registers not expanded).
-pub fn output_names() -> impl Iterator<Item = &'static str> {
-    OUTPUTS.iter().map(|v| v.0)
-}

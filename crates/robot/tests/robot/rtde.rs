@@ -1,7 +1,7 @@
 //! RTDE packages against golden bytes written by hand from UR's RTDE guide, and the parsers
 //! under random bytes.
 
-use egopat3d_robot::rtde::codec::{self, CodecError, From, Package, Value, VarType};
+use egopat3d_robot::rtde::codec::{self, CodecError, Package, Side, Value, VarType};
 use egopat3d_robot::rtde::vars::{input_type, output_type};
 use proptest::prelude::*;
 
@@ -38,7 +38,7 @@ fn client_packages_equal_the_guide() {
 
 #[test]
 fn controller_packages_decode_from_the_guide() {
-    let dec = |b: &[u8]| codec::split(b, From::Controller).unwrap().unwrap();
+    let dec = |b: &[u8]| codec::split(b, Side::Controller).unwrap().unwrap();
     assert_eq!(
         dec(&[0x00, 0x04, 0x56, 0x01]),
         (Package::ProtocolVersionReply(true), 4)
@@ -105,21 +105,21 @@ fn controller_packages_decode_from_the_guide() {
         m
     );
     // a partial package waits for more
-    assert!(codec::split(&m[..5], From::Controller).unwrap().is_none());
+    assert!(codec::split(&m[..5], Side::Controller).unwrap().is_none());
 }
 
 #[test]
 fn bad_packages_are_errors() {
     assert!(matches!(
-        codec::split(&[0x00, 0x02, 0x56], From::Client),
+        codec::split(&[0x00, 0x02, 0x56], Side::Client),
         Err(CodecError::BadSize(2))
     ));
     assert!(matches!(
-        codec::split(&[0x00, 0x03, b'Z'], From::Client),
+        codec::split(&[0x00, 0x03, b'Z'], Side::Client),
         Err(CodecError::UnknownType(b'Z'))
     ));
     assert!(matches!(
-        codec::split(&[0x00, 0x04, 0x56, 0x02], From::Client),
+        codec::split(&[0x00, 0x04, 0x56, 0x02], Side::Client),
         Err(CodecError::BadPayload { .. })
     ));
     assert!(codec::unpack(&[VarType::Vector6d], &[0u8; 47]).is_err());
@@ -154,7 +154,7 @@ proptest! {
 
     #[test]
     fn rtde_parsers_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..300), controller in any::<bool>()) {
-        let from = if controller { From::Controller } else { From::Client };
+        let from = if controller { Side::Controller } else { Side::Client };
         let _ = codec::split(&bytes, from);
         let _ = codec::read(&mut bytes.as_slice(), from);
         if let Some(&k) = bytes.first() {
@@ -167,7 +167,7 @@ proptest! {
     #[test]
     fn well_formed_packages_round_trip(names in proptest::collection::vec("[a-z_]{1,12}", 1..6), f in 1.0f64..500.0) {
         let p = Package::SetupOutputs { frequency: f, names };
-        let (back, n) = codec::split(&p.encode(), From::Client).unwrap().unwrap();
+        let (back, n) = codec::split(&p.encode(), Side::Client).unwrap().unwrap();
         prop_assert_eq!(n, p.encode().len());
         prop_assert_eq!(back, p);
     }
