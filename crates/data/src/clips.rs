@@ -12,11 +12,9 @@ use serde::Serialize;
 
 use crate::dataset::Dataset;
 use crate::errors::Result;
-use crate::layout::TRAIN_MAX_FRAMES;
+pub use crate::layout::TRAIN_SPLIT;
+use crate::layout::{Layout, TRAIN_MAX_FRAMES};
 use crate::types::{Clip, ClipPart};
-
-/// The split whose clips are capped at [`TRAIN_MAX_FRAMES`].
-pub const TRAIN_SPLIT: &str = "annotrain";
 
 /// The clips a split's loader yields, and those it does not, with reasons.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -217,28 +215,12 @@ impl Dataset {
         }
         let start = frame_index(values[start_col], start_col)?;
         let end = frame_index(values[end_col], end_col)?;
-        if end < start {
-            return Err(SkipReason::EndBeforeStart { start, end });
-        }
-        if end == start {
-            return Err(SkipReason::Empty);
-        }
         let target = [
             values[target_col],
             values[target_col + 1],
             values[target_col + 2],
         ];
-        let threshold = self.layout().target_z_threshold();
-        if target[2] <= threshold {
-            return Err(SkipReason::TargetNotInFront {
-                z: target[2],
-                threshold,
-            });
-        }
-        let frames = end - start;
-        if at.split == TRAIN_SPLIT && frames > TRAIN_MAX_FRAMES {
-            return Err(SkipReason::TooLongForTraining { frames });
-        }
+        check_span(self.layout(), at.split, start, end, target)?;
         if let Some(k) = (start..end).find(|k| !extent.odometry.contains(k)) {
             return Err(SkipReason::BeyondRecording {
                 what: "odometry index",
@@ -255,6 +237,37 @@ impl Dataset {
         }
         Ok((start, end, target))
     }
+}
+
+/// The reference loaders' rule on a clip's frame span and target, in order: frames
+/// start+1 ..= end exist (end > start), the target's z is above the layout's threshold, and a
+/// training clip has at most [`TRAIN_MAX_FRAMES`] frames. The loader also checks that the
+/// values are finite frame indices and that the recording holds the frames.
+pub fn check_span(
+    layout: Layout,
+    split: &str,
+    start: usize,
+    end: usize,
+    target: [f64; 3],
+) -> std::result::Result<(), SkipReason> {
+    if end < start {
+        return Err(SkipReason::EndBeforeStart { start, end });
+    }
+    if end == start {
+        return Err(SkipReason::Empty);
+    }
+    let threshold = layout.target_z_threshold();
+    if target[2] <= threshold {
+        return Err(SkipReason::TargetNotInFront {
+            z: target[2],
+            threshold,
+        });
+    }
+    let frames = end - start;
+    if split == TRAIN_SPLIT && frames > TRAIN_MAX_FRAMES {
+        return Err(SkipReason::TooLongForTraining { frames });
+    }
+    Ok(())
 }
 
 /// Which half of which recording's annotation line is being checked.

@@ -167,6 +167,9 @@ pub enum DataError {
         /// What is wrong.
         reason: String,
     },
+    /// The synthetic set's landmark sidecar could not be read (names the file and HDF5 path).
+    #[error(transparent)]
+    Sidecar(#[from] crate::synth::SynthError),
 }
 
 /// Result of the data crate.

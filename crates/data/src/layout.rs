@@ -1,15 +1,39 @@
 //! HDF5 paths of the released layouts (DATASET.md), shared by the readers and the synthetic writer.
 
+use std::path::Path;
+
 use serde::{Deserialize, Serialize};
+
+use crate::types::DatasetSource;
+
+/// The training split (its clips are capped at [`TRAIN_MAX_FRAMES`]).
+pub const TRAIN_SPLIT: &str = "annotrain";
+/// The validation split.
+pub const VALIDATE_SPLIT: &str = "annovalidate";
+/// The test split of seen scenes.
+pub const TEST_SPLIT: &str = "annotest";
+/// The test split of unseen scenes.
+pub const UNSEEN_SPLIT: &str = "annotest_unseen";
+/// v2 only: the test split of the unseen scenes of EgoPAT3D v1.
+pub const UNSEEN_V1_SPLIT: &str = "annotest_unseen_v1";
 
 /// Every split name a loader may be asked for.
 pub const SPLITS: [&str; 5] = [
-    "annotrain",
-    "annovalidate",
-    "annotest",
-    "annotest_unseen",
-    "annotest_unseen_v1",
+    TRAIN_SPLIT,
+    VALIDATE_SPLIT,
+    TEST_SPLIT,
+    UNSEEN_SPLIT,
+    UNSEEN_V1_SPLIT,
 ];
+
+/// File name of the v1 data file, as released.
+pub const V1_DATA_FILE: &str = "dataset.hdf5";
+/// File name of the v2 RGB file, as released.
+pub const V2_RGB_FILE: &str = "RGB_dataset.hdf5";
+/// File name of the v2 annotation/transformation file, as released.
+pub const V2_ANNOTATION_FILE: &str = "annotation_transformation.hdf5";
+/// File name of a synthetic set's ground-truth landmark sidecar, beside its dataset files.
+pub const LANDMARKS_SIDECAR_FILE: &str = "landmarks.hdf5";
 
 /// Which released layout a dataset uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -22,6 +46,19 @@ pub enum Layout {
 }
 
 impl Layout {
+    /// The dataset files of this layout in `dir`, under their released names.
+    pub fn source_in(self, dir: &Path) -> DatasetSource {
+        match self {
+            Layout::V1 => DatasetSource::V1 {
+                data: dir.join(V1_DATA_FILE),
+            },
+            Layout::V2 => DatasetSource::V2 {
+                rgb: dir.join(V2_RGB_FILE),
+                annotations: dir.join(V2_ANNOTATION_FILE),
+            },
+        }
+    }
+
     /// Annotation lines of one recording: float64 (N, 9), in the v1 file or the v2 annotation file.
     pub fn annotation_path(split: &str, scene: &str, recording: &str) -> String {
         format!("{split}/{scene}/{recording}")

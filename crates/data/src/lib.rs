@@ -12,18 +12,21 @@ mod h5;
 pub mod inspect;
 pub mod intrinsics;
 pub mod layout;
+mod progress;
 pub mod sensors;
 pub mod synth;
 pub mod types;
 
-pub use cache::{Cache, RecordingLandmarks};
+pub use cache::{Cache, LandmarkSource, RecordingLandmarks, SidecarFill};
 pub use clips::{ClipIndex, SkipReason, SkippedClip};
 pub use dataset::Dataset;
 pub use errors::{DataError, Result};
 pub use frames::DEFAULT_FRAME_SIZE;
 pub use inspect::{ClipRecord, SplitSummary};
 pub use intrinsics::Intrinsics;
-pub use layout::{Layout, SPLITS};
+pub use layout::{
+    Layout, SPLITS, TEST_SPLIT, TRAIN_SPLIT, UNSEEN_SPLIT, UNSEEN_V1_SPLIT, VALIDATE_SPLIT,
+};
 pub use sensors::PointCloud;
 pub use synth::{SynthConfig, SynthError, SynthOutput, SynthPreset};
 pub use types::{Clip, ClipPart, DatasetSource, HandLandmarks};

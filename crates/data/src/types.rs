@@ -1,10 +1,10 @@
 //! Plain data types shared by every stage: where a dataset lives, a clip, a frame's hand landmarks.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::layout::Layout;
+use crate::layout::{LANDMARKS_SIDECAR_FILE, Layout};
 
 /// Where a dataset lives: `--data FILE` (v1) or `--rgb FILE --annotations FILE` (v2); configs say the same.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -40,6 +40,20 @@ impl DatasetSource {
             DatasetSource::V1 { .. } => Layout::V1,
             DatasetSource::V2 { .. } => Layout::V2,
         }
+    }
+
+    /// The file holding the colour frames (v1: the data file, v2: the RGB file).
+    pub fn frames_file(&self) -> &Path {
+        match self {
+            DatasetSource::V1 { data } => data,
+            DatasetSource::V2 { rgb, .. } => rgb,
+        }
+    }
+
+    /// Where a synthetic set's ground-truth landmark sidecar lies: beside the frames file.
+    pub fn landmarks_sidecar(&self) -> PathBuf {
+        let dir = self.frames_file().parent().unwrap_or(Path::new(""));
+        dir.join(LANDMARKS_SIDECAR_FILE)
     }
 }
 

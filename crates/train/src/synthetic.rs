@@ -1,23 +1,14 @@
 //! The synthetic benchmark as a training source: its ground-truth landmark sidecar copied into
 //! the landmark cache (entry `synthetic-gt`), where `hand.source = "synthetic"` reads it.
 
-use egopat3d_data::{Cache, RecordingLandmarks, SynthOutput, synth};
+use egopat3d_data::{Cache, Dataset, SynthOutput};
 
-use crate::config::SYNTHETIC_LANDMARKS;
-use crate::error::{Result, TrainError};
+use crate::error::Result;
 
-/// Writes every recording's sidecar landmarks of `output` into `cache`.
+/// Writes every recording's sidecar landmarks of `output` into `cache` (those already cached are
+/// kept); the number of recordings covered.
 pub fn fill_landmark_cache(output: &SynthOutput, cache: &Cache) -> Result<usize> {
-    for r in &output.recordings {
-        let frames = synth::read_landmarks_sidecar(&output.landmarks, &r.scene, &r.recording)
-            .map_err(|e| TrainError::Synth(e.to_string()))?;
-        cache.put_landmarks(
-            &output.source,
-            &r.scene,
-            &r.recording,
-            SYNTHETIC_LANDMARKS,
-            &RecordingLandmarks { frames },
-        )?;
-    }
-    Ok(output.recordings.len())
+    let ds = Dataset::open(&output.source)?;
+    let fill = cache.fill_landmarks_from_sidecar(&ds, &output.landmarks, &ds.splits())?;
+    Ok(fill.recordings_written + fill.recordings_cached)
 }

@@ -13,14 +13,15 @@ use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 
 use super::Cache;
-use super::atomic::write_atomic;
 use super::key::entry_key;
+use super::write_entry;
 use crate::dataset::Dataset;
 use crate::errors::{DataError, Result};
 use crate::frames::RESIZE_FILTER;
+use crate::progress;
 use crate::types::Clip;
 
 const MAGIC: &[u8; 8] = b"EGP3FRM\x01";
@@ -134,7 +135,7 @@ fn write_pack(
     let frame_len = (size as usize) * (size as usize) * 3;
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let batch = threads * 4;
-    write_atomic(path, |out| {
+    write_entry(path, |out| {
         out.write_all(MAGIC)?;
         out.write_all(&size.to_le_bytes())?;
         out.write_all(&(frames.len() as u32).to_le_bytes())?;
@@ -194,17 +195,6 @@ fn decode_batch(
     })
 }
 
-fn progress(total: u64, what: String) -> ProgressBar {
-    let bar = ProgressBar::new(total);
-    if let Ok(style) =
-        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} frames, {per_sec}, ETA {eta}")
-    {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar.set_message(what);
-    bar
-}
-
 impl Cache {
     /// Colour frame `frame` of a recording as `size * size * 3` RGB bytes, from the cache;
     /// the first request for a recording fills its whole pack (every frame decoded once).
@@ -236,10 +226,8 @@ impl Cache {
         for (scene, recording) in &recordings {
             total += ds.frame_count(scene, recording)? as u64;
         }
-        let bar = progress(
-            total,
-            format!("frame cache ({} recordings)", recordings.len()),
-        );
+        let what = format!("frame cache ({} recordings)", recordings.len());
+        let bar = progress::bar(total, what, "frames");
         for (scene, recording) in recordings {
             self.pack(ds, scene, recording, size, Some(&bar))?;
         }
@@ -288,7 +276,11 @@ impl Cache {
                     Some(b) => b,
                     None => {
                         let count = ds.frame_count(scene, recording)? as u64;
-                        own = progress(count, format!("frame cache {scene}/{recording}"));
+                        own = progress::bar(
+                            count,
+                            format!("frame cache {scene}/{recording}"),
+                            "frames",
+                        );
                         &own
                     }
                 };

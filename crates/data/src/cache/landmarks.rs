@@ -8,8 +8,8 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use super::Cache;
-use super::atomic::write_atomic;
 use super::key::entry_key;
+use super::write_entry;
 use crate::errors::{DataError, Result};
 use crate::types::{DatasetSource, HandLandmarks};
 
@@ -41,12 +41,8 @@ impl Cache {
         recording: &str,
         params: &str,
     ) -> Result<PathBuf> {
-        let layout = source.layout();
-        let file = match source {
-            DatasetSource::V1 { data } => data,
-            DatasetSource::V2 { rgb, .. } => rgb,
-        };
-        let key = entry_key(file, &layout.color_group(scene, recording), params)?;
+        let group = source.layout().color_group(scene, recording);
+        let key = entry_key(source.frames_file(), &group, params)?;
         Ok(self.root.join("landmarks").join(format!("{key}.json")))
     }
 
@@ -83,7 +79,7 @@ impl Cache {
             path: path.clone(),
             reason: e.to_string(),
         })?;
-        write_atomic(&path, |out| out.write_all(&bytes))
+        write_entry(&path, |out| out.write_all(&bytes))
     }
 
     /// The landmarks stored for a recording and `params`; None when there is no entry or the

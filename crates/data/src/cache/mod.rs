@@ -6,17 +6,22 @@
 //! written to a temporary file in the same folder and renamed into place; a reader checks
 //! each entry's header and length and ignores (with a warning) anything that does not check.
 
-mod atomic;
 mod frame_pack;
 mod key;
+mod landmark_source;
 mod landmarks;
+mod sidecar;
 
 use std::collections::HashMap;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
+pub use landmark_source::{Complexity, LandmarkSource, SYNTHETIC_GROUND_TRUTH};
 pub use landmarks::RecordingLandmarks;
+pub use sidecar::SidecarFill;
 
+use crate::errors::{DataError, Result};
 use frame_pack::FramePack;
 
 /// Environment variable naming the cache root.
@@ -53,4 +58,16 @@ impl Cache {
     pub fn root(&self) -> &Path {
         &self.root
     }
+}
+
+/// Writes a cache entry through [`crate::atomic::write_with`], errors naming the entry.
+fn write_entry(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
+    crate::atomic::write_with(path, write).map_err(|source| DataError::Cache {
+        path: path.to_path_buf(),
+        action: "writing a cache entry (temp file + rename)",
+        source,
+    })
 }

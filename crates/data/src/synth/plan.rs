@@ -170,6 +170,15 @@ impl RecordingPlan {
     pub fn frames(&self) -> usize {
         self.hand_states.len() - 1
     }
+
+    /// A clip's target as annotated: in the camera frame of its start, zeros when unannotated.
+    pub fn annotated_target(&self, clip: &ClipPlan) -> [f64; 3] {
+        if clip.unannotated {
+            [0.0; 3]
+        } else {
+            self.poses[clip.start].apply_inverse(clip.target).to_array()
+        }
+    }
 }
 
 /// Camera poses for frames 0..n: the gaze drifts toward the object being reached, back to the table when idle.

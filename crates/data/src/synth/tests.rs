@@ -3,7 +3,13 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
+use super::jobs::plan_jobs;
+use super::output::annotation_rows;
+use super::writer::H5Writer;
 use super::*;
+use crate::dataset::Dataset;
+use crate::layout::{TRAIN_MAX_FRAMES, TRAIN_SPLIT};
+use crate::types::{DatasetSource, HandLandmarks};
 
 fn generate_into(dir: &Path, layout: Layout, seed: u64) -> SynthOutput {
     let cfg = SynthConfig {
@@ -237,15 +243,19 @@ fn clips_follow_the_released_rules() {
     }
     assert!(
         all.iter()
-            .any(|c| c.0 == "annotrain" && c.4 - c.3 > TRAIN_MAX_FRAMES),
+            .any(|c| c.0 == TRAIN_SPLIT && c.4 - c.3 > TRAIN_MAX_FRAMES),
         "no over-long training clip"
     );
     assert!(all.iter().any(|c| c.5[2] == 0.0), "no unannotated clip");
-    let usable = all
-        .iter()
-        .filter(|c| c.5[2] > 0.1 && !(c.0 == "annotrain" && c.4 - c.3 > TRAIN_MAX_FRAMES))
-        .count();
-    assert_eq!(usable, out.usable_clips_per_split.values().sum::<usize>());
+    let ds = Dataset::open(&out.source).unwrap();
+    for split in ds.splits() {
+        let yielded = ds.clips(&split).unwrap().clips.len();
+        assert_eq!(
+            Some(&yielded),
+            out.usable_clips_per_split.get(&split),
+            "{split}"
+        );
+    }
     let seen_in_unseen = all
         .iter()
         .any(|c| c.0.starts_with("annotest_unseen") && out.seen_scenes.contains(&c.1));
@@ -475,4 +485,53 @@ fn sidecar_errors_name_the_file_and_path() {
         out_dir: file.join("sub"),
     };
     assert!(matches!(generate(&cfg), Err(SynthError::Io { .. })));
+}
+
+#[test]
+fn the_landmark_cache_fills_from_the_sidecar_and_resumes() {
+    use crate::cache::{Cache, LandmarkSource};
+    let (_, out) = tiny(Layout::V2);
+    let ds = Dataset::open(&out.source).unwrap();
+    assert_eq!(out.source.landmarks_sidecar(), out.landmarks);
+    let root = tempfile::tempdir().unwrap();
+    let cache = Cache::new(root.path());
+    let first = vec![TRAIN_SPLIT.to_string()];
+    let fill = cache
+        .fill_landmarks_from_sidecar(&ds, &out.landmarks, &first)
+        .unwrap();
+    let train: Vec<_> = out
+        .recordings
+        .iter()
+        .filter(|r| r.split == TRAIN_SPLIT)
+        .collect();
+    assert_eq!(
+        (fill.recordings_written, fill.recordings_cached),
+        (train.len(), 0)
+    );
+    assert_eq!(fill.frames, train.iter().map(|r| r.frames).sum::<usize>());
+    assert!(fill.frames_with_hand > 0 && fill.frames_with_hand <= fill.frames);
+    let params = LandmarkSource::SyntheticGroundTruth.entry_name();
+    for r in &train {
+        let cached = cache
+            .landmarks(&out.source, &r.scene, &r.recording, &params)
+            .unwrap()
+            .unwrap();
+        let sidecar = read_landmarks_sidecar(&out.landmarks, &r.scene, &r.recording).unwrap();
+        assert_eq!(cached.frames, sidecar);
+    }
+    // Resumed over every split: the training recordings are kept, the rest written.
+    let fill = cache
+        .fill_landmarks_from_sidecar(&ds, &out.landmarks, &ds.splits())
+        .unwrap();
+    assert_eq!(fill.recordings_cached, train.len());
+    assert_eq!(fill.recordings_written, out.recordings.len() - train.len());
+    let missing = root.path().join("elsewhere/landmarks.hdf5");
+    let err = cache
+        .fill_landmarks_from_sidecar(&ds, &missing, &first)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("elsewhere/landmarks.hdf5") && err.contains("sidecar"),
+        "{err}"
+    );
 }
