@@ -75,22 +75,17 @@ fn marker(image: &mut RgbImage, uv: [f64; 2], radius: i64, colour: Rgb<u8>) {
 
 /// Writes `image` as a PNG at `path`, through a temp file in the same folder and a rename.
 pub fn save_png(image: &RgbImage, path: &Path) -> Result<()> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(io(dir, "creating the drawing folder"))?;
-    let tmp = tempfile::Builder::new()
-        .prefix(".draw")
-        .suffix(".png")
-        .tempfile_in(dir)
-        .map_err(io(dir, "creating a temp file"))?;
-    image
-        .save_with_format(tmp.path(), image::ImageFormat::Png)
-        .map_err(|e| OnlineError::Image {
+    use egopat3d_data::atomic::{WriteError, write_at};
+    write_at(path, |tmp| {
+        image.save_with_format(tmp, image::ImageFormat::Png)
+    })
+    .map_err(|e| match e {
+        WriteError::Io(e) => io(path, "writing a drawing (temp file + rename)")(e),
+        WriteError::Write(e) => OnlineError::Image {
             path: path.to_path_buf(),
             message: e.to_string(),
-        })?;
-    tmp.persist(path)
-        .map_err(|e| io(path, "renaming a drawing into place")(e.error))?;
-    Ok(())
+        },
+    })
 }
 
 #[cfg(test)]

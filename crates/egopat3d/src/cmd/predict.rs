@@ -217,15 +217,5 @@ fn push_line(text: &mut String, line: &Line) -> anyhow::Result<()> {
 
 /// Writes `bytes` to `path` through a temp file in the same folder and a rename.
 fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(std::path::Path::new("."));
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut tmp = tempfile::NamedTempFile::new_in(dir)
-        .with_context(|| format!("creating a temp file in {}", dir.display()))?;
-    tmp.write_all(bytes)?;
-    tmp.persist(path)
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    egopat3d_data::atomic::write(path, bytes).with_context(|| format!("writing {}", path.display()))
 }

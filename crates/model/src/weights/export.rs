@@ -97,25 +97,11 @@ pub fn write_safetensors(
                 .map_err(|e| write_error(format!("{key}: {e}")))
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let dir = match path.parent() {
-        Some(dir) if !dir.as_os_str().is_empty() => dir.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let tmp = tempfile::Builder::new()
-        .prefix(".export-")
-        .suffix(".safetensors.tmp")
-        .tempfile_in(&dir)
-        .map_err(|e| {
-            write_error(format!(
-                "creating a temporary file in {}: {e}",
-                dir.display()
-            ))
-        })?;
     let metadata = HashMap::from([("format".to_string(), "pt".to_string())]);
-    safetensors::serialize_to_file(views, Some(metadata), tmp.path())
-        .map_err(|e| write_error(e.to_string()))?;
-    tmp.persist(path)
-        .map_err(|e| write_error(e.error.to_string()))?;
+    egopat3d_data::atomic::write_at(path, |tmp| {
+        safetensors::serialize_to_file(views, Some(metadata), tmp)
+    })
+    .map_err(|e| write_error(e.to_string()))?;
     Ok(ExportSummary {
         path: path.to_path_buf(),
         tensors: data.len(),
