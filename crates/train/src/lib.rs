@@ -3,7 +3,6 @@
 
 pub mod error;
 pub mod input;
-pub mod synthetic;
 pub mod tester;
 pub mod trainer;
 

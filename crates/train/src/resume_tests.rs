@@ -9,7 +9,7 @@ use burn::store::ModuleSnapshot;
 use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
 
 use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
-use crate::{synthetic, trainer};
+use crate::trainer;
 use egopat3d_runtime::checkpoint;
 
 /// The tiny set, generated once per test process, with its landmark cache filled.
@@ -24,7 +24,10 @@ fn tiny() -> &'static (tempfile::TempDir, SynthOutput) {
             out_dir: dir.path().join("synth"),
         })
         .unwrap();
-        synthetic::fill_landmark_cache(&out, &Cache::new(dir.path().join("cache"))).unwrap();
+        let ds = Dataset::open(&out.source).unwrap();
+        Cache::new(dir.path().join("cache"))
+            .fill_landmarks_from_sidecar(&ds, &out.landmarks, &ds.splits())
+            .unwrap();
         (dir, out)
     })
 }

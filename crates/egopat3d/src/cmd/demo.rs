@@ -125,8 +125,11 @@ fn synthetic_demo(args: &Args, root: &Path) -> anyhow::Result<Vec<EvalResult>> {
     .context("writing the synthetic set")?;
     let dataset = Dataset::open(&set.source)?;
     let cache = Cache::new(root.join("cache"));
-    let recordings = egopat3d_train::synthetic::fill_landmark_cache(&set, &cache)?;
-    tracing::info!("landmark cache: {recordings} recordings from the synthetic ground truth");
+    let fill = cache.fill_landmarks_from_sidecar(&dataset, &set.landmarks, &dataset.splits())?;
+    tracing::info!(
+        "landmark cache: {} recordings from the synthetic ground truth",
+        fill.recordings_written + fill.recordings_cached
+    );
     let mut clips = Vec::new();
     for split in dataset.splits() {
         clips.extend(dataset.clips(&split)?.clips);

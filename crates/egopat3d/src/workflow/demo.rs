@@ -11,7 +11,6 @@ use egopat3d_eval::{EvalResult, evaluate_dir, run_random_baseline};
 use anyhow::{Context, Result};
 use egopat3d_runtime::checkpoint;
 use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, IntrinsicsSection, resolve};
-use egopat3d_train::synthetic::fill_landmark_cache;
 
 use super::table::{ScoredRun, train_and_score};
 
@@ -107,8 +106,8 @@ pub fn run_demo(options: &DemoOptions, device: &Device) -> Result<DemoOutcome> {
     })
     .context("writing the synthetic set")?;
     let cache = Cache::new(options.root.join("cache"));
-    fill_landmark_cache(&set, &cache)?;
     let dataset = Dataset::open(&set.source)?;
+    cache.fill_landmarks_from_sidecar(&dataset, &set.landmarks, &dataset.splits())?;
     let intrinsics = IntrinsicsSection::from(set.intrinsics);
     let (mut rows, mut runs) = (Vec::new(), Vec::new());
     for preset in &options.presets {

@@ -7,12 +7,10 @@
 use std::path::PathBuf;
 
 use burn::prelude::*;
-use egopat3d_data::{
-    Cache, Dataset, Layout, RecordingLandmarks, SynthConfig, SynthOutput, SynthPreset,
-};
+use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
 use egopat3d_runtime::checkpoint::{self, TrainState};
 use egopat3d_runtime::config::{
-    ConfigSources, ExperimentConfig, IntrinsicsSection, SYNTHETIC_LANDMARKS, resolve,
+    ConfigSources, ExperimentConfig, IntrinsicsSection, resolve,
 };
 use egopat3d_runtime::model_config::init_model;
 use egopat3d_runtime::optimizer::optimizer;
@@ -78,15 +76,10 @@ pub fn fixture(sets: &[&str]) -> Fixture {
     let dir = tempfile::tempdir().unwrap();
     let set = generate(&dir);
     let cache = Cache::new(dir.path().join("cache"));
-    for r in &set.recordings {
-        let frames =
-            egopat3d_data::synth::read_landmarks_sidecar(&set.landmarks, &r.scene, &r.recording)
-                .unwrap();
-        let landmarks = RecordingLandmarks { frames };
-        cache
-            .put_landmarks(&set.source, &r.scene, &r.recording, SYNTHETIC_LANDMARKS, &landmarks)
-            .unwrap();
-    }
+    let dataset = Dataset::open(&set.source).unwrap();
+    cache
+        .fill_landmarks_from_sidecar(&dataset, &set.landmarks, &dataset.splits())
+        .unwrap();
     let config = tiny_config(&set, sets);
     let run = dir.path().join("run");
     let model = init_model(&config, &Device::flex()).unwrap();

@@ -5,6 +5,7 @@
 
 use std::path::PathBuf;
 
+use egopat3d_data::LandmarkSource;
 use serde::{Deserialize, Serialize};
 
 pub use egopat3d_model::hand::LandmarkPairs;
@@ -323,22 +324,14 @@ impl DataConfig {
 impl HandSection {
     /// The landmark cache entry name (`params`) of this config, None when `hand.source = "none"`.
     pub fn cache_params(&self) -> Option<String> {
-        match self.source {
-            HandSource::None => None,
-            HandSource::Synthetic => Some(SYNTHETIC_LANDMARKS.to_string()),
-            HandSource::Cache => Some(format!(
-                "mediapipe:full:{}:0.5:0.5",
-                match self.mode {
-                    HandMode::Track => "track",
-                    HandMode::Static => "static",
-                }
-            )),
-        }
+        let source = match self.source {
+            HandSource::None => return None,
+            HandSource::Synthetic => LandmarkSource::SyntheticGroundTruth,
+            HandSource::Cache => LandmarkSource::mediapipe_default(self.mode == HandMode::Static),
+        };
+        Some(source.entry_name())
     }
 }
-
-/// Landmark cache entry name of the synthetic set's ground-truth landmarks.
-pub const SYNTHETIC_LANDMARKS: &str = "synthetic-gt";
 
 impl TrainSection {
     /// The learning rate of a (0-based) epoch: StepLR stepped once per epoch.
