@@ -5,11 +5,11 @@ use std::time::{Duration, Instant};
 
 use egopat3d_kernels::activation::gelu_inplace;
 use egopat3d_kernels::convnext::{
-    BlockWeights, ConvNeXt, ConvNeXtWeights, ConvWeights, DownsampleWeights, LinearWeights,
-    NormWeights, Scratch, Timings,
+    BlockWeights, ConvNeXt, ConvNeXtWeights, ConvWeights, DownsampleWeights, NormWeights, Scratch,
+    Timings,
 };
 use egopat3d_kernels::linear::Kernel;
-use egopat3d_kernels::{DepthwiseConv2d, Epilogue, LayerNorm, Linear, Precision};
+use egopat3d_kernels::{DepthwiseConv2d, Epilogue, LayerNorm, Linear, LinearWeights, Precision};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

@@ -3,17 +3,19 @@
 //! The im2col copy moves whole in-image runs of `kw * Cin` values at once (one output row per
 //! rayon task); a 1x1, stride-1, unpadded convolution skips it and multiplies the input directly.
 
-use crate::depthwise::{tap_range, window_output};
 use crate::error::{KernelError, check_weights};
 #[cfg(target_arch = "x86_64")]
 use crate::linear::direct::{Panels, Rows, rows_on_panels};
 use crate::linear::{Epilogue, Fused, Linear};
+use crate::precision::Precision;
+use crate::window::{check_window, tap_range, window_output};
+#[cfg(target_arch = "x86_64")]
+use crate::window::{pad_image, padded_size};
+use rayon::prelude::*;
 
 /// The largest window (kh kw Cin) gathered straight into the direct kernel; larger ones (ConvNeXt's
 /// downsampling layers) go through im2col rows and `gemm`.
 const GATHER_MAX_K: usize = 128;
-use crate::precision::Precision;
-use rayon::prelude::*;
 
 /// A convolution with zero padding, weights `[kh, kw, Cin, Cout]` (HWIO).
 #[derive(Debug, Clone)]
@@ -43,12 +45,7 @@ impl Conv2d {
         precision: Precision,
     ) -> Result<Self, KernelError> {
         let [kh, kw] = kernel;
-        if kh == 0 || kw == 0 || stride.contains(&0) {
-            return Err(KernelError::Geometry {
-                what: what.to_string(),
-                detail: format!("kernel {kernel:?} and stride {stride:?} must be positive"),
-            });
-        }
+        check_window(what, kernel, stride)?;
         check_weights(
             &format!("{what}.weight"),
             weight,
@@ -194,8 +191,8 @@ impl Conv2d {
         let [sh, sw] = self.stride;
         let [top, left, _, _] = self.padding;
         let [oh, ow] = self.output_shape(height, width);
-        // Every window lies inside the padded image: rows (oh - 1) sh + kh, columns likewise.
-        let (ph, pw) = ((oh - 1) * sh + kh, (ow - 1) * sw + kw);
+        // Every window lies inside the padded image.
+        let [ph, pw] = padded_size([oh, ow], self.kernel, self.stride);
         padded.resize(batch * ph * pw * c, 0.0);
         pad_image(x, [batch, height, width, c], [ph, pw], [top, left], padded);
         let offsets: Vec<usize> = (0..kh * kw * c)
@@ -247,29 +244,6 @@ impl Conv2d {
                 taps[kx_lo * c..kx_hi * c].copy_from_slice(&image[start..start + run]);
                 taps[kx_hi * c..].fill(0.0);
             }
-        }
-    }
-}
-
-/// `x` `[batch, h, w, c]` placed at (`top`, `left`) in zeros of `[batch, ph, pw, c]` (cropped
-/// where the padded image is smaller), written into `padded` (exactly that long).
-#[cfg(target_arch = "x86_64")]
-pub(crate) fn pad_image(
-    x: &[f32],
-    [batch, h, w, c]: [usize; 4],
-    [ph, pw]: [usize; 2],
-    [top, left]: [usize; 2],
-    padded: &mut [f32],
-) {
-    assert_eq!(padded.len(), batch * ph * pw * c, "padded image length");
-    padded.fill(0.0);
-    // Image columns that land inside the padded width.
-    let cols = w.min(pw.saturating_sub(left));
-    for b in 0..batch {
-        for iy in 0..h.min(ph.saturating_sub(top)) {
-            let src = ((b * h + iy) * w) * c;
-            let dst = ((b * ph + top + iy) * pw + left) * c;
-            padded[dst..dst + cols * c].copy_from_slice(&x[src..src + cols * c]);
         }
     }
 }

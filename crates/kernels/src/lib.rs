@@ -14,11 +14,12 @@ mod lanes;
 pub mod linear;
 pub mod norm;
 pub mod precision;
+pub mod window;
 
 pub use buffer::AlignedBuf;
 pub use conv::Conv2d;
 pub use depthwise::DepthwiseConv2d;
 pub use error::KernelError;
-pub use linear::{Epilogue, Fused, Linear};
+pub use linear::{Epilogue, Fused, Linear, LinearWeights};
 pub use norm::LayerNorm;
 pub use precision::Precision;

@@ -16,6 +16,9 @@ pub(crate) mod direct;
 mod finish;
 mod gemv;
 mod pack;
+mod weights;
+
+pub use weights::LinearWeights;
 
 use std::marker::PhantomData;
 

@@ -2,10 +2,9 @@
 //! written here from the definition (no code shared with the executor).
 
 use egopat3d_kernels::convnext::{
-    BlockWeights, ConvNeXt, ConvNeXtWeights, ConvWeights, DownsampleWeights, LinearWeights,
-    NormWeights,
+    BlockWeights, ConvNeXt, ConvNeXtWeights, ConvWeights, DownsampleWeights, NormWeights,
 };
-use egopat3d_kernels::{KernelError, Precision};
+use egopat3d_kernels::{KernelError, LinearWeights, Precision};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

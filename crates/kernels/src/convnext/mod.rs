@@ -4,6 +4,4 @@ mod net;
 mod weights;
 
 pub use net::{ConvNeXt, Scratch, Timings};
-pub use weights::{
-    BlockWeights, ConvNeXtWeights, ConvWeights, DownsampleWeights, LinearWeights, NormWeights,
-};
+pub use weights::{BlockWeights, ConvNeXtWeights, ConvWeights, DownsampleWeights, NormWeights};

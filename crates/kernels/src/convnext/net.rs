@@ -6,11 +6,11 @@
 //! so that the residual add is its `Accumulate` epilogue; activations stay `[tokens, C]`
 //! (NHWC) throughout, in buffers reused across blocks and calls.
 
-use super::weights::{BlockWeights, ConvNeXtWeights, ConvWeights, LinearWeights, NormWeights};
+use super::weights::{BlockWeights, ConvNeXtWeights, ConvWeights, NormWeights};
 use crate::conv::Conv2d;
 use crate::depthwise::DepthwiseConv2d;
 use crate::error::{KernelError, check_weights};
-use crate::linear::{Epilogue, Linear};
+use crate::linear::{Epilogue, Linear, LinearWeights};
 use crate::norm::LayerNorm;
 use crate::precision::Precision;
 use std::cell::Cell;

@@ -1,5 +1,7 @@
 //! A ConvNeXt's weights as plain buffers in Burn's (= torchvision's) layouts.
 
+use crate::linear::LinearWeights;
+
 /// A convolution's weights: `weight` `[Cout, Cin / groups, kh, kw]`, `bias` `[Cout]`.
 #[derive(Debug, Clone, Default)]
 pub struct ConvWeights {
@@ -16,19 +18,6 @@ pub struct NormWeights {
     pub gamma: Vec<f32>,
     /// Shift.
     pub beta: Vec<f32>,
-}
-
-/// A Linear layer's weights: `weight` `[inputs, outputs]` (Burn's layout), `bias` `[outputs]`.
-#[derive(Debug, Clone, Default)]
-pub struct LinearWeights {
-    /// `[inputs, outputs]`.
-    pub weight: Vec<f32>,
-    /// `[outputs]`.
-    pub bias: Option<Vec<f32>>,
-    /// Input features.
-    pub inputs: usize,
-    /// Output features.
-    pub outputs: usize,
 }
 
 /// One ConvNeXt block (torchvision `CNBlock`) of `C` channels.

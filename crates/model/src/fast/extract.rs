@@ -3,8 +3,8 @@
 
 use burn::nn::{BatchNorm, LayerNorm, Linear};
 use burn::prelude::*;
-use egopat3d_kernels::convnext::{LinearWeights, NormWeights};
-use egopat3d_kernels::{KernelError, Precision};
+use egopat3d_kernels::convnext::NormWeights;
+use egopat3d_kernels::{KernelError, LinearWeights, Precision};
 
 use crate::error::ModelError;
 

@@ -4,8 +4,7 @@
 use burn::nn::Lstm;
 use burn::nn::activation::Activation;
 use burn::nn::{GateController, Linear as BurnLinear};
-use egopat3d_kernels::convnext::LinearWeights;
-use egopat3d_kernels::{Epilogue, Linear, Precision};
+use egopat3d_kernels::{Epilogue, Linear, LinearWeights, Precision};
 
 use super::extract;
 use crate::error::ModelError;
