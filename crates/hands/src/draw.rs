@@ -2,7 +2,7 @@
 
 use image::{Rgb, RgbImage};
 
-use crate::hand::Hand;
+use crate::detected_hand::Hand;
 
 /// mp.solutions.hands.HAND_CONNECTIONS.
 pub const HAND_CONNECTIONS: [(usize, usize); 21] = [

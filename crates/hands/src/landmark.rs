@@ -4,9 +4,9 @@ use std::path::Path;
 
 use image::RgbImage;
 
+use crate::detected_hand::{Hand, Handedness};
 use crate::engine::{EngineOptions, Network};
 use crate::error::HandsError;
-use crate::hand::{Hand, Handedness};
 use crate::rect::NormRect;
 use crate::warp::{Border, crop_to_tensor, pad_to_square};
 

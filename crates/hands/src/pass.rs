@@ -8,7 +8,7 @@ use egopat3d_data::{Cache, DEFAULT_FRAME_SIZE, Dataset, HandLandmarks, Recording
 use image::RgbImage;
 
 use crate::error::HandsError;
-use crate::hands::Hands;
+use crate::tracking::Hands;
 
 /// Why the pass stopped.
 #[derive(Debug, thiserror::Error)]

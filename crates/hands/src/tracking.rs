@@ -2,9 +2,9 @@
 
 use image::RgbImage;
 
+use crate::detected_hand::Hand;
 use crate::engine::EngineOptions;
 use crate::error::HandsError;
-use crate::hand::Hand;
 use crate::landmark::LandmarkModel;
 use crate::models::{Complexity, ModelFiles};
 use crate::palm::PalmDetector;
