@@ -10,33 +10,7 @@ pub const MODELS_ENV: &str = "EGOPAT3D_MEDIAPIPE_MODELS";
 /// The default models directory, relative to the working directory (where the fetch script writes).
 pub const DEFAULT_MODELS_DIR: &str = ".cache/mediapipe-models";
 
-/// model_complexity: 0 = lite, 1 = full (MediaPipe's default).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum Complexity {
-    /// `*_lite.tflite` (model_complexity = 0).
-    Lite,
-    /// `*_full.tflite` (model_complexity = 1).
-    Full,
-}
-
-impl Complexity {
-    /// From mp.solutions.hands' integer option; None for anything but 0 and 1.
-    pub fn from_model_complexity(c: u8) -> Option<Complexity> {
-        match c {
-            0 => Some(Complexity::Lite),
-            1 => Some(Complexity::Full),
-            _ => None,
-        }
-    }
-
-    /// "lite" or "full", as in the file names.
-    pub fn name(self) -> &'static str {
-        match self {
-            Complexity::Lite => "lite",
-            Complexity::Full => "full",
-        }
-    }
-}
+pub use egopat3d_data::cache::Complexity;
 
 /// The two model files one complexity uses.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -52,22 +52,14 @@ impl HandsOptions {
     /// `mediapipe:{lite|full}:{static|track}:{min_detection_confidence}:{min_tracking_confidence}`,
     /// with `:hands{n}` appended when `max_num_hands` is not 1 (the trainer reads the one-hand pass).
     pub fn params(&self) -> String {
-        let hands = if self.max_num_hands == 1 {
-            String::new()
-        } else {
-            format!(":hands{}", self.max_num_hands)
-        };
-        format!(
-            "mediapipe:{}:{}:{}:{}{hands}",
-            self.model_complexity.name(),
-            if self.static_image_mode {
-                "static"
-            } else {
-                "track"
-            },
-            self.min_detection_confidence,
-            self.min_tracking_confidence,
-        )
+        egopat3d_data::LandmarkSource::MediaPipe {
+            complexity: self.model_complexity,
+            static_image_mode: self.static_image_mode,
+            min_detection_confidence: self.min_detection_confidence,
+            min_tracking_confidence: self.min_tracking_confidence,
+            max_num_hands: self.max_num_hands,
+        }
+        .entry_name()
     }
 }
 
