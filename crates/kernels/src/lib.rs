@@ -1,8 +1,9 @@
 //! CPU inference kernels for the hot paths Burn's `flex` backend runs slowly: Linear layers with
 //! weights packed once (f32 through `gemm`, bf16 through Intel AMX tiles where the CPU has them),
-//! dense and depthwise convolution, LayerNorm and GELU over channels-last buffers, and a ConvNeXt
-//! built from them. No Burn types here: callers hand weights in as plain `f32` slices, and the
-//! model and hands crates check every kernel against Burn / tract in parity tests.
+//! dense and depthwise convolution, LayerNorm and GELU over channels-last buffers, a ConvNeXt
+//! built from them, and PointConv's point-cloud geometry (FPS, kNN, kernel density). No Burn
+//! types here: callers hand weights in as plain `f32` slices, and the model and hands crates
+//! check every kernel against Burn / tract in parity tests.
 
 pub mod activation;
 pub mod buffer;
@@ -13,6 +14,7 @@ pub mod error;
 mod lanes;
 pub mod linear;
 pub mod norm;
+pub mod pointcloud;
 pub mod precision;
 
 pub use buffer::AlignedBuf;

@@ -1,0 +1,196 @@
+//! The inverse Gaussian kernel density of every point of a level, as the reference's
+//! `compute_density` followed by `1 / density`:
+//! `1 / (mean_j exp(-|p_i - p_j|^2 / (2 h^2)) / (2.5 h))`, the point itself included.
+//!
+//! N x N work: rows are split over threads, and each task walks all points 16 at a time for four
+//! rows at once (the four rows' coordinates and sums stay in registers, each loaded point serves
+//! four rows), with a vectorised exp (Cephes' polynomial, within 2 ulp of libm).
+
+use rayon::prelude::*;
+
+use super::{planes, points};
+use crate::KernelError;
+
+/// Rows per rayon task.
+const TASK_ROWS: usize = 64;
+
+/// Writes the inverse density of each point of `xyz` ([N, 3] row-major) for bandwidth `h`.
+pub fn inverse_density(xyz: &[f32], bandwidth: f32, out: &mut [f32]) -> Result<(), KernelError> {
+    let n = points("kernel density", xyz)?;
+    if out.len() != n || n == 0 || !(bandwidth > 0.0 && bandwidth.is_finite()) {
+        return Err(KernelError::InputShape {
+            what: "kernel density".into(),
+            detail: format!(
+                "{n} points, {} outputs, bandwidth {bandwidth}: need one output per point, at \
+                 least one point and a positive bandwidth",
+                out.len()
+            ),
+        });
+    }
+    let planes = planes(xyz);
+    let scale = -1.0 / (2.0 * bandwidth * bandwidth);
+    // 1 / (sum / n / (2.5 h)) = n 2.5 h / sum.
+    let numerator = n as f32 * 2.5 * bandwidth;
+    out.par_chunks_mut(TASK_ROWS)
+        .enumerate()
+        .for_each(|(task, rows)| {
+            let first = task * TASK_ROWS;
+            sums(&planes, first, scale, rows);
+            rows.iter_mut().for_each(|s| *s = numerator / *s);
+        });
+    Ok(())
+}
+
+/// `out[r] = sum_j exp(scale |p_{first + r} - p_j|^2)`.
+fn sums(planes: &[Vec<f32>; 3], first: usize, scale: f32, out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU supports AVX-512F (checked just above).
+        unsafe { avx512::sums(planes, first, scale, out) };
+        return;
+    }
+    let n = planes[0].len();
+    for (r, sum) in out.iter_mut().enumerate() {
+        let i = first + r;
+        *sum = (0..n)
+            .map(|j| {
+                let d = [0, 1, 2].map(|a| planes[a][j] - planes[a][i]);
+                (scale * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])).exp()
+            })
+            .sum();
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    //! Four rows x 16 points per step.
+
+    use crate::lanes::mask;
+    use core::arch::x86_64::*;
+
+    /// Rows walked together.
+    const ROWS: usize = 4;
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn sums(planes: &[Vec<f32>; 3], first: usize, scale: f32, out: &mut [f32]) {
+        let n = planes[0].len();
+        let scale = _mm512_set1_ps(scale);
+        for (block, chunk) in out.chunks_mut(ROWS).enumerate() {
+            let row = |r: usize, a: usize| {
+                let i = (first + block * ROWS + r).min(first + block * ROWS + chunk.len() - 1);
+                _mm512_set1_ps(planes[a][i])
+            };
+            let centre: [[__m512; 3]; ROWS] =
+                core::array::from_fn(|r| [row(r, 0), row(r, 1), row(r, 2)]);
+            let mut acc = [_mm512_setzero_ps(); ROWS];
+            for start in (0..n).step_by(16) {
+                let m = mask(n - start);
+                // SAFETY: the loads are masked to the lanes below n.
+                let p = [0, 1, 2]
+                    .map(|a| unsafe { _mm512_maskz_loadu_ps(m, planes[a].as_ptr().add(start)) });
+                for r in 0..ROWS {
+                    let dx = _mm512_sub_ps(p[0], centre[r][0]);
+                    let dy = _mm512_sub_ps(p[1], centre[r][1]);
+                    let dz = _mm512_sub_ps(p[2], centre[r][2]);
+                    let d = _mm512_add_ps(
+                        _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
+                        _mm512_mul_ps(dz, dz),
+                    );
+                    acc[r] = _mm512_mask_add_ps(acc[r], m, acc[r], exp(_mm512_mul_ps(d, scale)));
+                }
+            }
+            for (sum, acc) in chunk.iter_mut().zip(acc) {
+                *sum = _mm512_reduce_add_ps(acc);
+            }
+        }
+    }
+
+    /// exp(x) for x <= 0 (Cephes expf: x = n ln 2 + r, |r| <= ln 2 / 2, a degree-6 polynomial,
+    /// times 2^n); below -87.3 the result is 0 or subnormal, as libm's.
+    #[target_feature(enable = "avx512f")]
+    fn exp(x: __m512) -> __m512 {
+        let x = _mm512_max_ps(x, _mm512_set1_ps(-103.0));
+        let n = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(
+            _mm512_mul_ps(x, _mm512_set1_ps(std::f32::consts::LOG2_E)),
+        );
+        let r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693_359_4), x);
+        let r = _mm512_fnmadd_ps(n, _mm512_set1_ps(-2.121_944_4e-4), r);
+        let mut p = _mm512_set1_ps(1.987_569_1e-4);
+        for c in [1.398_2e-3, 8.333_452e-3, 4.166_579_6e-2, 0.166_666_65, 0.5] {
+            p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(c));
+        }
+        let r2 = _mm512_mul_ps(r, r);
+        let y = _mm512_add_ps(_mm512_fmadd_ps(p, r2, r), _mm512_set1_ps(1.0));
+        _mm512_scalef_ps(y, n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reference(xyz: &[f32], h: f64) -> Vec<f64> {
+        let n = xyz.len() / 3;
+        (0..n)
+            .map(|i| {
+                let mean = (0..n)
+                    .map(|j| {
+                        let d2: f64 = (0..3)
+                            .map(|a| f64::from(xyz[3 * i + a] - xyz[3 * j + a]).powi(2))
+                            .sum();
+                        (-d2 / (2.0 * h * h)).exp() / (2.5 * h)
+                    })
+                    .sum::<f64>()
+                    / n as f64;
+                1.0 / mean
+            })
+            .collect()
+    }
+
+    #[test]
+    fn matches_the_f64_formula_at_every_tail_and_bandwidth() {
+        let mut state = 7u64;
+        for (n, h) in [
+            (1, 0.1),
+            (3, 0.1),
+            (17, 0.2),
+            (200, 0.1),
+            (333, 0.4),
+            (1000, 0.05),
+        ] {
+            let xyz: Vec<f32> = (0..3 * n)
+                .map(|_| {
+                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                    (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+                })
+                .collect();
+            let mut out = vec![0.0; n];
+            inverse_density(&xyz, h as f32, &mut out).unwrap();
+            for (i, (&ours, theirs)) in out.iter().zip(reference(&xyz, h)).enumerate() {
+                let rel = (f64::from(ours) - theirs).abs() / theirs;
+                assert!(
+                    rel < 2e-5,
+                    "n = {n}, h = {h}, point {i}: {ours} vs {theirs}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn far_apart_points_have_the_inverse_of_their_own_kernel() {
+        // exp underflows to 0 between the two points: each sees only itself, density 1 / (2 2.5 h).
+        let xyz = [0.0, 0.0, 0.0, 100.0, 0.0, 0.0];
+        let mut out = [0.0; 2];
+        inverse_density(&xyz, 0.1, &mut out).unwrap();
+        for v in out {
+            assert!((v - 0.5).abs() < 1e-6, "{v}");
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        assert!(inverse_density(&[0.0; 3], 0.0, &mut [0.0]).is_err());
+        assert!(inverse_density(&[0.0; 3], 0.1, &mut [0.0; 2]).is_err());
+        assert!(inverse_density(&[], 0.1, &mut []).is_err());
+    }
+}
