@@ -1,4 +1,11 @@
-//! v1 extra sensors: IMU rows per clip step (the reference's row rule) and coloured point clouds.
+//! v1 extra sensors: IMU rows per clip step (the reference's row rule) and coloured point clouds;
+//! the point-cloud models' per-frame inputs ([`sampling`], [`motion`]).
+
+mod motion;
+mod sampling;
+
+pub use motion::MOTION_FEATURES;
+pub use sampling::{DrawSeed, PointCloudConfig, PointSampling, SampledCloud};
 
 use crate::dataset::Dataset;
 use crate::errors::{DataError, Result};

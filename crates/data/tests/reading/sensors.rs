@@ -1,5 +1,6 @@
 //! v1 IMU rows and point clouds.
 
+use egopat3d_data::sensors::{DrawSeed, PointCloudConfig, PointSampling};
 use egopat3d_data::{Clip, ClipPart, Dataset};
 
 use crate::fixture::{identity, put_f64, recording, write_both};
@@ -58,8 +59,21 @@ fn imu_rows_per_step_and_point_clouds_in_v1() {
             &[1, 3],
             &[0.0; 3],
         );
+        put_f64(
+            &file,
+            "sequences/sofa/sofa_1/pointcloud/pointxyz5",
+            &[2, 3],
+            &[0.0, 0.0, 1.0, f64::NAN, 0.0, 1.0],
+        );
+        put_f64(
+            &file,
+            "sequences/sofa/sofa_1/pointcloud/pointcolor5",
+            &[2, 3],
+            &[0.5; 6],
+        );
     }
     let ds = Dataset::open(&v1).unwrap();
+    sampled_clouds_and_motion(&ds);
     let clip = Clip {
         split: "annotest".into(),
         scene: "sofa".into(),
@@ -99,4 +113,102 @@ fn dataset_is_send_and_sync() {
     fn shared<T: Send + Sync>() {}
     shared::<Dataset>();
     shared::<egopat3d_data::Cache>();
+}
+
+/// The recording of `imu_rows_per_step_and_point_clouds_in_v1`: drawn clouds, motion vectors and
+/// their errors.
+fn sampled_clouds_and_motion(ds: &Dataset) {
+    let clip = |start: usize| Clip {
+        split: "annotest".into(),
+        scene: "sofa".into(),
+        recording: "sofa_1".into(),
+        start,
+        end: 5,
+        target: [0.0, 0.0, 1.0],
+        row: 0,
+        part: ClipPart::A,
+    };
+    let seed = |epoch| DrawSeed {
+        seed: 3,
+        epoch,
+        clip: 0,
+    };
+    let random = PointCloudConfig {
+        points: 16,
+        sampling: PointSampling::Random,
+    };
+    // Step 0 of a clip from s = 1 is colour frame 2 (pointxyz2: two points).
+    let a = ds
+        .sampled_pointcloud(&clip(1), 0, &random, seed(0))
+        .unwrap();
+    assert_eq!(a.xyz.len(), 16 * 3);
+    assert!(
+        a.xyz
+            .chunks(3)
+            .all(|p| p == [1.0, 2.0, 3.0] || p == [4.0, 5.0, 6.0])
+    );
+    assert!(a.xyz.chunks(3).any(|p| p[0] == 1.0) && a.xyz.chunks(3).any(|p| p[0] == 4.0));
+    // Each point keeps its own colour.
+    for (p, c) in a.xyz.chunks(3).zip(a.colour.chunks(3)) {
+        assert_eq!(c[0], if p[0] == 1.0 { 0.1 } else { 0.4 });
+    }
+    assert_eq!(
+        a,
+        ds.sampled_pointcloud(&clip(1), 0, &random, seed(0))
+            .unwrap()
+    );
+    assert_ne!(
+        a,
+        ds.sampled_pointcloud(&clip(1), 0, &random, seed(1))
+            .unwrap()
+    );
+    let sample = |step| ds.sampled_pointcloud(&clip(1), step, &random, seed(0));
+    let stored = |points| PointCloudConfig {
+        points,
+        sampling: PointSampling::Stored,
+    };
+    let s = ds
+        .sampled_pointcloud(&clip(1), 0, &stored(2), seed(0))
+        .unwrap();
+    assert_eq!(s.xyz, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+    let err = ds
+        .sampled_pointcloud(&clip(1), 0, &stored(3), seed(0))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("pointcloud/pointxyz2")
+            && err.contains("frame 2")
+            && err.contains("2 points stored"),
+        "{err}"
+    );
+    // Frame 3: xyz and colour of different lengths; frame 4: missing; frame 5: NaN.
+    let err = sample(1).unwrap_err().to_string();
+    assert!(err.contains("pointcloud/pointcolor3"), "{err}");
+    let err = sample(2).unwrap_err().to_string();
+    assert!(
+        err.contains("missing dataset `sequences/sofa/sofa_1/pointcloud/pointxyz4`"),
+        "{err}"
+    );
+    let err = sample(3).unwrap_err().to_string();
+    assert!(
+        err.contains("pointcloud/pointxyz5") && err.contains("frame 5: point 1 is not finite"),
+        "{err}"
+    );
+
+    // Motion of frames 2, 3, 4: identity odometry rows, then the IMU row's six values.
+    let motion = ds.clip_motion(&clip(2)).unwrap();
+    assert_eq!(motion.len(), 3);
+    assert_eq!(
+        &motion[0][..12],
+        &[1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    );
+    assert_eq!(motion[0][12], 3.0);
+    assert_eq!(motion[1][12], 4.0);
+    // Frame 1 has no IMU row of its own.
+    let err = ds.clip_motion(&clip(1)).unwrap_err().to_string();
+    assert!(
+        err.contains("dataset `sequences/sofa/sofa_1/imu`"),
+        "{err}"
+    );
+    assert!(err.contains("no IMU row for frame 1"), "{err}");
 }
