@@ -1,5 +1,6 @@
 //! The EgoPAT3Dv2 network (hand and fusion MLPs, LSTM or causal Transformer with a learned
-//! initial state, x/y/z/hand/time heads), its decoding, losses and post-processing.
+//! initial state, x/y/z/hand/time heads), its decoding, losses and post-processing; EgoPAT3D's
+//! point-cloud network on PointConv.
 
 pub mod backbone;
 pub mod error;
@@ -10,6 +11,8 @@ pub mod loss;
 pub mod mlp;
 pub mod model;
 pub mod output;
+pub mod pointcloud;
+pub mod pointconv;
 pub mod positional;
 pub mod post;
 pub mod temporal;

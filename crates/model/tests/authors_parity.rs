@@ -1,6 +1,7 @@
 //! Parity with the PyTorch reference: the authors' checkpoint of a reduced `Baseline_RGB`
 //! (fixtures from scripts/make-parity-fixtures.py) loads through the real import path and gives
-//! PyTorch's head scores, decodings, post-processed points and training loss.
+//! PyTorch's head scores, decodings, post-processed points and training loss; the same for a
+//! reduced point-cloud `Baseline` (scripts/make-pointconv-fixtures.py, the authors' own modules).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -12,10 +13,13 @@ use egopat3d_model::head::{HeadConfig, Heads};
 use egopat3d_model::loss::{ClipTargets, LossConfig};
 use egopat3d_model::model::{Egopat3dNet, ModelConfig};
 use egopat3d_model::output::ClipOutput;
+use egopat3d_model::pointcloud::{PointClip, PointCloudModelConfig, PointCloudNet};
+use egopat3d_model::pointconv::{GeometryEngine, GlobalLevelConfig, LevelConfig, PointConvConfig};
 use egopat3d_model::post::PostConfig;
 use egopat3d_model::weights::{
     WeightsError, export::write_safetensors, export_safetensors, inspect_file,
-    load_authors_checkpoint, load_torchvision_backbone, read_state_dict,
+    load_authors_checkpoint, load_authors_pointcloud_checkpoint, load_torchvision_backbone,
+    read_state_dict,
 };
 
 const D: usize = 16;
@@ -46,7 +50,11 @@ struct Io(BTreeMap<String, TensorData>);
 
 impl Io {
     fn load() -> Self {
-        let dict = read_state_dict(&fixture("authors_mini_io.safetensors")).unwrap();
+        Self::load_from("authors_mini_io.safetensors")
+    }
+
+    fn load_from(name: &str) -> Self {
+        let dict = read_state_dict(&fixture(name)).unwrap();
         Io(dict
             .tensors
             .into_iter()
@@ -316,4 +324,114 @@ fn inspect_maps_every_model_key_and_explains_the_rest() {
         .filter(|k| k.maps_to.is_err())
         .count();
     assert_eq!(unmapped, 0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The point-cloud Baseline (EgoPAT3D with motion), reduced: D = 16, G = 64.
+
+fn pointcloud_model(engine: GeometryEngine) -> PointCloudModelConfig {
+    PointCloudModelConfig::new().with_pointconv(
+        PointConvConfig::new()
+            .with_sa1(LevelConfig::new(64, 16, vec![16, 16, 32], 0.1))
+            .with_sa2(LevelConfig::new(16, 8, vec![32, 32, 32], 0.2))
+            .with_sa3(GlobalLevelConfig::new(vec![32, 32, D], 0.4))
+            .with_geometry(engine),
+    )
+}
+
+fn pointcloud_outputs(io: &Io, config: &PointCloudModelConfig, device: &Device) -> ClipOutput {
+    let net: PointCloudNet = load_authors_pointcloud_checkpoint(
+        &fixture("authors_pointconv.pth"),
+        config,
+        &head(),
+        device,
+    )
+    .unwrap();
+    let clip = PointClip {
+        xyz: io.tensor("xyz", device),
+        colour: io.tensor("colour", device),
+        motion: Some(io.tensor("motion", device)),
+    };
+    net.forward_clip(&clip, &config.pointconv).unwrap()
+}
+
+fn ori_loss(io: &Io, out: &ClipOutput, device: &Device) -> f64 {
+    let [b, t, _] = out.x.dims();
+    let targets = ClipTargets {
+        xyz: io.tensor("target", device),
+        hand: Tensor::zeros([b, t, 2], device),
+        lengths: io.lengths(),
+    };
+    let decoder = head().decoder(device).unwrap();
+    let config = LossConfig::new().with_kind(egopat3d_model::loss::LossKind::Ori);
+    f64::from(
+        config
+            .loss(out, &targets, &decoder)
+            .unwrap()
+            .total
+            .into_scalar::<f32>(),
+    )
+}
+
+#[test]
+fn authors_pointcloud_checkpoint_gives_the_reference_positions_and_loss() {
+    let device = Device::default();
+    let io = Io::load_from("authors_pointconv_io.safetensors");
+    let decoded: Tensor<3> = io.tensor("decoded", &device); // [B, T, 3]
+    let decoder = head().decoder(&device).unwrap();
+    for engine in [GeometryEngine::Kernels, GeometryEngine::Burn] {
+        let out = pointcloud_outputs(&io, &pointcloud_model(engine), &device);
+        let position = out.position(&decoder);
+        let lengths = io.lengths();
+        let mut worst = 0.0f32;
+        for (i, &n) in lengths.iter().enumerate() {
+            let ours = position.clone().narrow(0, i, 1).narrow(1, 0, n);
+            let theirs = decoded.clone().narrow(0, i, 1).narrow(1, 0, n);
+            worst = worst.max(max_diff(ours, theirs));
+        }
+        println!("{engine:?} geometry: max |position - torch| = {worst:e} m");
+        assert!(worst < 1e-4, "{engine:?}: {worst}");
+        let (ours, theirs) = (
+            ori_loss(&io, &out, &device),
+            reference_loss(&io, "loss_eval"),
+        );
+        let rel = (ours - theirs).abs() / theirs.abs();
+        println!("{engine:?} geometry: Ori loss {ours} vs torch {theirs} (rel {rel:e})");
+        assert!(rel <= 1e-5, "{ours} vs {theirs}");
+    }
+}
+
+#[test]
+fn pointcloud_training_mode_loss_uses_per_frame_batch_statistics_like_torch() {
+    let device = Device::default().autodiff();
+    let io = Io::load_from("authors_pointconv_io.safetensors");
+    let out = pointcloud_outputs(&io, &pointcloud_model(GeometryEngine::Kernels), &device);
+    let (ours, theirs) = (
+        ori_loss(&io, &out, &device),
+        reference_loss(&io, "loss_train"),
+    );
+    println!("pointcloud train-mode Ori loss {ours} vs torch {theirs}");
+    assert!(
+        (ours - theirs).abs() <= 1e-5 * theirs.abs(),
+        "{ours} vs {theirs}"
+    );
+}
+
+#[test]
+fn a_pointcloud_checkpoint_without_motion_lists_the_motion_keys() {
+    let device = Device::default();
+    let config = pointcloud_model(GeometryEngine::Kernels).with_motion(false);
+    let err = load_authors_pointcloud_checkpoint(
+        &fixture("authors_pointconv.pth"),
+        &config,
+        &head(),
+        &device,
+    )
+    .unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("model_state_dict.mlp_geometry.0.weight (ours: mlp_geometry.fc1.weight)"),
+        "{text}"
+    );
+    assert!(text.contains("model_state_dict.fine.3.bias"), "{text}");
 }

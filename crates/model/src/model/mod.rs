@@ -14,7 +14,8 @@ use crate::mlp::{Mlp, MlpConfig};
 use crate::output::{ClipOutput, StepOutput};
 use crate::positional;
 use crate::temporal::{
-    LSTM_LAYERS, StackedLstmConfig, Temporal, TemporalNet, TemporalState, TransformerConfig,
+    StackedLstmConfig, Temporal, TemporalNet, TemporalState, TransformerConfig,
+    learned_initial_state,
 };
 
 /// Config section `[model]`: the architecture. G comes from `[head]`.
@@ -311,14 +312,11 @@ impl Egopat3dNet {
     /// The LSTM state at t = 1 from u_1 [B, D]: layer k gets (cell, hidden) =
     /// (initiala{k}(u_1), contin{k}(u_1)).
     pub fn initial_state(&self, first: Tensor<2>) -> Vec<LstmState<2>> {
-        let cells = [&self.initiala1, &self.initiala2];
-        let hiddens = [&self.contin1, &self.contin2];
-        debug_assert_eq!(cells.len(), LSTM_LAYERS);
-        cells
-            .iter()
-            .zip(hiddens)
-            .map(|(c, h)| LstmState::new(c.forward(first.clone()), h.forward(first.clone())))
-            .collect()
+        learned_initial_state(
+            [&self.initiala1, &self.initiala2],
+            [&self.contin1, &self.contin2],
+            first,
+        )
     }
 
     /// v [B, T, D] and landmarks [B, T, 42] of frames `start..` -> (v, u).

@@ -3,6 +3,8 @@
 use burn::nn::{Initializer, Lstm, LstmConfig, LstmState};
 use burn::prelude::*;
 
+use crate::mlp::Mlp;
+
 /// Layers of the reference LSTM (one initial-state MLP pair per layer).
 pub const LSTM_LAYERS: usize = 2;
 
@@ -52,4 +54,18 @@ impl StackedLstm {
         }
         (x, next)
     }
+}
+
+/// The reference's learned LSTM state at t = 1 from u_1 [B, D]: layer k gets (cell, hidden) =
+/// (`cells[k](u_1)`, `hiddens[k](u_1)`), i.e. `initiala{k}` and `contin{k}`.
+pub fn learned_initial_state(
+    cells: [&Mlp; LSTM_LAYERS],
+    hiddens: [&Mlp; LSTM_LAYERS],
+    first: Tensor<2>,
+) -> Vec<LstmState<2>> {
+    cells
+        .iter()
+        .zip(hiddens)
+        .map(|(c, h)| LstmState::new(c.forward(first.clone()), h.forward(first.clone())))
+        .collect()
 }

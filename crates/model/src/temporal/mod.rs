@@ -3,7 +3,7 @@
 mod lstm;
 mod transformer;
 
-pub use lstm::{LSTM_LAYERS, StackedLstm, StackedLstmConfig};
+pub use lstm::{LSTM_LAYERS, StackedLstm, StackedLstmConfig, learned_initial_state};
 pub use transformer::{CausalTransformer, TransformerConfig};
 
 use burn::nn::LstmState;

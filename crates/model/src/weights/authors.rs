@@ -1,5 +1,6 @@
 //! The authors' EgoPAT3Dv2 checkpoints: `{epoch, model_state_dict, optimizer_state_dict}` of
-//! their `Baseline_RGB` module (or a bare state dict), with `module.`/`_orig_mod.` prefixes.
+//! their `Baseline_RGB` module, or of their point-cloud `Baseline` (or a bare state dict), with
+//! `module.`/`_orig_mod.` prefixes.
 
 use std::path::Path;
 
@@ -8,10 +9,11 @@ use burn::tensor::Device;
 use super::apply::{Mapped, apply_mapped};
 use super::file::read_state_dict;
 use super::lstm::{self, Packed};
-use super::names::{AuthorsToOurs, Unmapped};
+use super::names::{AuthorsToOurs, Unmapped, pointcloud_to_ours};
 use super::{StateDict, WeightsError};
 use crate::head::HeadConfig;
 use crate::model::{Egopat3dNet, ModelConfig};
+use crate::pointcloud::{PointCloudModelConfig, PointCloudNet};
 use crate::temporal::Temporal;
 
 /// Builds the network of `model` and `head` and loads an authors' checkpoint into it
@@ -31,7 +33,8 @@ pub fn load_authors_checkpoint(
     }
     let net = model.init(head, device)?;
     let dict = read_state_dict(path)?;
-    let tensors = authors_tensors(&dict, &AuthorsToOurs::new(model.backbone))?;
+    let rules = AuthorsToOurs::new(model.backbone);
+    let tensors = authors_tensors(&dict, |key| rules.map(key))?;
     let what = format!(
         "EgoPAT3Dv2 model (backbone {}, width {}, {} bins, hand input {}, heads {:?})",
         model.backbone, model.width, head.bins, model.hand_input, model.heads
@@ -39,10 +42,33 @@ pub fn load_authors_checkpoint(
     apply_mapped(net, tensors, path, &what, |_| false)
 }
 
+/// Builds EgoPAT3D's point-cloud network of `model` and `head` and loads an authors' checkpoint
+/// of their `Baseline` into it, with the same strictness as [`load_authors_checkpoint`].
+pub fn load_authors_pointcloud_checkpoint(
+    path: &Path,
+    model: &PointCloudModelConfig,
+    head: &HeadConfig,
+    device: &Device,
+) -> Result<PointCloudNet, WeightsError> {
+    let net = model.init(head, device)?;
+    let dict = read_state_dict(path)?;
+    let tensors = authors_tensors(&dict, pointcloud_to_ours)?;
+    let what = format!(
+        "EgoPAT3D point-cloud model (width {}, {} bins, motion {})",
+        model.width(),
+        head.bins,
+        model.motion
+    );
+    apply_mapped(net, tensors, path, &what, |_| false)
+}
+
 /// The file's model tensors under our names (LSTM gates split); counters and tables that have no
 /// counterpart by design are left out, anything else unknown is kept under its own name so that
 /// it is reported as unexpected.
-fn authors_tensors(dict: &StateDict, rules: &AuthorsToOurs) -> Result<Vec<Mapped>, WeightsError> {
+fn authors_tensors(
+    dict: &StateDict,
+    rules: impl Fn(&str) -> Result<String, Unmapped>,
+) -> Result<Vec<Mapped>, WeightsError> {
     let mut mapped = Vec::new();
     for (source, key, tensor) in dict.model_tensors() {
         if let Some(packed) = Packed::parse(&key) {
@@ -62,7 +88,7 @@ fn authors_tensors(dict: &StateDict, rules: &AuthorsToOurs) -> Result<Vec<Mapped
             );
             continue;
         }
-        let ours = match rules.map(&key) {
+        let ours = match rules(&key) {
             Ok(ours) => ours,
             Err(Unmapped::Counter | Unmapped::Positional) => continue,
             Err(_) => key.clone(),

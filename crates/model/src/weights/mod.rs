@@ -18,7 +18,7 @@ pub mod names;
 pub mod torchvision;
 
 pub use apply::Mismatch;
-pub use authors::load_authors_checkpoint;
+pub use authors::{load_authors_checkpoint, load_authors_pointcloud_checkpoint};
 pub use error::WeightsError;
 pub use export::export_safetensors;
 pub use file::{StateDict, read_state_dict};

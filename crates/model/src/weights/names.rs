@@ -21,6 +21,12 @@ pub const AUTHORS_MLPS: [&str; 12] = [
     "time",
 ];
 
+/// The point-cloud `Baseline`'s Sequential blocks besides those of [`AUTHORS_MLPS`].
+pub const POINTCLOUD_MLPS: [&str; 2] = ["mlp_semantic", "mlp_geometry"];
+
+/// Where the point-cloud `Baseline` keeps PointConv (its keys are ours unchanged).
+pub const POINTCONV_PREFIX: &str = "backbone.";
+
 /// Where the whole-model checkpoint keeps the backbone.
 pub const BACKBONE_PREFIX: &str = "rgb_backbone.";
 
@@ -110,7 +116,12 @@ pub fn ours_to_torchvision(name: BackboneName, prefix: &str) -> Rules {
 }
 
 fn mlp_rules(from_torch: bool) -> Rules {
-    let names = AUTHORS_MLPS.join("|");
+    let names = AUTHORS_MLPS
+        .iter()
+        .chain(&POINTCLOUD_MLPS)
+        .copied()
+        .collect::<Vec<_>>()
+        .join("|");
     Rules::new(
         MLP_FIELDS
             .iter()
@@ -158,6 +169,25 @@ impl AuthorsToOurs {
         }
         Err(Unmapped::Unknown)
     }
+}
+
+/// The authors' point-cloud `Baseline` keys (no LSTM gates) -> ours: PointConv's unchanged, the
+/// Sequential blocks as in `Baseline_RGB`.
+pub fn pointcloud_to_ours(key: &str) -> Result<String, Unmapped> {
+    if torchvision_ignored(key) {
+        return Err(Unmapped::Counter);
+    }
+    if key.starts_with(POINTCONV_PREFIX) {
+        return Ok(key.to_string());
+    }
+    let head = key.split('.').next().unwrap_or("");
+    if AUTHORS_MLPS.contains(&head) || POINTCLOUD_MLPS.contains(&head) {
+        return Ok(mlp_rules(true).apply(key));
+    }
+    if head == "pe" {
+        return Err(Unmapped::Positional);
+    }
+    Err(Unmapped::Unknown)
 }
 
 /// Our keys (no LSTM gates) -> the authors' `Baseline_RGB` keys.

@@ -1,0 +1,105 @@
+use burn::prelude::*;
+
+use super::*;
+use crate::pointconv::GeometryEngine;
+
+fn head() -> HeadConfig {
+    HeadConfig::new()
+}
+
+#[test]
+fn parameter_counts_are_the_references() {
+    let device = Device::default();
+    for (motion, want) in [(false, 153_236_177), (true, 158_527_185)] {
+        let net = PointCloudModelConfig::new()
+            .with_motion(motion)
+            .init(&head(), &device)
+            .unwrap();
+        assert_eq!(net.parameter_count(), want, "motion = {motion}");
+    }
+    let backbone = PointConvConfig::new().init(&device).unwrap();
+    assert_eq!(
+        crate::backbone::keys::parameter_count(&backbone),
+        18_901_713
+    );
+}
+
+#[test]
+fn the_full_rows_extra_parameters_add_up() {
+    let device = Device::default();
+    let d = 1024;
+    let mlp =
+        |i, h, o| crate::backbone::keys::parameter_count(&MlpConfig::new(i, h, o).init(&device));
+    let backbone =
+        crate::backbone::keys::parameter_count(&PointConvConfig::new().init(&device).unwrap());
+    let extra = backbone + mlp(d, d, d) + mlp(MOTION_FEATURES, 2 * d, d) + mlp(2 * d, d, d) + d * d;
+    assert_eq!(extra, FULL_EXTRA_PARAMETERS);
+}
+
+fn clip(batch: usize, frames: usize, n: usize, motion: bool, device: &Device) -> PointClip {
+    let uniform = |shape: [usize; 4], lo: f64, hi: f64| {
+        Tensor::<4>::random(shape, burn::tensor::Distribution::Uniform(lo, hi), device)
+    };
+    PointClip {
+        xyz: uniform([batch, frames, n, 3], -0.5, 0.5),
+        colour: uniform([batch, frames, n, 3], 0.0, 1.0),
+        motion: motion.then(|| {
+            Tensor::random(
+                [batch, frames, MOTION_FEATURES],
+                burn::tensor::Distribution::Default,
+                device,
+            )
+        }),
+    }
+}
+
+fn small(motion: bool) -> PointCloudModelConfig {
+    let mut config = PointCloudModelConfig::cpu_scale(16, motion);
+    config.pointconv.sa1 = crate::pointconv::LevelConfig::new(32, 8, vec![8, 8, 16], 0.1);
+    config.pointconv.sa2 = crate::pointconv::LevelConfig::new(8, 4, vec![16, 16, 16], 0.2);
+    config
+}
+
+#[test]
+fn a_clip_gives_scores_per_frame_in_both_modes_and_engines() {
+    let head = HeadConfig::new().with_bins(32);
+    for device in [Device::default(), Device::default().autodiff()] {
+        for motion in [false, true] {
+            let config = small(motion);
+            let net = config.init(&head, &device).unwrap();
+            let clip = clip(2, 3, 64, motion, &device);
+            let mut outputs = Vec::new();
+            for engine in [GeometryEngine::Kernels, GeometryEngine::Burn] {
+                let pointconv = config.pointconv.clone().with_geometry(engine);
+                let out = net.forward_clip(&clip, &pointconv).unwrap();
+                assert_eq!(out.x.dims(), [2, 3, 32]);
+                assert!(out.hand_x.is_none() && out.time.is_none());
+                outputs.push(out.z);
+            }
+            let diff = (outputs[0].clone() - outputs[1].clone())
+                .abs()
+                .max()
+                .into_scalar::<f32>();
+            assert!(diff < 1e-4, "kernels vs burn geometry: {diff}");
+        }
+    }
+}
+
+#[test]
+fn wrong_inputs_are_errors_naming_them() {
+    let device = Device::default();
+    let head = HeadConfig::new().with_bins(32);
+    let config = small(true);
+    let net = config.init(&head, &device).unwrap();
+    let without = clip(1, 2, 64, false, &device);
+    let err = net.forward_clip(&without, &config.pointconv).unwrap_err();
+    assert!(err.to_string().contains("motion"), "{err}");
+    let mut bad = clip(1, 2, 64, true, &device);
+    bad.colour = bad.colour.narrow(2, 0, 10);
+    let err = net.forward_clip(&bad, &config.pointconv).unwrap_err();
+    assert!(err.to_string().contains("point colour"), "{err}");
+    // Fewer points than sa1's neighbourhoods.
+    let few = clip(1, 2, 6, true, &device);
+    let err = net.forward_clip(&few, &config.pointconv).unwrap_err();
+    assert!(err.to_string().contains("sa1"), "{err}");
+}
