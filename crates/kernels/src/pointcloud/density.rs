@@ -75,23 +75,34 @@ mod avx512 {
     pub(super) fn sums(planes: &[Vec<f32>; 3], first: usize, scale: f32, out: &mut [f32]) {
         let n = planes[0].len();
         let scale = _mm512_set1_ps(scale);
+        let [xs, ys, zs] = [planes[0].as_ptr(), planes[1].as_ptr(), planes[2].as_ptr()];
         for (block, chunk) in out.chunks_mut(ROWS).enumerate() {
-            let row = |r: usize, a: usize| {
-                let i = (first + block * ROWS + r).min(first + block * ROWS + chunk.len() - 1);
-                _mm512_set1_ps(planes[a][i])
-            };
-            let centre: [[__m512; 3]; ROWS] =
-                core::array::from_fn(|r| [row(r, 0), row(r, 1), row(r, 2)]);
+            // Rows past the chunk's end repeat its last row (computed, not written).
+            let mut centre = [[_mm512_setzero_ps(); 3]; ROWS];
+            for (r, c) in centre.iter_mut().enumerate() {
+                let i = first + block * ROWS + r.min(chunk.len() - 1);
+                *c = [
+                    _mm512_set1_ps(planes[0][i]),
+                    _mm512_set1_ps(planes[1][i]),
+                    _mm512_set1_ps(planes[2][i]),
+                ];
+            }
             let mut acc = [_mm512_setzero_ps(); ROWS];
+            // No closures in this loop: they would not inherit AVX-512 and could not inline.
             for start in (0..n).step_by(16) {
                 let m = mask(n - start);
                 // SAFETY: the loads are masked to the lanes below n.
-                let p = [0, 1, 2]
-                    .map(|a| unsafe { _mm512_maskz_loadu_ps(m, planes[a].as_ptr().add(start)) });
+                let (px, py, pz) = unsafe {
+                    (
+                        _mm512_maskz_loadu_ps(m, xs.add(start)),
+                        _mm512_maskz_loadu_ps(m, ys.add(start)),
+                        _mm512_maskz_loadu_ps(m, zs.add(start)),
+                    )
+                };
                 for r in 0..ROWS {
-                    let dx = _mm512_sub_ps(p[0], centre[r][0]);
-                    let dy = _mm512_sub_ps(p[1], centre[r][1]);
-                    let dz = _mm512_sub_ps(p[2], centre[r][2]);
+                    let dx = _mm512_sub_ps(px, centre[r][0]);
+                    let dy = _mm512_sub_ps(py, centre[r][1]);
+                    let dz = _mm512_sub_ps(pz, centre[r][2]);
                     let d = _mm512_add_ps(
                         _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
                         _mm512_mul_ps(dz, dz),
@@ -115,10 +126,12 @@ mod avx512 {
         );
         let r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693_359_4), x);
         let r = _mm512_fnmadd_ps(n, _mm512_set1_ps(-2.121_944_4e-4), r);
-        let mut p = _mm512_set1_ps(1.987_569_1e-4);
-        for c in [1.398_2e-3, 8.333_452e-3, 4.166_579_6e-2, 0.166_666_65, 0.5] {
-            p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(c));
-        }
+        let p = _mm512_set1_ps(1.987_569_1e-4);
+        let p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.398_2e-3));
+        let p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.333_452e-3));
+        let p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.166_579_6e-2));
+        let p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(0.166_666_65));
+        let p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(0.5));
         let r2 = _mm512_mul_ps(r, r);
         let y = _mm512_add_ps(_mm512_fmadd_ps(p, r2, r), _mm512_set1_ps(1.0));
         _mm512_scalef_ps(y, n)

@@ -69,7 +69,11 @@ mod avx512 {
     #[target_feature(enable = "avx512f")]
     pub(super) fn sweep(planes: &[Vec<f32>; 3], centre: [f32; 3], distance: &mut [f32]) -> usize {
         let n = distance.len();
-        let [cx, cy, cz] = centre.map(|c| _mm512_set1_ps(c));
+        let (cx, cy, cz) = (
+            _mm512_set1_ps(centre[0]),
+            _mm512_set1_ps(centre[1]),
+            _mm512_set1_ps(centre[2]),
+        );
         let mut best = _mm512_set1_ps(f32::NEG_INFINITY);
         let mut best_index = _mm512_setzero_si512();
         let mut index = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
@@ -77,11 +81,11 @@ mod avx512 {
         for start in (0..n).step_by(16) {
             let m = mask(n - start);
             // SAFETY: every access is masked to the lanes below n.
+            // No closures in this loop: they would not inherit AVX-512 and could not inline.
             unsafe {
-                let load = |p: &Vec<f32>| _mm512_maskz_loadu_ps(m, p.as_ptr().add(start));
-                let dx = _mm512_sub_ps(load(&planes[0]), cx);
-                let dy = _mm512_sub_ps(load(&planes[1]), cy);
-                let dz = _mm512_sub_ps(load(&planes[2]), cz);
+                let dx = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, planes[0].as_ptr().add(start)), cx);
+                let dy = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, planes[1].as_ptr().add(start)), cy);
+                let dz = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, planes[2].as_ptr().add(start)), cz);
                 let d = _mm512_add_ps(
                     _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
                     _mm512_mul_ps(dz, dz),
