@@ -39,6 +39,8 @@ enum Command {
     Predict(cmd::predict::Args),
     /// Weights files: inspect a .pth/.safetensors, export a checkpoint to the authors' keys.
     Weights(cmd::weights::Args),
+    /// A UR arm: its state over RTDE, a fake controller, the avoid / reach behaviours.
+    Robot(cmd::robot::Args),
 }
 
 fn main() {
@@ -63,6 +65,7 @@ fn main() {
         Command::Landmarks(a) => cmd::landmarks::run(a),
         Command::Predict(a) => cmd::predict::run(a),
         Command::Weights(a) => cmd::weights::run(a),
+        Command::Robot(a) => cmd::robot::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -17,17 +17,9 @@ fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
 
 /// Streams the longest annotest clip through the predictor and checks it against the tester's
 /// result folder (both run by `config.inference`); returns the streamed points.
-fn streamed_equals_tested(
-    fx: &mut common::Fixture,
-    engine: Engine,
-    precision: InferencePrecision,
-) -> Vec<[f64; 3]> {
-    fx.config.inference = InferenceSection { engine, precision };
-    let (dataset, cache, device) = (fx.dataset(), fx.cache(), Device::flex());
-    let out = fx
-        .dir
-        .path()
-        .join(format!("results-{engine:?}-{precision:?}"));
+/// `egopat3d test` of the fixture's checkpoint on annotest into the fixture's folder `name`.
+fn test_annotest(fx: &common::Fixture, name: &str) -> std::path::PathBuf {
+    let out = fx.dir.path().join(name);
     let options = TestOptions {
         checkpoint: fx.run.clone(),
         split: "annotest".into(),
@@ -36,7 +28,18 @@ fn streamed_equals_tested(
         overwrite: false,
         progress: false,
     };
-    test(&fx.config, &dataset, &cache, &options, &device).unwrap();
+    test(&fx.config, &fx.dataset(), &fx.cache(), &options, &Device::flex()).unwrap();
+    out
+}
+
+fn streamed_equals_tested(
+    fx: &mut common::Fixture,
+    engine: Engine,
+    precision: InferencePrecision,
+) -> Vec<[f64; 3]> {
+    fx.config.inference = InferenceSection { engine, precision };
+    let (dataset, cache, device) = (fx.dataset(), fx.cache(), Device::flex());
+    let out = test_annotest(fx, &format!("results-{engine:?}-{precision:?}"));
 
     // The longest clip, so the post-processing's blending (after the warm-up) is exercised.
     let clips = dataset.clips("annotest").unwrap().clips;
@@ -119,4 +122,58 @@ fn streamed_predictions_match_the_tester_to_1e_6_with_each_engine() {
         "kernels bf16 vs burn: {}",
         most(&burn, &bf16)
     );
+}
+
+/// Every `.txt` file under `dir`, relative to it, sorted.
+fn result_files(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    fn walk(dir: &std::path::Path, root: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                walk(&path, root, out);
+            } else if path.extension().is_some_and(|e| e == "txt") {
+                out.push(path.strip_prefix(root).unwrap().to_path_buf());
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(dir, dir, &mut out);
+    out.sort();
+    out
+}
+
+/// The numbers of a result file, row by row.
+fn rows(path: &std::path::Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+#[test]
+fn test_writes_the_result_folder_it_wrote_before_the_runtime_crate() {
+    // `tests/fixtures/result-folder-2ebe124`: what `egopat3d test` wrote for this fixture (synth
+    // tiny seed 5, the tiny-width default preset, a random-init checkpoint, the kernels engine
+    // in f32) at commit 2ebe124, before the configs, checkpoints and engines moved to the
+    // runtime crate. The same files, the same rows, the same points to 1e-6 m.
+    let fx = common::fixture(&[]);
+    let out = test_annotest(&fx, "results");
+    let before = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/result-folder-2ebe124");
+    let files = result_files(&before);
+    assert_eq!(files.len(), 22, "the committed folder");
+    assert_eq!(result_files(&out), files, "the same clip files");
+    let mut worst = 0.0f64;
+    for file in &files {
+        let (old, new) = (rows(&before.join(file)), rows(&out.join(file)));
+        assert_eq!(old.len(), new.len(), "{}: rows", file.display());
+        for (a, b) in old.iter().zip(&new) {
+            assert_eq!(a.len(), b.len(), "{}: columns", file.display());
+            for (x, y) in a.iter().zip(b) {
+                worst = worst.max((x - y).abs());
+            }
+        }
+    }
+    assert!(worst < 1e-6, "largest difference {worst} m");
 }

@@ -14,7 +14,9 @@ pub enum TrainError {
     /// A recording has no landmark cache entry for the configured landmark source.
     #[error(
         "no hand landmarks cached for {scene}/{recording} (landmark source `{params}`); fill the \
-         landmark cache first, or set hand.source = \"none\""
+         landmark cache first (`egopat3d landmarks` runs MediaPipe; `egopat3d landmarks \
+         --from-sidecar` copies a synthetic set's ground truth for hand.source = \"synthetic\"), \
+         or set hand.source = \"none\""
     )]
     MissingLandmarks {
         /// Scene.

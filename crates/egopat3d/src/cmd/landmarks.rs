@@ -1,4 +1,5 @@
-//! `egopat3d landmarks`: MediaPipe Hands over every frame the loader uses, into the landmark cache.
+//! `egopat3d landmarks`: MediaPipe Hands over every frame the loader uses, into the landmark cache;
+//! or, with `--from-sidecar`, a synthetic set's ground-truth landmarks (`hand.source = "synthetic"`).
 
 use std::path::PathBuf;
 
@@ -21,6 +22,11 @@ pub struct Args {
     /// A fresh palm detection on every frame (the reference's behaviour) instead of tracking.
     #[arg(long = "static")]
     pub static_image_mode: bool,
+    /// Copy a synthetic set's ground-truth landmarks (its `landmarks.hdf5`, beside the dataset
+    /// file unless FILE is given) into the cache instead of running MediaPipe; the entry
+    /// `hand.source = "synthetic"` reads.
+    #[arg(long, value_name = "FILE", num_args = 0..=1, default_missing_value = "")]
+    pub from_sidecar: Option<PathBuf>,
     /// Cache root (default: $EGOPAT3D_CACHE, else .cache/egopat3d).
     #[arg(long, value_name = "DIR")]
     pub cache: Option<PathBuf>,
@@ -38,6 +44,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         args.splits.clone()
     };
+    if let Some(file) = &args.from_sidecar {
+        let sidecar = if file.as_os_str().is_empty() {
+            source.landmarks_sidecar()
+        } else {
+            file.clone()
+        };
+        let fill = cache.fill_landmarks_from_sidecar(&ds, &sidecar, &splits)?;
+        println!(
+            "{}: {} of {} frames have a hand; {} recordings copied, {} already cached, in {}",
+            sidecar.display(),
+            fill.frames_with_hand,
+            fill.frames,
+            fill.recordings_written,
+            fill.recordings_cached,
+            cache.root().display()
+        );
+        return Ok(());
+    }
     let one = HandsOptions::single_hand().max_num_hands;
     let mut hands = args.hands.load(args.static_image_mode, one)?;
     let recordings = loader_frames(&ds, &splits)?;

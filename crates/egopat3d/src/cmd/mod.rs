@@ -8,6 +8,7 @@ pub mod hands;
 pub mod landmarks;
 pub mod model;
 pub mod predict;
+pub mod robot;
 pub mod synth;
 pub mod table;
 pub mod test;
