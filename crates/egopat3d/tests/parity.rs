@@ -28,7 +28,14 @@ fn test_annotest(fx: &common::Fixture, name: &str) -> std::path::PathBuf {
         overwrite: false,
         progress: false,
     };
-    test(&fx.config, &fx.dataset(), &fx.cache(), &options, &Device::flex()).unwrap();
+    test(
+        &fx.config,
+        &fx.dataset(),
+        &fx.cache(),
+        &options,
+        &Device::flex(),
+    )
+    .unwrap();
     out
 }
 
@@ -147,7 +154,15 @@ fn rows(path: &std::path::Path) -> Vec<Vec<f64>> {
     std::fs::read_to_string(path)
         .unwrap()
         .lines()
-        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+        .map(|l| {
+            l.split(|c: char| c == ',' || c.is_whitespace())
+                .filter(|v| !v.is_empty())
+                .map(|v| {
+                    v.parse()
+                        .unwrap_or_else(|e| panic!("{}: `{v}`: {e}", path.display()))
+                })
+                .collect()
+        })
         .collect()
 }
 

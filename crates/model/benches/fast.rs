@@ -118,11 +118,12 @@ fn main() {
             (image, landmarks)
         })
         .collect();
-    let burn_step: Step<4> =
-        Box::new(|s, i, l| {
-            let (s, out) = net.step(State::burn(s), i, l, Heads::Target).expect("valid inputs");
-            (State::Burn(s), out)
-        });
+    let burn_step: Step<4> = Box::new(|s, i, l| {
+        let (s, out) = net
+            .step(State::burn(s), i, l, Heads::Target)
+            .expect("valid inputs");
+        (State::Burn(s), out)
+    });
     // Also materializes Burn's lazily initialized parameters before they are packed.
     let reference = stream(&burn_step, &frames);
     let fast = [Precision::F32, Precision::Bf16].map(|precision| {

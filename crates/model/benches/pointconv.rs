@@ -90,9 +90,8 @@ fn torch(xyz: &Tensor<3>, colour: &Tensor<3>) {
     };
     let dir = tempfile::tempdir().expect("temporary folder");
     let points = dir.path().join("points.f32");
-    let values = |t: &Tensor<3>| -> Vec<f32> {
-        t.clone().into_data().try_into_vec::<f32>().expect("f32")
-    };
+    let values =
+        |t: &Tensor<3>| -> Vec<f32> { t.clone().into_data().try_into_vec::<f32>().expect("f32") };
     let bytes: Vec<u8> = values(xyz)
         .into_iter()
         .chain(values(colour))

@@ -125,7 +125,10 @@ mod tests {
             .with_landmark_pairs(LandmarkPairs::Xx)
             .features(Some(&hand));
         assert_eq!((xx[10], xx[11]), (5.0 / 64.0, 5.0 / 64.0));
-        assert_eq!(LandmarkFeatures::new().features(None), [0.0; LANDMARK_FEATURES]);
+        assert_eq!(
+            LandmarkFeatures::new().features(None),
+            [0.0; LANDMARK_FEATURES]
+        );
     }
 
     #[test]
@@ -154,7 +157,11 @@ mod tests {
     #[test]
     fn features_tensor_pads_with_zeros() {
         let hand = landmarks();
-        let t = LandmarkFeatures::new().features_tensor(&[vec![Some(hand), None]], 3, &Device::default());
+        let t = LandmarkFeatures::new().features_tensor(
+            &[vec![Some(hand), None]],
+            3,
+            &Device::default(),
+        );
         assert_eq!(t.dims(), [1, 3, LANDMARK_FEATURES]);
         let v = t.into_data().try_to_vec::<f32>().unwrap();
         assert_eq!(v[11], 0.5 + 5.0 / 64.0);

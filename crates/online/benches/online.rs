@@ -208,7 +208,9 @@ fn split_times(net: &InferenceNet, frames: &[RgbImage], device: &Device) -> (f64
         let _ = v.clone().into_data();
         backbone.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
-        let (next, out) = net.step_from_visual_feature(state, v, landmarks).expect("step");
+        let (next, out) = net
+            .step_from_visual_feature(state, v, landmarks)
+            .expect("step");
         let _ = out.x.into_data();
         state = Some(next);
         rest.push(t.elapsed().as_secs_f64() * 1e3);

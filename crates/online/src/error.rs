@@ -56,7 +56,9 @@ pub enum OnlineError {
         got: u64,
     },
     /// One call of `Predictor::step` gave a stream more than one frame.
-    #[error("stream {stream}: more than one frame in one step; give each stream one frame per step")]
+    #[error(
+        "stream {stream}: more than one frame in one step; give each stream one frame per step"
+    )]
     DuplicateFrame {
         /// The stream.
         stream: StreamId,

@@ -169,7 +169,10 @@ pub fn load_network(
                 message: e.to_string(),
             });
     }
-    load_model(&locate(path)?, crate::model_config::init_model(config, device)?)
+    load_model(
+        &locate(path)?,
+        crate::model_config::init_model(config, device)?,
+    )
 }
 
 /// Loads a checkpoint's model weights into `model` (built from the same config).
@@ -197,10 +200,12 @@ pub fn load_training(
     optimizer: ModuleOptimizer,
 ) -> Result<(ModuleOptimizer, TrainState)> {
     let file = dir.join(OPTIMIZER_FILE);
-    let optimizer = optimizer.load(&file).map_err(|e| RuntimeError::Checkpoint {
-        path: file.clone(),
-        message: format!("reading the optimizer state: {e}"),
-    })?;
+    let optimizer = optimizer
+        .load(&file)
+        .map_err(|e| RuntimeError::Checkpoint {
+            path: file.clone(),
+            message: format!("reading the optimizer state: {e}"),
+        })?;
     let file = dir.join(STATE_FILE);
     let text = std::fs::read(&file).map_err(io(&file, "reading the training state"))?;
     let state = serde_json::from_slice(&text).map_err(|e| RuntimeError::Checkpoint {

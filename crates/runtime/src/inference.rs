@@ -163,7 +163,8 @@ impl InferenceNet {
                     Some(InferenceState::Burn(s)) => Some(s),
                     Some(InferenceState::Kernels(_)) => return Err(other().into()),
                 };
-                let (s, out) = m.step_from_visual_feature(state, visual, landmarks, Heads::Target)?;
+                let (s, out) =
+                    m.step_from_visual_feature(state, visual, landmarks, Heads::Target)?;
                 Ok((InferenceState::Burn(s), out))
             }
             Self::Kernels(net) => {

@@ -1,10 +1,10 @@
 //! Conversions from the experiment config into the model crate's config structs.
 
+use burn::prelude::Device;
 use egopat3d_model::backbone::BackboneName;
 use egopat3d_model::hand::LandmarkFeatures;
 use egopat3d_model::head::{HeadConfig, Heads};
 use egopat3d_model::loss::{LossConfig, LossKind};
-use burn::prelude::Device;
 use egopat3d_model::model::{Egopat3dNet, ModelConfig};
 use egopat3d_model::post::{Intrinsics, PostConfig};
 use egopat3d_model::temporal::TransformerConfig;

@@ -8,9 +8,9 @@ use burn::prelude::*;
 use burn::store::ModuleSnapshot;
 use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
 
-use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
 use crate::trainer;
 use egopat3d_runtime::checkpoint;
+use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
 
 /// The tiny set, generated once per test process, with its landmark cache filled.
 fn tiny() -> &'static (tempfile::TempDir, SynthOutput) {
@@ -67,8 +67,11 @@ fn run(config: &ExperimentConfig, out: &Path, resume: bool) -> trainer::TrainRun
 /// Every tensor of a checkpoint's model, by path.
 fn weights(run: &Path, config: &ExperimentConfig) -> Vec<(String, Vec<u8>)> {
     let dir = checkpoint::latest(run).unwrap().unwrap();
-    let model = checkpoint::load_model(&dir, egopat3d_runtime::model_config::init_model(config, &Device::flex()).unwrap())
-        .unwrap();
+    let model = checkpoint::load_model(
+        &dir,
+        egopat3d_runtime::model_config::init_model(config, &Device::flex()).unwrap(),
+    )
+    .unwrap();
     tensors(&model)
 }
 
@@ -173,5 +176,9 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
     let scored = egopat3d_eval::evaluate_dir(&results).unwrap();
     assert_eq!(scored.clips, tested.clips);
     assert!(scored.overall.is_finite() && scored.overall > 0.0);
-    assert!(results.join(egopat3d_runtime::config::SAVED_CONFIG).is_file());
+    assert!(
+        results
+            .join(egopat3d_runtime::config::SAVED_CONFIG)
+            .is_file()
+    );
 }

@@ -206,9 +206,6 @@ fn sampled_clouds_and_motion(ds: &Dataset) {
     assert_eq!(motion[1][12], 4.0);
     // Frame 1 has no IMU row of its own.
     let err = ds.clip_motion(&clip(1)).unwrap_err().to_string();
-    assert!(
-        err.contains("dataset `sequences/sofa/sofa_1/imu`"),
-        "{err}"
-    );
+    assert!(err.contains("dataset `sequences/sofa/sofa_1/imu`"), "{err}");
     assert!(err.contains("no IMU row for frame 1"), "{err}");
 }

@@ -22,11 +22,13 @@ pub struct Args {
     /// A fresh palm detection on every frame (the reference's behaviour) instead of tracking.
     #[arg(long = "static")]
     pub static_image_mode: bool,
-    /// Copy a synthetic set's ground-truth landmarks (its `landmarks.hdf5`, beside the dataset
-    /// file unless FILE is given) into the cache instead of running MediaPipe; the entry
-    /// `hand.source = "synthetic"` reads.
-    #[arg(long, value_name = "FILE", num_args = 0..=1, default_missing_value = "")]
-    pub from_sidecar: Option<PathBuf>,
+    /// Copy a synthetic set's ground-truth landmarks (its `landmarks.hdf5` sidecar) into the
+    /// cache instead of running MediaPipe: the entry `hand.source = "synthetic"` reads.
+    #[arg(long)]
+    pub from_sidecar: bool,
+    /// With --from-sidecar: the sidecar file (default: `landmarks.hdf5` beside the dataset file).
+    #[arg(long, value_name = "FILE", requires = "from_sidecar")]
+    pub sidecar: Option<PathBuf>,
     /// Cache root (default: $EGOPAT3D_CACHE, else .cache/egopat3d).
     #[arg(long, value_name = "DIR")]
     pub cache: Option<PathBuf>,
@@ -44,12 +46,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         args.splits.clone()
     };
-    if let Some(file) = &args.from_sidecar {
-        let sidecar = if file.as_os_str().is_empty() {
-            source.landmarks_sidecar()
-        } else {
-            file.clone()
-        };
+    if args.from_sidecar {
+        let sidecar = args
+            .sidecar
+            .clone()
+            .unwrap_or_else(|| source.landmarks_sidecar());
         let fill = cache.fill_landmarks_from_sidecar(&ds, &sidecar, &splits)?;
         println!(
             "{}: {} of {} frames have a hand; {} recordings copied, {} already cached, in {}",

@@ -69,9 +69,7 @@ fn summary(s: Summary) -> anyhow::Result<()> {
     let model = model_config::model_config(&config)?;
     let head = model_config::head_config(&config);
     let heads = model.heads;
-    let net = model
-        .init(&head, &device)
-        .context("building the network")?;
+    let net = model.init(&head, &device).context("building the network")?;
     let name = match (&s.config.preset, &s.config.config) {
         (_, Some(file)) => file.display().to_string(),
         (Some(preset), None) => preset.clone(),

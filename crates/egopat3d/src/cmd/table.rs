@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use egopat3d_runtime::config::{ConfigSources, resolve};
 use crate::workflow::table::{TableEntry, TableOptions, run_table};
+use egopat3d_runtime::config::{ConfigSources, resolve};
 
 use super::common::{DatasetArgs, DeviceArgs};
 use super::train::open_data;

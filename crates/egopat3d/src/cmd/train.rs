@@ -2,12 +2,12 @@
 
 use std::path::PathBuf;
 
+use crate::workflow::demo::{DEMO_SPLIT, DemoOptions, DemoScale, run_demo};
+use crate::workflow::strip::stream_clip_strip;
 use anyhow::Context;
 use burn::tensor::Device;
 use egopat3d_data::{Cache, Dataset};
 use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
-use crate::workflow::demo::{DEMO_SPLIT, DemoOptions, DemoScale, run_demo};
-use crate::workflow::strip::stream_clip_strip;
 use egopat3d_train::{TrainOptions, train};
 
 use super::common::{DatasetArgs, DeviceArgs};
@@ -140,8 +140,8 @@ pub fn demo_train(
     };
     let outcome = run_demo(&options, device)?;
     let rows = &outcome.rows;
-    let files = egopat3d_eval::write_reports(rows, &options.root)
-        .context("writing the demo's reports")?;
+    let files =
+        egopat3d_eval::write_reports(rows, &options.root).context("writing the demo's reports")?;
     let run = outcome.runs.first().context("the demo trained no preset")?;
     let clips = outcome.dataset.clips(DEMO_SPLIT)?.clips;
     let longest = (0..clips.len())

@@ -97,7 +97,11 @@ fn tile(image: &RgbImage, i: usize, n: usize) -> RgbImage {
     let done = (width as usize * (i + 1) / n.max(1)) as u32;
     for y in STRIP_HEIGHT - 4..STRIP_HEIGHT {
         for x in 0..width {
-            let c = if x < done { [255, 200, 0] } else { [40, 40, 40] };
+            let c = if x < done {
+                [255, 200, 0]
+            } else {
+                [40, 40, 40]
+            };
             t.put_pixel(x, y, Rgb(c));
         }
     }
@@ -121,4 +125,3 @@ fn strip(tiles: &[RgbImage]) -> RgbImage {
 fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>().sqrt()
 }
-

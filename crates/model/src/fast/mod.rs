@@ -14,8 +14,8 @@ mod mlp;
 mod state;
 
 pub use backbone::convnext_weights;
-pub use state::FastState;
 pub use egopat3d_kernels::Precision;
+pub use state::FastState;
 
 use burn::prelude::*;
 
@@ -27,8 +27,8 @@ use crate::positional;
 use crate::temporal::TemporalNet;
 use backbone::FastBackbone;
 use lstm::FastLstm;
-use state::HostState;
 use mlp::FastMlp;
+use state::HostState;
 
 /// phi and the fusion MLP: u_t = fine(v_t ++ hand(LM_t)).
 #[derive(Debug, Clone)]

@@ -48,7 +48,9 @@ fn streamed(net: &Egopat3dNet, images: &Tensor<5>, landmarks: &Tensor<3>) -> Vec
         .map(|t| {
             let image = images.clone().narrow(1, t, 1).squeeze_dim(1);
             let lm = landmarks.clone().narrow(1, t, 1).squeeze_dim(1);
-            let (next, out) = net.step(state.take(), image, lm, Heads::TargetHandTime).unwrap();
+            let (next, out) = net
+                .step(state.take(), image, lm, Heads::TargetHandTime)
+                .unwrap();
             state = Some(next);
             out
         })
@@ -157,7 +159,9 @@ fn inference_can_skip_the_auxiliary_heads_and_ablations_drop_modules() {
             && ablated.handx.is_none()
             && ablated.time.is_none()
     );
-    let out = ablated.forward_clip(images, landmarks, Heads::TargetHandTime).unwrap();
+    let out = ablated
+        .forward_clip(images, landmarks, Heads::TargetHandTime)
+        .unwrap();
     assert!(out.time.is_none());
 }
 
@@ -200,7 +204,9 @@ fn training_mode_uses_per_frame_batch_statistics_and_gradients_reach_every_part(
     // Frame 0's hand heads see only frame 0 (v_0 and its own BatchNorm batch).
     let (images2, _) = inputs(3, 2, &device);
     let images2 = Tensor::cat(vec![images.narrow(1, 0, 1), images2.narrow(1, 1, 1)], 1);
-    let out2 = net.forward_clip(images2, landmarks, Heads::TargetHandTime).unwrap();
+    let out2 = net
+        .forward_clip(images2, landmarks, Heads::TargetHandTime)
+        .unwrap();
     let first = |t: &Option<Tensor<3>>| t.clone().unwrap().narrow(1, 0, 1);
     assert!(max_diff(first(&out.hand_x), first(&out2.hand_x)) < 1e-6);
     // ... which folding frames into one BatchNorm batch would break.
@@ -240,13 +246,38 @@ fn training_mode_uses_per_frame_batch_statistics_and_gradients_reach_every_part(
 fn parameter_counts_match_the_reference_module() {
     let device = Device::default();
     let rows = [
-        (BackboneName::ConvnextTiny, true, Heads::TargetHandTime, 260_614_240),
-        (BackboneName::ConvnextTiny, false, Heads::TargetHandTime, 255_274_080),
+        (
+            BackboneName::ConvnextTiny,
+            true,
+            Heads::TargetHandTime,
+            260_614_240,
+        ),
+        (
+            BackboneName::ConvnextTiny,
+            false,
+            Heads::TargetHandTime,
+            255_274_080,
+        ),
         (BackboneName::ConvnextTiny, true, Heads::Target, 166_180_960),
-        (BackboneName::ConvnextTiny, false, Heads::Target, 160_840_800),
-        (BackboneName::Resnet50, true, Heads::TargetHandTime, 257_612_864),
+        (
+            BackboneName::ConvnextTiny,
+            false,
+            Heads::Target,
+            160_840_800,
+        ),
+        (
+            BackboneName::Resnet50,
+            true,
+            Heads::TargetHandTime,
+            257_612_864,
+        ),
         (BackboneName::Resnet50, false, Heads::Target, 157_839_424),
-        (BackboneName::Resnet101, true, Heads::TargetHandTime, 276_604_992),
+        (
+            BackboneName::Resnet101,
+            true,
+            Heads::TargetHandTime,
+            276_604_992,
+        ),
         // Single-loss rows (Post+Hand+LHand, Post+Hand+LTime): the 3-head count plus one head
         // Linear(D, 5D) + BN(5D) + Linear(5D, G) = 31,477,760 (= (260,614,240 - 166,180,960) / 3)
         // per extra head.

@@ -65,6 +65,9 @@ fn a_clip_gives_scores_per_frame_in_both_modes_and_engines() {
     let head = HeadConfig::new().with_bins(32);
     for device in [Device::default(), Device::default().autodiff()] {
         for motion in [false, true] {
+            // Fixed draws: on unseeded random points a near-tie in farthest point sampling or
+            // kNN (within f32 rounding of the two engines' arithmetic) picks other points.
+            device.seed(11 + u64::from(motion));
             let config = small(motion);
             let net = config.init(&head, &device).unwrap();
             let clip = clip(2, 3, 64, motion, &device);
@@ -80,7 +83,20 @@ fn a_clip_gives_scores_per_frame_in_both_modes_and_engines() {
                 .abs()
                 .max()
                 .into_scalar::<f32>();
-            assert!(diff < 1e-4, "kernels vs burn geometry: {diff}");
+            let scale = outputs[1].clone().abs().max().into_scalar::<f32>();
+            // Eval mode: the same numbers to rounding. Train mode: BatchNorm's batch statistics
+            // over a handful of centroids amplify the f32 rounding differences between the host
+            // density sums and Burn's tensor ones, so the scores agree to 1e-3 of their scale.
+            let limit = if device.is_autodiff() {
+                1e-3 * scale
+            } else {
+                1e-4
+            };
+            assert!(
+                diff < limit,
+                "kernels vs burn geometry: {diff} of {scale} (autodiff {}, motion {motion})",
+                device.is_autodiff()
+            );
         }
     }
 }

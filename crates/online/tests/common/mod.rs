@@ -9,9 +9,7 @@ use std::path::PathBuf;
 use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
 use egopat3d_runtime::checkpoint::{self, TrainState};
-use egopat3d_runtime::config::{
-    ConfigSources, ExperimentConfig, IntrinsicsSection, resolve,
-};
+use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, IntrinsicsSection, resolve};
 use egopat3d_runtime::model_config::init_model;
 use egopat3d_runtime::optimizer::optimizer;
 

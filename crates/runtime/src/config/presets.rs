@@ -50,7 +50,10 @@ const PRESETS: &[(&str, &str)] = &[
 /// (name, TOML text) of every shipped overlay (`--scale NAME`).
 const OVERLAYS: &[(&str, &str)] = &[
     ("cpu", include_str!("../../../../presets/overlays/cpu.toml")),
-    ("demo", include_str!("../../../../presets/overlays/demo.toml")),
+    (
+        "demo",
+        include_str!("../../../../presets/overlays/demo.toml"),
+    ),
 ];
 
 /// Canonical form of a preset name: lower case, `_`/`-`/` ` between words, `+` kept

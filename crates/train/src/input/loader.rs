@@ -7,9 +7,9 @@ use std::sync::Arc;
 use egopat3d_data::{Cache, Clip, Dataset, HandLandmarks, RecordingLandmarks};
 use egopat3d_model::hand::{LANDMARK_FEATURES, LandmarkFeatures};
 
-use egopat3d_runtime::pixels::append_chw;
-use egopat3d_runtime::config::{ExperimentConfig, Normalize};
 use crate::error::{Result, TrainError};
+use egopat3d_runtime::config::{ExperimentConfig, Normalize};
+use egopat3d_runtime::pixels::append_chw;
 
 /// One clip, ready to batch: T frames of pixels, landmark features, hand positions and targets.
 #[derive(Debug, Clone)]

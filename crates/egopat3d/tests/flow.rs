@@ -1,0 +1,121 @@
+//! The README's step-by-step flow as a user types it, through the `egopat3d` binary: synth ->
+//! landmarks (from the set's ground-truth sidecar) -> train -> test -> eval -> predict, at a
+//! tiny width so that it runs in seconds.
+
+use std::path::Path;
+use std::process::Command;
+
+/// Runs `egopat3d args...` with the cache at `cache`; its stdout, or a panic with its stderr.
+fn egopat3d(cache: &Path, args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_egopat3d"))
+        .args(args)
+        .env("EGOPAT3D_CACHE", cache)
+        .env("BURN_DEVICE", "flex")
+        .output()
+        .expect("the egopat3d binary runs");
+    assert!(
+        out.status.success(),
+        "egopat3d {}: {}\n{}",
+        args.join(" "),
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let (set, cache, run, results) = (
+        dir.path().join("synth"),
+        dir.path().join("cache"),
+        dir.path().join("run"),
+        dir.path().join("results"),
+    );
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    egopat3d(
+        &cache,
+        &[
+            "synth",
+            "--out",
+            &s(&set),
+            "--preset",
+            "tiny",
+            "--seed",
+            "3",
+        ],
+    );
+    let rgb = s(&set.join("RGB_dataset.hdf5"));
+    let annotations = s(&set.join("annotation_transformation.hdf5"));
+    let data = ["--rgb", rgb.as_str(), "--annotations", annotations.as_str()];
+
+    // Without the landmark cache the trainer says which command fills it.
+    let config = [
+        "--preset",
+        "egopat3dv2",
+        "--scale",
+        "cpu",
+        "--set",
+        "hand.source=synthetic",
+        "--set",
+        "input.size=32",
+        "--set",
+        "model.width=8",
+        "--set",
+        "head.bins=16",
+        "--set",
+        "train.epochs=1",
+    ];
+    let early = Command::new(env!("CARGO_BIN_EXE_egopat3d"))
+        .args(["train", "--out", &s(&dir.path().join("early"))])
+        .args(config)
+        .args(data)
+        .env("EGOPAT3D_CACHE", &cache)
+        .output()
+        .unwrap();
+    assert!(!early.status.success());
+    assert!(
+        String::from_utf8_lossy(&early.stderr).contains("landmarks --from-sidecar"),
+        "{}",
+        String::from_utf8_lossy(&early.stderr)
+    );
+
+    let filled = egopat3d(
+        &cache,
+        &[&["landmarks", "--from-sidecar"][..], &data].concat(),
+    );
+    assert!(filled.contains("recordings copied"), "{filled}");
+    let trained = egopat3d(
+        &cache,
+        &[&["train", "--out", &s(&run)][..], &config, &data].concat(),
+    );
+    assert!(trained.contains("trained 1 epochs"), "{trained}");
+    egopat3d(
+        &cache,
+        &[
+            &["test", "--checkpoint", &s(&run), "--out", &s(&results)][..],
+            &config,
+            &data,
+        ]
+        .concat(),
+    );
+    let json = egopat3d(&cache, &["eval", "--results", &s(&results), "--json"]);
+    let row: serde_json::Value = serde_json::from_str(json.lines().next().unwrap()).unwrap();
+    assert!(
+        row["overall"].as_f64().is_some_and(f64::is_finite),
+        "{json}"
+    );
+    let lines = egopat3d(
+        &cache,
+        &[&["predict", "--checkpoint", &s(&run)][..], &data].concat(),
+    );
+    let first: serde_json::Value = serde_json::from_str(lines.lines().next().unwrap()).unwrap();
+    assert!(
+        first["target"].is_array() && first["failed"].is_null(),
+        "{first}"
+    );
+    assert!(
+        first["error"].as_f64().is_some_and(f64::is_finite),
+        "{first}"
+    );
+}
