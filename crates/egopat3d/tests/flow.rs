@@ -1,6 +1,8 @@
 //! The README's step-by-step flow as a user types it, through the `egopat3d` binary: synth ->
 //! landmarks (from the set's ground-truth sidecar) -> train -> test -> eval -> predict, at a
-//! tiny width so that it runs in seconds.
+//! tiny width so that it runs in seconds. Alone in its test binary: a child spawned while another
+//! test holds an HDF5 file open inherits the descriptor and its lock, and that test's next open
+//! of the file fails (errno 11).
 
 use std::path::Path;
 use std::process::Command;

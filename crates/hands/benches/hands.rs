@@ -12,7 +12,7 @@
 //! With `-- profile`, it prints instead where the native engine's time goes in each model (1
 //! thread, fastest of 40 runs per step): the total per operator kind and the slowest steps.
 
-#[path = "../tests/common/mod.rs"]
+#[path = "../tests/hands/common/mod.rs"]
 mod common;
 
 use std::path::{Path, PathBuf};

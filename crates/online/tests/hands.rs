@@ -2,7 +2,7 @@
 //! it finds exactly what one `Hands` tracker finds on the same frames run alone.
 
 mod common;
-#[path = "../../hands/tests/common/mod.rs"]
+#[path = "../../hands/tests/hands/common/mod.rs"]
 mod hands_setup;
 
 use burn::prelude::*;

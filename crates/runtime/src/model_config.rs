@@ -11,7 +11,7 @@ use egopat3d_model::temporal::TransformerConfig;
 
 use crate::config::{ConfigError, ExperimentConfig};
 use crate::error::Result;
-use crate::seed::mix_seed;
+use crate::seed::{mix_seed, seeded};
 
 /// `[hand]` -> the model's landmark features and hand position.
 pub fn landmark_features(c: &ExperimentConfig) -> LandmarkFeatures {
@@ -99,7 +99,9 @@ pub fn model_config(c: &ExperimentConfig) -> Result<ModelConfig, ConfigError> {
 
 /// The network of `config` on `device`, its parameters initialized from the config's seed.
 pub fn init_model(config: &ExperimentConfig, device: &Device) -> Result<Egopat3dNet> {
-    device.seed(mix_seed(&[config.train.seed, 0x494E_4954]));
     let head = head_config(config);
-    Ok(model_config(config)?.init(&head, device)?)
+    let model = model_config(config)?;
+    Ok(seeded(device, mix_seed(&[config.train.seed, 0x494E_4954]), || {
+        model.init(&head, device)
+    })?)
 }

@@ -36,13 +36,34 @@ fn the_full_rows_extra_parameters_add_up() {
     assert_eq!(extra, FULL_EXTRA_PARAMETERS);
 }
 
+/// `count` coordinates on the 1/1024 m grid in [-0.5, 0.5] from a fixed host generator
+/// (splitmix64): every squared distance between them is exact in f32 (integers < 2^24 times
+/// 2^-20), so farthest point sampling and kNN choose the same points in any engine on any CPU,
+/// whatever its rounding, and whatever other tests draw from Burn's global generator meanwhile.
+fn grid_coordinates(count: usize, seed: u64) -> Vec<f32> {
+    let mut state = seed;
+    (0..count)
+        .map(|_| {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) % 1025) as f32 / 1024.0 - 0.5
+        })
+        .collect()
+}
+
 fn clip(batch: usize, frames: usize, n: usize, motion: bool, device: &Device) -> PointClip {
-    let uniform = |shape: [usize; 4], lo: f64, hi: f64| {
-        Tensor::<4>::random(shape, burn::tensor::Distribution::Uniform(lo, hi), device)
+    let shape = [batch, frames, n, 3];
+    let grid = |seed| {
+        Tensor::<4>::from_data(
+            TensorData::new(grid_coordinates(shape.iter().product(), seed), shape),
+            device,
+        )
     };
     PointClip {
-        xyz: uniform([batch, frames, n, 3], -0.5, 0.5),
-        colour: uniform([batch, frames, n, 3], 0.0, 1.0),
+        xyz: grid(1),
+        colour: grid(2) + 0.5,
         motion: motion.then(|| {
             Tensor::random(
                 [batch, frames, MOTION_FEATURES],
@@ -65,9 +86,6 @@ fn a_clip_gives_scores_per_frame_in_both_modes_and_engines() {
     let head = HeadConfig::new().with_bins(32);
     for device in [Device::default(), Device::default().autodiff()] {
         for motion in [false, true] {
-            // Fixed draws: on unseeded random points a near-tie in farthest point sampling or
-            // kNN (within f32 rounding of the two engines' arithmetic) picks other points.
-            device.seed(11 + u64::from(motion));
             let config = small(motion);
             let net = config.init(&head, &device).unwrap();
             let clip = clip(2, 3, 64, motion, &device);

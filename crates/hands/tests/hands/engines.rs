@@ -2,7 +2,7 @@
 //! the real photo and a pseudo-random input; every output within 1e-4 of tract, relative to the
 //! output's scale (max(1, max |tract|)).
 
-mod common;
+use crate::common;
 
 use egopat3d_hands::warp::{Border, RotatedRect, crop_to_tensor};
 use egopat3d_hands::{

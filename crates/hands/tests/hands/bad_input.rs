@@ -1,7 +1,7 @@
 //! Bad input: odd image formats and sizes are converted or refused with a clear error, and broken or
 //! wrong model files give an error naming the file; nothing panics.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

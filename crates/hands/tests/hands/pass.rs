@@ -2,7 +2,7 @@
 //! zidane photo as PNG bytes): every frame the loader uses gets a cache entry, hands are found,
 //! and a second or interrupted pass resumes from the cache.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

@@ -1,7 +1,7 @@
 //! Parity with Python mediapipe 0.10.21 (mp.solutions.hands) on crops of a real photo; the expected
 //! landmarks come from scripts/mediapipe-hands-fixtures.py.
 
-mod common;
+use crate::common;
 
 use egopat3d_hands::{Complexity, Handedness, Hands, HandsOptions, model_files};
 use image::RgbImage;
@@ -36,7 +36,7 @@ struct ExpectedHand {
 }
 
 fn fixture() -> Fixture {
-    serde_json::from_str(include_str!("fixtures/zidane_mediapipe.json")).expect("fixture JSON")
+    serde_json::from_str(include_str!("../fixtures/zidane_mediapipe.json")).expect("fixture JSON")
 }
 
 fn crop(photo: &RgbImage, [x, y, w, h]: [u32; 4], mask: Option<[u32; 4]>) -> RgbImage {
