@@ -87,14 +87,34 @@ impl Dataset {
                 ),
             });
         }
-        let odometry = (clip.start..clip.end)
-            .map(|k| self.odometry(&clip.scene, &clip.recording, k))
-            .collect::<Result<Vec<_>>>()?;
+        let odometry = self.clip_odometry(clip)?;
         chain_ground_truth(&odometry, clip.target).map_err(|i| DataError::BadValue {
             file: self.annotations_file().to_path_buf(),
             path: self.odometry_path(&clip.scene, &clip.recording, clip.start + i),
             problem: format!("the chained odometry product up to here is singular (step {i})"),
             expected: "invertible (rigid) transforms".to_string(),
         })
+    }
+
+    /// The camera of each step of `clip` in the frame its target is given in (colour frame
+    /// `start`): for step i, O_i = odometry[start] ... odometry[start + i], which maps a point of
+    /// colour frame start+1+i into frame `start` (the inverse of what [`Self::ground_truth`] applies).
+    pub fn clip_poses(&self, clip: &Clip) -> Result<Vec<Mat4>> {
+        let mut o: Mat4 = std::array::from_fn(|i| std::array::from_fn(|j| f64::from(i == j)));
+        Ok(self
+            .clip_odometry(clip)?
+            .iter()
+            .map(|step| {
+                o = mat_mul(&o, step);
+                o
+            })
+            .collect())
+    }
+
+    /// The odometry steps start..end of `clip`.
+    fn clip_odometry(&self, clip: &Clip) -> Result<Vec<Mat4>> {
+        (clip.start..clip.end)
+            .map(|k| self.odometry(&clip.scene, &clip.recording, k))
+            .collect()
     }
 }

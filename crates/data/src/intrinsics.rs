@@ -53,6 +53,18 @@ impl Intrinsics {
         height: 2160,
     };
 
+    /// Intrinsics from their six values (not validated: see [`Intrinsics::validate`]).
+    pub const fn new(fx: f64, fy: f64, cx: f64, cy: f64, width: u32, height: u32) -> Intrinsics {
+        Intrinsics {
+            fx,
+            fy,
+            cx,
+            cy,
+            width,
+            height,
+        }
+    }
+
     /// These intrinsics for the same camera resampled to `width` x `height` (each axis scaled linearly).
     pub fn scaled_to(&self, width: u32, height: u32) -> Intrinsics {
         let sx = f64::from(width) / f64::from(self.width);

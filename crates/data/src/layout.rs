@@ -7,6 +7,9 @@ use serde::{Deserialize, Serialize};
 use crate::types::DatasetSource;
 
 /// The training split (its clips are capped at [`TRAIN_MAX_FRAMES`]).
+/// The datasets' colour frame rate (frames per second): the recordings' camera and the synthetic one.
+pub const CAMERA_FPS: f64 = 30.0;
+
 pub const TRAIN_SPLIT: &str = "annotrain";
 /// The validation split.
 pub const VALIDATE_SPLIT: &str = "annovalidate";

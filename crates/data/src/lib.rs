@@ -12,7 +12,7 @@ mod h5;
 pub mod inspect;
 pub mod intrinsics;
 pub mod layout;
-mod progress;
+pub mod progress;
 pub mod sensors;
 pub mod synth;
 pub mod types;

@@ -1,6 +1,6 @@
 //! The README's step-by-step flow as a user types it, through the `egopat3d` binary: synth ->
-//! landmarks (from the set's ground-truth sidecar) -> train -> test -> eval -> predict, at a
-//! tiny width so that it runs in seconds. Alone in its test binary: a child spawned while another
+//! landmarks (from the set's ground-truth sidecar) -> train -> test -> eval -> predict, then
+//! `demo --hri` with that model, at a tiny width so that it runs in seconds. Alone in its test binary: a child spawned while another
 //! test holds an HDF5 file open inherits the descriptor and its lock, and that test's next open
 //! of the file fails (errno 11).
 
@@ -120,4 +120,48 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
         first["error"].as_f64().is_some_and(f64::is_finite),
         "{first}"
     );
+
+    // The robot demo streams this model over a synthetic set's test clips into the simulated
+    // UR10e: one JSON object per setting, one figure per clip, and a picture of each setting.
+    let out = dir.path().join("hri");
+    let hri = egopat3d(
+        &cache,
+        &[
+            "demo",
+            "--hri",
+            "--checkpoint",
+            &s(&run),
+            "--synth",
+            "tiny",
+            "--seed",
+            "3",
+            "--json",
+            "--out",
+            &s(&out),
+        ],
+    );
+    let objects: Vec<serde_json::Value> = hri
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let [avoid, reach] = &objects[..] else {
+        panic!("two objects expected: {hri}");
+    };
+    assert_eq!((&avoid["setting"], &reach["setting"]), (&"avoid".into(), &"reach".into()));
+    let clips = avoid["clips"].as_u64().unwrap();
+    assert!(clips > 0 && reach["clips"].as_u64() == Some(clips), "{hri}");
+    let per_clip = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array().unwrap().iter().map(|d| d.as_f64().unwrap()).collect()
+    };
+    let closest = per_clip(&avoid["closest_hand_tcp_m"]);
+    let finals = per_clip(&reach["final_distance_m"]);
+    assert_eq!((closest.len(), finals.len()), (clips as usize, clips as usize));
+    assert!(closest.iter().chain(&finals).all(|d| d.is_finite() && *d >= 0.0), "{hri}");
+    let fraction = avoid["outside_ball_at_arrival"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&fraction), "{hri}");
+    assert!(reach["model_100_stage_cm"].as_f64().is_some_and(|e| e > 0.0), "{hri}");
+    for picture in ["hri_avoid.png", "hri_reach.png"] {
+        let bytes = std::fs::read(out.join("hri").join(picture)).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000, "{picture}");
+    }
 }

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EvalError, Result};
-use crate::progress::progress_bar;
+use egopat3d_data::progress::bar as progress_bar;
 use crate::protocol::{STAGES, Stages, clip_stages, frame_errors, mean_stages, overall};
 use crate::result_folder::{list_clips, read_clip};
 
@@ -34,7 +34,7 @@ pub struct EvalResult {
 /// error.
 pub fn evaluate_dir(dir: &Path) -> Result<EvalResult> {
     let clips = list_clips(dir)?;
-    let bar = progress_bar(clips.len() as u64, "scoring clips");
+    let bar = progress_bar(clips.len() as u64, "scoring", "clips");
     let mut recordings: Vec<Stages> = Vec::new();
     let mut current: Vec<Stages> = Vec::new();
     for (k, clip) in clips.iter().enumerate() {

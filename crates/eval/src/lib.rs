@@ -6,7 +6,6 @@ pub mod chart;
 pub mod error;
 pub mod evaluate;
 pub mod numfmt;
-mod progress;
 pub mod protocol;
 pub mod random;
 pub mod report;

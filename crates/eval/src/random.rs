@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EvalError, Result, io};
-use crate::progress::progress_bar;
+use egopat3d_data::progress::bar as progress_bar;
 use crate::result_folder::{list_clips, write_clip_result};
 
 /// What the baselines need from a dataset: its clips and their per-frame ground truth.
@@ -65,7 +65,7 @@ impl LabelBox {
     /// The box of the per-frame ground truth of every clip of `split`; a non-finite label is an error.
     pub fn of_split(source: &impl ClipSource, split: &str) -> Result<Self> {
         let clips = source.split_clips(split)?;
-        let bar = progress_bar(clips.len() as u64, "label box");
+        let bar = progress_bar(clips.len() as u64, "label box", "clips");
         let mut bbox: Option<LabelBox> = None;
         for clip in &clips {
             let gt = source.clip_ground_truth(clip)?;
@@ -157,7 +157,7 @@ pub fn run_random_baseline(
     );
     let mut baseline = RandomBaseline::new(bbox, seed)?;
     let clips = source.split_clips(split)?;
-    let bar = progress_bar(clips.len() as u64, "Random baseline");
+    let bar = progress_bar(clips.len() as u64, "Random baseline", "clips");
     for clip in &clips {
         let gt = source.clip_ground_truth(clip)?;
         let preds = baseline.predict(gt.len());

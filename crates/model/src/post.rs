@@ -5,31 +5,10 @@
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
+pub use egopat3d_data::Intrinsics;
+
 use crate::error::ModelError;
 use crate::hand::hand_seen;
-
-/// Pinhole intrinsics of the image the hand positions are normalized to (`post.intrinsics`).
-#[derive(Config, Debug, Copy)]
-pub struct Intrinsics {
-    /// Focal length x, pixels.
-    #[config(default = 1808.20276)]
-    pub fx: f64,
-    /// Focal length y, pixels.
-    #[config(default = 1807.94556)]
-    pub fy: f64,
-    /// Principal point x, pixels.
-    #[config(default = 1942.28662)]
-    pub cx: f64,
-    /// Principal point y, pixels.
-    #[config(default = 1123.82178)]
-    pub cy: f64,
-    /// Image width, pixels.
-    #[config(default = 3840.0)]
-    pub width: f64,
-    /// Image height, pixels.
-    #[config(default = 2160.0)]
-    pub height: f64,
-}
 
 /// How far the hand moved between two frames (`post.distance`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -58,28 +37,24 @@ pub struct PostConfig {
     #[config(default = false)]
     pub integer_pixels: bool,
     /// Camera intrinsics (`post.intrinsics.*`).
-    #[config(default = "Intrinsics::new()")]
+    #[config(default = "Intrinsics::KINECT_4K")]
     pub intrinsics: Intrinsics,
 }
 
 impl PostConfig {
     /// Checks the intrinsics are finite and positive where they must be.
     pub fn validate(&self) -> Result<(), ModelError> {
-        let k = &self.intrinsics;
-        for (key, value) in [
-            ("post.intrinsics.fx", k.fx),
-            ("post.intrinsics.fy", k.fy),
-            ("post.intrinsics.width", k.width),
-            ("post.intrinsics.height", k.height),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ModelError::Config {
-                    key,
-                    reason: format!("need a finite positive number, got {value}"),
-                });
-            }
-        }
-        Ok(())
+        self.intrinsics.validate().map_err(|e| ModelError::Config {
+            key: match e.field {
+                "fx" => "post.intrinsics.fx",
+                "fy" => "post.intrinsics.fy",
+                "cx" => "post.intrinsics.cx",
+                "cy" => "post.intrinsics.cy",
+                "width" => "post.intrinsics.width",
+                _ => "post.intrinsics.height",
+            },
+            reason: e.to_string(),
+        })
     }
 
     /// Post-processes a whole clip: `points[t]` predicted, `hands[t]` the hand position
@@ -123,8 +98,9 @@ impl PostProcessor {
         }
         let k = self.config.intrinsics;
         let [x, y, z] = p;
-        let mut u = (k.fx * x / z + k.cx) / k.width;
-        let mut v = (k.fy * y / z + k.cy) / k.height;
+        let [w, h] = k.size();
+        let mut u = (k.fx * x / z + k.cx) / w;
+        let mut v = (k.fy * y / z + k.cy) / h;
         let seen = hand_seen(hand);
         if let (true, Some(previous)) = (seen, self.previous_hand) {
             let d = self.distance(hand, previous);
@@ -151,22 +127,22 @@ impl PostProcessor {
 
     /// Normalized (u, v) -> pixel coordinates clamped to the image.
     fn pixels(&self, u: f64, v: f64) -> (f64, f64) {
-        let k = self.config.intrinsics;
-        let (u, v) = (u * k.width, v * k.height);
+        let [width, height] = self.config.intrinsics.size();
+        let (u, v) = (u * width, v * height);
         if !self.config.integer_pixels {
-            return (u.clamp(0.0, k.width), v.clamp(0.0, k.height));
+            return (u.clamp(0.0, width), v.clamp(0.0, height));
         }
         // test_DDP.py: u = int(u * 3840); v = int(v * 2160); if u >= 3840: u = 3840; if u < 0: u = 0;
         // if v >= 2160: u = 2160 (sic); if v < 0: v = 0.
         let (mut u, mut v) = (u.trunc(), v.trunc());
-        if u >= k.width {
-            u = k.width;
+        if u >= width {
+            u = width;
         }
         if u < 0.0 {
             u = 0.0;
         }
-        if v >= k.height {
-            u = k.height;
+        if v >= height {
+            u = height;
         }
         if v < 0.0 {
             v = 0.0;
@@ -181,15 +157,9 @@ mod tests {
 
     /// Round numbers: fx = fy = 100, principal point (50, 40), a 100 x 80 image, warm-up 2.
     fn config() -> PostConfig {
-        PostConfig::new().with_warmup(2).with_intrinsics(
-            Intrinsics::new()
-                .with_fx(100.0)
-                .with_fy(100.0)
-                .with_cx(50.0)
-                .with_cy(40.0)
-                .with_width(100.0)
-                .with_height(80.0),
-        )
+        PostConfig::new()
+            .with_warmup(2)
+            .with_intrinsics(Intrinsics::new(100.0, 100.0, 50.0, 40.0, 100, 80))
     }
 
     const POINT: [f64; 3] = [0.2, 0.4, 2.0]; // projects to (u, v) = (0.6, 0.75)
@@ -311,12 +281,13 @@ mod tests {
         let k = PostConfig::new().intrinsics;
         assert_eq!(
             (k.fx, k.fy, k.cx, k.cy, k.width, k.height),
-            (
-                1808.20276, 1807.94556, 1942.28662, 1123.82178, 3840.0, 2160.0
-            )
+            (1808.20276, 1807.94556, 1942.28662, 1123.82178, 3840, 2160)
         );
         assert!(PostConfig::new().validate().is_ok());
-        let bad = PostConfig::new().with_intrinsics(Intrinsics::new().with_fx(0.0));
+        let bad = PostConfig::new().with_intrinsics(Intrinsics {
+            fx: 0.0,
+            ..Intrinsics::KINECT_4K
+        });
         assert!(matches!(
             bad.validate(),
             Err(ModelError::Config {

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use egopat3d_hands::draw::draw_hands;
 use egopat3d_hands::{Hand, Handedness};
-use egopat3d_model::post::Intrinsics;
+use egopat3d_data::Intrinsics;
 use image::{Rgb, RgbImage};
 
 use crate::error::{OnlineError, Result, io};
@@ -105,13 +105,7 @@ mod tests {
             confidence: 1.0,
             dropped: 0,
         };
-        let k = Intrinsics::new()
-            .with_fx(100.0)
-            .with_fy(100.0)
-            .with_cx(50.0)
-            .with_cy(40.0)
-            .with_width(100.0)
-            .with_height(80.0);
+        let k = Intrinsics::new(100.0, 100.0, 50.0, 40.0, 100, 80);
         // Ground truth on the optical axis projects to the principal point (50, 40).
         draw_prediction(&mut image, &p, Some([0.0, 0.0, 2.0]), &k);
         assert_eq!(*image.get_pixel(25, 40), PREDICTED);

@@ -1,7 +1,7 @@
 //! What the predictor returns for one frame of one stream.
 
 use egopat3d_data::HandLandmarks;
-use egopat3d_model::post::Intrinsics;
+use egopat3d_data::Intrinsics;
 use serde::Serialize;
 
 /// The prediction of one frame.
@@ -29,13 +29,7 @@ pub struct Prediction {
 
 /// A camera-frame point projected to normalized image (u, v) with `k`; None behind the camera.
 pub fn project(k: &Intrinsics, p: [f64; 3]) -> Option<[f64; 2]> {
-    let [x, y, z] = p;
-    (z > 0.0 && z.is_finite()).then(|| {
-        [
-            (k.fx * x / z + k.cx) / k.width,
-            (k.fy * y / z + k.cy) / k.height,
-        ]
-    })
+    k.project_normalized(p).filter(|_| p[2].is_finite())
 }
 
 #[cfg(test)]
@@ -44,13 +38,7 @@ mod tests {
 
     #[test]
     fn projection_by_hand() {
-        let k = Intrinsics::new()
-            .with_fx(100.0)
-            .with_fy(100.0)
-            .with_cx(50.0)
-            .with_cy(40.0)
-            .with_width(100.0)
-            .with_height(80.0);
+        let k = Intrinsics::new(100.0, 100.0, 50.0, 40.0, 100, 80);
         // (100 * 0.2 / 2 + 50) / 100 = 0.6; (100 * 0.4 / 2 + 40) / 80 = 0.75.
         assert_eq!(project(&k, [0.2, 0.4, 2.0]), Some([0.6, 0.75]));
         assert_eq!(project(&k, [0.2, 0.4, -1.0]), None);

@@ -6,7 +6,7 @@ use egopat3d_model::hand::LandmarkFeatures;
 use egopat3d_model::head::{HeadConfig, Heads};
 use egopat3d_model::loss::{LossConfig, LossKind};
 use egopat3d_model::model::{Egopat3dNet, ModelConfig};
-use egopat3d_model::post::{Intrinsics, PostConfig};
+use egopat3d_model::post::PostConfig;
 use egopat3d_model::temporal::TransformerConfig;
 
 use crate::config::{ConfigError, ExperimentConfig};
@@ -50,15 +50,7 @@ pub fn loss_config(c: &ExperimentConfig) -> LossConfig {
 /// `[post]` -> post-processing (intrinsics default to the Azure Kinect at 4K).
 pub fn post_config(c: &ExperimentConfig) -> PostConfig {
     let p = &c.post;
-    let intrinsics = p.intrinsics.map_or_else(Intrinsics::new, |k| {
-        Intrinsics::new()
-            .with_fx(k.fx)
-            .with_fy(k.fy)
-            .with_cx(k.cx)
-            .with_cy(k.cy)
-            .with_width(k.width)
-            .with_height(k.height)
-    });
+    let intrinsics = p.intrinsics.unwrap_or_default();
     PostConfig::new()
         .with_enabled(p.enabled)
         .with_distance(p.distance)

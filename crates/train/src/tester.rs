@@ -7,7 +7,7 @@ use std::time::Instant;
 use burn::module::Module;
 use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 
 use egopat3d_runtime::config::ExperimentConfig;
 use egopat3d_runtime::{InferenceNet, RuntimeError, checkpoint, model_config};
@@ -124,14 +124,9 @@ fn prepare_out(out: &Path, overwrite: bool) -> Result<()> {
 
 /// The test progress bar.
 fn progress_bar(visible: bool, clips: u64) -> ProgressBar {
-    if !visible {
-        return ProgressBar::hidden();
+    if visible {
+        egopat3d_data::progress::bar(clips, "testing", "clips")
+    } else {
+        ProgressBar::hidden()
     }
-    let bar = ProgressBar::new(clips);
-    if let Ok(style) =
-        ProgressStyle::with_template("testing [{bar:30}] {pos}/{len} clips, {per_sec}, ETA {eta}")
-    {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar
 }

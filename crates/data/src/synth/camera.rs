@@ -5,7 +5,7 @@ use rand::Rng;
 use super::geometry::{Pose, Rot3, Vec3, v3};
 
 /// Frames per second of the synthetic recordings.
-pub const FPS: f64 = 30.0;
+pub const FPS: f64 = crate::layout::CAMERA_FPS;
 
 /// A sum of sines: a smooth random signal of amplitude about `amp`.
 #[derive(Debug, Clone)]

@@ -1,5 +1,6 @@
 //! Ground-truth hand landmarks: projection with the rendering camera, realistic misses, and the
-//! `landmarks.hdf5` sidecar (`landmarks/{scene}/{recording}/{xy,present,world}`).
+//! `landmarks.hdf5` sidecar (`landmarks/{scene}/{recording}/{xy,present,world,tip}`; `tip` is the
+//! index fingertip's true 3D path, each frame in its own camera, for the robot demo).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -55,12 +56,13 @@ pub fn observe(arm: &ArmPose, cam: &Pose, k: &Intrinsics, missed: bool) -> Optio
     })
 }
 
-/// Writes one recording's landmarks (index i = colour frame i + 1) into the sidecar.
+/// Writes one recording's landmarks and fingertip path (index i = colour frame i + 1) into the
+/// sidecar.
 pub fn write_recording(
     out: &H5Writer,
-    scene: &str,
-    recording: &str,
+    (scene, recording): (&str, &str),
     frames: &[Option<HandLandmarks>],
+    tips: &[[f32; 3]],
 ) -> Result<(), SynthError> {
     let g = sidecar_group(scene, recording);
     let n = frames.len();
@@ -83,6 +85,7 @@ pub fn write_recording(
     }
     out.write(&format!("{g}/xy"), &[n, N_JOINTS, 2], &xy)?;
     out.write(&format!("{g}/world"), &[n, N_JOINTS, 3], &world)?;
+    out.write(&format!("{g}/tip"), &[tips.len(), 3], tips.as_flattened())?;
     out.write(&format!("{g}/present"), &[n], &present)
 }
 
@@ -128,6 +131,31 @@ fn read_checked<T: hdf5::H5Type>(
             .map_err(SynthError::hdf5(path_on_disk, path))?,
         n,
     ))
+}
+
+/// The true index-fingertip path of one recording: one point per colour frame (index i = colour
+/// frame i + 1), each in that frame's camera (metres; x right, y down, z forward).
+pub fn read_hand_path(
+    path: &Path,
+    scene: &str,
+    recording: &str,
+) -> Result<Vec<[f64; 3]>, SynthError> {
+    let file = hdf5::File::open(path).map_err(SynthError::hdf5(path, "/"))?;
+    let tip = format!("{}/tip", sidecar_group(scene, recording));
+    let (xyz, _) = read_checked::<f32>(&file, path, &tip, [None, Some(3), None], 2)?;
+    let points: Vec<[f64; 3]> = xyz
+        .chunks_exact(3)
+        .map(|p| [p[0], p[1], p[2]].map(f64::from))
+        .collect();
+    if let Some(i) = points.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+        return Err(SynthError::Format {
+            file: path.to_path_buf(),
+            path: tip,
+            expected: "finite fingertip coordinates".into(),
+            found: format!("NaN or infinity at colour frame {}", i + 1),
+        });
+    }
+    Ok(points)
 }
 
 /// The ground-truth landmarks of one recording, keyed by 1-based colour frame (None = no hand detected).

@@ -30,7 +30,7 @@ mod tests;
 use std::path::PathBuf;
 
 pub use error::SynthError;
-pub use landmarks::{read_landmarks_sidecar, sidecar_group};
+pub use landmarks::{read_hand_path, read_landmarks_sidecar, sidecar_group};
 pub use preset::{PresetParams, SynthPreset};
 pub use summary::{RecordingSummary, SynthOutput};
 

@@ -138,5 +138,6 @@ pub(super) fn write_job(
             .write(&Layout::imu_path(scene, rec), &[imu.len() / 7, 7], &imu)?;
     }
     let lms: Vec<Option<HandLandmarks>> = frames.iter().map(|f| f.landmarks.clone()).collect();
-    landmarks::write_recording(&out.sidecar, scene, rec, &lms)
+    let tips: Vec<[f32; 3]> = frames.iter().map(|f| f.tip).collect();
+    landmarks::write_recording(&out.sidecar, (scene, rec), &lms, &tips)
 }

@@ -405,6 +405,36 @@ fn the_hand_stops_at_the_annotated_target() {
 }
 
 #[test]
+fn the_fingertip_path_ends_on_the_target_in_the_clip_poses() {
+    let (_, out) = tiny(Layout::V2);
+    let dataset = Dataset::open(&out.source).unwrap();
+    let apply = |m: &[[f64; 4]; 4], p: [f64; 3]| -> [f64; 3] {
+        std::array::from_fn(|r| m[r][0] * p[0] + m[r][1] * p[1] + m[r][2] * p[2] + m[r][3])
+    };
+    let far = |a: [f64; 3], b: [f64; 3]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+    let mut clips = 0;
+    for split in dataset.splits() {
+        for clip in dataset.clips(&split).unwrap().clips {
+            let poses = dataset.clip_poses(&clip).unwrap();
+            let truth = dataset.ground_truth(&clip).unwrap();
+            assert_eq!(poses.len(), clip.len());
+            // O_i maps step i's camera into frame `start`: the per-frame truth goes back to the target.
+            for (o, gt) in poses.iter().zip(&truth) {
+                assert!(far(apply(o, *gt), clip.target) < 1e-9);
+            }
+            let tips = read_hand_path(&out.landmarks, &clip.scene, &clip.recording).unwrap();
+            let at = |step: usize| apply(&poses[step], tips[clip.start + step]);
+            let end = at(clip.len() - 1);
+            assert!(far(end, clip.target) < 1e-5, "{clip:?}: tip ends {end:?}");
+            clips += 1;
+        }
+    }
+    assert!(clips > 0);
+    let err = read_hand_path(&out.landmarks, "no-scene", "no-rec").unwrap_err();
+    assert!(err.to_string().contains("no-scene/no-rec/tip"), "{err}");
+}
+
+#[test]
 fn a_rendered_frame_shows_the_scene_and_the_hand() {
     let (_, out) = tiny(Layout::V1);
     let frames = frames_file(out);

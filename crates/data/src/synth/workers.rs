@@ -3,6 +3,7 @@
 use super::error::SynthError;
 use super::jobs::Job;
 use super::{encode, extras, landmarks, render};
+use super::hand::TIP;
 use crate::intrinsics::Intrinsics;
 use crate::types::HandLandmarks;
 
@@ -10,6 +11,8 @@ use crate::types::HandLandmarks;
 pub(super) struct FrameOut {
     pub bytes: Vec<u8>,
     pub landmarks: Option<HandLandmarks>,
+    /// The index fingertip in this frame's camera (metres), seen or not.
+    pub tip: [f32; 3],
     pub cloud: Option<(Vec<f32>, Vec<f32>)>,
 }
 
@@ -42,6 +45,7 @@ fn render_frame(
     Ok(FrameOut {
         bytes,
         landmarks: landmarks::observe(&arm, cam, k, job.missed[f - 1]),
+        tip: cam.apply_inverse(arm.joints[TIP]).to_array().map(|v| v as f32),
         cloud: point_stride.map(|s| extras::point_cloud(&frame, k, s)),
     })
 }

@@ -5,6 +5,9 @@
 //! `--baseline`: synth `tiny` -> caches -> the Random baseline alone on its three test splits;
 //! with a dataset (`--data` or `--rgb --annotations`) the Random baseline on its test splits.
 //! `--train`: the default preset at full CPU scale (longer) beside Random.
+//! `--hri`: every test clip streamed through the online predictor (the `--checkpoint` given, else
+//! the `--train` model, kept for the next run) into the simulated UR10e in both of the paper's
+//! settings; a table (or JSON) per setting and a picture of each.
 
 use std::path::{Path, PathBuf};
 
@@ -30,6 +33,16 @@ pub struct Args {
     /// The Random baseline alone (synth `tiny`, or the given dataset), no training.
     #[arg(long)]
     pub baseline: bool,
+    /// The robot demo: test clips -> the online predictor -> the simulated UR10e, avoid and
+    /// reach.
+    #[arg(long, conflicts_with = "baseline")]
+    pub hri: bool,
+    /// With --hri: the model to stream (a run folder or checkpoint) instead of training one.
+    #[arg(long, value_name = "PATH", requires = "hri")]
+    pub checkpoint: Option<PathBuf>,
+    /// With --hri --checkpoint: the synthetic set the clips come from.
+    #[arg(long, value_enum, default_value = "small", requires = "checkpoint")]
+    pub synth: SynthArg,
     /// Seed of the synthetic set, the training run and the Random baseline.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -60,8 +73,24 @@ pub enum LayoutArg {
     V2,
 }
 
+/// `--synth` values.
+#[derive(clap::ValueEnum, Debug, Clone, Copy)]
+pub enum SynthArg {
+    /// A few recordings (seconds to write).
+    Tiny,
+    /// The demo's set.
+    Small,
+}
+
 /// Runs `egopat3d demo`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.hri {
+        anyhow::ensure!(
+            args.dataset.source().is_none(),
+            "demo --hri runs on its synthetic set (the hand's true path comes from its ground truth)"
+        );
+        return super::robot::demo_hri(&args);
+    }
     let trains = !args.baseline && args.dataset.source().is_none();
     if trains {
         let (folder, scale) = if args.train {

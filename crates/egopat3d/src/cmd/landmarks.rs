@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use egopat3d_data::{Cache, Dataset};
 use egopat3d_hands::HandsOptions;
 use egopat3d_hands::pass::{fill_landmarks, loader_frames};
-use indicatif::{ProgressBar, ProgressStyle};
 
 use super::common::DatasetArgs;
 use super::hands::HandsFlags;
@@ -69,13 +68,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let total: usize = recordings.iter().map(|r| r.frames.len()).sum();
     let params = hands.options().params();
     tracing::info!(splits = ?splits, recordings = recordings.len(), frames = total, %params, "landmark pass");
-    let bar = ProgressBar::new(total as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} landmarks [{elapsed_precise}] {bar:40} {pos}/{len} frames, ETA {eta}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    let bar = egopat3d_data::progress::bar(total as u64, "landmarks", "frames");
     let report = fill_landmarks(&ds, &cache, &recordings, &mut hands, || bar.inc(1))?;
     bar.finish_and_clear();
     let share = if report.frames > 0 {

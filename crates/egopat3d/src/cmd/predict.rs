@@ -13,7 +13,6 @@ use egopat3d_online::{
 use egopat3d_runtime::checkpoint;
 use egopat3d_runtime::config::HandSource;
 use egopat3d_runtime::model_config::post_config;
-use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
 use super::common::{DatasetArgs, DeviceArgs};
@@ -106,12 +105,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let device = args.device.choose()?;
     let mut predictor = Predictor::from_checkpoint(&config, &args.checkpoint, options, &device)?;
     let intrinsics = post_config(&config).intrinsics;
-    let bar = ProgressBar::new(source.len() as u64);
-    if let Ok(style) = ProgressStyle::with_template(
-        "predicting [{bar:30}] {pos}/{len} frames, {per_sec}, ETA {eta}",
-    ) {
-        bar.set_style(style.progress_chars("=> "));
-    }
+    let bar = egopat3d_data::progress::bar(source.len() as u64, "predicting", "frames");
     let stream = StreamId(0);
     let mut text = String::new();
     let mut errors = Vec::new();

@@ -153,3 +153,86 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// `egopat3d demo --hri`: the model (the checkpoint given, else the `demo --train` one, trained
+/// or reused) streamed over the synthetic test clips into the simulated UR10e, both settings.
+pub fn demo_hri(args: &super::demo::Args) -> anyhow::Result<()> {
+    use crate::workflow::demo::{DEMO_SPLIT, DemoOptions, DemoScale, run_demo};
+    use anyhow::Context;
+
+    let started = std::time::Instant::now();
+    let (config, model, dataset, cache, landmarks, root) = match &args.checkpoint {
+        None => {
+            let root = args.out.clone().unwrap_or_else(|| {
+                PathBuf::from("runs/demo-train").join(format!("seed-{}", args.seed))
+            });
+            let options = DemoOptions {
+                seed: args.seed,
+                root: root.clone(),
+                presets: vec![egopat3d_runtime::config::presets::DEFAULT.to_string()],
+                sets: Vec::new(),
+                scale: DemoScale::Cpu,
+                progress: !args.json,
+            };
+            let outcome = run_demo(&options, &args.device.choose()?)?;
+            let run = outcome.runs.into_iter().next().context("no trained run")?;
+            let (dataset, cache) = (outcome.dataset, outcome.cache);
+            (run.config, run.run, dataset, cache, outcome.landmarks, root)
+        }
+        Some(checkpoint) => {
+            let root = args.out.clone().unwrap_or_else(|| {
+                PathBuf::from("runs/demo-hri").join(format!("seed-{}", args.seed))
+            });
+            let preset = match args.synth {
+                super::demo::SynthArg::Tiny => egopat3d_data::SynthPreset::Tiny,
+                super::demo::SynthArg::Small => egopat3d_data::SynthPreset::Small,
+            };
+            let set = egopat3d_data::synth::generate(&egopat3d_data::SynthConfig {
+                preset,
+                seed: args.seed,
+                layout: egopat3d_data::Layout::V2,
+                out_dir: root.join("synth"),
+            })
+            .context("writing the synthetic set")?;
+            let dataset = egopat3d_data::Dataset::open(&set.source)?;
+            let cache = egopat3d_data::Cache::new(root.join("cache"));
+            cache.fill_landmarks_from_sidecar(&dataset, &set.landmarks, &dataset.splits())?;
+            let dir = egopat3d_runtime::checkpoint::locate(checkpoint)?;
+            let mut config = egopat3d_runtime::checkpoint::saved_config(&dir)?;
+            config.post.intrinsics = Some(set.intrinsics);
+            (config, checkpoint.clone(), dataset, cache, set.landmarks, root)
+        }
+    };
+    let outcome = crate::workflow::hri::run_hri(
+        &config,
+        &model,
+        (&dataset, &cache),
+        (DEMO_SPLIT, &landmarks),
+        &root.join("hri"),
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_string(&outcome.avoid)?);
+        println!("{}", serde_json::to_string(&outcome.reach)?);
+        return Ok(());
+    }
+    println!(
+        "{} streamed over {} {DEMO_SPLIT} clips of the synthetic set (seed {}) into the simulated \
+         UR10e; predictor {:.1} ms/frame, r = {:.3} m (ISO/TS 15066 separation at that latency)\n",
+        model.display(),
+        outcome.avoid.clips,
+        args.seed,
+        1e3 * outcome.latency_s,
+        outcome.radius
+    );
+    print!(
+        "{}",
+        egopat3d_robot::hri::table(&outcome.avoid, &outcome.reach, outcome.radius)
+    );
+    println!(
+        "\npictures: {}\n          {}\n({:.0} s)",
+        outcome.pictures[0].display(),
+        outcome.pictures[1].display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

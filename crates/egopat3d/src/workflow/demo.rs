@@ -10,7 +10,7 @@ use egopat3d_eval::{EvalResult, evaluate_dir, run_random_baseline};
 
 use anyhow::{Context, Result};
 use egopat3d_runtime::checkpoint;
-use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, IntrinsicsSection, resolve};
+use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
 
 use super::table::{ScoredRun, train_and_score};
 
@@ -75,6 +75,8 @@ pub struct DemoOutcome {
     pub dataset: Dataset,
     /// Its caches.
     pub cache: Cache,
+    /// Its ground-truth sidecar (landmarks and the fingertip's path).
+    pub landmarks: PathBuf,
 }
 
 /// The resolved demo- or CPU-scale config of `preset` for a synthetic set.
@@ -82,7 +84,7 @@ pub fn demo_config(
     preset: &str,
     (seed, scale): (u64, DemoScale),
     sets: &[String],
-    intrinsics: IntrinsicsSection,
+    intrinsics: egopat3d_data::Intrinsics,
 ) -> Result<ExperimentConfig> {
     let mut sources = ConfigSources {
         preset: Some(preset.to_string()),
@@ -108,7 +110,7 @@ pub fn run_demo(options: &DemoOptions, device: &Device) -> Result<DemoOutcome> {
     let cache = Cache::new(options.root.join("cache"));
     let dataset = Dataset::open(&set.source)?;
     cache.fill_landmarks_from_sidecar(&dataset, &set.landmarks, &dataset.splits())?;
-    let intrinsics = IntrinsicsSection::from(set.intrinsics);
+    let intrinsics = set.intrinsics;
     let (mut rows, mut runs) = (Vec::new(), Vec::new());
     for preset in &options.presets {
         let scale = (options.seed, options.scale);
@@ -141,6 +143,7 @@ pub fn run_demo(options: &DemoOptions, device: &Device) -> Result<DemoOutcome> {
         runs,
         dataset,
         cache,
+        landmarks: set.landmarks,
     })
 }
 

@@ -1,5 +1,7 @@
-//! Workflows that wire several stages together: the demo, Table I runs and the streamed strip.
+//! Workflows that wire several stages together: the demo, Table I runs, the streamed strip and
+//! the robot demo.
 
 pub mod demo;
+pub mod hri;
 pub mod strip;
 pub mod table;

@@ -3,12 +3,15 @@
 //! predicted target (green) and the true target (blue).
 
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use burn::prelude::Device;
 use egopat3d_data::{Cache, Dataset};
 use egopat3d_online::draw::{draw_prediction, save_png};
-use egopat3d_online::{Frame, FrameSource, Predictor, PredictorOptions, StreamId};
+use egopat3d_online::{
+    Frame, FrameSource, Prediction, Predictor, PredictorOptions, SourceFrame, StreamId,
+};
 use egopat3d_runtime::config::ExperimentConfig;
 use egopat3d_runtime::model_config::post_config;
 use image::{Rgb, RgbImage, imageops};
@@ -33,6 +36,32 @@ pub struct StreamedClip {
     pub ms_per_frame: f64,
 }
 
+/// Streams a clip's frames one by one, as a camera would give them, through
+/// `predictor` on `stream` (reset first); `each` sees every frame, its prediction and the
+/// predictor's time for it. Returns the frames streamed.
+pub fn stream_clip(
+    predictor: &mut Predictor,
+    stream: StreamId,
+    source: &FrameSource,
+    mut each: impl FnMut(usize, &SourceFrame, &Prediction, Duration) -> anyhow::Result<()>,
+) -> anyhow::Result<usize> {
+    predictor.reset(stream);
+    for i in 0..source.len() {
+        let frame = source.frame(i)?;
+        let input = Frame {
+            image: frame.image.clone(),
+            landmarks: frame.landmarks.clone(),
+            index: Some(i as u64),
+        };
+        let started = Instant::now();
+        let p = predictor
+            .predict(stream, input)
+            .with_context(|| format!("predicting frame {i} of {}", frame.name))?;
+        each(i, &frame, &p, started.elapsed())?;
+    }
+    Ok(source.len())
+}
+
 /// Streams clip `index` of `split` through a predictor loaded from `checkpoint` and writes the
 /// strip to `out` (PNG).
 pub fn stream_clip_strip(
@@ -55,28 +84,20 @@ pub fn stream_clip_strip(
     let mut tiles = Vec::new();
     let mut errors = Vec::new();
     let mut name = String::new();
-    for i in 0..n {
-        let frame = source.frame(i)?;
+    stream_clip(&mut predictor, StreamId(0), &source, |i, frame, p, _| {
         if i == 0 {
             name = frame.name.clone();
         }
-        let input = Frame {
-            image: frame.image.clone(),
-            landmarks: frame.landmarks.clone(),
-            index: Some(i as u64),
-        };
-        let p = predictor
-            .predict(StreamId(0), input)
-            .with_context(|| format!("predicting frame {i} of {}", frame.name))?;
         if let Some(gt) = frame.ground_truth {
             errors.push(distance(p.target, gt));
         }
         if picked.contains(&i) {
             let mut image = frame.image.to_rgb8();
-            draw_prediction(&mut image, &p, frame.ground_truth, &intrinsics);
+            draw_prediction(&mut image, p, frame.ground_truth, &intrinsics);
             tiles.push(tile(&image, i, n));
         }
-    }
+        Ok(())
+    })?;
     save_png(&strip(&tiles), out)?;
     let profile = predictor.profile();
     Ok(StreamedClip {

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
 use egopat3d_runtime::checkpoint::{self, TrainState};
-use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, IntrinsicsSection, resolve};
+use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
 use egopat3d_runtime::model_config::init_model;
 use egopat3d_runtime::optimizer::optimizer;
 
@@ -49,7 +49,7 @@ pub fn tiny_config(set: &SynthOutput, sets: &[&str]) -> ExperimentConfig {
         ..Default::default()
     })
     .unwrap();
-    config.post.intrinsics = Some(IntrinsicsSection::from(set.intrinsics));
+    config.post.intrinsics = Some(set.intrinsics);
     config
 }
 

@@ -206,21 +206,7 @@ pub struct PostSection {
     pub integer_pixels: bool,
     /// Camera intrinsics the predictions are projected with (default: the Azure Kinect at 4K).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub intrinsics: Option<IntrinsicsSection>,
-}
-
-impl From<egopat3d_data::Intrinsics> for IntrinsicsSection {
-    /// A camera's intrinsics (e.g. the synthetic set's) as the config writes them.
-    fn from(k: egopat3d_data::Intrinsics) -> Self {
-        Self {
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-            width: f64::from(k.width),
-            height: f64::from(k.height),
-        }
-    }
+    pub intrinsics: Option<egopat3d_data::Intrinsics>,
 }
 
 /// `[inference]`: how `test` and `predict` run the trained network.
@@ -256,24 +242,6 @@ pub enum InferencePrecision {
     F32,
     /// bf16 weights (and bf16 products on AMX): half the weight traffic, ~3 significant digits.
     Bf16,
-}
-
-/// Pinhole intrinsics at a given image size.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct IntrinsicsSection {
-    /// Focal length x, pixels.
-    pub fx: f64,
-    /// Focal length y, pixels.
-    pub fy: f64,
-    /// Principal point x, pixels.
-    pub cx: f64,
-    /// Principal point y, pixels.
-    pub cy: f64,
-    /// Image width, pixels.
-    pub width: f64,
-    /// Image height, pixels.
-    pub height: f64,
 }
 
 /// `[train]`: the training protocol.

@@ -1,0 +1,134 @@
+//! `egopat3d demo --hri`: every test clip of a synthetic set streamed through the online
+//! predictor, its predictions (timestamped at capture plus the predictor's own time) and the
+//! hand's true fingertip path brought into one frame with the clip's odometry and a fixed
+//! head-camera calibration, then both of the paper's settings run on the simulated UR10e.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use burn::prelude::Device;
+use egopat3d_data::ground_truth::Mat4;
+use egopat3d_data::layout::CAMERA_FPS;
+use egopat3d_data::synth::read_hand_path;
+use egopat3d_data::{Cache, Dataset};
+use egopat3d_online::{FrameSource, Predictor, PredictorOptions, StreamId};
+use egopat3d_robot::behaviour::Prediction;
+use egopat3d_robot::hri::{self, AvoidReport, Clip, HriOptions, ReachReport};
+use egopat3d_robot::pose::{Transform, Vec3};
+use egopat3d_runtime::config::ExperimentConfig;
+
+use super::strip::stream_clip;
+
+/// The head camera in the robot's base frame, up to the translation each clip is placed with:
+/// camera x (right) -> base x, camera z (forward) -> base y, camera y (down) -> base -z; the
+/// wearer faces the robot across the table.
+pub const CAMERA_TO_BASE: Transform = Transform {
+    rot: [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]],
+    trans: [0.0; 3],
+};
+
+/// What `demo --hri` measured.
+#[derive(Debug)]
+pub struct HriOutcome {
+    /// Setting 1's figures.
+    pub avoid: AvoidReport,
+    /// Setting 2's figures.
+    pub reach: ReachReport,
+    /// The ball's radius r (m).
+    pub radius: f64,
+    /// The predictor's mean time per frame (s): the latency r is sized for.
+    pub latency_s: f64,
+    /// The two pictures (avoid, reach).
+    pub pictures: [PathBuf; 2],
+}
+
+/// A streamed clip in one fixed frame: the camera of the clip's first step, base-oriented.
+fn clip_in_base(
+    poses: &[Mat4],
+    predictions: &[(f64, [f64; 3], f64)],
+    hand: &[[f64; 3]],
+    target: [f64; 3],
+) -> Clip {
+    let to_base = |step: usize, p: [f64; 3]| -> Vec3 {
+        let o = &poses[step];
+        CAMERA_TO_BASE.apply(std::array::from_fn(|r| {
+            o[r][0] * p[0] + o[r][1] * p[1] + o[r][2] * p[2] + o[r][3]
+        }))
+    };
+    Clip {
+        predictions: predictions
+            .iter()
+            .enumerate()
+            .map(|(step, &(t, p, confidence))| Prediction {
+                t,
+                target: to_base(step, p),
+                confidence,
+            })
+            .collect(),
+        hand: hand
+            .iter()
+            .enumerate()
+            .map(|(step, &p)| (step as f64 / CAMERA_FPS, to_base(step, p)))
+            .collect(),
+        target: CAMERA_TO_BASE.apply(target),
+    }
+}
+
+/// Streams every clip of `split` through the model of `config` at `checkpoint` and runs both
+/// settings; the pictures go into `out`.
+pub fn run_hri(
+    config: &ExperimentConfig,
+    checkpoint: &Path,
+    (dataset, cache): (&Dataset, &Cache),
+    (split, landmarks_file): (&str, &Path),
+    out: &Path,
+) -> anyhow::Result<HriOutcome> {
+    let device = Device::flex();
+    let mut predictor =
+        Predictor::from_checkpoint(config, checkpoint, PredictorOptions::default(), &device)?;
+    let clips = dataset.clips(split)?.clips;
+    anyhow::ensure!(!clips.is_empty(), "split `{split}` has no clips");
+    let bar = egopat3d_data::progress::bar(clips.len() as u64, "streaming", "clips");
+    let (mut runs, mut time, mut frames) = (Vec::new(), 0.0, 0usize);
+    for (index, clip) in clips.iter().enumerate() {
+        let source = FrameSource::dataset_clip(config, dataset.clone(), cache, split, index)?;
+        let mut predictions = Vec::new();
+        stream_clip(&mut predictor, StreamId(0), &source, |i, _, p, took| {
+            let latency = took.as_secs_f64();
+            time += latency;
+            predictions.push((i as f64 / CAMERA_FPS + latency, p.target, p.confidence));
+            Ok(())
+        })?;
+        frames += predictions.len();
+        let tips = read_hand_path(landmarks_file, &clip.scene, &clip.recording)?;
+        let hand = tips
+            .get(clip.start..clip.end)
+            .with_context(|| {
+                format!(
+                    "{}: {} fingertip points, clip {}/{} needs frames {}..={}",
+                    landmarks_file.display(),
+                    tips.len(),
+                    clip.scene,
+                    clip.recording,
+                    clip.start + 1,
+                    clip.end
+                )
+            })?
+            .to_vec();
+        let poses = dataset.clip_poses(clip)?;
+        runs.push(clip_in_base(&poses, &predictions, &hand, clip.target));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let latency_s = time / frames.max(1) as f64;
+    let options = HriOptions::new(latency_s)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let (avoid, reach) = hri::evaluate_and_draw(&runs, &options, out)?;
+    Ok(HriOutcome {
+        avoid,
+        reach,
+        radius: options.behaviour.radius,
+        latency_s,
+        pictures: [out.join("hri_avoid.png"), out.join("hri_reach.png")],
+    })
+}
