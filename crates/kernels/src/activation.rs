@@ -63,6 +63,12 @@ pub fn clamp(v: f32, min: f32, max: f32) -> f32 {
     }
 }
 
+/// PReLU `x` for x >= 0, `alpha x` below; NaN stays NaN (`max(x, 0) + alpha min(x, 0)` would
+/// turn it into 0).
+pub fn prelu(x: f32, alpha: f32) -> f32 {
+    if x < 0.0 { alpha * x } else { x }
+}
+
 /// Exact GELU of one value (the portable path: the vector path's steps, evaluated in f64 so that
 /// no FMA is needed for the accuracy).
 fn gelu(x: f32) -> f32 {
@@ -205,6 +211,14 @@ mod tests {
             assert_eq!(got[5], 1e30);
             assert_eq!(got[6], 0.0);
         }
+    }
+
+    #[test]
+    fn prelu_scales_negatives_and_keeps_nan() {
+        assert_eq!(prelu(-2.0, 0.25), -0.5);
+        assert_eq!(prelu(3.0, 0.25), 3.0);
+        assert!(prelu(f32::NAN, 0.25).is_nan());
+        assert_eq!(prelu(f32::NEG_INFINITY, 0.5), f32::NEG_INFINITY);
     }
 
     #[test]

@@ -105,7 +105,7 @@ impl Fused<'_> {
             for row in rows.chunks_exact_mut(n) {
                 row.iter_mut()
                     .zip(alpha)
-                    .for_each(|(v, a)| *v = v.max(0.0) + a * v.min(0.0));
+                    .for_each(|(v, a)| *v = crate::activation::prelu(*v, *a));
             }
         }
     }

@@ -10,6 +10,7 @@ pub mod head;
 pub mod loss;
 pub mod mlp;
 pub mod model;
+pub mod network;
 pub mod output;
 pub mod pointcloud;
 pub mod pointconv;

@@ -13,6 +13,7 @@ use burn::module::Module;
 use burn::optim::ModuleOptimizer;
 use burn::prelude::Device;
 use burn::store::{BurnpackStore, ModuleSnapshot};
+use egopat3d_model::network::Network;
 use serde::{Deserialize, Serialize};
 
 use crate::config::ExperimentConfig;
@@ -173,6 +174,55 @@ pub fn load_network(
         &locate(path)?,
         crate::model_config::init_model(config, device)?,
     )
+}
+
+/// Saves a [`Network`] as [`save`] saves its module alone (no variant prefix on the keys, so an
+/// RGB checkpoint is what it always was).
+pub fn save_network(
+    run: &Path,
+    model: &Network,
+    optimizer: &ModuleOptimizer,
+    state: &TrainState,
+    config: &ExperimentConfig,
+) -> Result<PathBuf> {
+    match model {
+        Network::Rgb(m) => save(run, m, optimizer, state, config),
+        Network::PointCloud(m) => save(run, m, optimizer, state, config),
+    }
+}
+
+/// Loads a checkpoint's weights into a [`Network`] of the same config (see [`save_network`]).
+pub fn load_network_weights(dir: &Path, model: Network) -> Result<Network> {
+    Ok(match model {
+        Network::Rgb(m) => Network::Rgb(load_model(dir, m)?),
+        Network::PointCloud(m) => Network::PointCloud(load_model(dir, m)?),
+    })
+}
+
+/// The network `model.network` names, from `path` as [`load_network`] takes it (for the
+/// point-cloud rows, the authors' `.pth` of `Baseline` too).
+pub fn load_any_network(
+    path: &Path,
+    config: &ExperimentConfig,
+    device: &Device,
+) -> Result<Network> {
+    match config.model.network {
+        crate::config::Network::Rgb => Ok(Network::Rgb(load_network(path, config, device)?)),
+        crate::config::Network::PointCloud if is_torch_file(path) => {
+            let model = crate::model_config::pointcloud_model_config(config);
+            let head = crate::model_config::head_config(config);
+            egopat3d_model::weights::load_authors_pointcloud_checkpoint(path, &model, &head, device)
+                .map(Network::PointCloud)
+                .map_err(|e| RuntimeError::Checkpoint {
+                    path: path.to_path_buf(),
+                    message: e.to_string(),
+                })
+        }
+        crate::config::Network::PointCloud => load_network_weights(
+            &locate(path)?,
+            crate::model_config::init_network(config, device)?,
+        ),
+    }
 }
 
 /// Loads a checkpoint's model weights into `model` (built from the same config).

@@ -6,10 +6,13 @@ use egopat3d_model::hand::LandmarkFeatures;
 use egopat3d_model::head::{HeadConfig, Heads};
 use egopat3d_model::loss::{LossConfig, LossKind};
 use egopat3d_model::model::{Egopat3dNet, ModelConfig};
+use egopat3d_model::network::Network;
+use egopat3d_model::pointcloud::PointCloudModelConfig;
+use egopat3d_model::pointconv::PointConvConfig;
 use egopat3d_model::post::PostConfig;
 use egopat3d_model::temporal::TransformerConfig;
 
-use crate::config::{ConfigError, ExperimentConfig};
+use crate::config::{ConfigError, ExperimentConfig, PointBackbone};
 use crate::error::Result;
 use crate::seed::{mix_seed, seeded};
 
@@ -93,7 +96,42 @@ pub fn model_config(c: &ExperimentConfig) -> Result<ModelConfig, ConfigError> {
 pub fn init_model(config: &ExperimentConfig, device: &Device) -> Result<Egopat3dNet> {
     let head = head_config(config);
     let model = model_config(config)?;
-    Ok(seeded(device, mix_seed(&[config.train.seed, 0x494E_4954]), || {
-        model.init(&head, device)
-    })?)
+    Ok(seeded(device, init_seed(config), || model.init(&head, device))?)
+}
+
+/// `[pointcloud]` and `model.width` -> EgoPAT3D's point-cloud network (D = `model.width`).
+pub fn pointcloud_model_config(c: &ExperimentConfig) -> PointCloudModelConfig {
+    let d = c.model.width;
+    let pointconv = match c.pointcloud.backbone {
+        PointBackbone::Pointconv => {
+            let mut p = PointConvConfig::new();
+            if let Some(last) = p.sa3.mlp.last_mut() {
+                *last = d;
+            }
+            p
+        }
+        PointBackbone::PointconvMini => PointConvConfig::cpu_scale(d),
+    };
+    PointCloudModelConfig::new()
+        .with_pointconv(pointconv)
+        .with_motion(c.pointcloud.motion)
+}
+
+/// The network `model.network` names (RGB or point cloud), initialized from the config's seed.
+pub fn init_network(config: &ExperimentConfig, device: &Device) -> Result<Network> {
+    match config.model.network {
+        crate::config::Network::Rgb => Ok(Network::Rgb(init_model(config, device)?)),
+        crate::config::Network::PointCloud => {
+            let head = head_config(config);
+            let model = pointcloud_model_config(config);
+            Ok(Network::PointCloud(seeded(device, init_seed(config), || {
+                model.init(&head, device)
+            })?))
+        }
+    }
+}
+
+/// The seed of a network's initial parameters.
+fn init_seed(config: &ExperimentConfig) -> u64 {
+    mix_seed(&[config.train.seed, 0x494E_4954])
 }

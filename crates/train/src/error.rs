@@ -44,6 +44,21 @@ pub enum TrainError {
         /// Configured input size.
         size: usize,
     },
+    /// A network of another kind than the config's `model.network` (a checkpoint of another row).
+    #[error("the network is not the {expected:?} network model.network names")]
+    WrongNetwork {
+        /// The config's network.
+        expected: egopat3d_runtime::config::Network,
+    },
+    /// The point-cloud network was given a dataset without point clouds.
+    #[error(
+        "{file}: model.network = \"pointcloud\" needs the EgoPAT3D (v1) file (`--data`), the only \
+         layout with point clouds and IMU rows"
+    )]
+    PointClouds {
+        /// The dataset file.
+        file: std::path::PathBuf,
+    },
     /// Ground truth and frames of a clip disagree in length.
     #[error("clip {scene}/{recording} row {row}: {got} ground-truth points for {expected} frames")]
     GroundTruthLength {

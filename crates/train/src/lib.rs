@@ -12,3 +12,5 @@ pub use trainer::{TrainOptions, TrainRun, train};
 
 #[cfg(test)]
 mod resume_tests;
+#[cfg(test)]
+mod pointcloud_tests;

@@ -6,14 +6,16 @@ use std::time::Instant;
 
 use burn::module::Module;
 use burn::prelude::*;
-use egopat3d_data::{Cache, Dataset};
+use egopat3d_data::{Cache, Clip, Dataset};
+use egopat3d_model::head::Decoder;
+use egopat3d_model::network::Network;
 use indicatif::ProgressBar;
 
 use egopat3d_runtime::config::ExperimentConfig;
 use egopat3d_runtime::{InferenceNet, RuntimeError, checkpoint, model_config};
 
 use crate::error::{Result, TrainError, io};
-use crate::input::{ClipLoader, collate};
+use crate::input::{ClipLoader, Inputs, collate};
 
 /// What to test and where to write.
 #[derive(Debug, Clone)]
@@ -51,9 +53,7 @@ pub fn test(
     options: &TestOptions,
     device: &Device,
 ) -> Result<TestRun> {
-    let model = checkpoint::load_network(&options.checkpoint, config, device)?.valid();
-    let net = InferenceNet::new(&config.inference, model, device)?;
-    tracing::info!("testing with {}", net.describe());
+    let mut engine = TestEngine::new(config, (dataset, cache), &options.checkpoint, device)?;
     let clips = dataset.clips(&options.split)?.clips;
     if clips.is_empty() {
         return Err(TrainError::EmptySplit {
@@ -65,24 +65,12 @@ pub fn test(
     let decoder = model_config::head_config(config).decoder(device)?;
     let mut post = model_config::post_config(config);
     post.enabled &= !options.no_post;
-    let mut loader = ClipLoader::new(dataset, cache, config);
     let bar = progress_bar(options.progress, clips.len() as u64);
     let started = Instant::now();
     let mut frames = 0;
-    for clip in &clips {
-        let sample = loader.load(clip)?;
-        let input = collate(&[&sample], 1, config.input.size, device);
-        let values = net.clip_positions(input.frames, input.landmarks, &decoder)?;
-        let points: Vec<[f64; 3]> = values
-            .chunks_exact(3)
-            .map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])])
-            .collect();
-        let hands: Vec<[f64; 2]> = sample
-            .hand
-            .iter()
-            .map(|h| [f64::from(h[0]), f64::from(h[1])])
-            .collect();
-        let points = post.apply(&points, &hands);
+    for (index, clip) in clips.iter().enumerate() {
+        let predicted = engine.predict((index, clip), config, &decoder, device)?;
+        let points = post.apply(&predicted.points, &predicted.hands);
         egopat3d_eval::write_clip_result(
             &options.out,
             &clip.scene,
@@ -90,9 +78,9 @@ pub fn test(
             clip.start,
             clip.end,
             &points,
-            &sample.target,
+            &predicted.target,
         )?;
-        frames += sample.len;
+        frames += predicted.target.len();
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -103,6 +91,79 @@ pub fn test(
         frames,
         frames_per_second: frames as f64 / seconds.max(1e-9),
     })
+}
+
+/// How `test` runs the network of `model.network`.
+enum TestEngine<'a> {
+    /// The RGB network on the `[inference]` engine, fed through the caches.
+    Rgb(InferenceNet, ClipLoader<'a>),
+    /// The point-cloud network (Burn), fed drawn points.
+    PointCloud(Network, Inputs<'a>),
+}
+
+/// One clip's predicted points, hand positions (for post-processing) and ground truth.
+struct Predicted {
+    points: Vec<[f64; 3]>,
+    hands: Vec<[f64; 2]>,
+    target: Vec<[f64; 3]>,
+}
+
+impl<'a> TestEngine<'a> {
+    /// Loads the checkpoint (eval mode) and the input pipeline.
+    fn new(
+        config: &ExperimentConfig,
+        (dataset, cache): (&'a Dataset, &'a Cache),
+        checkpoint: &Path,
+        device: &Device,
+    ) -> Result<Self> {
+        let engine = match checkpoint::load_any_network(checkpoint, config, device)?.valid() {
+            Network::Rgb(model) => {
+                let net = InferenceNet::new(&config.inference, model, device)?;
+                tracing::info!("testing with {}", net.describe());
+                TestEngine::Rgb(net, ClipLoader::new(dataset, cache, config))
+            }
+            net => TestEngine::PointCloud(net, Inputs::new(dataset, cache, config)?),
+        };
+        Ok(engine)
+    }
+
+    /// Clip number `index` of the split, at batch 1.
+    fn predict(
+        &mut self,
+        (index, clip): (usize, &Clip),
+        config: &ExperimentConfig,
+        decoder: &Decoder,
+        device: &Device,
+    ) -> Result<Predicted> {
+        let (values, hands, target) = match self {
+            TestEngine::Rgb(net, loader) => {
+                let sample = loader.load(clip)?;
+                let input = collate(&[&sample], 1, config.input.size, device);
+                let values = net.clip_positions(input.frames, input.landmarks, decoder)?;
+                let hands = sample.hand.iter().map(|h| h.map(f64::from)).collect();
+                (values, hands, sample.target)
+            }
+            TestEngine::PointCloud(net, inputs) => {
+                let (output, _) = inputs.forward(net, &[(index, clip)], (0, 1), config, device)?;
+                let values = output.position(decoder).into_data().try_to_vec::<f32>().map_err(
+                    |e| RuntimeError::TensorRead {
+                        what: "decoded positions",
+                        message: format!("{e:?}"),
+                    },
+                )?;
+                let target = inputs.ground_truth(clip)?;
+                (values, vec![[0.0; 2]; target.len()], target)
+            }
+        };
+        Ok(Predicted {
+            points: values
+                .chunks_exact(3)
+                .map(|p| [p[0], p[1], p[2]].map(f64::from))
+                .collect(),
+            hands,
+            target,
+        })
+    }
 }
 
 /// Creates `out`; refuses one that already holds clip results unless `overwrite`.

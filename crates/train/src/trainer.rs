@@ -5,24 +5,25 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::GradientsParams;
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use egopat3d_data::{Cache, Clip, Dataset};
 use egopat3d_model::head::Decoder;
 use egopat3d_model::loss::LossConfig;
-use egopat3d_model::model::Egopat3dNet;
-use indicatif::{ProgressBar, ProgressStyle};
+use egopat3d_model::network::Network;
+use indicatif::ProgressBar;
 
 use egopat3d_runtime::checkpoint::{self, TrainState};
 use egopat3d_runtime::config::ExperimentConfig;
 use egopat3d_runtime::metrics::{EpochMetrics, write_log};
-use egopat3d_runtime::model_config::{self, init_model};
+use egopat3d_runtime::model_config;
 use egopat3d_runtime::optimizer::optimizer;
+use egopat3d_runtime::seed::seeded;
 
 use egopat3d_runtime::RuntimeError;
 
 use crate::error::{Result, TrainError, io};
-use crate::input::{ClipLoader, batches, collate, epoch_order, mix_seed};
+use crate::input::{Inputs, batches, epoch_order, mix_seed};
 
 /// Where and how to train.
 #[derive(Debug, Clone)]
@@ -87,15 +88,15 @@ pub fn train(
     options: &TrainOptions,
     device: &Device,
 ) -> Result<TrainRun> {
+    let mut inputs = Inputs::new(dataset, cache, config)?;
     let run = &options.out;
     std::fs::create_dir_all(run).map_err(io(run, "creating the run folder"))?;
     let (train_clips, val_clips) = split_clips(config, dataset)?;
     let autodiff = device.clone().autodiff();
     let decoder = model_config::head_config(config).decoder(device)?;
     let loss = model_config::loss_config(config);
-    let heads = model_config::heads(config);
 
-    let mut model = init_model(config, &autodiff)?;
+    let mut model = model_config::init_network(config, &autodiff)?;
     let mut optim = optimizer(config);
     let mut state = TrainState {
         epochs_done: 0,
@@ -107,7 +108,7 @@ pub fn train(
         && let Some(dir) = checkpoint::latest(run)?
     {
         check_resumable(&dir, config)?;
-        model = checkpoint::load_model(&dir, model)?;
+        model = checkpoint::load_network_weights(&dir, model)?;
         (optim, state) = checkpoint::load_training(&dir, optim)?;
         tracing::info!(
             "resuming {} after epoch {}",
@@ -135,7 +136,6 @@ pub fn train(
         })
         .sum();
     let bar = progress_bar(options.progress, remaining as u64);
-    let mut loader = ClipLoader::new(dataset, cache, config);
     let mut last = checkpoint::latest(run)?.unwrap_or_else(|| run.clone());
     for epoch in state.epochs_done..t.epochs {
         let started = Instant::now();
@@ -143,15 +143,15 @@ pub fn train(
         let order = epoch_order(t.seed, epoch, train_clips.len());
         let (mut sum, mut count, mut clips) = (0.0, 0usize, 0usize);
         for (step, batch) in batches(&order, t.batch_size).iter().enumerate() {
-            autodiff.seed(mix_seed(&[t.seed, epoch as u64, step as u64]));
-            let samples = batch
-                .iter()
-                .map(|&i| loader.load(&train_clips[i]))
-                .collect::<Result<Vec<_>>>()?;
-            let refs: Vec<_> = samples.iter().collect();
-            let input = collate(&refs, t.clip_frames, config.input.size, &autodiff);
-            let output = model.forward_clip(input.frames, input.landmarks, heads)?;
-            let parts = loss.loss(&output, &input.targets, &decoder)?;
+            let items: Vec<_> = batch.iter().map(|&i| (i, &train_clips[i])).collect();
+            let shape = (epoch, t.clip_frames);
+            // Dropout and drop-path draw from Burn's one generator: seeded per step, and no other
+            // seeded draw (another run in this process) in between.
+            let seed = mix_seed(&[t.seed, epoch as u64, step as u64]);
+            let (output, targets) = seeded(&autodiff, seed, || {
+                inputs.forward(&model, &items, shape, config, &autodiff)
+            })?;
+            let parts = loss.loss(&output, &targets, &decoder)?;
             let value = scalar(&parts.total);
             if !value.is_finite() {
                 return Err(TrainError::Diverged {
@@ -160,8 +160,7 @@ pub fn train(
                     value,
                 });
             }
-            let grads = GradientsParams::from_grads(parts.total.backward(), &model);
-            model = optim.step(lr, model, grads);
+            model = optimizer_step(&mut optim, lr, model, &parts.total);
             sum += value;
             count += 1;
             clips += batch.len();
@@ -177,10 +176,9 @@ pub fn train(
         let (val_loss, val_position) = validate(
             &model.valid(),
             &val_clips,
-            &mut loader,
+            &mut inputs,
             config,
-            &loss,
-            &decoder,
+            (&loss, &decoder),
             device,
         )?;
         let metrics = EpochMetrics {
@@ -203,7 +201,7 @@ pub fn train(
         );
         state.epochs_done = epoch + 1;
         state.metrics.push(metrics);
-        last = checkpoint::save(run, &model, &optim, &state, config)?;
+        last = checkpoint::save_network(run, &model, &optim, &state, config)?;
         write_log(run, &state.metrics)?;
     }
     bar.finish_and_clear();
@@ -213,32 +211,42 @@ pub fn train(
     })
 }
 
-/// Mean validation loss and position term over `clips` (eval mode, batches of train.batch_size).
+/// Mean validation loss and position term over `clips` (eval mode, batches of train.batch_size;
+/// points drawn as in epoch 0).
 fn validate(
-    model: &Egopat3dNet,
+    model: &Network,
     clips: &[Clip],
-    loader: &mut ClipLoader,
+    inputs: &mut Inputs,
     config: &ExperimentConfig,
-    loss: &LossConfig,
-    decoder: &Decoder,
+    (loss, decoder): (&LossConfig, &Decoder),
     device: &Device,
 ) -> Result<(f64, f64)> {
-    let heads = model_config::heads(config);
     let (mut total, mut position, mut n) = (0.0, 0.0, 0usize);
-    for chunk in clips.chunks(config.train.batch_size) {
-        let samples = chunk
-            .iter()
-            .map(|c| loader.load(c))
-            .collect::<Result<Vec<_>>>()?;
-        let refs: Vec<_> = samples.iter().collect();
-        let input = collate(&refs, 1, config.input.size, device);
-        let output = model.forward_clip(input.frames, input.landmarks, heads)?;
-        let parts = loss.loss(&output, &input.targets, decoder)?;
+    let indexed: Vec<(usize, &Clip)> = clips.iter().enumerate().collect();
+    for chunk in indexed.chunks(config.train.batch_size) {
+        let (output, targets) = inputs.forward(model, chunk, (0, 1), config, device)?;
+        let parts = loss.loss(&output, &targets, decoder)?;
         total += scalar(&parts.total) * chunk.len() as f64;
         position += scalar(&parts.position) * chunk.len() as f64;
         n += chunk.len();
     }
     Ok((total / n.max(1) as f64, position / n.max(1) as f64))
+}
+
+/// One optimizer step of `loss` on the network's own module (parameter paths as a lone network
+/// has them, so optimizer states are what they always were).
+fn optimizer_step(optim: &mut ModuleOptimizer, lr: f64, model: Network, loss: &Tensor<1>) -> Network {
+    let grads = loss.backward();
+    match model {
+        Network::Rgb(m) => {
+            let grads = GradientsParams::from_grads(grads, &m);
+            Network::Rgb(optim.step(lr, m, grads))
+        }
+        Network::PointCloud(m) => {
+            let grads = GradientsParams::from_grads(grads, &m);
+            Network::PointCloud(optim.step(lr, m, grads))
+        }
+    }
 }
 
 /// The value of a one-element tensor.
@@ -263,14 +271,9 @@ fn check_resumable(dir: &Path, config: &ExperimentConfig) -> Result<()> {
 
 /// The training progress bar: clips done, clips/s, ETA, and the running loss.
 fn progress_bar(visible: bool, clips: u64) -> ProgressBar {
-    if !visible {
-        return ProgressBar::hidden();
+    if visible {
+        egopat3d_data::progress::bar(clips, "", "clips")
+    } else {
+        ProgressBar::hidden()
     }
-    let bar = ProgressBar::new(clips);
-    if let Ok(style) =
-        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} clips, {per_sec}, ETA {eta}")
-    {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar
 }

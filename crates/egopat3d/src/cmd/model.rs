@@ -4,7 +4,7 @@
 use anyhow::Context;
 use burn::prelude::Device;
 use egopat3d_model::backbone::{BackboneConfig, BackboneName};
-use egopat3d_runtime::config::presets;
+use egopat3d_runtime::config::{Network, presets};
 use egopat3d_runtime::model_config;
 
 use super::common::DatasetArgs;
@@ -66,25 +66,37 @@ fn summary(s: Summary) -> anyhow::Result<()> {
     if s.config.print_if_asked(&config) {
         return Ok(());
     }
-    let model = model_config::model_config(&config)?;
-    let head = model_config::head_config(&config);
-    let heads = model.heads;
-    let net = model.init(&head, &device).context("building the network")?;
     let name = match (&s.config.preset, &s.config.config) {
         (_, Some(file)) => file.display().to_string(),
         (Some(preset), None) => preset.clone(),
         (None, None) => presets::DEFAULT.to_string(),
     };
-    let hand = if config.model.hand_input {
-        "hand input"
-    } else {
-        "no hand input"
+    let net = model_config::init_network(&config, &device).context("building the network")?;
+    let shape = match config.model.network {
+        Network::Rgb => format!(
+            "{}, {}, {:?} temporal model, heads {}",
+            config.model.backbone,
+            if config.model.hand_input {
+                "hand input"
+            } else {
+                "no hand input"
+            },
+            config.model.temporal,
+            model_config::heads(&config).name()
+        ),
+        Network::PointCloud => format!(
+            "{:?} on {} points, {}, LSTM, heads x/y/z",
+            config.pointcloud.backbone,
+            config.pointcloud.points,
+            if config.pointcloud.motion {
+                "motion input"
+            } else {
+                "no motion input"
+            }
+        ),
     };
     println!(
-        "{name}: {}, {hand}, {:?} temporal model, heads {}, D = {}, G = {}: {} parameters",
-        config.model.backbone,
-        config.model.temporal,
-        heads.name(),
+        "{name}: {shape}, D = {}, G = {}: {} parameters",
         config.model.width,
         config.head.bins,
         group(net.parameter_count())

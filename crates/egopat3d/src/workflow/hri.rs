@@ -27,6 +27,15 @@ pub const CAMERA_TO_BASE: Transform = Transform {
     trans: [0.0; 3],
 };
 
+/// After a clip the wearer holds the hand on the target this long (s): the camera keeps running,
+/// the last prediction (the clip's 100% stage) is repeated at camera rate, so the watchdog does not
+/// stop a reach that is still on its way.
+pub const HOLD_S: f64 = 2.0;
+
+/// The TCP starts this fraction of r straight above each clip's true target: within r, so every
+/// clip calls for a retreat in setting 1, and far enough for setting 2 to travel.
+pub const START_FRACTION: f64 = 0.9;
+
 /// What `demo --hri` measured.
 #[derive(Debug)]
 pub struct HriOutcome {
@@ -92,16 +101,23 @@ pub fn run_hri(
     let (mut runs, mut time, mut frames) = (Vec::new(), 0.0, 0usize);
     for (index, clip) in clips.iter().enumerate() {
         let source = FrameSource::dataset_clip(config, dataset.clone(), cache, split, index)?;
-        let mut predictions = Vec::new();
+        let (mut predictions, mut done) = (Vec::new(), 0.0f64);
         stream_clip(&mut predictor, StreamId(0), &source, |i, _, p, took| {
+            // Frames are processed one after the other: a frame's prediction is out when the
+            // predictor is free and the frame captured, plus the predictor's time for it.
             let latency = took.as_secs_f64();
             time += latency;
-            predictions.push((i as f64 / CAMERA_FPS + latency, p.target, p.confidence));
+            done = done.max(i as f64 / CAMERA_FPS) + latency;
+            predictions.push((done, p.target, p.confidence));
             Ok(())
         })?;
         frames += predictions.len();
+        let hold = (HOLD_S * CAMERA_FPS).round() as usize;
+        if let Some(&(t, p, confidence)) = predictions.last() {
+            predictions.extend((1..=hold).map(|k| (t + k as f64 / CAMERA_FPS, p, confidence)));
+        }
         let tips = read_hand_path(landmarks_file, &clip.scene, &clip.recording)?;
-        let hand = tips
+        let mut hand = tips
             .get(clip.start..clip.end)
             .with_context(|| {
                 format!(
@@ -115,13 +131,19 @@ pub fn run_hri(
                 )
             })?
             .to_vec();
-        let poses = dataset.clip_poses(clip)?;
+        let mut poses = dataset.clip_poses(clip)?;
+        // The hold: the hand and the head stay where the clip ended.
+        if let (Some(&tip), Some(&pose)) = (hand.last(), poses.last()) {
+            hand.extend(std::iter::repeat_n(tip, hold));
+            poses.extend(std::iter::repeat_n(pose, hold));
+        }
         runs.push(clip_in_base(&poses, &predictions, &hand, clip.target));
         bar.inc(1);
     }
     bar.finish_and_clear();
     let latency_s = time / frames.max(1) as f64;
-    let options = HriOptions::new(latency_s)?;
+    let mut options = HriOptions::new(latency_s)?;
+    options.start_fraction = START_FRACTION;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (avoid, reach) = hri::evaluate_and_draw(&runs, &options, out)?;
     Ok(HriOutcome {

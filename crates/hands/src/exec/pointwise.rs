@@ -1,6 +1,8 @@
 //! Elementwise work done in place on an op's output as it is stored: fused activations, PRELU,
 //! residual ADD and LOGISTIC, applied chunk by chunk while the chunk is still in cache.
 
+use egopat3d_kernels::activation::prelu;
+
 /// One in-place elementwise transform of a step's output.
 pub enum Post {
     /// clamp(x, lo, hi): RELU (0, inf), RELU6 (0, 6), RELU_N1_TO_1 (-1, 1).
@@ -13,11 +15,6 @@ pub enum Post {
     AddPrelu(usize, Vec<f32>),
     /// 1 / (1 + exp(-x)).
     Logistic,
-}
-
-/// max(x, 0) + alpha min(x, 0): branch-free, so it vectorizes without blend instructions.
-fn prelu(x: f32, alpha: f32) -> f32 {
-    x.max(0.0) + alpha * x.min(0.0)
 }
 
 /// Appends `post` to `posts`, merging a PRELU into the residual ADD just before it.

@@ -32,7 +32,7 @@ use crate::pointconv::{Geometry, PointConvBackbone, PointConvConfig};
 use crate::temporal::{StackedLstm, StackedLstmConfig, learned_initial_state};
 
 /// Width of the motion vector m_t: a 3x4 odometry matrix and 6 IMU values.
-pub const MOTION_FEATURES: usize = 18;
+pub use egopat3d_data::sensors::MOTION_FEATURES;
 
 /// Parameters EgoPAT3Dv2_Full adds to the EgoPAT3Dv2 network at D = 1024 (EgoPAT3D's point-cloud
 /// branch with motion, without its LSTM, initial-state MLPs and heads, plus the 1024 x 1024

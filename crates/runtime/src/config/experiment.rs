@@ -37,6 +37,10 @@ pub struct ExperimentConfig {
     /// existed: the defaults).
     #[serde(default)]
     pub inference: InferenceSection,
+    /// The point-cloud rows' input and backbone (`model.network = "pointcloud"`; the defaults
+    /// when absent).
+    #[serde(default, skip_serializing_if = "PointCloudSection::is_default")]
+    pub pointcloud: PointCloudSection,
 }
 
 /// `[data]`: the dataset (usually given on the command line instead) and split names.
@@ -125,6 +129,10 @@ pub enum HandMode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSection {
+    /// Which network of Table I: the RGB model (EgoPAT3Dv2 and its ablations) or EgoPAT3D's
+    /// point-cloud one (absent: "rgb").
+    #[serde(default, skip_serializing_if = "Network::is_rgb")]
+    pub network: Network,
     /// Backbone name as torchvision spells it (`convnext_tiny`, `resnet50`, ...).
     pub backbone: String,
     /// D, the feature width.
@@ -139,6 +147,94 @@ pub struct ModelSection {
     /// defaults when absent).
     #[serde(default)]
     pub transformer: TransformerSection,
+}
+
+/// `model.network`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Network {
+    /// Frames (+ hand landmarks): ConvNeXt or ResNet, the hand and fusion MLPs, the temporal model.
+    #[default]
+    Rgb,
+    /// Point clouds (+ motion): PointConv and EgoPAT3D's `Baseline` (rows EgoPAT3D_VF, EgoPAT3D).
+    PointCloud,
+}
+
+impl Network {
+    /// Whether this is the RGB network (the default, not written in saved configs).
+    pub fn is_rgb(&self) -> bool {
+        *self == Network::Rgb
+    }
+}
+
+/// `[pointcloud]`: what the point-cloud network reads and its backbone's scale.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointCloudSection {
+    /// Points drawn per frame (the reference: 8192).
+    #[serde(default = "PointCloudSection::default_points")]
+    pub points: usize,
+    /// "random" (the reference's uniform draw with replacement, seeded per run, epoch, clip and
+    /// frame) or "stored" (the stored points in order; their count must equal `points`).
+    #[serde(default = "PointCloudSection::default_sampling")]
+    pub sampling: egopat3d_data::sensors::PointSampling,
+    /// Whether the motion vector (odometry + IMU) is an input: EgoPAT3D true, EgoPAT3D_VF false.
+    #[serde(default = "PointCloudSection::default_motion")]
+    pub motion: bool,
+    /// "pointconv" (the reference's PointConv, its last width `model.width`) or
+    /// "pointconv_mini" (the CPU-scale one: fewer centroids, narrower MLPs, same structure).
+    #[serde(default)]
+    pub backbone: PointBackbone,
+}
+
+/// `pointcloud.backbone`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PointBackbone {
+    /// The reference's: 512 / 128 centroids, 32 / 64 neighbours, widths 64-64-128, 128-128-256,
+    /// 256-512-D.
+    #[default]
+    Pointconv,
+    /// The CPU-scale one: 128 / 32 centroids, 16 neighbours, widths 16-16-32, 32-32-64, 64-128-D.
+    PointconvMini,
+}
+
+impl PointCloudSection {
+    fn default_points() -> usize {
+        egopat3d_data::sensors::PointCloudConfig::default().points
+    }
+
+    fn default_sampling() -> egopat3d_data::sensors::PointSampling {
+        egopat3d_data::sensors::PointCloudConfig::default().sampling
+    }
+
+    fn default_motion() -> bool {
+        true
+    }
+
+    /// Whether every field has its default (the section is then not written).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// The data side's view: points and sampling.
+    pub fn sampling(&self) -> egopat3d_data::sensors::PointCloudConfig {
+        egopat3d_data::sensors::PointCloudConfig {
+            points: self.points,
+            sampling: self.sampling,
+        }
+    }
+}
+
+impl Default for PointCloudSection {
+    fn default() -> Self {
+        Self {
+            points: Self::default_points(),
+            sampling: Self::default_sampling(),
+            motion: Self::default_motion(),
+            backbone: PointBackbone::default(),
+        }
+    }
 }
 
 /// `[model.transformer]`: the causal Transformer encoder of `EgoPAT3Dv2_Transformer`.

@@ -45,6 +45,14 @@ const PRESETS: &[(&str, &str)] = &[
         "egopat3dv2_transformer",
         include_str!("../../../../presets/egopat3dv2_transformer.toml"),
     ),
+    (
+        "egopat3d_vf",
+        include_str!("../../../../presets/egopat3d_vf.toml"),
+    ),
+    (
+        "egopat3d",
+        include_str!("../../../../presets/egopat3d.toml"),
+    ),
 ];
 
 /// (name, TOML text) of every shipped overlay (`--scale NAME`).

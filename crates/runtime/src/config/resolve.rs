@@ -10,7 +10,7 @@ use super::layered::{ConfigSources, resolve_table};
 use super::{ConfigError, validate};
 
 /// The sections of the schema, in file order.
-const SECTIONS: [&str; 9] = [
+const SECTIONS: [&str; 10] = [
     "data",
     "input",
     "hand",
@@ -20,6 +20,7 @@ const SECTIONS: [&str; 9] = [
     "post",
     "train",
     "inference",
+    "pointcloud",
 ];
 
 /// File name of the resolved config saved beside checkpoints and result folders.
@@ -50,6 +51,11 @@ pub fn from_table(mut table: Table) -> Result<ExperimentConfig, ConfigError> {
         // Configs saved before `[inference]` existed lack it: its defaults.
         inference: if table.contains_key("inference") {
             section(&mut table, "inference")?
+        } else {
+            Default::default()
+        },
+        pointcloud: if table.contains_key("pointcloud") {
+            section(&mut table, "pointcloud")?
         } else {
             Default::default()
         },

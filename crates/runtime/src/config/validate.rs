@@ -44,6 +44,7 @@ pub fn check(c: &ExperimentConfig) -> Result<(), ConfigError> {
         }
     }
     model_checks(c)?;
+    pointcloud_checks(c)?;
     let t = &c.train;
     for (key, v) in [
         ("train.epochs", t.epochs),
@@ -78,6 +79,31 @@ pub fn check(c: &ExperimentConfig) -> Result<(), ConfigError> {
             "train.gamma",
             format!("must be finite and > 0, got {}", t.gamma),
         ));
+    }
+    Ok(())
+}
+
+/// The point-cloud network trains with the loss `Ori` alone and has no hand input.
+fn pointcloud_checks(c: &ExperimentConfig) -> Result<(), ConfigError> {
+    if c.model.network != super::Network::PointCloud {
+        return Ok(());
+    }
+    for (key, on) in [
+        ("loss.hand", c.loss.hand),
+        ("loss.time", c.loss.time),
+        ("model.hand_input", c.model.hand_input),
+        ("post.enabled", c.post.enabled),
+    ] {
+        if on {
+            return Err(invalid(
+                key,
+                "must be false with model.network = \"pointcloud\" (EgoPAT3D's network has the \
+                 x/y/z heads alone, the loss Ori, no hand input or post-processing)",
+            ));
+        }
+    }
+    if c.pointcloud.points == 0 {
+        return Err(invalid("pointcloud.points", "must be >= 1"));
     }
     Ok(())
 }

@@ -1,0 +1,171 @@
+//! Training and testing the point-cloud rows (EgoPAT3D_VF, EgoPAT3D) on a synthetic v1 set at a
+//! tiny shape: resume equals straight through, the weights move, the test writes a result folder
+//! the evaluator scores, and a v2 set (no point clouds) is refused naming its file.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use burn::prelude::*;
+use burn::store::ModuleSnapshot;
+use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
+use egopat3d_model::network::Network;
+
+use crate::{tester, trainer};
+use egopat3d_runtime::checkpoint;
+use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
+use egopat3d_runtime::model_config::init_network;
+
+/// The tiny set in the v1 layout (point clouds, IMU), generated once per test process.
+fn tiny_v1() -> &'static (tempfile::TempDir, SynthOutput) {
+    static SET: OnceLock<(tempfile::TempDir, SynthOutput)> = OnceLock::new();
+    SET.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = egopat3d_data::synth::generate(&SynthConfig {
+            preset: SynthPreset::Tiny,
+            seed: 4,
+            layout: Layout::V1,
+            out_dir: dir.path().join("synth"),
+        })
+        .unwrap();
+        (dir, out)
+    })
+}
+
+/// `preset` at CPU scale, D = 8, 16 bins, 64 points, `epochs` epochs.
+fn config(preset: &str, epochs: usize) -> ExperimentConfig {
+    resolve(&ConfigSources {
+        preset: Some(preset.into()),
+        overlays: vec!["cpu".into()],
+        sets: [
+            "model.width=8",
+            "head.bins=16",
+            "train.batch_size=4",
+            "pointcloud.points=64",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([format!("train.epochs={epochs}")])
+        .collect(),
+        ..Default::default()
+    })
+    .unwrap()
+}
+
+fn train(config: &ExperimentConfig, dataset: &Dataset, out: &Path, resume: bool) -> trainer::TrainRun {
+    let options = trainer::TrainOptions {
+        out: out.to_path_buf(),
+        resume,
+        progress: false,
+    };
+    let cache = Cache::new(out.join("cache"));
+    trainer::train(config, dataset, &cache, &options, &Device::flex()).unwrap()
+}
+
+/// (path, bytes) of every tensor of a network, sorted by path.
+fn tensors(net: &Network) -> Vec<(String, Vec<u8>)> {
+    let Network::PointCloud(net) = net else {
+        panic!("not the point-cloud network");
+    };
+    let mut out: Vec<(String, Vec<u8>)> = net
+        .collect(None, None, false)
+        .into_iter()
+        .map(|t| (t.name.clone(), t.to_bytes().unwrap().to_vec()))
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+fn weights(run: &Path, config: &ExperimentConfig) -> Vec<(String, Vec<u8>)> {
+    let dir = checkpoint::latest(run).unwrap().unwrap();
+    let fresh = init_network(config, &Device::flex()).unwrap();
+    tensors(&checkpoint::load_network_weights(&dir, fresh).unwrap())
+}
+
+/// Tests the checkpoint in `run` on annotest; the scored result folder's clip count.
+fn test_and_score(config: &ExperimentConfig, dataset: &Dataset, run: &Path, results: &Path) {
+    let tested = tester::test(
+        config,
+        dataset,
+        &Cache::new(run.join("cache")),
+        &tester::TestOptions {
+            checkpoint: run.to_path_buf(),
+            split: "annotest".into(),
+            out: results.to_path_buf(),
+            no_post: false,
+            overwrite: false,
+            progress: false,
+        },
+        &Device::flex(),
+    )
+    .unwrap();
+    let scored = egopat3d_eval::evaluate_dir(results).unwrap();
+    assert_eq!(scored.clips, tested.clips);
+    assert!(scored.overall.is_finite() && scored.overall > 0.0);
+}
+
+#[test]
+fn egopat3d_trains_resumes_bit_identically_and_tests() {
+    let (_, set) = tiny_v1();
+    let dataset = Dataset::open(&set.source).unwrap();
+    let scratch = tempfile::tempdir().unwrap();
+    let (straight, split) = (scratch.path().join("straight"), scratch.path().join("split"));
+    let full = train(&config("egopat3d", 2), &dataset, &straight, false);
+    train(&config("egopat3d", 1), &dataset, &split, false);
+    let resumed = train(&config("egopat3d", 2), &dataset, &split, true);
+    assert_eq!(full.metrics.len(), 2);
+    for (a, b) in full.metrics.iter().zip(&resumed.metrics) {
+        assert_eq!(a.train_loss, b.train_loss);
+        // The eval-mode sums may round in another order from run to run (last f64 bits).
+        assert!((a.val_loss - b.val_loss).abs() <= 1e-9 * a.val_loss);
+    }
+    let config = config("egopat3d", 2);
+    let (a, b) = (weights(&straight, &config), weights(&split, &config));
+    assert!(a == b, "resume differs from straight through");
+    let init = tensors(&init_network(&config, &Device::flex()).unwrap());
+    let find = |v: &[(String, Vec<u8>)], name: &str| {
+        v.iter().find(|t| t.0 == name).map(|t| t.1.clone())
+    };
+    assert!(find(&a, "x.fc2.weight").is_some());
+    assert_ne!(find(&init, "x.fc2.weight"), find(&a, "x.fc2.weight"));
+    assert!(a.iter().any(|t| t.0.starts_with("mlp_geometry.")));
+    test_and_score(&config, &dataset, &split, &scratch.path().join("results"));
+}
+
+#[test]
+fn egopat3d_vf_trains_without_the_motion_branch_and_tests() {
+    let (_, set) = tiny_v1();
+    let dataset = Dataset::open(&set.source).unwrap();
+    let scratch = tempfile::tempdir().unwrap();
+    let run = scratch.path().join("run");
+    let config = config("egopat3d_vf", 1);
+    train(&config, &dataset, &run, false);
+    assert!(!weights(&run, &config).iter().any(|t| t.0.starts_with("mlp_geometry.")));
+    test_and_score(&config, &dataset, &run, &scratch.path().join("results"));
+}
+
+#[test]
+fn a_set_without_point_clouds_is_refused_naming_its_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let set = egopat3d_data::synth::generate(&SynthConfig {
+        preset: SynthPreset::Tiny,
+        seed: 4,
+        layout: Layout::V2,
+        out_dir: dir.path().join("synth"),
+    })
+    .unwrap();
+    let dataset = Dataset::open(&set.source).unwrap();
+    let err = trainer::train(
+        &config("egopat3d", 1),
+        &dataset,
+        &Cache::new(dir.path().join("cache")),
+        &trainer::TrainOptions {
+            out: dir.path().join("run"),
+            resume: false,
+            progress: false,
+        },
+        &Device::flex(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("annotation_transformation.hdf5") && err.contains("v1"), "{err}");
+}
