@@ -45,12 +45,15 @@ pub struct HriOptions {
 }
 
 impl HriOptions {
-    /// The UR10e with default limits and behaviours, r the ISO/TS 15066 separation distance at
-    /// `latency_s` of prediction latency (stopping measured on the simulator), targets at
-    /// (0, -0.7, 0.1), the TCP r/2 above, arrival within 5 cm, control at 125 Hz.
+    /// The UR10e with default limits and behaviours that accelerate and stop at the arm's TCP
+    /// acceleration limit (the hardest retreat the guards allow, and so the shortest stopping
+    /// distance in r), r the ISO/TS 15066 separation distance at `latency_s` of prediction
+    /// latency (stopping measured on the simulator), targets at (0, -0.7, 0.1), the TCP r/2
+    /// above, arrival within 5 cm, control at 125 Hz.
     pub fn new(latency_s: f64) -> Result<HriOptions, HriError> {
         let (arm, limits, mut behaviour) =
             (Arm::ur10e(), Limits::default(), BehaviourConfig::default());
+        behaviour.accel = limits.max_tcp_accel;
         let placement = [0.0, -0.7, 0.1];
         let sim = Simulator::at_tcp(arm, limits, add(placement, [0.0, 0.0, 0.3]))
             .map_err(|e| HriError::Input(e.to_string()))?;

@@ -14,3 +14,5 @@ pub use trainer::{TrainOptions, TrainRun, train};
 mod resume_tests;
 #[cfg(test)]
 mod pointcloud_tests;
+#[cfg(test)]
+mod test_support;

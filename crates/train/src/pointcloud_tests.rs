@@ -6,10 +6,10 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use burn::prelude::*;
-use burn::store::ModuleSnapshot;
-use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
+use egopat3d_data::{Cache, Dataset, Layout, SynthOutput};
 use egopat3d_model::network::Network;
 
+use crate::test_support::tiny_set;
 use crate::{tester, trainer};
 use egopat3d_runtime::checkpoint;
 use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
@@ -18,17 +18,7 @@ use egopat3d_runtime::model_config::init_network;
 /// The tiny set in the v1 layout (point clouds, IMU), generated once per test process.
 fn tiny_v1() -> &'static (tempfile::TempDir, SynthOutput) {
     static SET: OnceLock<(tempfile::TempDir, SynthOutput)> = OnceLock::new();
-    SET.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let out = egopat3d_data::synth::generate(&SynthConfig {
-            preset: SynthPreset::Tiny,
-            seed: 4,
-            layout: Layout::V1,
-            out_dir: dir.path().join("synth"),
-        })
-        .unwrap();
-        (dir, out)
-    })
+    SET.get_or_init(|| tiny_set(Layout::V1, 4))
 }
 
 /// `preset` at CPU scale, D = 8, 16 bins, 64 points, `epochs` epochs.
@@ -61,18 +51,12 @@ fn train(config: &ExperimentConfig, dataset: &Dataset, out: &Path, resume: bool)
     trainer::train(config, dataset, &cache, &options, &Device::flex()).unwrap()
 }
 
-/// (path, bytes) of every tensor of a network, sorted by path.
+/// (path, bytes) of every tensor of the point-cloud network.
 fn tensors(net: &Network) -> Vec<(String, Vec<u8>)> {
     let Network::PointCloud(net) = net else {
         panic!("not the point-cloud network");
     };
-    let mut out: Vec<(String, Vec<u8>)> = net
-        .collect(None, None, false)
-        .into_iter()
-        .map(|t| (t.name.clone(), t.to_bytes().unwrap().to_vec()))
-        .collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    out
+    crate::test_support::tensors(net)
 }
 
 fn weights(run: &Path, config: &ExperimentConfig) -> Vec<(String, Vec<u8>)> {
@@ -145,14 +129,7 @@ fn egopat3d_vf_trains_without_the_motion_branch_and_tests() {
 
 #[test]
 fn a_set_without_point_clouds_is_refused_naming_its_file() {
-    let dir = tempfile::tempdir().unwrap();
-    let set = egopat3d_data::synth::generate(&SynthConfig {
-        preset: SynthPreset::Tiny,
-        seed: 4,
-        layout: Layout::V2,
-        out_dir: dir.path().join("synth"),
-    })
-    .unwrap();
+    let (dir, set) = tiny_set(Layout::V2, 4);
     let dataset = Dataset::open(&set.source).unwrap();
     let err = trainer::train(
         &config("egopat3d", 1),

@@ -5,9 +5,9 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use burn::prelude::*;
-use burn::store::ModuleSnapshot;
-use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
+use egopat3d_data::{Cache, Dataset, Layout, SynthOutput};
 
+use crate::test_support::{tensors, tiny_set};
 use crate::trainer;
 use egopat3d_runtime::checkpoint;
 use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
@@ -16,14 +16,7 @@ use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
 fn tiny() -> &'static (tempfile::TempDir, SynthOutput) {
     static SET: OnceLock<(tempfile::TempDir, SynthOutput)> = OnceLock::new();
     SET.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let out = egopat3d_data::synth::generate(&SynthConfig {
-            preset: SynthPreset::Tiny,
-            seed: 3,
-            layout: Layout::V2,
-            out_dir: dir.path().join("synth"),
-        })
-        .unwrap();
+        let (dir, out) = tiny_set(Layout::V2, 3);
         let ds = Dataset::open(&out.source).unwrap();
         Cache::new(dir.path().join("cache"))
             .fill_landmarks_from_sidecar(&ds, &out.landmarks, &ds.splits())
@@ -73,17 +66,6 @@ fn weights(run: &Path, config: &ExperimentConfig) -> Vec<(String, Vec<u8>)> {
     )
     .unwrap();
     tensors(&model)
-}
-
-/// (path, bytes) of every tensor of a model, sorted by path.
-fn tensors(model: &impl ModuleSnapshot) -> Vec<(String, Vec<u8>)> {
-    let mut out: Vec<(String, Vec<u8>)> = model
-        .collect(None, None, false)
-        .into_iter()
-        .map(|t| (t.name.clone(), t.to_bytes().unwrap().to_vec()))
-        .collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    out
 }
 
 #[test]

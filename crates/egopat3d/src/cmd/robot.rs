@@ -217,12 +217,14 @@ pub fn demo_hri(args: &super::demo::Args) -> anyhow::Result<()> {
     }
     println!(
         "{} streamed over {} {DEMO_SPLIT} clips of the synthetic set (seed {}) into the simulated \
-         UR10e; predictor {:.1} ms/frame, r = {:.3} m (ISO/TS 15066 separation at that latency)\n",
+         UR10e; predictor {:.1} ms/frame, r = {:.3} m (ISO/TS 15066 separation at that latency), \
+         retreat margin {:.3} m (the predictor's 95th-percentile error on the validation split)\n",
         model.display(),
         outcome.avoid.clips,
         args.seed,
         1e3 * outcome.latency_s,
-        outcome.radius
+        outcome.radius,
+        outcome.margin
     );
     print!(
         "{}",

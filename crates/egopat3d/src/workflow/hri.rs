@@ -47,6 +47,9 @@ pub struct HriOutcome {
     pub radius: f64,
     /// The predictor's mean time per frame (s): the latency r is sized for.
     pub latency_s: f64,
+    /// The retreat's margin beyond r (m): the predictor's 95th-percentile last-frame error on the
+    /// validation split.
+    pub margin: f64,
     /// The two pictures (avoid, reach).
     pub pictures: [PathBuf; 2],
 }
@@ -95,6 +98,7 @@ pub fn run_hri(
     let device = Device::flex();
     let mut predictor =
         Predictor::from_checkpoint(config, checkpoint, PredictorOptions::default(), &device)?;
+    let margin = retreat_margin(&mut predictor, config, (dataset, cache))?;
     let clips = dataset.clips(split)?.clips;
     anyhow::ensure!(!clips.is_empty(), "split `{split}` has no clips");
     let bar = egopat3d_data::progress::bar(clips.len() as u64, "streaming", "clips");
@@ -144,13 +148,46 @@ pub fn run_hri(
     let latency_s = time / frames.max(1) as f64;
     let mut options = HriOptions::new(latency_s)?;
     options.start_fraction = START_FRACTION;
+    options.behaviour.hysteresis = options.behaviour.hysteresis.max(margin);
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (avoid, reach) = hri::evaluate_and_draw(&runs, &options, out)?;
     Ok(HriOutcome {
         avoid,
         reach,
         radius: options.behaviour.radius,
+        margin: options.behaviour.hysteresis,
         latency_s,
         pictures: [out.join("hri_avoid.png"), out.join("hri_reach.png")],
     })
+}
+
+/// The 95th percentile of the predictor's error at the last frame (the 100% stage) over the
+/// clips of the config's validation split, never the clips the settings are then scored on:
+/// avoid keeps retreating until the predicted target is this much beyond r, so that the true one
+/// is outside r too when the prediction is that far off.
+fn retreat_margin(
+    predictor: &mut Predictor,
+    config: &ExperimentConfig,
+    (dataset, cache): (&Dataset, &Cache),
+) -> anyhow::Result<f64> {
+    let split = &config.data.val_split;
+    let clips = dataset.clips(split)?.clips;
+    let bar = egopat3d_data::progress::bar(clips.len() as u64, "calibrating", "clips");
+    let mut errors = Vec::with_capacity(clips.len());
+    for index in 0..clips.len() {
+        let source = FrameSource::dataset_clip(config, dataset.clone(), cache, split, index)?;
+        let mut last = None;
+        stream_clip(predictor, StreamId(0), &source, |_, frame, p, _| {
+            last = frame.ground_truth.map(|gt| {
+                (0..3).map(|c| (p.target[c] - gt[c]).powi(2)).sum::<f64>().sqrt()
+            });
+            Ok(())
+        })?;
+        errors.extend(last);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    anyhow::ensure!(!errors.is_empty(), "split `{split}` has no clip to calibrate on");
+    errors.sort_by(f64::total_cmp);
+    Ok(errors[(errors.len() * 95).div_ceil(100) - 1])
 }

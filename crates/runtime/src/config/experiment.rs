@@ -39,7 +39,7 @@ pub struct ExperimentConfig {
     pub inference: InferenceSection,
     /// The point-cloud rows' input and backbone (`model.network = "pointcloud"`; the defaults
     /// when absent).
-    #[serde(default, skip_serializing_if = "PointCloudSection::is_default")]
+    #[serde(default)]
     pub pointcloud: PointCloudSection,
 }
 
@@ -131,7 +131,7 @@ pub enum HandMode {
 pub struct ModelSection {
     /// Which network of Table I: the RGB model (EgoPAT3Dv2 and its ablations) or EgoPAT3D's
     /// point-cloud one (absent: "rgb").
-    #[serde(default, skip_serializing_if = "Network::is_rgb")]
+    #[serde(default)]
     pub network: Network,
     /// Backbone name as torchvision spells it (`convnext_tiny`, `resnet50`, ...).
     pub backbone: String,
@@ -158,13 +158,6 @@ pub enum Network {
     Rgb,
     /// Point clouds (+ motion): PointConv and EgoPAT3D's `Baseline` (rows EgoPAT3D_VF, EgoPAT3D).
     PointCloud,
-}
-
-impl Network {
-    /// Whether this is the RGB network (the default, not written in saved configs).
-    pub fn is_rgb(&self) -> bool {
-        *self == Network::Rgb
-    }
 }
 
 /// `[pointcloud]`: what the point-cloud network reads and its backbone's scale.
@@ -210,11 +203,6 @@ impl PointCloudSection {
 
     fn default_motion() -> bool {
         true
-    }
-
-    /// Whether every field has its default (the section is then not written).
-    pub fn is_default(&self) -> bool {
-        *self == Self::default()
     }
 
     /// The data side's view: points and sampling.

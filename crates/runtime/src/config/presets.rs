@@ -103,7 +103,7 @@ mod tests {
         assert!(text("ResNet101_Replace").is_some());
         assert!(text("nonexistent").is_none());
         assert_eq!(names()[0], DEFAULT);
-        assert_eq!(names().len(), 10);
+        assert_eq!(names().len(), 12);
     }
 
     #[test]

@@ -70,6 +70,29 @@ fn presets_differ_from_default_exactly_in_their_row_switches() {
                 ("model.positional_encoding", t.clone()),
             ],
         ),
+        (
+            "egopat3d_vf",
+            [
+                no_hand_no_post_ori.as_slice(),
+                &[
+                    ("model.network", s("pointcloud")),
+                    ("hand.source", s("none")),
+                    ("pointcloud.motion", f.clone()),
+                ],
+            ]
+            .concat(),
+        ),
+        (
+            "egopat3d",
+            [
+                no_hand_no_post_ori.as_slice(),
+                &[
+                    ("model.network", s("pointcloud")),
+                    ("hand.source", s("none")),
+                ],
+            ]
+            .concat(),
+        ),
     ];
     assert_eq!(
         expected.iter().map(|(n, _)| *n).collect::<Vec<_>>(),
