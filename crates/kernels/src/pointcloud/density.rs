@@ -4,7 +4,8 @@
 //!
 //! N x N work: rows are split over threads, and each task walks all points 16 at a time for four
 //! rows at once (the four rows' coordinates and sums stay in registers, each loaded point serves
-//! four rows), with a vectorised exp (Cephes' polynomial, within 2 ulp of libm).
+//! four rows), with a vectorised exp (Cephes' polynomial, within 2 ulp of libm); on CPUs with AVX2
+//! and FMA but no AVX-512, the same 8 points at a time.
 
 use rayon::prelude::*;
 
@@ -49,15 +50,111 @@ fn sums(planes: &[Vec<f32>; 3], first: usize, scale: f32, out: &mut [f32]) {
         unsafe { avx512::sums(planes, first, scale, out) };
         return;
     }
-    let n = planes[0].len();
+    #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        unsafe { avx2::sums(planes, first, scale, out) };
+        return;
+    }
+    portable(planes, first, scale, out);
+}
+
+/// [`sums`] in plain Rust (libm's exp).
+fn portable(planes: &[Vec<f32>; 3], first: usize, scale: f32, out: &mut [f32]) {
     for (r, sum) in out.iter_mut().enumerate() {
-        let i = first + r;
-        *sum = (0..n)
-            .map(|j| {
-                let d = [0, 1, 2].map(|a| planes[a][j] - planes[a][i]);
-                (scale * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])).exp()
-            })
-            .sum();
+        *sum = row_sum(planes, first + r, 0, scale);
+    }
+}
+
+/// `sum_{j >= from} exp(scale |p_i - p_j|^2)` in plain Rust.
+fn row_sum(planes: &[Vec<f32>; 3], i: usize, from: usize, scale: f32) -> f32 {
+    (from..planes[0].len())
+        .map(|j| {
+            let d = [0, 1, 2].map(|a| planes[a][j] - planes[a][i]);
+            (scale * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])).exp()
+        })
+        .sum()
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    //! Four rows x 8 points per step; the last n mod 8 points of each row in plain Rust.
+
+    use core::arch::x86_64::*;
+
+    /// Rows walked together.
+    const ROWS: usize = 4;
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn sums(planes: &[Vec<f32>; 3], first: usize, scale: f32, out: &mut [f32]) {
+        let n = planes[0].len();
+        let full = n - n % 8;
+        let vscale = _mm256_set1_ps(scale);
+        let [xs, ys, zs] = [planes[0].as_ptr(), planes[1].as_ptr(), planes[2].as_ptr()];
+        for (block, chunk) in out.chunks_mut(ROWS).enumerate() {
+            // Rows past the chunk's end repeat its last row (computed, not written).
+            let mut rows = [0usize; ROWS];
+            let mut centre = [[_mm256_setzero_ps(); 3]; ROWS];
+            for r in 0..ROWS {
+                rows[r] = first + block * ROWS + r.min(chunk.len() - 1);
+                for a in 0..3 {
+                    centre[r][a] = _mm256_set1_ps(planes[a][rows[r]]);
+                }
+            }
+            let mut acc = [_mm256_setzero_ps(); ROWS];
+            let mut start = 0;
+            // No closures in this loop: they would not inherit AVX2 and could not inline.
+            while start < full {
+                // SAFETY: start + 8 <= full <= n, the planes' length.
+                let (px, py, pz) = unsafe {
+                    (
+                        _mm256_loadu_ps(xs.add(start)),
+                        _mm256_loadu_ps(ys.add(start)),
+                        _mm256_loadu_ps(zs.add(start)),
+                    )
+                };
+                for r in 0..ROWS {
+                    let dx = _mm256_sub_ps(px, centre[r][0]);
+                    let dy = _mm256_sub_ps(py, centre[r][1]);
+                    let dz = _mm256_sub_ps(pz, centre[r][2]);
+                    let d = _mm256_add_ps(
+                        _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+                        _mm256_mul_ps(dz, dz),
+                    );
+                    acc[r] = _mm256_add_ps(acc[r], exp(_mm256_mul_ps(d, vscale)));
+                }
+                start += 8;
+            }
+            for (r, sum) in chunk.iter_mut().enumerate() {
+                let mut lanes = [0f32; 8];
+                // SAFETY: `lanes` holds 8 floats.
+                unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), acc[r]) };
+                *sum = lanes.iter().sum::<f32>() + super::row_sum(planes, rows[r], full, scale);
+            }
+        }
+    }
+
+    /// exp(x) for x <= 0 (Cephes expf: x = n ln 2 + r, |r| <= ln 2 / 2, a degree-6 polynomial,
+    /// times 2^n built in the exponent bits); x is clamped at -87.3, where exp is 1e-38: nothing
+    /// beside the point's own term 1 of its sum.
+    #[target_feature(enable = "avx2,fma")]
+    fn exp(x: __m256) -> __m256 {
+        let x = _mm256_max_ps(x, _mm256_set1_ps(-87.3));
+        let n = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(
+            _mm256_mul_ps(x, _mm256_set1_ps(std::f32::consts::LOG2_E)),
+        );
+        let r = _mm256_fnmadd_ps(n, _mm256_set1_ps(0.693_359_4), x);
+        let r = _mm256_fnmadd_ps(n, _mm256_set1_ps(-2.121_944_4e-4), r);
+        let p = _mm256_set1_ps(1.987_569_1e-4);
+        let p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.398_2e-3));
+        let p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(8.333_452e-3));
+        let p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(4.166_579_6e-2));
+        let p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(0.166_666_65));
+        let p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(0.5));
+        let r2 = _mm256_mul_ps(r, r);
+        let y = _mm256_add_ps(_mm256_fmadd_ps(p, r2, r), _mm256_set1_ps(1.0));
+        let biased = _mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127));
+        _mm256_mul_ps(y, _mm256_castsi256_ps(_mm256_slli_epi32::<23>(biased)))
     }
 }
 
@@ -186,6 +283,20 @@ mod tests {
                     "n = {n}, h = {h}, point {i}: {ours} vs {theirs}"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn the_vector_paths_equal_the_plain_one_to_rounding() {
+        let n = 203;
+        let xyz: Vec<f32> = (0..3 * n).map(|i| ((i * 37 % 101) as f32 / 101.0) - 0.5).collect();
+        let planes = planes(&xyz);
+        let scale = -1.0 / (2.0 * 0.1 * 0.1);
+        let (mut fast, mut plain) = (vec![0.0; 9], vec![0.0; 9]);
+        sums(&planes, 194, scale, &mut fast);
+        portable(&planes, 194, scale, &mut plain);
+        for (a, b) in fast.iter().zip(&plain) {
+            assert!((a - b).abs() <= 1e-5 * b, "{a} vs {b}");
         }
     }
 
