@@ -14,7 +14,7 @@ use egopat3d_model::temporal::TransformerConfig;
 
 use crate::config::{ConfigError, ExperimentConfig, PointBackbone};
 use crate::error::Result;
-use crate::seed::{mix_seed, seeded};
+use crate::seed::{materialize, mix_seed, seeded};
 
 /// `[hand]` -> the model's landmark features and hand position.
 pub fn landmark_features(c: &ExperimentConfig) -> LandmarkFeatures {
@@ -96,7 +96,9 @@ pub fn model_config(c: &ExperimentConfig) -> Result<ModelConfig, ConfigError> {
 pub fn init_model(config: &ExperimentConfig, device: &Device) -> Result<Egopat3dNet> {
     let head = head_config(config);
     let model = model_config(config)?;
-    Ok(seeded(device, init_seed(config), || model.init(&head, device))?)
+    Ok(seeded(device, init_seed(config), || {
+        model.init(&head, device).inspect(materialize)
+    })?)
 }
 
 /// `[pointcloud]` and `model.width` -> EgoPAT3D's point-cloud network (D = `model.width`).
@@ -125,7 +127,7 @@ pub fn init_network(config: &ExperimentConfig, device: &Device) -> Result<Networ
             let head = head_config(config);
             let model = pointcloud_model_config(config);
             Ok(Network::PointCloud(seeded(device, init_seed(config), || {
-                model.init(&head, device)
+                model.init(&head, device).inspect(materialize)
             })?))
         }
     }

@@ -20,3 +20,19 @@ pub fn seeded<T>(device: &burn::prelude::Device, seed: u64, draw: impl FnOnce() 
     device.seed(seed);
     draw()
 }
+
+/// Draws every parameter of `module` that is still lazily uninitialized, now (Burn creates
+/// parameters at their first use: a model built under [`seeded`] and used later would draw
+/// outside it).
+pub fn materialize<M: burn::module::Module>(module: &M) {
+    struct Touch;
+    impl burn::module::ModuleVisitor for Touch {
+        fn visit_float<const D: usize>(
+            &mut self,
+            param: &burn::module::Param<burn::prelude::Tensor<D>>,
+        ) {
+            let _ = param.val();
+        }
+    }
+    module.visit(&mut Touch);
+}
