@@ -147,21 +147,45 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
     let [avoid, reach] = &objects[..] else {
         panic!("two objects expected: {hri}");
     };
-    assert_eq!((&avoid["setting"], &reach["setting"]), (&"avoid".into(), &"reach".into()));
+    assert_eq!(
+        (&avoid["setting"], &reach["setting"]),
+        (&"avoid".into(), &"reach".into())
+    );
     let clips = avoid["clips"].as_u64().unwrap();
     assert!(clips > 0 && reach["clips"].as_u64() == Some(clips), "{hri}");
     let per_clip = |v: &serde_json::Value| -> Vec<f64> {
-        v.as_array().unwrap().iter().map(|d| d.as_f64().unwrap()).collect()
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|d| d.as_f64().unwrap())
+            .collect()
     };
     let closest = per_clip(&avoid["closest_hand_tcp_m"]);
     let finals = per_clip(&reach["final_distance_m"]);
-    assert_eq!((closest.len(), finals.len()), (clips as usize, clips as usize));
-    assert!(closest.iter().chain(&finals).all(|d| d.is_finite() && *d >= 0.0), "{hri}");
+    assert_eq!(
+        (closest.len(), finals.len()),
+        (clips as usize, clips as usize)
+    );
+    assert!(
+        closest
+            .iter()
+            .chain(&finals)
+            .all(|d| d.is_finite() && *d >= 0.0),
+        "{hri}"
+    );
     let fraction = avoid["outside_ball_at_arrival"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&fraction), "{hri}");
-    assert!(reach["model_100_stage_cm"].as_f64().is_some_and(|e| e > 0.0), "{hri}");
+    assert!(
+        reach["model_100_stage_cm"]
+            .as_f64()
+            .is_some_and(|e| e > 0.0),
+        "{hri}"
+    );
     for picture in ["hri_avoid.png", "hri_reach.png"] {
         let bytes = std::fs::read(out.join("hri").join(picture)).unwrap();
-        assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000, "{picture}");
+        assert!(
+            bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000,
+            "{picture}"
+        );
     }
 }

@@ -6,9 +6,9 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EvalError, Result};
-use egopat3d_data::progress::bar as progress_bar;
 use crate::protocol::{STAGES, Stages, clip_stages, frame_errors, mean_stages, overall};
 use crate::result_folder::{list_clips, read_clip};
+use egopat3d_data::progress::bar as progress_bar;
 
 /// The score of one result folder: a row of the paper's table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

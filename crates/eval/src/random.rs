@@ -11,8 +11,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EvalError, Result, io};
-use egopat3d_data::progress::bar as progress_bar;
 use crate::result_folder::{list_clips, write_clip_result};
+use egopat3d_data::progress::bar as progress_bar;
 
 /// What the baselines need from a dataset: its clips and their per-frame ground truth.
 pub trait ClipSource {

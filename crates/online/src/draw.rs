@@ -2,9 +2,9 @@
 
 use std::path::Path;
 
+use egopat3d_data::Intrinsics;
 use egopat3d_hands::draw::draw_hands;
 use egopat3d_hands::{Hand, Handedness};
-use egopat3d_data::Intrinsics;
 use image::{Rgb, RgbImage};
 
 use crate::error::{OnlineError, Result, io};

@@ -126,9 +126,11 @@ pub fn init_network(config: &ExperimentConfig, device: &Device) -> Result<Networ
         crate::config::Network::PointCloud => {
             let head = head_config(config);
             let model = pointcloud_model_config(config);
-            Ok(Network::PointCloud(seeded(device, init_seed(config), || {
-                model.init(&head, device).inspect(materialize)
-            })?))
+            Ok(Network::PointCloud(seeded(
+                device,
+                init_seed(config),
+                || model.init(&head, device).inspect(materialize),
+            )?))
         }
     }
 }

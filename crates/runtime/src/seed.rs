@@ -16,7 +16,9 @@ pub fn mix_seed(words: &[u64]) -> u64 {
 /// generator is one per process, so two threads that seed and draw at once would interleave.
 pub fn seeded<T>(device: &burn::prelude::Device, seed: u64, draw: impl FnOnce() -> T) -> T {
     static GENERATOR: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    let _turn = GENERATOR.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let _turn = GENERATOR
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
     device.seed(seed);
     draw()
 }

@@ -11,8 +11,8 @@ pub use tester::{TestOptions, TestRun, test};
 pub use trainer::{TrainOptions, TrainRun, train};
 
 #[cfg(test)]
-mod resume_tests;
-#[cfg(test)]
 mod pointcloud_tests;
+#[cfg(test)]
+mod resume_tests;
 #[cfg(test)]
 mod test_support;

@@ -145,12 +145,14 @@ impl<'a> TestEngine<'a> {
             }
             TestEngine::PointCloud(net, inputs) => {
                 let (output, _) = inputs.forward(net, &[(index, clip)], (0, 1), config, device)?;
-                let values = output.position(decoder).into_data().try_to_vec::<f32>().map_err(
-                    |e| RuntimeError::TensorRead {
+                let values = output
+                    .position(decoder)
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .map_err(|e| RuntimeError::TensorRead {
                         what: "decoded positions",
                         message: format!("{e:?}"),
-                    },
-                )?;
+                    })?;
                 let target = inputs.ground_truth(clip)?;
                 (values, vec![[0.0; 2]; target.len()], target)
             }

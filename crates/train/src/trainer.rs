@@ -235,7 +235,12 @@ fn validate(
 
 /// One optimizer step of `loss` on the network's own module (parameter paths as a lone network
 /// has them, so optimizer states are what they always were).
-fn optimizer_step(optim: &mut ModuleOptimizer, lr: f64, model: Network, loss: &Tensor<1>) -> Network {
+fn optimizer_step(
+    optim: &mut ModuleOptimizer,
+    lr: f64,
+    model: Network,
+    loss: &Tensor<1>,
+) -> Network {
     let grads = loss.backward();
     match model {
         Network::Rgb(m) => {

@@ -1,9 +1,9 @@
 //! Threaded rendering: a job's frames rendered, encoded and observed on the available cores.
 
 use super::error::SynthError;
+use super::hand::TIP;
 use super::jobs::Job;
 use super::{encode, extras, landmarks, render};
-use super::hand::TIP;
 use crate::intrinsics::Intrinsics;
 use crate::types::HandLandmarks;
 
@@ -45,7 +45,10 @@ fn render_frame(
     Ok(FrameOut {
         bytes,
         landmarks: landmarks::observe(&arm, cam, k, job.missed[f - 1]),
-        tip: cam.apply_inverse(arm.joints[TIP]).to_array().map(|v| v as f32),
+        tip: cam
+            .apply_inverse(arm.joints[TIP])
+            .to_array()
+            .map(|v| v as f32),
         cloud: point_stride.map(|s| extras::point_cloud(&frame, k, s)),
     })
 }

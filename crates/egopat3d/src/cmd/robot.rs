@@ -200,7 +200,14 @@ pub fn demo_hri(args: &super::demo::Args) -> anyhow::Result<()> {
             let dir = egopat3d_runtime::checkpoint::locate(checkpoint)?;
             let mut config = egopat3d_runtime::checkpoint::saved_config(&dir)?;
             config.post.intrinsics = Some(set.intrinsics);
-            (config, checkpoint.clone(), dataset, cache, set.landmarks, root)
+            (
+                config,
+                checkpoint.clone(),
+                dataset,
+                cache,
+                set.landmarks,
+                root,
+            )
         }
     };
     let outcome = crate::workflow::hri::run_hri(

@@ -179,7 +179,10 @@ fn retreat_margin(
         let mut last = None;
         stream_clip(predictor, StreamId(0), &source, |_, frame, p, _| {
             last = frame.ground_truth.map(|gt| {
-                (0..3).map(|c| (p.target[c] - gt[c]).powi(2)).sum::<f64>().sqrt()
+                (0..3)
+                    .map(|c| (p.target[c] - gt[c]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
             });
             Ok(())
         })?;
@@ -187,7 +190,10 @@ fn retreat_margin(
         bar.inc(1);
     }
     bar.finish_and_clear();
-    anyhow::ensure!(!errors.is_empty(), "split `{split}` has no clip to calibrate on");
+    anyhow::ensure!(
+        !errors.is_empty(),
+        "split `{split}` has no clip to calibrate on"
+    );
     errors.sort_by(f64::total_cmp);
     Ok(errors[(errors.len() * 95).div_ceil(100) - 1])
 }

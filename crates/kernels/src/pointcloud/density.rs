@@ -289,7 +289,9 @@ mod tests {
     #[test]
     fn the_vector_paths_equal_the_plain_one_to_rounding() {
         let n = 203;
-        let xyz: Vec<f32> = (0..3 * n).map(|i| ((i * 37 % 101) as f32 / 101.0) - 0.5).collect();
+        let xyz: Vec<f32> = (0..3 * n)
+            .map(|i| ((i * 37 % 101) as f32 / 101.0) - 0.5)
+            .collect();
         let planes = planes(&xyz);
         let scale = -1.0 / (2.0 * 0.1 * 0.1);
         let (mut fast, mut plain) = (vec![0.0; 9], vec![0.0; 9]);

@@ -122,8 +122,9 @@ pub fn collate_points(
             }
         }
     }
-    let points4 =
-        |data: Vec<f32>| Tensor::<4>::from_data(TensorData::new(data, [b, padded, points, 3]), device);
+    let points4 = |data: Vec<f32>| {
+        Tensor::<4>::from_data(TensorData::new(data, [b, padded, points, 3]), device)
+    };
     let tensor3 = |data: Vec<f32>, c: usize| {
         Tensor::<3>::from_data(TensorData::new(data, [b, padded, c]), device)
     };
@@ -150,7 +151,9 @@ mod tests {
             len,
             xyz: (0..len * points * 3).map(|i| base + i as f32).collect(),
             colour: vec![0.5; len * points * 3],
-            motion: (0..len).map(|t| [base + t as f32; MOTION_FEATURES]).collect(),
+            motion: (0..len)
+                .map(|t| [base + t as f32; MOTION_FEATURES])
+                .collect(),
             target: (0..len).map(|t| [t as f64, base as f64, 1.0]).collect(),
         }
     }
@@ -167,7 +170,12 @@ mod tests {
         assert_eq!(&xyz[..2], &[10.0, 11.0]);
         assert!(xyz[6..12].iter().all(|v| *v == 0.0));
         assert_eq!(xyz[12], 20.0);
-        let motion = clip.motion.unwrap().into_data().try_to_vec::<f32>().unwrap();
+        let motion = clip
+            .motion
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         assert_eq!(motion[MOTION_FEATURES], 0.0);
         assert_eq!(motion[3 * MOTION_FEATURES], 21.0);
         let (_, without) = collate_points(&[&a], (1, 2), false, &device);
