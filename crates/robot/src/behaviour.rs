@@ -41,7 +41,11 @@ pub struct BehaviourConfig {
     pub accel: f64,
     /// The avoid ball's radius r (m).
     pub radius: f64,
-    /// The avoid retreat ends beyond r plus this (m).
+    /// The prediction's error bound (m): avoid treats a predicted target within r plus this as
+    /// inside the ball, so that the true target is outside r when the retreat ends.
+    #[serde(default)]
+    pub uncertainty: f64,
+    /// The avoid retreat ends beyond r plus the uncertainty plus this (m).
     pub hysteresis: f64,
     /// The `t` of each `speedl` (s): a lost link stops the arm after it.
     pub speedl_t: f64,
@@ -56,13 +60,14 @@ pub struct BehaviourConfig {
 }
 
 impl Default for BehaviourConfig {
-    /// 0.5 m/s, 1.5 m/s^2, r = 0.8 m (see [`crate::separation`] for the measured value), 5 cm
-    /// hysteresis, 0.1 s speedl, no approach offset, 2 cm re-target, confidence 0.5, 200 ms.
+    /// 0.5 m/s, 1.5 m/s^2, r = 0.8 m (see [`crate::separation`] for the measured value), no
+    /// uncertainty, 5 cm hysteresis, 0.1 s speedl, no approach offset, 2 cm re-target, confidence 0.5, 200 ms.
     fn default() -> BehaviourConfig {
         BehaviourConfig {
             speed: 0.5,
             accel: 1.5,
             radius: 0.8,
+            uncertainty: 0.0,
             hysteresis: 0.05,
             speedl_t: 0.1,
             approach_offset: [0.0; 3],
@@ -191,14 +196,17 @@ impl Behaviour {
     fn avoid(&mut self, state: &RobotState, target: Vec3) -> Option<Command> {
         let tcp = state.tcp();
         let d = dist(tcp, target);
-        if !self.retreating && d < self.cfg.radius {
+        let ball = self.cfg.radius + self.cfg.uncertainty;
+        if !self.retreating && d < ball {
             tracing::info!(
-                "avoid: target {d:.3} m from the TCP, inside r = {:.3}: retreating",
-                self.cfg.radius
+                "avoid: target {d:.3} m from the TCP, inside r = {:.3} plus the prediction's \
+                 uncertainty {:.3}: retreating",
+                self.cfg.radius,
+                self.cfg.uncertainty
             );
             self.retreating = true;
         }
-        if self.retreating && d > self.cfg.radius + self.cfg.hysteresis {
+        if self.retreating && d > ball + self.cfg.hysteresis {
             return self.stop("outside the ball");
         }
         if !self.retreating {

@@ -38,7 +38,8 @@ pub struct HriOptions {
     pub placement: Vec3,
     /// The TCP starts this fraction of r straight above the true target.
     pub start_fraction: f64,
-    /// The hand has arrived when within this of the true target (m).
+    /// The hand has reached its target when its fingertip is within this of it (m): touching,
+    /// to the landmark's precision.
     pub arrival_tolerance: f64,
     /// Behaviour cycles per second.
     pub control_hz: f64,
@@ -49,7 +50,7 @@ impl HriOptions {
     /// acceleration limit (the hardest retreat the guards allow, and so the shortest stopping
     /// distance in r), r the ISO/TS 15066 separation distance at `latency_s` of prediction
     /// latency (stopping measured on the simulator), targets at (0, -0.7, 0.1), the TCP r/2
-    /// above, arrival within 5 cm, control at 125 Hz.
+    /// above, arrival within 1 cm, control at 125 Hz.
     pub fn new(latency_s: f64) -> Result<HriOptions, HriError> {
         let (arm, limits, mut behaviour) =
             (Arm::ur10e(), Limits::default(), BehaviourConfig::default());
@@ -72,7 +73,7 @@ impl HriOptions {
             behaviour,
             placement,
             start_fraction: 0.5,
-            arrival_tolerance: 0.05,
+            arrival_tolerance: 0.01,
             control_hz: 125.0,
         })
     }

@@ -207,11 +207,16 @@ impl InferenceNet {
                 Tensor::cat(steps, 0).into_data()
             }
         };
-        positions
-            .try_to_vec::<f32>()
-            .map_err(|e| RuntimeError::TensorRead {
-                what: "decoded positions",
-                message: format!("{e:?}"),
-            })
+        host_positions(positions)
     }
+}
+
+/// Decoded positions read back to the host, x y z per frame.
+pub fn host_positions(positions: TensorData) -> Result<Vec<f32>> {
+    positions
+        .try_to_vec::<f32>()
+        .map_err(|e| RuntimeError::TensorRead {
+            what: "decoded positions",
+            message: format!("{e:?}"),
+        })
 }

@@ -12,6 +12,7 @@ use egopat3d_model::network::Network;
 use indicatif::ProgressBar;
 
 use egopat3d_runtime::config::ExperimentConfig;
+use egopat3d_runtime::inference::host_positions;
 use egopat3d_runtime::{InferenceNet, RuntimeError, checkpoint, model_config};
 
 use crate::error::{Result, TrainError, io};
@@ -144,16 +145,10 @@ impl<'a> TestEngine<'a> {
                 (values, hands, sample.target)
             }
             TestEngine::PointCloud(net, inputs) => {
-                let (output, _) = inputs.forward(net, &[(index, clip)], (0, 1), config, device)?;
-                let values = output
-                    .position(decoder)
-                    .into_data()
-                    .try_to_vec::<f32>()
-                    .map_err(|e| RuntimeError::TensorRead {
-                        what: "decoded positions",
-                        message: format!("{e:?}"),
-                    })?;
-                let target = inputs.ground_truth(clip)?;
+                let (output, _, mut truth) =
+                    inputs.forward(net, &[(index, clip)], (0, 1), config, device)?;
+                let values = host_positions(output.position(decoder).into_data())?;
+                let target = truth.pop().unwrap_or_default();
                 (values, vec![[0.0; 2]; target.len()], target)
             }
         };

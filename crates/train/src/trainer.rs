@@ -148,7 +148,7 @@ pub fn train(
             // Dropout and drop-path draw from Burn's one generator: seeded per step, and no other
             // seeded draw (another run in this process) in between.
             let seed = mix_seed(&[t.seed, epoch as u64, step as u64]);
-            let (output, targets) = seeded(&autodiff, seed, || {
+            let (output, targets, _) = seeded(&autodiff, seed, || {
                 inputs.forward(&model, &items, shape, config, &autodiff)
             })?;
             let parts = loss.loss(&output, &targets, &decoder)?;
@@ -224,7 +224,7 @@ fn validate(
     let (mut total, mut position, mut n) = (0.0, 0.0, 0usize);
     let indexed: Vec<(usize, &Clip)> = clips.iter().enumerate().collect();
     for chunk in indexed.chunks(config.train.batch_size) {
-        let (output, targets) = inputs.forward(model, chunk, (0, 1), config, device)?;
+        let (output, targets, _) = inputs.forward(model, chunk, (0, 1), config, device)?;
         let parts = loss.loss(&output, &targets, decoder)?;
         total += scalar(&parts.total) * chunk.len() as f64;
         position += scalar(&parts.position) * chunk.len() as f64;

@@ -43,6 +43,10 @@ pub struct Args {
     /// With --hri --checkpoint: the synthetic set the clips come from.
     #[arg(long, value_enum, default_value = "small", requires = "checkpoint")]
     pub synth: SynthArg,
+    /// With --hri: where each clip's TCP starts, as a fraction of r straight above its true target
+    /// (inside the ball, so every clip calls for a retreat).
+    #[arg(long, value_name = "F", default_value_t = crate::workflow::hri::START_FRACTION, requires = "hri")]
+    pub start_fraction: f64,
     /// Seed of the synthetic set, the training run and the Random baseline.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

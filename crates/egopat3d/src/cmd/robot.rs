@@ -215,6 +215,7 @@ pub fn demo_hri(args: &super::demo::Args) -> anyhow::Result<()> {
         &model,
         (&dataset, &cache),
         (DEMO_SPLIT, &landmarks),
+        args.start_fraction,
         &root.join("hri"),
     )?;
     if args.json {
@@ -225,7 +226,8 @@ pub fn demo_hri(args: &super::demo::Args) -> anyhow::Result<()> {
     println!(
         "{} streamed over {} {DEMO_SPLIT} clips of the synthetic set (seed {}) into the simulated \
          UR10e; predictor {:.1} ms/frame, r = {:.3} m (ISO/TS 15066 separation at that latency), \
-         retreat margin {:.3} m (the predictor's 95th-percentile error on the validation split)\n",
+         the ball grown by {:.3} m for avoid (the predictor's 95th-percentile error on the \
+         validation split)\n",
         model.display(),
         outcome.avoid.clips,
         args.seed,

@@ -14,7 +14,7 @@ use egopat3d_data::{Cache, Dataset};
 use egopat3d_online::{FrameSource, Predictor, PredictorOptions, StreamId};
 use egopat3d_robot::behaviour::Prediction;
 use egopat3d_robot::hri::{self, AvoidReport, Clip, HriOptions, ReachReport};
-use egopat3d_robot::pose::{Transform, Vec3};
+use egopat3d_robot::pose::{Transform, Vec3, dist};
 use egopat3d_runtime::config::ExperimentConfig;
 
 use super::strip::stream_clip;
@@ -47,8 +47,8 @@ pub struct HriOutcome {
     pub radius: f64,
     /// The predictor's mean time per frame (s): the latency r is sized for.
     pub latency_s: f64,
-    /// The retreat's margin beyond r (m): the predictor's 95th-percentile last-frame error on the
-    /// validation split.
+    /// The prediction's uncertainty the avoid ball is grown by (m): the predictor's
+    /// 95th-percentile last-frame error on the validation split.
     pub margin: f64,
     /// The two pictures (avoid, reach).
     pub pictures: [PathBuf; 2],
@@ -87,14 +87,20 @@ fn clip_in_base(
 }
 
 /// Streams every clip of `split` through the model of `config` at `checkpoint` and runs both
-/// settings; the pictures go into `out`.
+/// settings with the TCP starting `start_fraction` of r above each true target; the pictures go
+/// into `out`.
 pub fn run_hri(
     config: &ExperimentConfig,
     checkpoint: &Path,
     (dataset, cache): (&Dataset, &Cache),
     (split, landmarks_file): (&str, &Path),
+    start_fraction: f64,
     out: &Path,
 ) -> anyhow::Result<HriOutcome> {
+    anyhow::ensure!(
+        start_fraction > 0.0 && start_fraction < 1.0,
+        "--start-fraction {start_fraction}: the TCP must start inside the ball, a fraction in (0, 1) of r"
+    );
     let device = Device::flex();
     let mut predictor =
         Predictor::from_checkpoint(config, checkpoint, PredictorOptions::default(), &device)?;
@@ -147,15 +153,15 @@ pub fn run_hri(
     bar.finish_and_clear();
     let latency_s = time / frames.max(1) as f64;
     let mut options = HriOptions::new(latency_s)?;
-    options.start_fraction = START_FRACTION;
-    options.behaviour.hysteresis = options.behaviour.hysteresis.max(margin);
+    options.start_fraction = start_fraction;
+    options.behaviour.uncertainty = margin;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (avoid, reach) = hri::evaluate_and_draw(&runs, &options, out)?;
     Ok(HriOutcome {
         avoid,
         reach,
         radius: options.behaviour.radius,
-        margin: options.behaviour.hysteresis,
+        margin,
         latency_s,
         pictures: [out.join("hri_avoid.png"), out.join("hri_reach.png")],
     })
@@ -163,8 +169,9 @@ pub fn run_hri(
 
 /// The 95th percentile of the predictor's error at the last frame (the 100% stage) over the
 /// clips of the config's validation split, never the clips the settings are then scored on:
-/// avoid keeps retreating until the predicted target is this much beyond r, so that the true one
-/// is outside r too when the prediction is that far off.
+/// avoid treats a predicted target within r plus this as inside the ball (it starts retreating
+/// sooner, and keeps on until the prediction is this much beyond r), so that the true target is
+/// outside r too when the prediction is that far off.
 fn retreat_margin(
     predictor: &mut Predictor,
     config: &ExperimentConfig,
@@ -178,12 +185,7 @@ fn retreat_margin(
         let source = FrameSource::dataset_clip(config, dataset.clone(), cache, split, index)?;
         let mut last = None;
         stream_clip(predictor, StreamId(0), &source, |_, frame, p, _| {
-            last = frame.ground_truth.map(|gt| {
-                (0..3)
-                    .map(|c| (p.target[c] - gt[c]).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            });
+            last = frame.ground_truth.map(|gt| dist(p.target, gt));
             Ok(())
         })?;
         errors.extend(last);

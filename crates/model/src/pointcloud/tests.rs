@@ -104,7 +104,7 @@ fn a_clip_gives_scores_per_frame_in_both_modes_and_engines() {
             // geometry itself (indices, densities) is checked engine against engine in
             // `pointconv::tests::kernel_geometry_is_the_burn_reference_paths`.
             for out in &outputs {
-                let values = out.clone().into_data().to_vec::<f32>().unwrap();
+                let values = out.clone().into_data().try_to_vec::<f32>().unwrap();
                 assert!(values.iter().all(|v| v.is_finite()), "motion {motion}");
             }
             if !device.is_autodiff() {

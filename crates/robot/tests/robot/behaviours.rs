@@ -220,3 +220,45 @@ fn a_malformed_predictions_file_names_its_line() {
         }]
     );
 }
+
+#[test]
+fn avoid_grows_the_ball_by_the_predictions_uncertainty() {
+    let (arm, limits) = (Arm::ur10e(), Limits::default());
+    let mut sim = Simulator::at_tcp(arm, limits, [0.0, -0.7, 0.5]).unwrap();
+    // 0.35 m below the TCP: outside r = 0.3, inside r plus a 0.1 m uncertainty
+    let target = [0.0, -0.7, 0.15];
+    let prediction = |t: f64| Prediction {
+        t,
+        target,
+        confidence: 0.9,
+    };
+    let config = |uncertainty: f64| BehaviourConfig {
+        radius: 0.3,
+        uncertainty,
+        ..BehaviourConfig::default()
+    };
+    let mut plain = Behaviour::new(Setting::Avoid, config(0.0), Guards { arm, limits });
+    plain.on_prediction(0.0, prediction(0.0));
+    assert_eq!(plain.tick(0.01, &sim.state()), None);
+    let mut grown = Behaviour::new(Setting::Avoid, config(0.1), Guards { arm, limits });
+    // Run until it stops: the retreat ends beyond r + uncertainty + hysteresis (0.45 m).
+    let (mut t, mut commands) = (0.0, 0usize);
+    while t < 3.0 {
+        grown.on_prediction(t, prediction(t));
+        if let Some(cmd) = grown.tick(t, &sim.state()) {
+            commands += 1;
+            sim.command(&cmd).unwrap();
+        }
+        for _ in 0..4 {
+            sim.step().unwrap();
+        }
+        t += 4.0 * egopat3d_robot::sim::DT;
+    }
+    let d = dist(sim.tcp().trans, target);
+    assert!(commands > 5, "{commands}");
+    assert!(
+        (0.45..0.55).contains(&d),
+        "the TCP rests {d} m from the target"
+    );
+    assert!(!grown.retreating());
+}

@@ -51,11 +51,6 @@ impl<'a> ClipLoader<'a> {
         }
     }
 
-    /// The dataset read.
-    pub fn dataset(&self) -> &'a Dataset {
-        self.dataset
-    }
-
     /// The configured input size.
     pub fn size(&self) -> usize {
         self.size

@@ -33,17 +33,9 @@ impl<'a> Inputs<'a> {
         })
     }
 
-    /// The per-frame ground truth of `clip`.
-    pub fn ground_truth(&self, clip: &Clip) -> Result<Vec<[f64; 3]>> {
-        let dataset = match self {
-            Inputs::Rgb(loader) => loader.dataset(),
-            Inputs::PointCloud(loader, _) => loader.dataset(),
-        };
-        Ok(dataset.ground_truth(clip)?)
-    }
-
     /// `net` on `clips` (each with its index in its split, which seeds its point draw) padded to
-    /// at least `padded` frames, in `epoch`: the head scores and the loss targets.
+    /// at least `padded` frames, in `epoch`: the head scores, the loss targets and each clip's
+    /// per-frame ground truth on the host.
     pub fn forward(
         &mut self,
         net: &Network,
@@ -51,7 +43,7 @@ impl<'a> Inputs<'a> {
         (epoch, padded): (usize, usize),
         config: &ExperimentConfig,
         device: &Device,
-    ) -> Result<(ClipOutput, ClipTargets)> {
+    ) -> Result<(ClipOutput, ClipTargets, Vec<Vec<[f64; 3]>>)> {
         match (self, net) {
             (Inputs::Rgb(loader), Network::Rgb(model)) => {
                 let samples = clips
@@ -62,7 +54,7 @@ impl<'a> Inputs<'a> {
                 let input = collate(&refs, padded, config.input.size, device);
                 let heads = model_config::heads(config);
                 let output = model.forward_clip(input.frames, input.landmarks, heads)?;
-                Ok((output, input.targets))
+                Ok((output, input.targets, samples.into_iter().map(|s| s.target).collect()))
             }
             (Inputs::PointCloud(loader, pointconv), Network::PointCloud(model)) => {
                 let samples = clips
@@ -73,7 +65,8 @@ impl<'a> Inputs<'a> {
                 let shape = (padded, loader.points());
                 let (input, targets) =
                     collate_points(&refs, shape, config.pointcloud.motion, device);
-                Ok((model.forward_clip(&input, pointconv)?, targets))
+                let output = model.forward_clip(&input, pointconv)?;
+                Ok((output, targets, samples.into_iter().map(|s| s.target).collect()))
             }
             _ => Err(TrainError::WrongNetwork {
                 expected: config.model.network,

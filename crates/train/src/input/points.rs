@@ -51,11 +51,6 @@ impl<'a> PointLoader<'a> {
         })
     }
 
-    /// The dataset read.
-    pub fn dataset(&self) -> &'a Dataset {
-        self.dataset
-    }
-
     /// Points per frame.
     pub fn points(&self) -> usize {
         self.cloud.points
