@@ -1,8 +1,21 @@
 #!/usr/bin/env bash
-# Idempotent set-up for the tests: a Python venv at .cache/test-venv (or $EGOPAT3D_TEST_VENV)
-# with SINTEF's ur-rtde, the peer RTDE client of the robot crate's fake-controller test.
+# Idempotent set-up for the tests: Debian's Open MPI (and libclang, which the `mpi` crate's
+# bindings are generated with) for the 2-rank training test, and a Python venv at
+# .cache/test-venv (or $EGOPAT3D_TEST_VENV) with SINTEF's ur-rtde, the peer RTDE client of the
+# robot crate's fake-controller test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+need_apt=()
+for package in openmpi-bin libopenmpi-dev libclang-dev; do
+  dpkg -s "$package" >/dev/null 2>&1 || need_apt+=("$package")
+done
+if [ ${#need_apt[@]} -gt 0 ]; then
+  echo "test-setup: installing ${need_apt[*]} with apt-get" >&2
+  SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}" >/dev/null
+fi
 venv="${EGOPAT3D_TEST_VENV:-.cache/test-venv}"
 if [ ! -x "$venv/bin/python" ]; then
   echo "test-setup: making the venv $venv" >&2

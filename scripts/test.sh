@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The README's test command: set-up and test set-up (idempotent), then every test of the workspace.
+# The README's test command: set-up and test set-up (idempotent), then every test of the workspace,
+# with the `mpi` feature (the 2-rank training test runs under Open MPI's mpirun).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 bash scripts/test-setup.sh
-cargo test --workspace --locked
+cargo test --workspace --locked --features egopat3d/mpi

@@ -7,11 +7,15 @@
 use std::path::Path;
 use std::process::Command;
 
+/// MediaPipe's models, where the set-up fetches them.
+const MODELS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../.cache/mediapipe-models");
+
 /// Runs `egopat3d args...` with the cache at `cache`; its stdout, or a panic with its stderr.
 fn egopat3d(cache: &Path, args: &[&str]) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_egopat3d"))
         .args(args)
         .env("EGOPAT3D_CACHE", cache)
+        .env("EGOPAT3D_MEDIAPIPE_MODELS", MODELS)
         .env("BURN_DEVICE", "flex")
         .output()
         .expect("the egopat3d binary runs");
@@ -25,6 +29,22 @@ fn egopat3d(cache: &Path, args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// `synth --preset tiny` from `seed` into `set`; the flags that name it.
+fn synth_tiny(cache: &Path, set: &Path, seed: u64) -> [String; 4] {
+    let set = set.to_str().unwrap();
+    let seed = seed.to_string();
+    egopat3d(
+        cache,
+        &["synth", "--out", set, "--preset", "tiny", "--seed", &seed],
+    );
+    [
+        "--rgb".into(),
+        format!("{set}/RGB_dataset.hdf5"),
+        "--annotations".into(),
+        format!("{set}/annotation_transformation.hdf5"),
+    ]
+}
+
 #[test]
 fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
     let dir = tempfile::tempdir().unwrap();
@@ -35,21 +55,8 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
         dir.path().join("results"),
     );
     let s = |p: &Path| p.to_str().unwrap().to_string();
-    egopat3d(
-        &cache,
-        &[
-            "synth",
-            "--out",
-            &s(&set),
-            "--preset",
-            "tiny",
-            "--seed",
-            "3",
-        ],
-    );
-    let rgb = s(&set.join("RGB_dataset.hdf5"));
-    let annotations = s(&set.join("annotation_transformation.hdf5"));
-    let data = ["--rgb", rgb.as_str(), "--annotations", annotations.as_str()];
+    let data = synth_tiny(&cache, &set, 3);
+    let data = data.each_ref().map(String::as_str);
 
     // Without the landmark cache the trainer says which command fills it.
     let config = [
@@ -188,4 +195,278 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
             "{picture}"
         );
     }
+}
+
+/// Every tensor of `run`'s newest checkpoint, exported under the authors' keys, as f32s.
+#[cfg(feature = "mpi")]
+fn exported(cache: &Path, run: &Path) -> Vec<(String, Vec<f32>)> {
+    let file = run.join("exported.safetensors");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    egopat3d(
+        cache,
+        &[
+            "weights",
+            "export",
+            "--checkpoint",
+            &s(run),
+            "--out",
+            &s(&file),
+        ],
+    );
+    let bytes = std::fs::read(&file).unwrap();
+    let tensors = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let mut all: Vec<(String, Vec<f32>)> = tensors
+        .tensors()
+        .into_iter()
+        .filter(|(_, t)| t.dtype() == safetensors::Dtype::F32)
+        .map(|(name, t)| {
+            let values = t
+                .data()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            (name, values)
+        })
+        .collect();
+    all.sort_by(|a, b| a.0.cmp(&b.0));
+    all
+}
+
+/// Each tensor of `a` within `relative` of its largest magnitude from the same tensor of `b`;
+/// returns the largest difference, so relative.
+#[cfg(feature = "mpi")]
+fn assert_within(
+    a: &[(String, Vec<f32>)],
+    b: &[(String, Vec<f32>)],
+    relative: f32,
+    what: &str,
+) -> f32 {
+    assert_eq!(a.len(), b.len(), "{what}: tensor counts");
+    let mut largest = 0f32;
+    for ((name, x), (other, y)) in a.iter().zip(b) {
+        assert_eq!(name, other, "{what}");
+        let scale = x.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-12);
+        let worst = x.iter().zip(y).fold(0f32, |m, (p, q)| m.max((p - q).abs()));
+        assert!(
+            worst <= relative * scale,
+            "{what}: {name} differs by {worst} of {scale}"
+        );
+        largest = largest.max(worst / scale);
+    }
+    eprintln!(
+        "{what}: {} tensors within {largest:.1e} of their largest",
+        a.len()
+    );
+    largest
+}
+
+/// The same files, byte for byte, under `a` and `b`.
+#[cfg(feature = "mpi")]
+fn assert_same_files(a: &Path, b: &Path) {
+    fn walk(root: &Path, dir: &Path, files: &mut Vec<(String, Vec<u8>)>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                walk(root, &path, files);
+            } else {
+                let name = path.strip_prefix(root).unwrap().display().to_string();
+                files.push((name, std::fs::read(&path).unwrap()));
+            }
+        }
+    }
+    let [x, y] = [a, b].map(|root| {
+        let mut files = Vec::new();
+        walk(root, root, &mut files);
+        files.sort();
+        files
+    });
+    let names = |f: &[(String, Vec<u8>)]| f.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&x), names(&y), "{} vs {}", a.display(), b.display());
+    assert!(x.len() > 1, "{}: {} files", a.display(), x.len());
+    for ((name, p), (_, q)) in x.iter().zip(&y) {
+        assert!(
+            p == q,
+            "{name} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+/// `mpirun -np 2` trains what one process accumulating two micro-batches a step trains, resumes
+/// as a single run does, and refuses ranks started with different configs.
+#[cfg(feature = "mpi")]
+#[test]
+fn two_mpi_ranks_train_as_one_process_accumulating_two_micro_batches() {
+    let dir = tempfile::tempdir().unwrap();
+    let (set, cache) = (dir.path().join("synth"), dir.path().join("cache"));
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let data = synth_tiny(&cache, &set, 5);
+    let data = data.each_ref().map(String::as_str);
+    egopat3d(
+        &cache,
+        &[&["landmarks", "--from-sidecar"][..], &data].concat(),
+    );
+    let config = |epochs: usize| -> Vec<String> {
+        [
+            "--preset=egopat3dv2",
+            "--scale=cpu",
+            "--set=hand.source=synthetic",
+            "--set=input.size=32",
+            "--set=model.width=8",
+            "--set=head.bins=16",
+            "--set=train.batch_size=2",
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .chain([format!("--set=train.epochs={epochs}")])
+        .chain(data.iter().map(|a| a.to_string()))
+        .collect()
+    };
+    // Open MPI refuses root without these; `--oversubscribe`: 2 ranks on any number of cores.
+    let mpirun = |ranks: &[Vec<String>]| {
+        let mut command = Command::new("mpirun");
+        command
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .env("EGOPAT3D_CACHE", &cache)
+            .env("EGOPAT3D_MEDIAPIPE_MODELS", MODELS)
+            .env("BURN_DEVICE", "flex")
+            .args(["--oversubscribe", "--mca", "btl", "self,vader"]);
+        for (i, args) in ranks.iter().enumerate() {
+            if i > 0 {
+                command.arg(":");
+            }
+            command
+                .args(["-np", "1", env!("CARGO_BIN_EXE_egopat3d")])
+                .args(args);
+        }
+        command
+            .output()
+            .expect("mpirun runs (Open MPI's openmpi-bin)")
+    };
+    let train = |out: &Path, epochs: usize, extra: &[&str]| -> Vec<String> {
+        let mut args = vec!["train".to_string(), "--out".into(), s(out)];
+        args.extend(config(epochs));
+        args.extend(extra.iter().map(|a| a.to_string()));
+        args
+    };
+    let succeeded = |out: std::process::Output| {
+        assert!(
+            out.status.success(),
+            "mpirun: {}\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+
+    let (ranks, single) = (dir.path().join("ranks"), dir.path().join("single"));
+    let job = train(&ranks, 2, &[]);
+    let printed = succeeded(mpirun(&[job.clone(), job]));
+    // Rank 0 alone writes and prints.
+    assert_eq!(printed.matches("trained 2 epochs").count(), 1, "{printed}");
+    let alone: Vec<String> = train(&single, 2, &["--set=train.accumulate=2"]);
+    let alone: Vec<&str> = alone.iter().map(String::as_str).collect();
+    egopat3d(&cache, &alone);
+    let log = |run: &Path| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(run.join("metrics.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let (l_ranks, l_single) = (log(&ranks), log(&single));
+    assert_eq!(l_ranks.len(), 2);
+    let steps: u64 = l_ranks
+        .iter()
+        .map(|m| m["clips"].as_u64().unwrap().div_ceil(4))
+        .sum();
+    assert!(steps >= 3, "{steps} steps");
+    for (a, b) in l_ranks.iter().zip(&l_single) {
+        assert_eq!(a["clips"], b["clips"]);
+        let (x, y) = (
+            a["train_loss"].as_f64().unwrap(),
+            b["train_loss"].as_f64().unwrap(),
+        );
+        assert!((x - y).abs() <= 1e-6 * x.abs(), "train loss {x} vs {y}");
+    }
+    // Parameters: BatchNorm's running statistics are per rank (rank 0's are kept, as DDP
+    // broadcasts rank 0's buffers), so they are left out here.
+    let parameters = |run: &Path| -> Vec<(String, Vec<f32>)> {
+        exported(&cache, run)
+            .into_iter()
+            .filter(|(name, _)| !name.contains("running_"))
+            .collect()
+    };
+    let p_ranks = parameters(&ranks);
+    assert_within(
+        &p_ranks,
+        &parameters(&single),
+        1e-5,
+        "2 ranks vs accumulate = 2",
+    );
+
+    // One epoch, then --resume to two: the job continues as the straight job ran.
+    let split = dir.path().join("split");
+    let first = train(&split, 1, &[]);
+    succeeded(mpirun(&[first.clone(), first]));
+    let mut resumed = train(&split, 2, &[]);
+    resumed.push("--resume".into());
+    succeeded(mpirun(&[resumed.clone(), resumed]));
+    assert_eq!(log(&split).len(), 2);
+    assert_within(
+        &exported(&cache, &split),
+        &exported(&cache, &ranks),
+        1e-5,
+        "resumed job",
+    );
+
+    // `test` and `landmarks` under 2 ranks write what one process writes.
+    let tested = |out: &Path| -> Vec<String> {
+        let mut args = vec!["test".to_string(), "--checkpoint".into(), s(&ranks)];
+        args.extend(["--out".into(), s(out)]);
+        args.extend(config(1));
+        args
+    };
+    let (t_ranks, t_single) = (
+        dir.path().join("test-ranks"),
+        dir.path().join("test-single"),
+    );
+    let printed = succeeded(mpirun(&[tested(&t_ranks), tested(&t_ranks)]));
+    assert_eq!(printed.matches(" clips, ").count(), 1, "{printed}");
+    let alone = tested(&t_single);
+    egopat3d(
+        &cache,
+        &alone.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    assert_same_files(&t_ranks, &t_single);
+    let (c_ranks, c_single) = (
+        dir.path().join("cache-ranks"),
+        dir.path().join("cache-single"),
+    );
+    let landmarks = |cache: &Path| -> Vec<String> {
+        let mut args = vec!["landmarks".to_string(), "--split=annotest".into()];
+        args.extend(["--cache".into(), s(cache)]);
+        args.extend(data.iter().map(|a| a.to_string()));
+        args
+    };
+    succeeded(mpirun(&[landmarks(&c_ranks), landmarks(&c_ranks)]));
+    let alone = landmarks(&c_single);
+    egopat3d(
+        &cache,
+        &alone.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    assert_same_files(&c_ranks, &c_single);
+
+    // Ranks started with different configs stop at start-up, naming the rank.
+    let other = dir.path().join("other");
+    let failed = mpirun(&[
+        train(&other, 1, &[]),
+        train(&other, 1, &["--set=train.lr=0.5"]),
+    ]);
+    let stderr = String::from_utf8_lossy(&failed.stderr);
+    assert!(!failed.status.success(), "{stderr}");
+    assert!(stderr.contains("ranks 1 have another config"), "{stderr}");
+    assert!(!other.join("checkpoints").exists());
 }

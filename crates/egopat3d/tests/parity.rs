@@ -27,6 +27,7 @@ fn test_annotest(fx: &common::Fixture, name: &str) -> std::path::PathBuf {
         no_post: false,
         overwrite: false,
         progress: false,
+        ..Default::default()
     };
     test(
         &fx.config,

@@ -44,6 +44,12 @@ pub enum RuntimeError {
         /// What is wrong, and what to do.
         message: String,
     },
+    /// The processes of an MPI job cannot work together (feature, launcher or configs).
+    #[error("distributed job: {message}")]
+    Distributed {
+        /// What is wrong, and what to do.
+        message: String,
+    },
     /// A tensor's values could not be read back to the host.
     #[error("reading {what} back from the device: {message}")]
     TensorRead {

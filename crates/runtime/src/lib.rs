@@ -12,6 +12,7 @@ pub mod model_config;
 pub mod optimizer;
 pub mod pixels;
 pub mod seed;
+pub mod world;
 
 pub use error::{Result, RuntimeError};
 pub use inference::{InferenceNet, InferenceState};

@@ -1,6 +1,7 @@
 //! Training and testing of EgoPAT3Dv2: the input pipeline, the training loop with a checkpoint per
 //! epoch (resumed bit-identically) and the tester that writes the authors' result folders.
 
+pub mod distributed;
 pub mod error;
 pub mod input;
 pub mod tester;

@@ -9,7 +9,7 @@ use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset, Layout, SynthOutput};
 use egopat3d_model::network::Network;
 
-use crate::test_support::tiny_set;
+use crate::test_support::{assert_close, tiny_set};
 use crate::{tester, trainer};
 use egopat3d_runtime::checkpoint;
 use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
@@ -51,6 +51,7 @@ fn train(
         out: out.to_path_buf(),
         resume,
         progress: false,
+        ..Default::default()
     };
     let cache = Cache::new(out.join("cache"));
     trainer::train(config, dataset, &cache, &options, &Device::flex()).unwrap()
@@ -83,6 +84,7 @@ fn test_and_score(config: &ExperimentConfig, dataset: &Dataset, run: &Path, resu
             no_post: false,
             overwrite: false,
             progress: false,
+            ..Default::default()
         },
         &Device::flex(),
     )
@@ -113,28 +115,7 @@ fn egopat3d_trains_resumes_to_the_same_weights_and_tests() {
     }
     let config = config("egopat3d", 2);
     let (a, b) = (weights(&straight, &config), weights(&split, &config));
-    assert_eq!(
-        a.iter().map(|t| &t.0).collect::<Vec<_>>(),
-        b.iter().map(|t| &t.0).collect::<Vec<_>>()
-    );
-    let floats = |bytes: &[u8]| -> Vec<f32> {
-        bytes
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect()
-    };
-    for ((name, x), (_, y)) in a.iter().zip(&b) {
-        let (x, y) = (floats(x), floats(y));
-        let scale = x.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
-        let worst = x
-            .iter()
-            .zip(&y)
-            .fold(0.0f32, |m, (p, q)| m.max((p - q).abs()));
-        assert!(
-            worst <= 1e-5 * scale,
-            "{name}: resume differs from straight through by {worst}"
-        );
-    }
+    assert_close(&a, &b, 1e-5, "resume vs straight through");
     let init = tensors(&init_network(&config, &Device::flex()).unwrap());
     let find =
         |v: &[(String, Vec<u8>)], name: &str| v.iter().find(|t| t.0 == name).map(|t| t.1.clone());
@@ -172,6 +153,7 @@ fn a_set_without_point_clouds_is_refused_naming_its_file() {
             out: dir.path().join("run"),
             resume: false,
             progress: false,
+            ..Default::default()
         },
         &Device::flex(),
     )

@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset, Layout, SynthOutput};
 
-use crate::test_support::{tensors, tiny_set};
+use crate::test_support::{assert_close, tensors, tiny_set};
 use crate::trainer;
 use egopat3d_runtime::checkpoint;
 use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
@@ -27,6 +27,11 @@ fn tiny() -> &'static (tempfile::TempDir, SynthOutput) {
 
 /// The default preset at tiny width on the tiny set, `epochs` epochs.
 fn config(epochs: usize) -> ExperimentConfig {
+    configured(epochs, &[])
+}
+
+/// [`config`] with more `--set`s.
+fn configured(epochs: usize, extra: &[&str]) -> ExperimentConfig {
     resolve(&ConfigSources {
         overlays: vec!["cpu".into()],
         sets: [
@@ -39,6 +44,7 @@ fn config(epochs: usize) -> ExperimentConfig {
         .iter()
         .map(|s| s.to_string())
         .chain([format!("train.epochs={epochs}")])
+        .chain(extra.iter().map(|s| s.to_string()))
         .collect(),
         ..Default::default()
     })
@@ -53,6 +59,7 @@ fn run(config: &ExperimentConfig, out: &Path, resume: bool) -> trainer::TrainRun
         out: out.to_path_buf(),
         resume,
         progress: false,
+        ..Default::default()
     };
     trainer::train(config, &dataset, &cache, &options, &Device::flex()).unwrap()
 }
@@ -87,6 +94,7 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
             out: split.clone(),
             resume: false,
             progress: false,
+            ..Default::default()
         },
         &Device::flex(),
     );
@@ -151,6 +159,7 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
             no_post: false,
             overwrite: false,
             progress: false,
+            ..Default::default()
         },
         &Device::flex(),
     )
@@ -162,5 +171,39 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
         results
             .join(egopat3d_runtime::config::SAVED_CONFIG)
             .is_file()
+    );
+}
+
+#[test]
+fn two_devices_equal_one_device_accumulating_two_micro_batches() {
+    let scratch = tempfile::tempdir().unwrap();
+    let micro = "train.batch_size=2";
+    let accumulated = configured(2, &[micro, "train.accumulate=2"]);
+    let devices = configured(2, &[micro, "train.devices=[\"flex\", \"flex\"]"]);
+    let plain = configured(2, &[micro]);
+    let runs = [&accumulated, &devices, &plain].map(|c| {
+        let out = scratch.path().join(format!(
+            "{}",
+            c.train.micro_batches() * 10 + c.train.devices.len()
+        ));
+        (run(c, &out, false), weights(&out, c))
+    });
+    let [(a, wa), (d, wd), (p, wp)] = &runs;
+    // Both take 4 clips a step as two micro-batches of 2 (the last step of an epoch may be short).
+    let steps: usize = a.metrics.iter().map(|m| m.clips.div_ceil(4)).sum();
+    assert!(steps >= 3, "{steps} steps");
+    for (x, y) in a.metrics.iter().zip(&d.metrics) {
+        assert_eq!(x.clips, y.clips);
+        assert!((x.train_loss - y.train_loss).abs() <= 1e-9 * x.train_loss);
+        assert!((x.val_loss - y.val_loss).abs() <= 1e-9 * x.val_loss);
+    }
+    let worst = assert_close(wa, wd, 1e-5, "2 devices vs accumulate = 2");
+    // Accumulating changed the steps: plain steps of 2 clips end elsewhere.
+    assert_eq!(p.metrics[0].clips, a.metrics[0].clips);
+    assert!(wa.iter().zip(wp).any(|(x, y)| x.1 != y.1));
+    eprintln!(
+        "2 devices = accumulate 2: {steps} steps over 2 epochs, train loss {:.6} vs {:.6}, \
+         weights within {worst:.1e} of each tensor's largest",
+        a.metrics[1].train_loss, d.metrics[1].train_loss
     );
 }

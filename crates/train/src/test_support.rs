@@ -26,3 +26,38 @@ pub fn tensors(model: &impl ModuleSnapshot) -> Vec<(String, Vec<u8>)> {
     out.sort_by(|a, b| a.0.cmp(&b.0));
     out
 }
+
+/// Asserts that two tensor lists (as [`tensors`] returns them) name the same tensors and agree to
+/// `relative` of each tensor's largest value; returns the largest difference, so relative.
+pub fn assert_close(
+    a: &[(String, Vec<u8>)],
+    b: &[(String, Vec<u8>)],
+    relative: f32,
+    what: &str,
+) -> f32 {
+    assert_eq!(
+        a.iter().map(|t| &t.0).collect::<Vec<_>>(),
+        b.iter().map(|t| &t.0).collect::<Vec<_>>()
+    );
+    let floats = |bytes: &[u8]| -> Vec<f32> {
+        bytes
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
+    };
+    let mut largest = 0.0f32;
+    for ((name, x), (_, y)) in a.iter().zip(b) {
+        let (x, y) = (floats(x), floats(y));
+        let scale = x.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
+        let worst = x
+            .iter()
+            .zip(&y)
+            .fold(0.0f32, |m, (p, q)| m.max((p - q).abs()));
+        assert!(
+            worst <= relative * scale,
+            "{name}: {what} differs by {worst} of {scale}"
+        );
+        largest = largest.max(worst / scale);
+    }
+    largest
+}

@@ -2,6 +2,7 @@
 //! kernels' streaming step, per `[inference]`), optional post-processing, written as the authors' result folder.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use burn::module::Module;
@@ -13,13 +14,14 @@ use indicatif::ProgressBar;
 
 use egopat3d_runtime::config::ExperimentConfig;
 use egopat3d_runtime::inference::host_positions;
+use egopat3d_runtime::world::{World, fingerprint};
 use egopat3d_runtime::{InferenceNet, RuntimeError, checkpoint, model_config};
 
 use crate::error::{Result, TrainError, io};
 use crate::input::{ClipLoader, Inputs, collate};
 
 /// What to test and where to write.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct TestOptions {
     /// Checkpoint folder, its model.bpk, a run folder, or the authors' .pth / .safetensors.
     pub checkpoint: PathBuf,
@@ -33,9 +35,12 @@ pub struct TestOptions {
     pub overwrite: bool,
     /// Draw a progress bar.
     pub progress: bool,
+    /// The job this process is a rank of (alone by default): the ranks share the recordings and
+    /// write the folder one process writes.
+    pub world: Arc<World>,
 }
 
-/// What a test run did.
+/// What a test run did (across the job's ranks).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TestRun {
     /// Clips predicted.
@@ -54,6 +59,9 @@ pub fn test(
     options: &TestOptions,
     device: &Device,
 ) -> Result<TestRun> {
+    let world = &options.world;
+    let started_as = format!("{}\n{options:?}", config.to_toml());
+    world.check_same("config and flags", fingerprint(started_as.as_bytes()))?;
     let mut engine = TestEngine::new(config, (dataset, cache), &options.checkpoint, device)?;
     let clips = dataset.clips(&options.split)?.clips;
     if clips.is_empty() {
@@ -62,14 +70,20 @@ pub fn test(
             skipped: 0,
         });
     }
-    prepare_out(&options.out, options.overwrite)?;
+    if world.is_root() {
+        prepare_out(&options.out, options.overwrite)?;
+    }
+    // No rank writes before rank 0 has checked the folder.
+    world.barrier();
+    let mine = by_recording(&clips, world);
     let decoder = model_config::head_config(config).decoder(device)?;
     let mut post = model_config::post_config(config);
     post.enabled &= !options.no_post;
-    let bar = progress_bar(options.progress, clips.len() as u64);
+    let bar = progress_bar(options.progress && world.is_root(), mine.len() as u64);
     let started = Instant::now();
     let mut frames = 0;
-    for (index, clip) in clips.iter().enumerate() {
+    for &index in &mine {
+        let clip = &clips[index];
         let predicted = engine.predict((index, clip), config, &decoder, device)?;
         let points = post.apply(&predicted.points, &predicted.hands);
         egopat3d_eval::write_clip_result(
@@ -85,13 +99,36 @@ pub fn test(
         bar.inc(1);
     }
     bar.finish_and_clear();
+    let mut done = [frames as f64];
+    world.sum(&mut done);
     let seconds = started.elapsed().as_secs_f64();
-    config.save_beside(&options.out)?;
+    if world.is_root() {
+        config.save_beside(&options.out)?;
+    }
     Ok(TestRun {
         clips: clips.len(),
-        frames,
-        frames_per_second: frames as f64 / seconds.max(1e-9),
+        frames: done[0] as usize,
+        frames_per_second: done[0] / seconds.max(1e-9),
     })
+}
+
+/// This rank's clips (indices into `clips`): whole recordings, shared round robin in the order
+/// they first appear.
+fn by_recording(clips: &[Clip], world: &World) -> Vec<usize> {
+    let mut recordings: Vec<(&str, &str)> = Vec::new();
+    (0..clips.len())
+        .filter(|&i| {
+            let key = (clips[i].scene.as_str(), clips[i].recording.as_str());
+            let k = recordings
+                .iter()
+                .position(|r| *r == key)
+                .unwrap_or_else(|| {
+                    recordings.push(key);
+                    recordings.len() - 1
+                });
+            world.owns(k)
+        })
+        .collect()
 }
 
 /// How `test` runs the network of `model.network`.

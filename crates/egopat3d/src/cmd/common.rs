@@ -1,9 +1,11 @@
 //! Flags shared by several subcommands.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use burn::prelude::Device;
 use egopat3d_data::DatasetSource;
+use egopat3d_runtime::world::World;
 
 /// A dataset on the command line: `--data FILE` (v1) or `--rgb FILE --annotations FILE` (v2).
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -55,4 +57,15 @@ impl DeviceArgs {
         tracing::info!("device: {device:?}");
         Ok(device)
     }
+}
+
+/// Runs `body` as this process's rank of its job: alone, or one of the processes `mpirun` /
+/// `srun` started (the `mpi` feature). An error on one rank stops the whole job.
+pub fn in_world(body: impl FnOnce(&Arc<World>) -> anyhow::Result<()>) -> anyhow::Result<()> {
+    let world = Arc::new(World::from_env()?);
+    let result = body(&world);
+    if let Err(error) = &result {
+        world.abort_on(&format!("{error:#}"));
+    }
+    result
 }

@@ -2,12 +2,15 @@
 //! or, with `--from-sidecar`, a synthetic set's ground-truth landmarks (`hand.source = "synthetic"`).
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use egopat3d_data::{Cache, Dataset};
 use egopat3d_hands::HandsOptions;
 use egopat3d_hands::pass::{fill_landmarks, loader_frames};
 
-use super::common::DatasetArgs;
+use egopat3d_runtime::world::World;
+
+use super::common::{DatasetArgs, in_world};
 use super::hands::HandsFlags;
 
 /// Flags of `egopat3d landmarks`.
@@ -35,8 +38,13 @@ pub struct Args {
     pub hands: HandsFlags,
 }
 
-/// Runs `egopat3d landmarks`.
+/// Runs `egopat3d landmarks`: one process, or one rank of an MPI job (the ranks share the
+/// recordings and fill the cache one process fills).
 pub fn run(args: Args) -> anyhow::Result<()> {
+    in_world(|world| run_in(args, world))
+}
+
+fn run_in(args: Args, world: &Arc<World>) -> anyhow::Result<()> {
     let source = args.dataset.require()?;
     let ds = Dataset::open(&source)?;
     let cache = Cache::new(args.cache.clone().unwrap_or_else(Cache::default_root));
@@ -46,6 +54,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.splits.clone()
     };
     if args.from_sidecar {
+        // A copy: rank 0 alone makes it while the others wait.
+        if !world.is_root() {
+            world.barrier();
+            return Ok(());
+        }
         let sidecar = args
             .sidecar
             .clone()
@@ -60,17 +73,48 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             fill.recordings_cached,
             cache.root().display()
         );
+        world.barrier();
         return Ok(());
     }
     let one = HandsOptions::single_hand().max_num_hands;
     let mut hands = args.hands.load(args.static_image_mode, one)?;
-    let recordings = loader_frames(&ds, &splits)?;
+    let recordings: Vec<_> = loader_frames(&ds, &splits)?
+        .into_iter()
+        .enumerate()
+        .filter_map(|(k, r)| world.owns(k).then_some(r))
+        .collect();
     let total: usize = recordings.iter().map(|r| r.frames.len()).sum();
     let params = hands.options().params();
     tracing::info!(splits = ?splits, recordings = recordings.len(), frames = total, %params, "landmark pass");
-    let bar = egopat3d_data::progress::bar(total as u64, "landmarks", "frames");
-    let report = fill_landmarks(&ds, &cache, &recordings, &mut hands, || bar.inc(1))?;
+    let bar = match world.is_root() {
+        true => egopat3d_data::progress::bar(total as u64, "landmarks", "frames"),
+        false => indicatif::ProgressBar::hidden(),
+    };
+    let mine = fill_landmarks(&ds, &cache, &recordings, &mut hands, || bar.inc(1))?;
     bar.finish_and_clear();
+    let mut counts = [
+        mine.frames,
+        mine.frames_with_hand,
+        mine.recordings_computed,
+        mine.recordings_cached,
+    ]
+    .map(|n| n as f64);
+    world.sum(&mut counts);
+    if !world.is_root() {
+        return Ok(());
+    }
+    let [
+        frames,
+        frames_with_hand,
+        recordings_computed,
+        recordings_cached,
+    ] = counts.map(|n| n as usize);
+    let report = egopat3d_hands::pass::PassReport {
+        frames,
+        frames_with_hand,
+        recordings_computed,
+        recordings_cached,
+    };
     let share = if report.frames > 0 {
         100.0 * report.frames_with_hand as f64 / report.frames as f64
     } else {

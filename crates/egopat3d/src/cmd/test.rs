@@ -1,10 +1,13 @@
 //! `egopat3d test`: predict a split with a checkpoint and write the result folder.
 
 use std::path::PathBuf;
+use std::sync::Arc;
+
+use egopat3d_runtime::world::World;
 
 use egopat3d_train::{TestOptions, test};
 
-use super::common::{DatasetArgs, DeviceArgs};
+use super::common::{DatasetArgs, DeviceArgs, in_world};
 use super::train::{ConfigArgs, open_data};
 
 /// Flags of `egopat3d test`.
@@ -33,8 +36,13 @@ pub struct Args {
     pub overwrite: bool,
 }
 
-/// Runs `egopat3d test`.
+/// Runs `egopat3d test`: one process, or one rank of an MPI job (the ranks share the
+/// recordings and write the folder one process writes).
 pub fn run(args: Args) -> anyhow::Result<()> {
+    in_world(|world| run_in(args, world))
+}
+
+fn run_in(args: Args, world: &Arc<World>) -> anyhow::Result<()> {
     let config = args.config.resolve(&args.dataset)?;
     if args.config.print_if_asked(&config) {
         return Ok(());
@@ -50,8 +58,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         no_post: args.no_post,
         overwrite: args.overwrite,
         progress: true,
+        world: world.clone(),
     };
     let run = test(&config, &dataset, &cache, &options, &args.device.choose()?)?;
+    if !world.is_root() {
+        return Ok(());
+    }
     println!(
         "{} clips, {} frames, {:.1} frames/s; results in {}",
         run.clips,

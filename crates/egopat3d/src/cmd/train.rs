@@ -1,6 +1,7 @@
 //! `egopat3d train`, the config flags every model subcommand shares, and `demo --train`.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use crate::workflow::demo::{DEMO_SPLIT, DemoOptions, DemoScale, run_demo};
 use crate::workflow::strip::stream_clip_strip;
@@ -8,9 +9,10 @@ use anyhow::Context;
 use burn::tensor::Device;
 use egopat3d_data::{Cache, Dataset};
 use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
+use egopat3d_runtime::world::World;
 use egopat3d_train::{TrainOptions, train};
 
-use super::common::{DatasetArgs, DeviceArgs};
+use super::common::{DatasetArgs, DeviceArgs, in_world};
 
 /// How an experiment config is picked: preset, file, overlays, overrides.
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -92,12 +94,27 @@ pub struct Args {
     /// Continue from the newest checkpoint in --out.
     #[arg(long)]
     pub resume: bool,
+    /// Split each step's batch over these devices (e.g. `wgpu:0,wgpu:1`): `[train] devices`.
+    #[arg(long, value_delimiter = ',', value_name = "D1,D2,...")]
+    pub devices: Vec<String>,
 }
 
-/// Runs `egopat3d train`.
+/// Runs `egopat3d train`: one process, or one rank of an MPI job (`mpirun -np N egopat3d train
+/// ...`, `srun egopat3d train ...`; the `mpi` feature).
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = args.config.resolve(&args.dataset)?;
-    if args.config.print_if_asked(&config) {
+    in_world(|world| run_in(args, world))
+}
+
+fn run_in(args: Args, world: &Arc<World>) -> anyhow::Result<()> {
+    let mut config_args = args.config.clone();
+    if !args.devices.is_empty() {
+        let names: Vec<String> = args.devices.iter().map(|d| format!("{d:?}")).collect();
+        config_args
+            .sets
+            .push(format!("train.devices=[{}]", names.join(",")));
+    }
+    let config = config_args.resolve(&args.dataset)?;
+    if config_args.print_if_asked(&config) {
         return Ok(());
     }
     let out = args.out.context("--out is required")?;
@@ -106,9 +123,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out: out.clone(),
         resume: args.resume,
         progress: true,
+        world: world.clone(),
     };
     let run = train(&config, &dataset, &cache, &options, &args.device.choose()?)?;
-    if let Some(last) = run.metrics.last() {
+    if let Some(last) = run.metrics.last().filter(|_| world.is_root()) {
         println!(
             "trained {} epochs: train loss {:.4}, val loss {:.4}; checkpoint {}",
             last.epoch,

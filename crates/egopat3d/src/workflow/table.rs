@@ -82,6 +82,7 @@ pub fn train_and_score(
             out: run.to_path_buf(),
             resume: true,
             progress,
+            ..Default::default()
         };
         train(config, dataset, cache, &options, device)?;
     }
@@ -93,6 +94,7 @@ pub fn train_and_score(
         no_post: false,
         overwrite: true,
         progress,
+        ..Default::default()
     };
     let tested = test(config, dataset, cache, &options, device)?;
     tracing::info!(

@@ -350,6 +350,19 @@ pub struct TrainSection {
     pub gamma: f64,
     /// Seed of initialization, shuffling and stochastic layers.
     pub seed: u64,
+    /// Micro-batches of `batch_size` clips each device runs per optimizer step, their gradients
+    /// summed (gradient accumulation).
+    #[serde(default = "one")]
+    pub accumulate: usize,
+    /// Devices the micro-batches are spread over (`flex`, `wgpu:0`, `cuda:1`, ...), the first
+    /// holding the model and the optimizer; empty: the one device the run is given.
+    #[serde(default)]
+    pub devices: Vec<String>,
+}
+
+/// One micro-batch per step: plain training.
+fn one() -> usize {
+    1
 }
 
 impl DataConfig {
@@ -389,5 +402,10 @@ impl TrainSection {
     /// The learning rate of a (0-based) epoch: StepLR stepped once per epoch.
     pub fn lr_at(&self, epoch: usize) -> f64 {
         self.lr * self.gamma.powi((epoch / self.step_size) as i32)
+    }
+
+    /// Micro-batches per optimizer step: `accumulate` on each of the devices.
+    pub fn micro_batches(&self) -> usize {
+        self.accumulate * self.devices.len().max(1)
     }
 }

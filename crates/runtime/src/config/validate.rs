@@ -51,10 +51,14 @@ pub fn check(c: &ExperimentConfig) -> Result<(), ConfigError> {
         ("train.batch_size", t.batch_size),
         ("train.clip_frames", t.clip_frames),
         ("train.step_size", t.step_size),
+        ("train.accumulate", t.accumulate),
     ] {
         if v == 0 {
             return Err(invalid(key, "must be >= 1"));
         }
+    }
+    for name in &t.devices {
+        crate::device::parse(name).map_err(|e| invalid("train.devices", e.to_string()))?;
     }
     if !(t.lr.is_finite() && t.lr > 0.0) {
         return Err(invalid(
@@ -150,6 +154,8 @@ mod tests {
             ("train.lr=-1", "train.lr"),
             ("train.betas=[0.9, 1.0]", "train.betas"),
             ("train.batch_size=0", "train.batch_size"),
+            ("train.accumulate=0", "train.accumulate"),
+            ("train.devices=[\"flex\", \"tpu\"]", "train.devices"),
             ("input.size=8", "input.size"),
             ("data.rgb=a.hdf5", "data.rgb"),
         ] {

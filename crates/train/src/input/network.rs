@@ -54,7 +54,11 @@ impl<'a> Inputs<'a> {
                 let input = collate(&refs, padded, config.input.size, device);
                 let heads = model_config::heads(config);
                 let output = model.forward_clip(input.frames, input.landmarks, heads)?;
-                Ok((output, input.targets, samples.into_iter().map(|s| s.target).collect()))
+                Ok((
+                    output,
+                    input.targets,
+                    samples.into_iter().map(|s| s.target).collect(),
+                ))
             }
             (Inputs::PointCloud(loader, pointconv), Network::PointCloud(model)) => {
                 let samples = clips
@@ -66,7 +70,11 @@ impl<'a> Inputs<'a> {
                 let (input, targets) =
                     collate_points(&refs, shape, config.pointcloud.motion, device);
                 let output = model.forward_clip(&input, pointconv)?;
-                Ok((output, targets, samples.into_iter().map(|s| s.target).collect()))
+                Ok((
+                    output,
+                    targets,
+                    samples.into_iter().map(|s| s.target).collect(),
+                ))
             }
             _ => Err(TrainError::WrongNetwork {
                 expected: config.model.network,
