@@ -5,4 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 bash scripts/test-setup.sh
+# A fresh clone builds everything once: incremental compilation's bookkeeping only costs there
+# (set CARGO_INCREMENTAL=1 to keep it while iterating).
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
 cargo test --workspace --locked --features egopat3d/mpi
