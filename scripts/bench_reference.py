@@ -1,5 +1,5 @@
 """PyTorch reference of the EgoPAT3Dv2 network (METHOD.md, the authors' Baseline_RGB layout),
-timed on the shapes the Rust bench uses: argv = batch frames steps infer size."""
+timed on the shapes the Rust bench uses: argv = batch frames steps infer size [device: cpu|cuda]."""
 import statistics
 import sys
 import time
@@ -9,17 +9,25 @@ import torch
 from reference_model import Baseline, G, decode
 
 batch, frames, steps, infer, size = map(int, sys.argv[1:6])
+dev = torch.device(sys.argv[6] if len(sys.argv) > 6 else "cpu")
 torch.set_num_threads(torch.get_num_threads())
 
 
-model = Baseline()
-print(f"[torch {torch.__version__}] threads {torch.get_num_threads()}, parameters {sum(p.numel() for p in model.parameters()):,}")
-grid = torch.linspace(-1, 1, G)
+def sync():
+    if dev.type == "cuda":
+        torch.cuda.synchronize()
+
+
+model = Baseline().to(dev)
+print(f"[torch {torch.__version__}] {dev}, threads {torch.get_num_threads()}, parameters {sum(p.numel() for p in model.parameters()):,}")
+grid = torch.linspace(-1, 1, G, device=dev)
 opt = torch.optim.Adam(model.parameters(), lr=1e-4, weight_decay=1e-5)
 times = []
 for step in range(steps + 1):
-    images = torch.randn(batch, frames, 3, size, size)
-    lms, gt = torch.rand(batch, frames, 42), torch.rand(batch, frames, 3) - 0.5
+    images = torch.randn(batch, frames, 3, size, size, device=dev)
+    lms = torch.rand(batch, frames, 42, device=dev)
+    gt = torch.rand(batch, frames, 3, device=dev) - 0.5
+    sync()
     t0 = time.perf_counter()
     state, loss = None, 0
     for t in range(frames):
@@ -29,6 +37,7 @@ for step in range(steps + 1):
     opt.zero_grad()
     loss.backward()
     opt.step()
+    sync()
     if step > 0:
         times.append(time.perf_counter() - t0)
 s = statistics.median(times)
@@ -39,14 +48,15 @@ times = []
 with torch.no_grad():
     state = None
     for t in range(infer + 1):
-        image, lm = torch.randn(1, 3, size, size), torch.rand(1, 42)
+        image, lm = torch.randn(1, 3, size, size, device=dev), torch.rand(1, 42, device=dev)
+        sync()
         t0 = time.perf_counter()
         v = model.rgb_backbone(image)
         u = model.fine(torch.cat([v, model.hand(lm)], 1))
         if state is None:
             state = (torch.stack([model.contin1(u), model.contin2(u)]), torch.stack([model.initiala1(u), model.initiala2(u)]))
         o, state = model.temporalnet(u.unsqueeze(0), state)
-        p = [decode(h(o.squeeze(0)), grid) for h in (model.x, model.y, model.z)]
+        p = [decode(h(o.squeeze(0)), grid).cpu() for h in (model.x, model.y, model.z)]
         if t > 0:
             times.append(time.perf_counter() - t0)
 s = statistics.median(times)

@@ -21,7 +21,7 @@ fn main() -> ExitCode {
         || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.cache/parity"),
         PathBuf::from,
     );
-    let device = Device::default();
+    let device = Device::flex();
     let mut ok = true;
     for name in [BackboneName::ConvnextTiny, BackboneName::Resnet50] {
         let weights = dir.join(format!("{name}.pth"));

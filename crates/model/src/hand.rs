@@ -157,11 +157,8 @@ mod tests {
     #[test]
     fn features_tensor_pads_with_zeros() {
         let hand = landmarks();
-        let t = LandmarkFeatures::new().features_tensor(
-            &[vec![Some(hand), None]],
-            3,
-            &Device::default(),
-        );
+        let t =
+            LandmarkFeatures::new().features_tensor(&[vec![Some(hand), None]], 3, &Device::flex());
         assert_eq!(t.dims(), [1, 3, LANDMARK_FEATURES]);
         let v = t.into_data().try_to_vec::<f32>().unwrap();
         assert_eq!(v[11], 0.5 + 5.0 / 64.0);

@@ -182,7 +182,7 @@ mod tests {
 
     #[test]
     fn crafted_scores_decode_to_hand_computed_values() {
-        let device = Device::default();
+        let device = Device::flex();
         // Row 1: s' = [0.05, 0.25, 1, 0.75, 0.475]: bins 0 and 0.5 kept -> (0 + 0.75 * 0.5) / 1.75.
         // Row 2: s' = [0.5, 1, 0.25, 0, 0]: 0.5 is not below the threshold -> (-0.5 - 0.5) / 1.5.
         let scores = Tensor::<3>::from_data(
@@ -202,7 +202,7 @@ mod tests {
 
     #[test]
     fn threshold_is_configurable() {
-        let device = Device::default();
+        let device = Device::flex();
         let decoder = HeadConfig::new()
             .with_bins(G)
             .with_threshold(0.2)
@@ -217,7 +217,7 @@ mod tests {
 
     #[test]
     fn bad_head_config_is_an_error() {
-        let device = Device::default();
+        let device = Device::flex();
         assert!(HeadConfig::new().with_bins(1).decoder(&device).is_err());
         assert!(
             HeadConfig::new()
@@ -235,7 +235,7 @@ mod tests {
 
     #[test]
     fn gradient_flows_through_the_decoding_and_matches_finite_differences() {
-        let device = Device::default().autodiff();
+        let device = Device::flex().autodiff();
         let s = [0.2, 1.0, 4.0, 3.0, 1.9];
         let scores = Tensor::<2>::from_data([s], &device).require_grad();
         let value = decoder(&device).decode_frame(scores.clone());

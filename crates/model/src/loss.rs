@@ -322,7 +322,7 @@ mod tests {
 
     #[test]
     fn full_loss_of_hand_written_clips_matches_the_formula() {
-        let device = Device::default();
+        let device = Device::flex();
         let Case { output, targets } = case(&device);
         let decoder = HeadConfig::new().with_bins(G).decoder(&device).unwrap();
         let parts = LossConfig::new().loss(&output, &targets, &decoder).unwrap();
@@ -340,7 +340,7 @@ mod tests {
 
     #[test]
     fn ori_loss_drops_time_hand_and_the_length_factor() {
-        let device = Device::default();
+        let device = Device::flex();
         let Case {
             mut output,
             targets,
@@ -358,7 +358,7 @@ mod tests {
 
     #[test]
     fn a_zero_weight_drops_its_term_and_needs_no_head() {
-        let device = Device::default();
+        let device = Device::flex();
         let decoder = HeadConfig::new().with_bins(G).decoder(&device).unwrap();
         // Time loss only (Post+Hand+LTime): no hand heads.
         let Case {
@@ -394,7 +394,7 @@ mod tests {
 
     #[test]
     fn padding_frames_get_no_gradient_and_no_nan() {
-        let device = Device::default().autodiff();
+        let device = Device::flex().autodiff();
         let Case {
             mut output,
             targets,
@@ -418,7 +418,7 @@ mod tests {
 
     #[test]
     fn bad_targets_are_errors() {
-        let device = Device::default();
+        let device = Device::flex();
         let Case {
             mut output,
             mut targets,

@@ -47,7 +47,7 @@ mod tests {
     #[test]
     fn sinusoid_values_by_hand() {
         let width = 4;
-        let pe = encoding(2, 2, width, &Device::default())
+        let pe = encoding(2, 2, width, &Device::flex())
             .into_data()
             .try_to_vec::<f32>()
             .unwrap();

@@ -117,7 +117,7 @@ fn reference_loss(io: &Io, name: &str) -> f64 {
 
 #[test]
 fn authors_checkpoint_gives_the_reference_scores_decodings_and_loss() {
-    let device = Device::default();
+    let device = Device::flex();
     let io = Io::load();
     let net = load_authors_checkpoint(&checkpoint(), &model(), &head(), &device).unwrap();
     let out = io.forward(&net, &device);
@@ -144,7 +144,7 @@ fn authors_checkpoint_gives_the_reference_scores_decodings_and_loss() {
 
 #[test]
 fn training_mode_loss_uses_the_batch_statistics_like_torch() {
-    let device = Device::default().autodiff();
+    let device = Device::flex().autodiff();
     let io = Io::load();
     let net = load_authors_checkpoint(&checkpoint(), &model(), &head(), &device).unwrap();
     let out = io.forward(&net, &device);
@@ -207,7 +207,7 @@ fn post_processing_matches_the_reference_in_both_modes() {
 
 #[test]
 fn export_writes_the_authors_state_dict_back() {
-    let device = Device::default();
+    let device = Device::flex();
     let net = load_authors_checkpoint(&checkpoint(), &model(), &head(), &device).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("exported.safetensors");
@@ -240,7 +240,7 @@ fn export_writes_the_authors_state_dict_back() {
 
 #[test]
 fn ddp_and_compile_prefixes_and_safetensors_load_the_same_model() {
-    let device = Device::default();
+    let device = Device::flex();
     let io = Io::load();
     let dict = read_state_dict(&checkpoint()).unwrap();
     let prefixed: BTreeMap<String, _> = dict
@@ -264,7 +264,7 @@ fn ddp_and_compile_prefixes_and_safetensors_load_the_same_model() {
 
 #[test]
 fn a_checkpoint_of_another_shape_lists_what_does_not_fit() {
-    let device = Device::default();
+    let device = Device::flex();
     let err = load_authors_checkpoint(&checkpoint(), &model().with_width(8), &head(), &device)
         .unwrap_err();
     let WeightsError::Mismatch { mismatch, .. } = &err else {
@@ -375,7 +375,7 @@ fn ori_loss(io: &Io, out: &ClipOutput, device: &Device) -> f64 {
 
 #[test]
 fn authors_pointcloud_checkpoint_gives_the_reference_positions_and_loss() {
-    let device = Device::default();
+    let device = Device::flex();
     let io = Io::load_from("authors_pointconv_io.safetensors");
     let decoded: Tensor<3> = io.tensor("decoded", &device); // [B, T, 3]
     let decoder = head().decoder(&device).unwrap();
@@ -403,7 +403,7 @@ fn authors_pointcloud_checkpoint_gives_the_reference_positions_and_loss() {
 
 #[test]
 fn pointcloud_training_mode_loss_uses_per_frame_batch_statistics_like_torch() {
-    let device = Device::default().autodiff();
+    let device = Device::flex().autodiff();
     let io = Io::load_from("authors_pointconv_io.safetensors");
     let out = pointcloud_outputs(&io, &pointcloud_model(GeometryEngine::Kernels), &device);
     let (ours, theirs) = (
@@ -419,7 +419,7 @@ fn pointcloud_training_mode_loss_uses_per_frame_batch_statistics_like_torch() {
 
 #[test]
 fn a_pointcloud_checkpoint_without_motion_lists_the_motion_keys() {
-    let device = Device::default();
+    let device = Device::flex();
     let config = pointcloud_model(GeometryEngine::Kernels).with_motion(false);
     let err = load_authors_pointcloud_checkpoint(
         &fixture("authors_pointconv.pth"),

@@ -1,13 +1,14 @@
-//! Throughput of the full-size default model (ConvNeXt-Tiny, D = 1024, G = 5120, 224x224) on
-//! this machine's CPU, per backend built (flex): training clips/s (fwd + bwd + Adam) and
-//! streaming inference frames/s at batch 1.
+//! Throughput of the full-size default model (ConvNeXt-Tiny, D = 1024, G = 5120, 224x224) per
+//! device of BENCH_DEVICES (`flex`; e.g. `flex,wgpu:0` with the `wgpu` feature): training clips/s
+//! (fwd + bwd + Adam) and streaming inference frames/s at batch 1.
 //!
 //! Environment: BENCH_BATCH (8), BENCH_FRAMES (frames per training clip; 25 needs ~40 GB of
 //! activations, so the default is 2 and clips/s at 25 frames is extrapolated linearly in the
 //! frame count), BENCH_STEPS (training steps timed, 2), BENCH_INFER (frames streamed, 10),
 //! BENCH_PRESET (egopat3dv2), BENCH_SCALE (unset, or `cpu`).
 //! When EGOPAT3D_TORCH_PYTHON names a Python with torch + torchvision, the PyTorch reference
-//! (scripts/bench_reference.py) runs on the same shapes in the same process run.
+//! (scripts/bench_reference.py) runs on the same shapes in the same process run, on
+//! BENCH_TORCH_DEVICE (`cpu`, or `cuda`).
 
 use std::time::Instant;
 
@@ -48,7 +49,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         config.head.bins,
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
-    for (backend, device) in [("flex", Device::flex())] {
+    let names = std::env::var("BENCH_DEVICES").unwrap_or_else(|_| "flex".into());
+    for backend in names.split(',') {
+        let device = egopat3d_runtime::device::parse(backend)?;
         let decoder = model_config::head_config(&config).decoder(&device)?;
         // Training: batch x frames clips, full loss, one Adam step each.
         let autodiff = device.clone().autodiff();
@@ -156,6 +159,7 @@ fn reference(batch: usize, frames: usize, steps: usize, infer: usize, size: usiz
     let status = std::process::Command::new(python)
         .arg(script)
         .args([batch, frames, steps, infer, size].map(|v| v.to_string()))
+        .arg(std::env::var("BENCH_TORCH_DEVICE").unwrap_or_else(|_| "cpu".into()))
         .status();
     if let Err(e) = status {
         println!("[torch] could not run {script}: {e}");

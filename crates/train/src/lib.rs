@@ -11,6 +11,8 @@ pub use error::{Result, TrainError};
 pub use tester::{TestOptions, TestRun, test};
 pub use trainer::{TrainOptions, TrainRun, train};
 
+#[cfg(all(test, feature = "wgpu"))]
+mod gpu_tests;
 #[cfg(test)]
 mod pointcloud_tests;
 #[cfg(test)]

@@ -2,53 +2,18 @@
 //! and a test run writes a result folder that the evaluator scores.
 
 use std::path::Path;
-use std::sync::OnceLock;
 
 use burn::prelude::*;
-use egopat3d_data::{Cache, Dataset, Layout, SynthOutput};
+use egopat3d_data::{Cache, Dataset};
 
-use crate::test_support::{assert_close, tensors, tiny_set};
+use crate::test_support::{assert_close, tensors, tiny, tiny_config};
 use crate::trainer;
 use egopat3d_runtime::checkpoint;
-use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
-
-/// The tiny set, generated once per test process, with its landmark cache filled.
-fn tiny() -> &'static (tempfile::TempDir, SynthOutput) {
-    static SET: OnceLock<(tempfile::TempDir, SynthOutput)> = OnceLock::new();
-    SET.get_or_init(|| {
-        let (dir, out) = tiny_set(Layout::V2, 3);
-        let ds = Dataset::open(&out.source).unwrap();
-        Cache::new(dir.path().join("cache"))
-            .fill_landmarks_from_sidecar(&ds, &out.landmarks, &ds.splits())
-            .unwrap();
-        (dir, out)
-    })
-}
+use egopat3d_runtime::config::ExperimentConfig;
 
 /// The default preset at tiny width on the tiny set, `epochs` epochs.
 fn config(epochs: usize) -> ExperimentConfig {
-    configured(epochs, &[])
-}
-
-/// [`config`] with more `--set`s.
-fn configured(epochs: usize, extra: &[&str]) -> ExperimentConfig {
-    resolve(&ConfigSources {
-        overlays: vec!["cpu".into()],
-        sets: [
-            "input.size=32",
-            "model.width=8",
-            "head.bins=16",
-            "train.batch_size=4",
-            "hand.source=synthetic",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([format!("train.epochs={epochs}")])
-        .chain(extra.iter().map(|s| s.to_string()))
-        .collect(),
-        ..Default::default()
-    })
-    .unwrap()
+    tiny_config(epochs, &[])
 }
 
 fn run(config: &ExperimentConfig, out: &Path, resume: bool) -> trainer::TrainRun {
@@ -178,9 +143,9 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
 fn two_devices_equal_one_device_accumulating_two_micro_batches() {
     let scratch = tempfile::tempdir().unwrap();
     let micro = "train.batch_size=2";
-    let accumulated = configured(2, &[micro, "train.accumulate=2"]);
-    let devices = configured(2, &[micro, "train.devices=[\"flex\", \"flex\"]"]);
-    let plain = configured(2, &[micro]);
+    let accumulated = tiny_config(2, &[micro, "train.accumulate=2"]);
+    let devices = tiny_config(2, &[micro, "train.devices=[\"flex\", \"flex\"]"]);
+    let plain = tiny_config(2, &[micro]);
     let runs = [&accumulated, &devices, &plain].map(|c| {
         let out = scratch.path().join(format!(
             "{}",
@@ -201,6 +166,17 @@ fn two_devices_equal_one_device_accumulating_two_micro_batches() {
     // Accumulating changed the steps: plain steps of 2 clips end elsewhere.
     assert_eq!(p.metrics[0].clips, a.metrics[0].clips);
     assert!(wa.iter().zip(wp).any(|(x, y)| x.1 != y.1));
+    // Two devices resume as one does: one epoch, then --resume (with other device names) to two.
+    let split = scratch.path().join("devices-split");
+    run(
+        &tiny_config(1, &[micro, "train.devices=[\"flex\", \"flex\"]"]),
+        &split,
+        false,
+    );
+    let renamed = tiny_config(2, &[micro, "train.devices=[\"flex:0\", \"flex\"]"]);
+    let resumed = run(&renamed, &split, true);
+    assert_eq!(resumed.metrics.len(), 2);
+    assert_close(&weights(&split, &renamed), wd, 1e-5, "2 devices resumed");
     eprintln!(
         "2 devices = accumulate 2: {steps} steps over 2 epochs, train loss {:.6} vs {:.6}, \
          weights within {worst:.1e} of each tensor's largest",

@@ -1,7 +1,11 @@
-//! What the trainer's tests share: a synth tiny set and a model's tensors as bytes.
+//! What the trainer's tests share: a synth tiny set, the default preset at tiny width, and a
+//! model's tensors as bytes.
+
+use std::sync::OnceLock;
 
 use burn::store::ModuleSnapshot;
-use egopat3d_data::{Layout, SynthConfig, SynthOutput, SynthPreset};
+use egopat3d_data::{Cache, Dataset, Layout, SynthConfig, SynthOutput, SynthPreset};
+use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
 
 /// A synth tiny set of `layout` from `seed` in a new temp folder.
 pub fn tiny_set(layout: Layout, seed: u64) -> (tempfile::TempDir, SynthOutput) {
@@ -14,6 +18,42 @@ pub fn tiny_set(layout: Layout, seed: u64) -> (tempfile::TempDir, SynthOutput) {
     })
     .unwrap();
     (dir, out)
+}
+
+/// The v2 tiny set, generated once per test process, with its landmark cache (`cache` in its
+/// folder) filled from the sidecar.
+pub fn tiny() -> &'static (tempfile::TempDir, SynthOutput) {
+    static SET: OnceLock<(tempfile::TempDir, SynthOutput)> = OnceLock::new();
+    SET.get_or_init(|| {
+        let (dir, out) = tiny_set(Layout::V2, 3);
+        let ds = Dataset::open(&out.source).unwrap();
+        Cache::new(dir.path().join("cache"))
+            .fill_landmarks_from_sidecar(&ds, &out.landmarks, &ds.splits())
+            .unwrap();
+        (dir, out)
+    })
+}
+
+/// The default preset at tiny width (batch 4, synthetic landmarks), `epochs` epochs, then `extra`
+/// `--set`s.
+pub fn tiny_config(epochs: usize, extra: &[&str]) -> ExperimentConfig {
+    resolve(&ConfigSources {
+        overlays: vec!["cpu".into()],
+        sets: [
+            "input.size=32",
+            "model.width=8",
+            "head.bins=16",
+            "train.batch_size=4",
+            "hand.source=synthetic",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([format!("train.epochs={epochs}")])
+        .chain(extra.iter().map(|s| s.to_string()))
+        .collect(),
+        ..Default::default()
+    })
+    .unwrap()
 }
 
 /// (path, bytes) of every tensor of a module, sorted by path.
@@ -47,12 +87,7 @@ pub fn assert_close(
     };
     let mut largest = 0.0f32;
     for ((name, x), (_, y)) in a.iter().zip(b) {
-        let (x, y) = (floats(x), floats(y));
-        let scale = x.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
-        let worst = x
-            .iter()
-            .zip(&y)
-            .fold(0.0f32, |m, (p, q)| m.max((p - q).abs()));
+        let (worst, scale) = difference(&floats(x), &floats(y));
         assert!(
             worst <= relative * scale,
             "{name}: {what} differs by {worst} of {scale}"
@@ -60,4 +95,12 @@ pub fn assert_close(
         largest = largest.max(worst / scale);
     }
     largest
+}
+
+/// The largest absolute difference of `a` and `b`, and `a`'s largest magnitude (at least 1e-6).
+pub fn difference(a: &[f32], b: &[f32]) -> (f32, f32) {
+    assert_eq!(a.len(), b.len(), "sizes");
+    let scale = a.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
+    let worst = a.iter().zip(b).fold(0f32, |m, (p, q)| m.max((p - q).abs()));
+    (worst, scale)
 }

@@ -343,7 +343,7 @@ fn validate(
 
 /// One optimizer step with `grads` on the network's own module (parameter paths as a lone
 /// network has them, so optimizer states are what they always were).
-fn optimizer_step(
+pub(crate) fn optimizer_step(
     optim: &mut ModuleOptimizer,
     lr: f64,
     model: Network,

@@ -60,7 +60,7 @@ fn inspect(file: PathBuf) -> Result<()> {
 }
 
 fn export(checkpoint: PathBuf, out: PathBuf) -> Result<()> {
-    let device = burn::tensor::Device::default();
+    let device = burn::tensor::Device::flex();
     let dir = checkpoint::locate(&checkpoint)?;
     let config = checkpoint::saved_config(&dir)?;
     let net = checkpoint::load_model(&dir, model_config::init_model(&config, &device)?)?;

@@ -140,7 +140,7 @@ fn stream_difference(net: &Egopat3dNet, fast: &FastNet, batch: usize, device: &D
 }
 
 fn assert_f32_parity(backbone: BackboneName, hand_input: bool, pe: bool, batch: usize) {
-    let device = Device::default();
+    let device = Device::flex();
     let net = model(&config(backbone, hand_input, pe), &device);
     let fast = FastNet::from_model(&net, Precision::F32).unwrap();
     assert_eq!(
@@ -185,7 +185,7 @@ fn resnet_backbone_runs_on_burn_and_the_rest_matches() {
 /// partly cancel: about 2.5e-3 of the largest score is seen, 1e-2 is allowed.
 #[test]
 fn bf16_stays_close_to_burn() {
-    let device = Device::default();
+    let device = Device::flex();
     let net = model(&config(BackboneName::ConvnextMini, true, true), &device);
     let fast = FastNet::from_model(&net, Precision::Bf16).unwrap();
     assert_eq!(fast.precision(), Precision::Bf16);
@@ -207,7 +207,7 @@ fn the_network_can_be_shared_between_threads() {
 
 #[test]
 fn a_transformer_model_is_unsupported() {
-    let device = Device::default();
+    let device = Device::flex();
     let net = config(BackboneName::ConvnextMini, true, true)
         .with_temporal(Temporal::Transformer)
         .with_transformer(TransformerConfig::new().with_n_heads(4).with_d_ff(32))
@@ -221,7 +221,7 @@ fn a_transformer_model_is_unsupported() {
 
 #[test]
 fn wrong_inputs_and_states_are_errors() {
-    let device = Device::default();
+    let device = Device::flex();
     let net = model(&config(BackboneName::ConvnextMini, true, false), &device);
     let fast = FastNet::from_model(&net, Precision::F32).unwrap();
     let image = || Tensor::<4>::zeros([2, 3, SIZE, SIZE], &device);
@@ -252,7 +252,7 @@ fn wrong_inputs_and_states_are_errors() {
 
 #[test]
 fn a_non_finite_weight_is_an_error_naming_it() {
-    let device = Device::default();
+    let device = Device::flex();
     let mut net = model(&config(BackboneName::ConvnextMini, false, false), &device);
     let [k, n] = net.z.fc2.weight.val().dims();
     let mut values = vec![0.1f32; k * n];
@@ -268,7 +268,7 @@ fn a_non_finite_weight_is_an_error_naming_it() {
 /// Folding checked against numbers worked out by hand.
 #[test]
 fn batch_norm_folds_into_the_linear_before_it() {
-    let device = Device::default();
+    let device = Device::flex();
     let mut linear = LinearConfig::new(2, 2).init(&device);
     linear.weight = Param::from_tensor(Tensor::from_data([[1.0, 2.0], [3.0, 4.0]], &device));
     linear.bias = Some(Param::from_tensor(Tensor::from_data([0.5, -1.0], &device)));

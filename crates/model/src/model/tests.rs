@@ -58,7 +58,7 @@ fn streamed(net: &Egopat3dNet, images: &Tensor<5>, landmarks: &Tensor<3>) -> Vec
 }
 
 fn assert_stream_equals_clip(temporal: Temporal) {
-    let device = Device::default();
+    let device = Device::flex();
     let net = small(temporal).init(&head(), &device).unwrap();
     let (images, landmarks) = inputs(2, 5, &device);
     let clip = net
@@ -94,7 +94,7 @@ fn transformer_streaming_equals_the_clip_forward() {
 
 #[test]
 fn first_lstm_state_comes_from_the_initial_mlps_of_u1() {
-    let device = Device::default();
+    let device = Device::flex();
     let net = small(Temporal::Lstm)
         .with_positional_encoding(false)
         .init(&head(), &device)
@@ -139,7 +139,7 @@ fn first_lstm_state_comes_from_the_initial_mlps_of_u1() {
 
 #[test]
 fn inference_can_skip_the_auxiliary_heads_and_ablations_drop_modules() {
-    let device = Device::default();
+    let device = Device::flex();
     let net = small(Temporal::Lstm).init(&head(), &device).unwrap();
     let (images, landmarks) = inputs(1, 2, &device);
     let out = net
@@ -167,7 +167,7 @@ fn inference_can_skip_the_auxiliary_heads_and_ablations_drop_modules() {
 
 #[test]
 fn wrong_shapes_and_configs_are_errors() {
-    let device = Device::default();
+    let device = Device::flex();
     let net = small(Temporal::Lstm).init(&head(), &device).unwrap();
     let (images, _) = inputs(1, 2, &device);
     let landmarks = Tensor::zeros([1, 2, 40], &device);
@@ -195,7 +195,7 @@ fn wrong_shapes_and_configs_are_errors() {
 
 #[test]
 fn training_mode_uses_per_frame_batch_statistics_and_gradients_reach_every_part() {
-    let device = Device::default().autodiff();
+    let device = Device::flex().autodiff();
     let net = small(Temporal::Lstm).init(&head(), &device).unwrap();
     let (images, landmarks) = inputs(3, 2, &device);
     let out = net
@@ -244,7 +244,7 @@ fn training_mode_uses_per_frame_batch_statistics_and_gradients_reach_every_part(
 /// The whole-model counts of METHOD.md (the authors' `Baseline_RGB`, D = 1024, G = 5120).
 #[test]
 fn parameter_counts_match_the_reference_module() {
-    let device = Device::default();
+    let device = Device::flex();
     let rows = [
         (
             BackboneName::ConvnextTiny,

@@ -9,7 +9,7 @@ fn head() -> HeadConfig {
 
 #[test]
 fn parameter_counts_are_the_references() {
-    let device = Device::default();
+    let device = Device::flex();
     for (motion, want) in [(false, 153_236_177), (true, 158_527_185)] {
         let net = PointCloudModelConfig::new()
             .with_motion(motion)
@@ -26,7 +26,7 @@ fn parameter_counts_are_the_references() {
 
 #[test]
 fn the_full_rows_extra_parameters_add_up() {
-    let device = Device::default();
+    let device = Device::flex();
     let d = 1024;
     let mlp =
         |i, h, o| crate::backbone::keys::parameter_count(&MlpConfig::new(i, h, o).init(&device));
@@ -84,7 +84,7 @@ fn small(motion: bool) -> PointCloudModelConfig {
 #[test]
 fn a_clip_gives_scores_per_frame_in_both_modes_and_engines() {
     let head = HeadConfig::new().with_bins(32);
-    for device in [Device::default(), Device::default().autodiff()] {
+    for device in [Device::flex(), Device::flex().autodiff()] {
         for motion in [false, true] {
             let config = small(motion);
             let net = config.init(&head, &device).unwrap();
@@ -123,7 +123,7 @@ fn a_clip_gives_scores_per_frame_in_both_modes_and_engines() {
 
 #[test]
 fn wrong_inputs_are_errors_naming_them() {
-    let device = Device::default();
+    let device = Device::flex();
     let head = HeadConfig::new().with_bins(32);
     let config = small(true);
     let net = config.init(&head, &device).unwrap();

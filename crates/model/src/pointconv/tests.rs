@@ -26,7 +26,7 @@ fn max_diff(a: Vec<f32>, b: Vec<f32>) -> f32 {
 
 #[test]
 fn kernel_geometry_is_the_burn_reference_paths() {
-    let device = Device::default();
+    let device = Device::flex();
     let config = PointConvConfig::new()
         .with_sa1(LevelConfig::new(128, 16, vec![8], 0.1))
         .with_sa2(LevelConfig::new(32, 8, vec![8], 0.2));
@@ -61,7 +61,7 @@ fn kernel_geometry_is_the_burn_reference_paths() {
 
 #[test]
 fn density_sigmoid_changes_the_output_only_when_asked() {
-    let device = Device::default();
+    let device = Device::flex();
     let config = PointConvConfig::cpu_scale(16)
         .with_sa1(LevelConfig::new(16, 4, vec![8], 0.1))
         .with_sa2(LevelConfig::new(4, 2, vec![8], 0.2));

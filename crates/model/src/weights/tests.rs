@@ -13,7 +13,7 @@ use crate::model::ModelConfig;
 
 #[test]
 fn every_model_key_goes_to_the_authors_name_and_back() {
-    let device = Device::default();
+    let device = Device::flex();
     for name in [BackboneName::ConvnextMini, BackboneName::Resnet18] {
         let net = ModelConfig::new()
             .with_backbone(name)
@@ -37,7 +37,7 @@ fn every_model_key_goes_to_the_authors_name_and_back() {
 
 #[test]
 fn every_backbone_key_goes_to_torchvision_and_back() {
-    let device = Device::default();
+    let device = Device::flex();
     for name in BackboneName::ALL {
         let backbone = BackboneConfig::new(name, 8, true).init(&device);
         let (there, back) = (ours_to_torchvision(name, ""), torchvision_to_ours(name, ""));

@@ -32,12 +32,20 @@ fn options(setting: Setting, f: &egopat3d_robot::fake::FakeController) -> RunOpt
     o
 }
 
+/// The fake controller's log of URScript lines once the run's closing `stopl` is in it: the fake
+/// logs from its own thread, so a line may land just after the client has sent it.
 fn log_lines(p: &Path) -> Vec<String> {
-    std::fs::read_to_string(p)
-        .unwrap()
-        .lines()
-        .map(str::to_string)
-        .collect()
+    let read = || -> Vec<String> {
+        std::fs::read_to_string(p)
+            .unwrap_or_default()
+            .lines()
+            .map(str::to_string)
+            .collect()
+    };
+    wait_until("the closing stopl in the controller's log", 2.0, || {
+        read().last().is_some_and(|l| l.starts_with("stopl("))
+    });
+    read()
 }
 
 #[test]
