@@ -105,8 +105,7 @@ fn the_gpu_backend_computes_what_flex_computes() {
     // same gradients. Each tensor's gradient is held to 1e-4 of the model's largest: a bias
     // before a normalization has a true gradient of 0 and a computed one of rounding noise,
     // which Adam would turn into a step of lr either way, so parameters are compared after
-    // steps on the same gradients (those flex computed, copied), and the free-running
-    // difference is printed.
+    // steps on the same gradients (those flex computed, copied to the GPU).
     let (mut net_f, mut net_g) = (start, on_gpu);
     let (ad_f, ad_g) = (flex.clone().autodiff(), gpu.clone().autodiff());
     let (dec_f, dec_g) = (head.decoder(&flex).unwrap(), head.decoder(&gpu).unwrap());
