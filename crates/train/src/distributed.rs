@@ -27,13 +27,15 @@ pub fn sum_across<M: Module>(
         present: Vec::new(),
     };
     model.visit(&mut flatten);
-    let (mut values, mut present) = (flatten.values, flatten.present);
+    // One all-reduce: the gradients, then a 1 per parameter the rank reached.
+    let (mut values, reached) = (flatten.values, flatten.present.len());
+    values.extend(flatten.present);
     world.sum(&mut values);
-    world.sum(&mut present);
+    let (values, present) = values.split_at(values.len() - reached);
     let mut rebuild = Rebuild {
         grads: &mut grads,
-        values: &values,
-        present: &present,
+        values,
+        present,
         offset: 0,
         index: 0,
         host,
