@@ -2,7 +2,8 @@
 # Idempotent set-up for the tests: Debian's Open MPI (and libclang, which the `mpi` crate's
 # bindings are generated with) for the 2-rank training test, and a Python venv at
 # .cache/test-venv (or $EGOPAT3D_TEST_VENV) with SINTEF's ur-rtde, the peer RTDE client of the
-# robot crate's fake-controller test.
+# robot crate's fake-controller test, and websockets, which runs the Python example client of
+# `egopat3d serve`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -24,4 +25,8 @@ fi
 if ! "$venv/bin/python" -c "import rtde_receive" >/dev/null 2>&1; then
   echo "test-setup: installing ur-rtde into $venv" >&2
   "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "ur-rtde==1.6.5"
+fi
+if ! "$venv/bin/python" -c "import websockets" >/dev/null 2>&1; then
+  echo "test-setup: installing websockets into $venv" >&2
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "websockets==15.0.1"
 fi

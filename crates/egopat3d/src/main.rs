@@ -37,6 +37,8 @@ enum Command {
     Landmarks(cmd::landmarks::Args),
     /// Online prediction over frames, a video or a dataset clip: JSON lines per frame, optional drawings.
     Predict(cmd::predict::Args),
+    /// Serve the online predictor over WebSocket to camera clients; optionally drive a UR arm.
+    Serve(cmd::serve::Args),
     /// Weights files: inspect a .pth/.safetensors, export a checkpoint to the authors' keys.
     Weights(cmd::weights::Args),
     /// A UR arm: its state over RTDE, a fake controller, the avoid / reach behaviours.
@@ -64,6 +66,7 @@ fn main() {
         Command::Hands(a) => cmd::hands::run(a),
         Command::Landmarks(a) => cmd::landmarks::run(a),
         Command::Predict(a) => cmd::predict::run(a),
+        Command::Serve(a) => cmd::serve::run(a),
         Command::Weights(a) => cmd::weights::run(a),
         Command::Robot(a) => cmd::robot::run(a),
     };

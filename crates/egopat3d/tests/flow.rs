@@ -128,6 +128,8 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
         "{first}"
     );
 
+    serve_equals_predict(&cache, &run, dir.path());
+
     // The robot demo streams this model over a synthetic set's test clips into the simulated
     // UR10e: one JSON object per setting, one figure per clip, and a picture of each setting.
     let out = dir.path().join("hri");
@@ -195,6 +197,124 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
             "{picture}"
         );
     }
+}
+
+/// `serve` with this model and the fake robot, fed by the Python example client (PyPI
+/// `websockets`) over loopback, answers each frame of a folder with what `predict --frames`
+/// gives for it; the driving stream's predictions reach the robot; the report counts them.
+fn serve_equals_predict(cache: &Path, run: &Path, dir: &Path) {
+    use std::io::BufRead;
+    let frames = dir.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    for i in 0..6u32 {
+        let image = image::RgbImage::from_fn(64, 48, |x, y| {
+            image::Rgb([(x * 4 + i * 9) as u8, (y * 5) as u8, ((x + y) * 2) as u8])
+        });
+        image.save(frames.join(format!("{i:03}.png"))).unwrap();
+    }
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let predicted = egopat3d(
+        cache,
+        &["predict", "--checkpoint", &s(run), "--frames", &s(&frames)],
+    );
+    let mut server = Command::new(env!("CARGO_BIN_EXE_egopat3d"))
+        .args(["serve", "--checkpoint", &s(run), "--listen", "127.0.0.1:0"])
+        .args([
+            "--robot-fake",
+            "--behaviour",
+            "reach",
+            "--duration",
+            "120",
+            "--json",
+        ])
+        .env("EGOPAT3D_MEDIAPIPE_MODELS", MODELS)
+        .env("BURN_DEVICE", "flex")
+        .env("EGOPAT3D_SERVE_TOKEN", "flow-token")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = std::io::BufReader::new(server.stdout.take().unwrap());
+    let mut line = String::new();
+    stdout.read_line(&mut line).unwrap();
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("ws://"))
+        .unwrap_or_else(|| panic!("no URL in {line:?}"))
+        .to_string();
+    let served = dir.join("served.jsonl");
+    let client = Command::new(venv_python())
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../examples/serve_client.py"
+        ))
+        .args([
+            &url,
+            &s(&frames),
+            "--lockstep",
+            "--robot",
+            "--out",
+            &s(&served),
+        ])
+        .env("EGOPAT3D_SERVE_TOKEN", "flow-token")
+        .output()
+        .unwrap();
+    assert!(
+        client.status.success(),
+        "{}",
+        String::from_utf8_lossy(&client.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&client.stderr);
+    assert!(stderr.contains("\"drives_robot\":true"), "{stderr}");
+    let lines = |text: &str| -> Vec<serde_json::Value> {
+        text.lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let (want, got) = (
+        lines(&predicted),
+        lines(&std::fs::read_to_string(&served).unwrap()),
+    );
+    assert_eq!((want.len(), got.len()), (6, 6), "{stderr}");
+    for (i, (w, g)) in want.iter().zip(&got).enumerate() {
+        assert_eq!(g["index"], i, "{g}");
+        for c in 0..3 {
+            let (a, b) = (
+                w["target"][c].as_f64().unwrap(),
+                g["target"][c].as_f64().unwrap(),
+            );
+            assert!((a - b).abs() <= 1e-12, "frame {i}: predict {w} serve {g}");
+        }
+        assert_eq!(w["confidence"], g["confidence"], "frame {i}");
+    }
+    // Ctrl-C stops the server; its report and the robot's summary follow.
+    let killed = Command::new("kill")
+        .args(["-INT", &server.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = server.wait_with_output().unwrap();
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stdout, &mut rest).unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let report: serde_json::Value = serde_json::from_str(rest.trim()).unwrap();
+    let stream = &report["streams"][0];
+    assert_eq!(
+        (&stream["received"], &stream["predicted"]),
+        (&6.into(), &6.into()),
+        "{report}"
+    );
+    assert!(err.contains("robot: 6 predictions taken"), "{err}");
+}
+
+/// The tests' venv python: `EGOPAT3D_TEST_VENV` or `<workspace>/.cache/test-venv`
+/// (scripts/test-setup.sh makes it).
+fn venv_python() -> std::path::PathBuf {
+    let venv = std::env::var_os("EGOPAT3D_TEST_VENV")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.cache/test-venv"));
+    venv.join("bin/python")
 }
 
 /// Every tensor of `run`'s newest checkpoint, exported under the authors' keys, as f32s.

@@ -9,6 +9,7 @@ pub mod landmarks;
 pub mod model;
 pub mod predict;
 pub mod robot;
+pub mod serve;
 pub mod synth;
 pub mod table;
 pub mod test;

@@ -10,7 +10,6 @@ use egopat3d_online::draw::{draw_prediction, save_png};
 use egopat3d_online::{
     Frame, FrameSource, HandsSetup, Prediction, Predictor, PredictorOptions, StreamId,
 };
-use egopat3d_runtime::checkpoint;
 use egopat3d_runtime::config::HandSource;
 use egopat3d_runtime::model_config::post_config;
 use serde::Serialize;
@@ -74,19 +73,9 @@ struct Line<'a> {
 
 /// Runs `egopat3d predict`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let custom = args.config.preset.is_some()
-        || args.config.config.is_some()
-        || !args.config.sets.is_empty();
-    // The authors' .pth carries no config: it is read with the given (or default) preset.
-    let config = if custom || checkpoint::is_torch_file(&args.checkpoint) {
-        args.config.resolve(&args.dataset)?
-    } else {
-        let mut saved = checkpoint::saved_config(&checkpoint::locate(&args.checkpoint)?)?;
-        if let Some(source) = args.dataset.source() {
-            saved.data.set_source(source);
-        }
-        saved
-    };
+    let config = args
+        .config
+        .for_checkpoint(&args.dataset, &args.checkpoint)?;
     if args.config.print_if_asked(&config) {
         return Ok(());
     }

@@ -54,6 +54,27 @@ impl ConfigArgs {
     }
 
     /// The resolved config, with the dataset flags (if any) written into `[data]`.
+    /// The config a checkpoint runs with: the one saved beside it unless these flags name one
+    /// (the authors' .pth carries none: it takes the given or default preset); `dataset`, when
+    /// given, replaces the saved data source.
+    pub fn for_checkpoint(
+        &self,
+        dataset: &DatasetArgs,
+        checkpoint: &std::path::Path,
+    ) -> anyhow::Result<ExperimentConfig> {
+        let custom = self.preset.is_some() || self.config.is_some() || !self.sets.is_empty();
+        if custom || egopat3d_runtime::checkpoint::is_torch_file(checkpoint) {
+            return self.resolve(dataset);
+        }
+        let dir = egopat3d_runtime::checkpoint::locate(checkpoint)?;
+        let mut saved = egopat3d_runtime::checkpoint::saved_config(&dir)?;
+        if let Some(source) = dataset.source() {
+            saved.data.set_source(source);
+        }
+        Ok(saved)
+    }
+
+    /// The config these flags name, on `dataset` when given.
     pub fn resolve(&self, dataset: &DatasetArgs) -> anyhow::Result<ExperimentConfig> {
         let mut config = resolve(&self.sources())?;
         if let Some(source) = dataset.source() {
