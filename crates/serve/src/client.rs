@@ -35,6 +35,9 @@ pub enum ClientError {
     /// The server closed the stream.
     #[error("the server closed the stream: {0}")]
     Closed(String),
+    /// The socket (a read timeout among them).
+    #[error("socket: {0}")]
+    Io(std::io::Error),
     /// A message that is not the protocol's.
     #[error("a server message that is not the protocol's: {0}")]
     Protocol(String),
@@ -124,8 +127,27 @@ impl Client {
                 Err(tungstenite::Error::ConnectionClosed) => {
                     return Err(ClientError::Closed("connection closed".into()));
                 }
+                Err(tungstenite::Error::Io(e)) => return Err(ClientError::Io(e)),
                 Err(e) => return Err(ClientError::WebSocket(e.to_string())),
             }
+        }
+    }
+
+    /// The next server message if one comes within `timeout`, else None (a message cut by the
+    /// timeout is kept and finished by the next call).
+    pub fn try_receive(&mut self, timeout: Duration) -> Result<Option<ServerMessage>, ClientError> {
+        self.set_timeout(Some(timeout.max(Duration::from_micros(100))))?;
+        match self.receive() {
+            Ok(m) => Ok(Some(m)),
+            Err(ClientError::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                Ok(None)
+            }
+            Err(e) => Err(e),
         }
     }
 
