@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Idempotent set-up for the tests: Debian's Open MPI (and libclang, which the `mpi` crate's
-# bindings are generated with) for the 2-rank training test, and a Python venv at
+# bindings are generated with) for the 2-rank training test, Debian's ffmpeg for `predict --video`, and a Python venv at
 # .cache/test-venv (or $EGOPAT3D_TEST_VENV) with SINTEF's ur-rtde, the peer RTDE client of the
 # robot crate's fake-controller test, and websockets, which runs the Python example client of
 # `egopat3d serve`.
@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 need_apt=()
-for package in openmpi-bin libopenmpi-dev libclang-dev; do
+for package in openmpi-bin libopenmpi-dev libclang-dev ffmpeg; do
   dpkg -s "$package" >/dev/null 2>&1 || need_apt+=("$package")
 done
 if [ ${#need_apt[@]} -gt 0 ]; then

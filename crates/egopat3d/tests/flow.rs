@@ -129,6 +129,7 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
     );
 
     serve_equals_predict(&cache, &run, dir.path());
+    video_equals_frames(&cache, &run, dir.path());
 
     // The robot demo streams this model over a synthetic set's test clips into the simulated
     // UR10e: one JSON object per setting, one figure per clip, and a picture of each setting.
@@ -306,6 +307,87 @@ fn serve_equals_predict(cache: &Path, run: &Path, dir: &Path) {
         "{report}"
     );
     assert!(err.contains("robot: 6 predictions taken"), "{err}");
+}
+
+/// `predict --video` on an MP4 that ffmpeg encodes from synthetic frames gives, frame for frame,
+/// what `predict --frames` gives on the frames ffmpeg decodes from that file.
+fn video_equals_frames(cache: &Path, run: &Path, dir: &Path) {
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let (source, decoded, video) = (
+        dir.join("video-src"),
+        dir.join("video-frames"),
+        dir.join("clip.mp4"),
+    );
+    for d in [&source, &decoded] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    for i in 0..8u32 {
+        let image = image::RgbImage::from_fn(96, 64, |x, y| {
+            image::Rgb([
+                (x * 2 + i * 11) as u8,
+                (y * 3 + i) as u8,
+                ((x ^ y) * 3) as u8,
+            ])
+        });
+        image.save(source.join(format!("{i:06}.png"))).unwrap();
+    }
+    let ffmpeg = |args: &[&str]| {
+        let out = Command::new("ffmpeg")
+            .args(["-v", "error", "-nostdin", "-y"])
+            .args(args)
+            .output()
+            .expect("ffmpeg runs (scripts/test-setup.sh installs it)");
+        assert!(
+            out.status.success(),
+            "ffmpeg {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let pattern = s(&source.join("%06d.png"));
+    ffmpeg(&[
+        "-framerate",
+        "30",
+        "-i",
+        &pattern,
+        "-c:v",
+        "libx264",
+        "-pix_fmt",
+        "yuv420p",
+        &s(&video),
+    ]);
+    ffmpeg(&[
+        "-i",
+        &s(&video),
+        "-vsync",
+        "0",
+        "-f",
+        "image2",
+        &s(&decoded.join("%06d.png")),
+    ]);
+    let predict = |input: &[&str]| -> Vec<serde_json::Value> {
+        egopat3d(
+            cache,
+            &[&["predict", "--checkpoint", &s(run)][..], input].concat(),
+        )
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+    };
+    let from_video = predict(&["--video", &s(&video)]);
+    let from_frames = predict(&["--frames", &s(&decoded)]);
+    assert_eq!((from_video.len(), from_frames.len()), (8, 8));
+    for (v, f) in from_video.iter().zip(&from_frames) {
+        assert!(v["target"].is_array(), "{v}");
+        assert_eq!(
+            (&v["target"], &v["raw"]),
+            (&f["target"], &f["raw"]),
+            "{v} vs {f}"
+        );
+    }
+    // the video is not the source frames: x264 changed the pixels
+    let first = image::open(decoded.join("000001.png")).unwrap().to_rgb8();
+    let original = image::open(source.join("000000.png")).unwrap().to_rgb8();
+    assert_ne!(first.as_raw(), original.as_raw());
 }
 
 /// The tests' venv python: `EGOPAT3D_TEST_VENV` or `<workspace>/.cache/test-venv`

@@ -163,7 +163,9 @@ fn client(url: String, kind: Kind, fps: f64, seconds: f64, image: Vec<u8>) -> Fi
     let drain = Instant::now();
     while drain.elapsed() < Duration::from_secs(2) {
         match c.try_receive(Duration::from_millis(200)) {
-            Ok(Some(ServerMessage::Prediction { index, drops: d, .. })) => {
+            Ok(Some(ServerMessage::Prediction {
+                index, drops: d, ..
+            })) => {
                 f.predicted += 1;
                 if let Some(at) = sent_at.remove(&index) {
                     f.latencies_ms.push(1e3 * at.elapsed().as_secs_f64());
