@@ -39,6 +39,8 @@ enum Command {
     Predict(cmd::predict::Args),
     /// Serve the online predictor over WebSocket to camera clients; optionally drive a UR arm.
     Serve(cmd::serve::Args),
+    /// Play an MCAP recording (`--record`) back on a Foxglove server, or summarize it.
+    Replay(cmd::replay::Args),
     /// Weights files: inspect a .pth/.safetensors, export a checkpoint to the authors' keys.
     Weights(cmd::weights::Args),
     /// A UR arm: its state over RTDE, a fake controller, the avoid / reach behaviours.
@@ -67,6 +69,7 @@ fn main() {
         Command::Landmarks(a) => cmd::landmarks::run(a),
         Command::Predict(a) => cmd::predict::run(a),
         Command::Serve(a) => cmd::serve::run(a),
+        Command::Replay(a) => cmd::replay::run(a),
         Command::Weights(a) => cmd::weights::run(a),
         Command::Robot(a) => cmd::robot::run(a),
     };

@@ -130,6 +130,7 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
 
     serve_equals_predict(&cache, &run, dir.path());
     video_equals_frames(&cache, &run, dir.path());
+    recording_and_replay(&cache, &run, &data, dir.path());
 
     // The robot demo streams this model over a synthetic set's test clips into the simulated
     // UR10e: one JSON object per setting, one figure per clip, and a picture of each setting.
@@ -227,6 +228,8 @@ fn serve_equals_predict(cache: &Path, run: &Path, dir: &Path) {
             "--duration",
             "120",
             "--json",
+            "--record",
+            &s(&dir.join("served.mcap")),
         ])
         .env("EGOPAT3D_MEDIAPIPE_MODELS", MODELS)
         .env("BURN_DEVICE", "flex")
@@ -288,6 +291,27 @@ fn serve_equals_predict(cache: &Path, run: &Path, dir: &Path) {
         }
         assert_eq!(w["confidence"], g["confidence"], "frame {i}");
     }
+    // the browser page's data, behind the same token: the stream closed, the robot's TCP shown
+    let addr = url.trim_start_matches("ws://").split('/').next().unwrap();
+    let get = |path: &str| -> String {
+        use std::io::{Read, Write};
+        let mut tcp = std::net::TcpStream::connect(addr).unwrap();
+        write!(tcp, "GET {path} HTTP/1.1\r\nHost: {addr}\r\n\r\n").unwrap();
+        let mut reply = String::new();
+        tcp.read_to_string(&mut reply).unwrap();
+        reply
+    };
+    assert!(get("/state.json").starts_with("HTTP/1.1 401"));
+    let reply = get("/state.json?token=flow-token");
+    let (head, body) = reply.split_once("\r\n\r\n").unwrap();
+    assert!(head.starts_with("HTTP/1.1 200"), "{head}");
+    let state: serde_json::Value = serde_json::from_str(body).unwrap();
+    assert!(state["robot"]["tcp"].is_array(), "{state}");
+    let page = get("/?token=flow-token");
+    assert!(
+        page.starts_with("HTTP/1.1 200") && page.contains("state.json"),
+        "{page}"
+    );
     // Ctrl-C stops the server; its report and the robot's summary follow.
     let killed = Command::new("kill")
         .args(["-INT", &server.id().to_string()])
@@ -307,6 +331,22 @@ fn serve_equals_predict(cache: &Path, run: &Path, dir: &Path) {
         "{report}"
     );
     assert!(err.contains("robot: 6 predictions taken"), "{err}");
+    // its recording: the stream's frames and the robot, as the live view showed them
+    let topics = peer("mcap_summary.py", &[&s(&dir.join("served.mcap"))]);
+    assert_eq!(
+        topics["/stream0/image"]["log_times"]
+            .as_array()
+            .unwrap()
+            .len(),
+        6
+    );
+    assert_eq!(topics["/robot/scene"]["schema"], "foxglove.SceneUpdate");
+    let states = topics["/robot/state"]["json"].as_array().unwrap();
+    assert!(
+        !states.is_empty() && states[0]["actual_TCP_pose"].is_array(),
+        "{}",
+        topics["/robot/state"]
+    );
 }
 
 /// `predict --video` on an MP4 that ffmpeg encodes from synthetic frames gives, frame for frame,
@@ -388,6 +428,130 @@ fn video_equals_frames(cache: &Path, run: &Path, dir: &Path) {
     let first = image::open(decoded.join("000001.png")).unwrap().to_rgb8();
     let original = image::open(source.join("000000.png")).unwrap().to_rgb8();
     assert_ne!(first.as_raw(), original.as_raw());
+}
+
+/// `predict --record` on a dataset clip writes an MCAP file that Foxglove's own reader (the PyPI
+/// `mcap`) reads: the view's four channels of stream 0 with their schemas, one message per frame
+/// each at the camera's rate, the predictions as predict printed them; `replay` reads it all, a
+/// copy cut short up to the cut (reported), and plays it to a Foxglove WebSocket peer.
+fn recording_and_replay(cache: &Path, run: &Path, data: &[&str], dir: &Path) {
+    use std::io::BufRead;
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let file = dir.join("clip.mcap");
+    let lines: Vec<serde_json::Value> = egopat3d(
+        cache,
+        &[
+            &["predict", "--checkpoint", &s(run), "--record", &s(&file)][..],
+            data,
+        ]
+        .concat(),
+    )
+    .lines()
+    .map(|l| serde_json::from_str(l).unwrap())
+    .collect();
+    let topics = peer("mcap_summary.py", &[&s(&file)]);
+    let n = lines.len();
+    for (topic, schema) in [
+        ("/stream0/image", "foxglove.CompressedImage"),
+        ("/stream0/scene", "foxglove.SceneUpdate"),
+        ("/stream0/tf", "foxglove.FrameTransform"),
+    ] {
+        let t = &topics[topic];
+        assert_eq!(t["schema"], schema, "{topic}");
+        assert_eq!(t["encoding"], "protobuf", "{topic}");
+        assert_eq!(t["log_times"].as_array().unwrap().len(), n, "{topic}");
+    }
+    let predictions = &topics["/stream0/prediction"];
+    assert_eq!(predictions["encoding"], "json");
+    let times: Vec<u64> = predictions["log_times"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_u64().unwrap())
+        .collect();
+    assert_eq!(times.len(), n);
+    for w in times.windows(2) {
+        assert_eq!(w[1] - w[0], 1_000_000_000 / 30, "{times:?}");
+    }
+    for (line, recorded) in lines.iter().zip(predictions["json"].as_array().unwrap()) {
+        assert_eq!(line["target"], recorded["target"], "{recorded}");
+        assert_eq!(line["ground_truth"], recorded["truth"], "{recorded}");
+    }
+
+    let replay = |path: &Path| -> serde_json::Value {
+        serde_json::from_str(&egopat3d(cache, &["replay", &s(path), "--json"])).unwrap()
+    };
+    let whole = replay(&file);
+    assert_eq!(whole["messages"], 4 * n, "{whole}");
+    assert!(whole["cut_off"].is_null(), "{whole}");
+    // a run killed while recording leaves a file without its summary and a torn last chunk
+    let bytes = std::fs::read(&file).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 3 / 5]).unwrap();
+    let part = replay(&cut);
+    let read = part["messages"].as_u64().unwrap();
+    assert!(read > 0 && read < 4 * n as u64, "{part}");
+    assert!(part["cut_off"].is_string(), "{part}");
+
+    let mut server = Command::new(env!("CARGO_BIN_EXE_egopat3d"))
+        .args([
+            "replay",
+            &s(&file),
+            "--foxglove",
+            "127.0.0.1:0",
+            "--times",
+            "0",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(server.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("ws://"))
+        .unwrap_or_else(|| panic!("no URL in {line:?}"))
+        .to_string();
+    let seen = peer("foxglove_peer.py", &[&url, "/stream0/prediction"]);
+    server.kill().unwrap();
+    let _ = server.wait();
+    let channels = seen["channels"].as_array().unwrap();
+    for topic in [
+        "/stream0/image",
+        "/stream0/scene",
+        "/stream0/tf",
+        "/stream0/prediction",
+    ] {
+        assert!(channels.iter().any(|c| c["topic"] == topic), "{seen}");
+    }
+    let image = channels
+        .iter()
+        .find(|c| c["topic"] == "/stream0/image")
+        .unwrap();
+    assert_eq!(image["schemaName"], "foxglove.CompressedImage", "{seen}");
+    assert!(seen["message"]["target"].is_array(), "{seen}");
+}
+
+/// Runs the Python peer `tests/peers/SCRIPT` with `args` in the tests' venv; the JSON it prints.
+fn peer(script: &str, args: &[&str]) -> serde_json::Value {
+    let out = Command::new(venv_python())
+        .arg(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/peers")
+                .join(script),
+        )
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{script}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
 }
 
 /// The tests' venv python: `EGOPAT3D_TEST_VENV` or `<workspace>/.cache/test-venv`

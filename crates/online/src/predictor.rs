@@ -166,6 +166,11 @@ impl Predictor {
         &self.network
     }
 
+    /// The camera intrinsics post-processing and projections use.
+    pub fn intrinsics(&self) -> &egopat3d_data::Intrinsics {
+        &self.post.intrinsics
+    }
+
     /// Time per stage so far.
     pub fn profile(&self) -> &Profile {
         &self.profile

@@ -197,6 +197,16 @@ pub fn run(
     opts: &RunOptions,
     predictions: impl Iterator<Item = Prediction>,
 ) -> Result<RunSummary, RobotError> {
+    run_observed(opts, predictions, |_, _| {})
+}
+
+/// [`run`], calling `observe` with each state the controller reports (at 125 Hz) and the
+/// ball's radius (m), as a live view needs.
+pub fn run_observed(
+    opts: &RunOptions,
+    predictions: impl Iterator<Item = Prediction>,
+    mut observe: impl FnMut(&RobotState, f64) + Send + 'static,
+) -> Result<RunSummary, RobotError> {
     let to_base = CameraToBase {
         calibration: match &opts.calibration {
             Some(p) => crate::calibration::load(p)?,
@@ -256,6 +266,7 @@ pub fn run(
                     continue;
                 }
             };
+            observe(&state, summary.radius_m);
             let now = clock.elapsed().as_secs_f64();
             loop {
                 match rx.try_recv() {

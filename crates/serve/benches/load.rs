@@ -130,7 +130,7 @@ fn client(url: String, kind: Kind, fps: f64, seconds: f64, image: Vec<u8>) -> Fi
                 ),
             };
             c.send_frame(message).expect("send");
-            if kind == Kind::Garbage && index % 2 == 0 {
+            if kind == Kind::Garbage && index.is_multiple_of(2) {
                 c.send_text("{\"type\":").expect("send");
             }
             sent_at.insert(index, now);
@@ -205,7 +205,7 @@ fn scenario(name: &str, kinds: &[Kind], fps: f64, seconds: f64) {
         max_fps: fps * 2.0,
         ..ServeOptions::default()
     };
-    let server = start(options, predictor, None).expect("server");
+    let server = start(options, predictor, None, None).expect("server");
     let url = format!("ws://{}/stream", server.local_addr());
     let image = jpeg();
     let rss_start = rss_mib();

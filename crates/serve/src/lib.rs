@@ -7,15 +7,21 @@
 
 #![warn(missing_docs)]
 
+pub mod board;
 pub mod client;
 pub mod error;
 pub mod mailbox;
 pub mod options;
+pub mod page;
 pub mod protocol;
+pub mod replay;
 pub mod server;
 pub mod stats;
+pub mod view;
 pub mod worker;
 
+#[cfg(test)]
+mod page_tests;
 #[cfg(test)]
 mod tests;
 
@@ -24,4 +30,6 @@ pub use options::ServeOptions;
 pub use protocol::{Drops, ServerMessage, encode_frame};
 pub use server::{Running, STREAM_PATH, start};
 pub use stats::{Report, StreamReport};
+pub use view::{FrameView, RobotView, View, ViewOptions, ViewSender};
 pub use worker::Published;
+pub use worker::unix_ns;

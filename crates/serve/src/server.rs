@@ -23,10 +23,12 @@ use tokio_tungstenite::tungstenite::{Bytes, Message};
 use crate::error::ServeError;
 use crate::mailbox::{Job, Mailbox};
 use crate::options::{RateLimit, ServeOptions};
+use crate::page;
 use crate::protocol::{
     Control, FrameMessage, HandField, PROTOCOL_VERSION, ServerMessage, parse_control, parse_frame,
 };
 use crate::stats::{Report, StreamReport, StreamStats};
+use crate::view::ViewSender;
 use crate::worker::{self, Link, Published};
 
 /// The WebSocket path of a stream.
@@ -46,6 +48,8 @@ struct Shared {
     has_robot: bool,
     /// Every stream so far, for the report.
     seen: Mutex<Vec<StreamReportSource>>,
+    /// The live view, whose board the page shows.
+    view: Option<ViewSender>,
 }
 
 struct StreamReportSource {
@@ -65,11 +69,13 @@ pub struct Running {
 
 /// Binds `options.listen`, builds the predictor with `make` on its own thread (it need not be
 /// `Send`), and serves until stopped. With `drive`, the stream that asks for it
-/// (`?robot=1`) has its predictions sent there.
+/// (`?robot=1`) has its predictions sent there; with `view`, every prediction is shown there
+/// and, when the view has a board, `GET /` is the page that shows it.
 pub fn start<F>(
     options: ServeOptions,
     make: F,
     drive: Option<Sender<Published>>,
+    view: Option<ViewSender>,
 ) -> Result<Running, ServeError>
 where
     F: FnOnce() -> Result<Predictor, String> + Send + 'static,
@@ -87,12 +93,13 @@ where
     let has_robot = drive.is_some();
     let worker = {
         let mailbox = mailbox.clone();
+        let view = view.clone();
         std::thread::Builder::new()
             .name("serve-predictor".into())
             .spawn(move || match make() {
                 Ok(predictor) => {
                     let _ = ready.send(Ok(()));
-                    worker::run(predictor, mailbox, drive);
+                    worker::run(predictor, mailbox, drive, view);
                 }
                 Err(e) => {
                     let _ = ready.send(Err(e));
@@ -118,6 +125,7 @@ where
         driver: Mutex::new(None),
         has_robot,
         seen: Mutex::new(Vec::new()),
+        view,
     });
     let (stop, stopped) = oneshot::channel();
     let server = {
@@ -257,19 +265,13 @@ fn check(shared: &Shared, req: &Request, asked: &mut Asked) -> Result<(), ErrorR
     if req.uri().path() != STREAM_PATH {
         return refuse(StatusCode::NOT_FOUND, "streams open at /stream");
     }
-    let query: Vec<(&str, &str)> = req
-        .uri()
-        .query()
-        .unwrap_or("")
-        .split('&')
-        .filter_map(|kv| kv.split_once('=').or(Some((kv, ""))))
-        .collect();
+    let query = query_pairs(req.uri().query().unwrap_or(""));
     let bearer = req
         .headers()
         .get("authorization")
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "));
-    let token = bearer.or_else(|| query.iter().find(|(k, _)| *k == "token").map(|(_, v)| *v));
+    let token = bearer.or_else(|| query_token(&query));
     if !shared.options.authorized(token) {
         return refuse(StatusCode::UNAUTHORIZED, "a wrong or missing token");
     }
@@ -291,7 +293,32 @@ fn check(shared: &Shared, req: &Request, asked: &mut Asked) -> Result<(), ErrorR
     Ok(())
 }
 
+/// A query string's `key=value` pairs (a bare key has an empty value).
+fn query_pairs(query: &str) -> Vec<(&str, &str)> {
+    query
+        .split('&')
+        .filter_map(|kv| kv.split_once('=').or(Some((kv, ""))))
+        .collect()
+}
+
+/// The `token` of a query.
+fn query_token<'a>(query: &[(&'a str, &'a str)]) -> Option<&'a str> {
+    query.iter().find(|(k, _)| *k == "token").map(|(_, v)| *v)
+}
+
 async fn connection(tcp: TcpStream, peer: SocketAddr, shared: Arc<Shared>) {
+    // a plain HTTP request is the page's; a WebSocket upgrade (or anything else) goes on to the
+    // stream handshake, which refuses what is not one
+    if let Some(head) = page::peek_head(&tcp, HANDSHAKE_TIMEOUT).await
+        && !head.upgrade
+    {
+        let authorized = shared
+            .options
+            .authorized(query_token(&query_pairs(&head.query)));
+        let board = shared.view.as_ref().and_then(|v| v.board());
+        page::answer(tcp, head, board.map(|b| b.as_ref()), authorized).await;
+        return;
+    }
     let max = shared.options.max_message_bytes;
     let config = WebSocketConfig::default()
         .max_message_size(Some(max))

@@ -17,7 +17,7 @@ use crate::client::{Client, ClientError};
 use crate::protocol::{ServerMessage, encode_frame};
 use crate::{Published, Running, ServeOptions, start};
 
-fn config() -> ExperimentConfig {
+pub(crate) fn config() -> ExperimentConfig {
     resolve(&ConfigSources {
         overlays: vec!["cpu".into()],
         sets: [
@@ -34,7 +34,7 @@ fn config() -> ExperimentConfig {
     .unwrap()
 }
 
-fn predictor() -> Result<Predictor, String> {
+pub(crate) fn predictor() -> Result<Predictor, String> {
     let config = config();
     let device = Device::flex();
     let model = init_model(&config, &device).map_err(|e| e.to_string())?;
@@ -46,7 +46,7 @@ fn serve(options: ServeOptions, drive: Option<mpsc::Sender<Published>>) -> Runni
         listen: "127.0.0.1:0".parse().unwrap(),
         ..options
     };
-    start(options, predictor, drive).unwrap()
+    start(options, predictor, drive, None).unwrap()
 }
 
 fn url(server: &Running, query: &str) -> String {
@@ -64,7 +64,7 @@ fn png(seed: u32) -> Vec<u8> {
     out.into_inner()
 }
 
-fn hand(shift: f32) -> HandLandmarks {
+pub(crate) fn hand(shift: f32) -> HandLandmarks {
     let mut xy = [[0.0; 2]; 21];
     for (i, p) in xy.iter_mut().enumerate() {
         *p = [0.3 + shift + i as f32 / 100.0, 0.4 + i as f32 / 200.0];

@@ -13,6 +13,7 @@ use tokio_tungstenite::tungstenite::Message;
 use crate::mailbox::{Job, Mailbox};
 use crate::protocol::ServerMessage;
 use crate::stats::StreamStats;
+use crate::view::{FrameView, ViewSender};
 
 /// Where a stream's replies go.
 pub struct Link {
@@ -49,7 +50,12 @@ pub struct Published {
 }
 
 /// Runs until the mailbox stops.
-pub fn run(mut predictor: Predictor, mailbox: Arc<Mailbox>, drive: Option<Sender<Published>>) {
+pub fn run(
+    mut predictor: Predictor,
+    mailbox: Arc<Mailbox>,
+    drive: Option<Sender<Published>>,
+    view: Option<ViewSender>,
+) {
     let mut links: HashMap<StreamId, Link> = HashMap::new();
     let mut drive = drive;
     while let Some(batch) = mailbox.take() {
@@ -63,6 +69,12 @@ pub fn run(mut predictor: Predictor, mailbox: Arc<Mailbox>, drive: Option<Sender
                 jobs.push(job);
             }
         }
+        // the view draws on its own thread: it gets its own copy of each image
+        let mut images = Vec::new();
+        if view.is_some() {
+            images = jobs.iter().map(|j| j.frame.image.to_rgb8()).collect();
+        }
+        let mut images = images.into_iter();
         let (frames, metas): (Vec<_>, Vec<_>) = jobs
             .into_iter()
             .map(|j| ((j.stream, j.frame), (j.t, j.index, j.received)))
@@ -73,6 +85,7 @@ pub fn run(mut predictor: Predictor, mailbox: Arc<Mailbox>, drive: Option<Sender
             predictor.step(frames)
         };
         for ((stream, result), (t, index, received)) in results.into_iter().zip(metas) {
+            let image = images.next();
             let Some(link) = links.get(&stream) else {
                 continue;
             };
@@ -81,6 +94,17 @@ pub fn run(mut predictor: Predictor, mailbox: Arc<Mailbox>, drive: Option<Sender
                     StreamStats::bump(&link.stats.predicted);
                     let latency_ms = 1e3 * received.elapsed().as_secs_f64();
                     link.send(&prediction_message(&p, t, index, latency_ms, link));
+                    if let (Some(view), Some(image)) = (&view, image) {
+                        view.frame(FrameView {
+                            stream: stream.0,
+                            time_ns: unix_ns(),
+                            image,
+                            prediction: p.clone(),
+                            truth: None,
+                            latency_ms: Some(latency_ms),
+                            drops: Some(link.stats.drops()),
+                        });
+                    }
                     if link.drives {
                         let point = Published {
                             stream,
@@ -104,6 +128,9 @@ pub fn run(mut predictor: Predictor, mailbox: Arc<Mailbox>, drive: Option<Sender
         for stream in batch.closed {
             predictor.close(stream);
             links.remove(&stream);
+            if let Some(board) = view.as_ref().and_then(|v| v.board()) {
+                board.close(stream.0);
+            }
         }
     }
 }
@@ -130,4 +157,11 @@ fn prediction_message(
         gap: p.dropped,
         drops: link.stats.drops(),
     }
+}
+
+/// Now, ns since the Unix epoch.
+pub fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
 }

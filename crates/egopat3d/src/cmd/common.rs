@@ -69,3 +69,29 @@ pub fn in_world(body: impl FnOnce(&Arc<World>) -> anyhow::Result<()>) -> anyhow:
     }
     result
 }
+
+/// `--foxglove` / `--record`: the live view and the recording of the commands that predict.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ViewArgs {
+    /// Publish a live view (camera image with the hand and target drawn, 3D scene, prediction
+    /// and robot state) on a Foxglove WebSocket server at this address (e.g. 127.0.0.1:8766);
+    /// Foxglove's app opens it as `ws://ADDR`.
+    #[arg(long, value_name = "ADDR")]
+    pub foxglove: Option<std::net::SocketAddr>,
+    /// Record the same channels to this MCAP file (`egopat3d replay FILE` plays it back).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+}
+
+impl ViewArgs {
+    /// The view's options (`page`: the browser page's board too; `lossless`: every frame, as a
+    /// file is read, rather than skipping when behind, as a live stream needs).
+    pub fn options(&self, page: bool, lossless: bool) -> egopat3d_serve::ViewOptions {
+        egopat3d_serve::ViewOptions {
+            foxglove: self.foxglove,
+            record: self.record.clone(),
+            page,
+            lossless,
+        }
+    }
+}

@@ -47,6 +47,9 @@ pub struct Args {
     /// (inside the ball, so every clip calls for a retreat).
     #[arg(long, value_name = "F", default_value_t = crate::workflow::hri::START_FRACTION, requires = "hri")]
     pub start_fraction: f64,
+    /// With --hri: the live view and the recording of the streamed clips.
+    #[command(flatten)]
+    pub view: super::common::ViewArgs,
     /// Seed of the synthetic set, the training run and the Random baseline.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -88,6 +91,9 @@ pub enum SynthArg {
 
 /// Runs `egopat3d demo`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if !args.hri && (args.view.foxglove.is_some() || args.view.record.is_some()) {
+        anyhow::bail!("--foxglove and --record go with --hri (or with predict and serve)");
+    }
     if args.hri {
         anyhow::ensure!(
             args.dataset.source().is_none(),

@@ -8,6 +8,7 @@ pub mod hands;
 pub mod landmarks;
 pub mod model;
 pub mod predict;
+pub mod replay;
 pub mod robot;
 pub mod serve;
 pub mod synth;

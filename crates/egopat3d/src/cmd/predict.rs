@@ -12,9 +12,10 @@ use egopat3d_online::{
 };
 use egopat3d_runtime::config::HandSource;
 use egopat3d_runtime::model_config::post_config;
+use egopat3d_serve::{FrameView, View};
 use serde::Serialize;
 
-use super::common::{DatasetArgs, DeviceArgs};
+use super::common::{DatasetArgs, DeviceArgs, ViewArgs};
 use super::train::{ConfigArgs, open_data};
 
 /// Flags of `egopat3d predict`.
@@ -53,7 +54,12 @@ pub struct Args {
     /// $EGOPAT3D_MEDIAPIPE_MODELS, else .cache/mediapipe-models).
     #[arg(long, value_name = "DIR")]
     pub models: Option<PathBuf>,
+    #[command(flatten)]
+    pub view: ViewArgs,
 }
+
+/// The frame rate of the datasets' clips, which the recording's clock follows.
+const FRAME_NS: u64 = 1_000_000_000 / 30;
 
 /// One line of the output.
 #[derive(Serialize)]
@@ -94,6 +100,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let device = args.device.choose()?;
     let mut predictor = Predictor::from_checkpoint(&config, &args.checkpoint, options, &device)?;
     let intrinsics = post_config(&config).intrinsics;
+    let view = View::start(&args.view.options(false, true), intrinsics)?;
+    let start_ns = egopat3d_serve::unix_ns();
     let bar = egopat3d_data::progress::bar(source.len() as u64, "predicting", "frames");
     let stream = StreamId(0);
     let mut text = String::new();
@@ -153,6 +161,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 failed,
             },
         )?;
+        if let (Some(view), Some(p)) = (&view, &prediction) {
+            view.sender().frame(FrameView {
+                stream: stream.0,
+                time_ns: start_ns + i as u64 * FRAME_NS,
+                image: frame.image.to_rgb8(),
+                prediction: p.clone(),
+                truth: frame.ground_truth,
+                latency_ms: None,
+                drops: None,
+            });
+        }
         if let (Some(dir), Some(p)) = (&args.draw, &prediction) {
             let mut image = frame.image.to_rgb8();
             draw_prediction(&mut image, p, frame.ground_truth, &intrinsics);
@@ -160,6 +179,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     bar.finish_and_clear();
+    if let Some(view) = view {
+        view.close()?;
+    }
     if predictor.profile().frames == 0 {
         anyhow::bail!(
             "none of the {} frames could be predicted; last failure: {}",

@@ -210,6 +210,10 @@ pub fn demo_hri(args: &super::demo::Args) -> anyhow::Result<()> {
             )
         }
     };
+    let view = egopat3d_serve::View::start(
+        &args.view.options(false, true),
+        egopat3d_runtime::model_config::post_config(&config).intrinsics,
+    )?;
     let outcome = crate::workflow::hri::run_hri(
         &config,
         &model,
@@ -217,7 +221,11 @@ pub fn demo_hri(args: &super::demo::Args) -> anyhow::Result<()> {
         (DEMO_SPLIT, &landmarks),
         args.start_fraction,
         &root.join("hri"),
+        view.as_ref().map(egopat3d_serve::View::sender).as_ref(),
     )?;
+    if let Some(view) = view {
+        view.close()?;
+    }
     if args.json {
         println!("{}", serde_json::to_string(&outcome.avoid)?);
         println!("{}", serde_json::to_string(&outcome.reach)?);

@@ -12,9 +12,10 @@ use egopat3d_online::{HandsSetup, Predictor, PredictorOptions};
 use egopat3d_robot::behaviour::{Prediction as RobotPoint, Setting};
 use egopat3d_robot::commands::{self, RunOptions, RunSummary};
 use egopat3d_robot::fake::FakeOptions;
-use egopat3d_serve::{Published, ServeOptions};
+use egopat3d_runtime::model_config::post_config;
+use egopat3d_serve::{Published, RobotView, ServeOptions, View, ViewSender};
 
-use super::common::{DatasetArgs, DeviceArgs};
+use super::common::{DatasetArgs, DeviceArgs, ViewArgs};
 use super::train::ConfigArgs;
 
 /// Flags of `egopat3d serve`.
@@ -70,6 +71,11 @@ pub struct Args {
     /// Print the final report (per stream: frames received, predicted, drops) as JSON.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub view: ViewArgs,
+    /// No browser page at `GET /` (it is on by default, behind the same token as the streams).
+    #[arg(long)]
+    pub no_page: bool,
 }
 
 /// `--behaviour` values.
@@ -119,13 +125,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         idle_timeout: options.idle_timeout * 2,
         ..Default::default()
     };
-    let (robot, drive) = start_robot(&args)?;
+    let view = View::start(
+        &args.view.options(!args.no_page, false),
+        post_config(&config).intrinsics,
+    )?;
+    let sender = view.as_ref().map(View::sender);
+    let (robot, drive) = start_robot(&args, sender.clone())?;
     let checkpoint = args.checkpoint.clone();
     let make = move || {
         Predictor::from_checkpoint(&config, &checkpoint, predictor_options, &device)
             .map_err(|e| e.to_string())
     };
-    let server = egopat3d_serve::start(options, make, drive)
+    let server = egopat3d_serve::start(options, make, drive, sender)
         .with_context(|| format!("serving {}", args.checkpoint.display()))?;
     // One line on stdout that scripts and tests wait for.
     println!(
@@ -134,6 +145,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         server.local_addr(),
         egopat3d_serve::STREAM_PATH
     );
+    if !args.no_page {
+        eprintln!("page: http://{}/", server.local_addr());
+    }
+    if let Some(port) = view.as_ref().and_then(View::port) {
+        eprintln!(
+            "Foxglove live view: ws://{}:{port}",
+            server.local_addr().ip()
+        );
+    }
     let report = server.run_until_interrupted(limit)?;
     let summary = robot
         .map(|r| {
@@ -167,6 +187,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Ok(None) => {}
         Err(e) => anyhow::bail!("the robot: {e}"),
     }
+    if let Some(view) = view {
+        view.close()?;
+    }
     Ok(())
 }
 
@@ -176,6 +199,7 @@ type RobotThread = std::thread::JoinHandle<Result<RunSummary, commands::RobotErr
 
 fn start_robot(
     args: &Args,
+    view: Option<ViewSender>,
 ) -> anyhow::Result<(Option<RobotThread>, Option<mpsc::Sender<Published>>)> {
     let setting = match args.behaviour {
         Behaviour::Avoid => Setting::Avoid,
@@ -203,6 +227,27 @@ fn start_robot(
         (None, false) => return Ok((None, None)),
     };
     options.calibration = args.calibration.clone();
+    // the view shows the TCP where the predictions are: in the camera's frame
+    let to_camera = match &args.calibration {
+        Some(path) => egopat3d_robot::calibration::load(path)?.inverse(),
+        None => egopat3d_robot::pose::Transform::IDENTITY,
+    };
+    let ball = matches!(setting, Setting::Avoid);
+    let mut shown: Option<std::time::Instant> = None;
+    let observe = move |state: &egopat3d_robot::sim::RobotState, radius: f64| {
+        let Some(view) = &view else { return };
+        // ten states a second are enough to watch
+        if shown.is_some_and(|t| t.elapsed() < Duration::from_millis(100)) {
+            return;
+        }
+        shown = Some(std::time::Instant::now());
+        view.robot(RobotView {
+            time_ns: egopat3d_serve::unix_ns(),
+            tcp: to_camera.apply(state.tcp()),
+            ball: ball.then_some(radius),
+            state_json: commands::state_json(state).to_string(),
+        });
+    };
     options.radius = args.radius;
     // a live stream: act on each prediction as it comes
     options.pace = false;
@@ -216,7 +261,7 @@ fn start_robot(
                 target: p.target,
                 confidence: p.confidence,
             });
-            commands::run(&options, points)
+            commands::run_observed(&options, points, observe)
         })
         .context("starting the robot's thread")?;
     Ok((Some(thread), Some(tx)))

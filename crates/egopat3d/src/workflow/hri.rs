@@ -16,6 +16,7 @@ use egopat3d_robot::behaviour::Prediction;
 use egopat3d_robot::hri::{self, AvoidReport, Clip, HriOptions, ReachReport};
 use egopat3d_robot::pose::{Transform, Vec3, dist};
 use egopat3d_runtime::config::ExperimentConfig;
+use egopat3d_serve::{FrameView, ViewSender};
 
 use super::strip::stream_clip;
 
@@ -88,7 +89,8 @@ fn clip_in_base(
 
 /// Streams every clip of `split` through the model of `config` at `checkpoint` and runs both
 /// settings with the TCP starting `start_fraction` of r above each true target; the pictures go
-/// into `out`.
+/// into `out`. With `view`, the streamed frames, one clip after the other at the camera's rate,
+/// go to the live view / recording.
 pub fn run_hri(
     config: &ExperimentConfig,
     checkpoint: &Path,
@@ -96,6 +98,7 @@ pub fn run_hri(
     (split, landmarks_file): (&str, &Path),
     start_fraction: f64,
     out: &Path,
+    view: Option<&ViewSender>,
 ) -> anyhow::Result<HriOutcome> {
     anyhow::ensure!(
         start_fraction > 0.0 && start_fraction < 1.0,
@@ -109,10 +112,22 @@ pub fn run_hri(
     anyhow::ensure!(!clips.is_empty(), "split `{split}` has no clips");
     let bar = egopat3d_data::progress::bar(clips.len() as u64, "streaming", "clips");
     let (mut runs, mut time, mut frames) = (Vec::new(), 0.0, 0usize);
+    let start_ns = egopat3d_serve::unix_ns();
     for (index, clip) in clips.iter().enumerate() {
         let source = FrameSource::dataset_clip(config, dataset.clone(), cache, split, index)?;
         let (mut predictions, mut done) = (Vec::new(), 0.0f64);
-        stream_clip(&mut predictor, StreamId(0), &source, |i, _, p, took| {
+        stream_clip(&mut predictor, StreamId(0), &source, |i, frame, p, took| {
+            if let Some(view) = view {
+                view.frame(FrameView {
+                    stream: 0,
+                    time_ns: start_ns + ((frames + i) as f64 * 1e9 / CAMERA_FPS) as u64,
+                    image: frame.image.to_rgb8(),
+                    prediction: p.clone(),
+                    truth: frame.ground_truth,
+                    latency_ms: Some(1e3 * took.as_secs_f64()),
+                    drops: None,
+                });
+            }
             // Frames are processed one after the other: a frame's prediction is out when the
             // predictor is free and the frame captured, plus the predictor's time for it.
             let latency = took.as_secs_f64();
