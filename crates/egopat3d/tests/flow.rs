@@ -149,7 +149,21 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
             "--json",
             "--out",
             &s(&out),
+            "--record",
+            &s(&out.join("hri.mcap")),
         ],
+    );
+    // its recording holds every streamed frame with its true target
+    let recorded = peer("mcap_summary.py", &[&s(&out.join("hri.mcap"))]);
+    let predictions = recorded["/stream0/prediction"]["json"].as_array().unwrap();
+    assert_eq!(
+        recorded["/stream0/image"]["log_times"].as_array().unwrap().len(),
+        predictions.len()
+    );
+    assert!(
+        !predictions.is_empty() && predictions.iter().all(|p| p["truth"].is_array()),
+        "{}",
+        recorded["/stream0/prediction"]
     );
     let objects: Vec<serde_json::Value> = hri
         .lines()

@@ -4,7 +4,9 @@
 //! p50/p99 round-trip latency and drops; the process's RSS over time; then the same with one
 //! client killed mid-stream and one sending garbage, to show the others unaffected.
 //!
-//! `cargo bench -p egopat3d-serve --bench load` (BENCH_CLIENTS=8 BENCH_FPS=30 BENCH_SECONDS=30).
+//! `cargo bench -p egopat3d-serve --bench load` (BENCH_CLIENTS=8 BENCH_FPS=30 BENCH_SECONDS=30;
+//! BENCH_VIEW=page, as `serve` runs by default, or none, or record: the page and an MCAP
+//! recording of every frame).
 
 use std::io::Cursor;
 use std::path::PathBuf;
@@ -16,7 +18,7 @@ use egopat3d_online::{Predictor, PredictorOptions};
 use egopat3d_runtime::config::{ConfigSources, resolve};
 use egopat3d_runtime::model_config::init_model;
 use egopat3d_serve::client::Client;
-use egopat3d_serve::{ServeOptions, ServerMessage, encode_frame, start};
+use egopat3d_serve::{ServeOptions, ServerMessage, View, ViewOptions, encode_frame, start};
 use image::{DynamicImage, ImageFormat, RgbImage};
 
 fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -205,7 +207,18 @@ fn scenario(name: &str, kinds: &[Kind], fps: f64, seconds: f64) {
         max_fps: fps * 2.0,
         ..ServeOptions::default()
     };
-    let server = start(options, predictor, None, None).expect("server");
+    let mode: String = env("BENCH_VIEW", "page".to_string());
+    let recording = std::env::temp_dir().join(format!("serve-load-{}.mcap", std::process::id()));
+    let view = View::start(
+        &ViewOptions {
+            page: mode != "none",
+            record: (mode == "record").then(|| recording.clone()),
+            ..ViewOptions::default()
+        },
+        Default::default(),
+    )
+    .expect("view");
+    let server = start(options, predictor, None, view.as_ref().map(View::sender)).expect("server");
     let url = format!("ws://{}/stream", server.local_addr());
     let image = jpeg();
     let rss_start = rss_mib();
@@ -224,6 +237,20 @@ fn scenario(name: &str, kinds: &[Kind], fps: f64, seconds: f64) {
     }
     let figures: Vec<Figures> = clients.into_iter().map(|c| c.join().unwrap()).collect();
     let report = server.stop();
+    if let Some(view) = view {
+        let (skipped, imageless) = (view.skipped(), view.imageless());
+        view.close().expect("closing the view");
+        let size = std::fs::metadata(&recording).map_or(0, |m| m.len());
+        let _ = std::fs::remove_file(&recording);
+        println!(
+            "view: {mode}; {imageless} frames shown without their image, {skipped} skipped{}",
+            if size > 0 {
+                format!(", recording {:.1} MiB", size as f64 / (1 << 20) as f64)
+            } else {
+                String::new()
+            }
+        );
+    }
     println!(
         "\n## {name}: {} clients x {seconds} s at {fps} FPS, 640x480 JPEG, landmarks given",
         kinds.len()

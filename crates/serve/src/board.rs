@@ -103,16 +103,16 @@ impl Board {
         panel.drops = f.drops.or(panel.drops);
     }
 
-    /// Renews a stream's picture with `jpeg`, the frame `f` encoded.
-    pub fn picture(&self, f: &FrameView, jpeg: Vec<u8>) {
+    /// Renews a stream's picture with `jpeg`, the frame `f` (of `size`) encoded.
+    pub fn picture(&self, f: &FrameView, size: (u32, u32), jpeg: Vec<u8>) {
         let p = &f.prediction;
         let picture = Picture {
             image: format!(
                 "data:image/jpeg;base64,{}",
                 base64::engine::general_purpose::STANDARD.encode(jpeg)
             ),
-            width: f.image.width(),
-            height: f.image.height(),
+            width: size.0,
+            height: size.1,
             frame: p.frame,
             target: p.target,
             pixel: p.projection,

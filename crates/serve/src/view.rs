@@ -4,8 +4,10 @@
 //! JSON; the robot's TCP, its ball and its state. They go to a Foxglove WebSocket server
 //! (`--foxglove ADDR`, which Foxglove's app connects to) and/or an MCAP file (`--record`), through
 //! the `foxglove` crate, and to the browser page's [`Board`]. Frames are drawn and encoded on the
-//! view's own thread, never the predictor's; when a live view falls behind, frames are skipped
-//! (counted), never queued; a recording of a file (`lossless`) waits instead.
+//! view's own thread, never the predictor's. When a live view falls behind, its frames go on
+//! without their images (counted; the scene, transform and prediction of every frame are kept),
+//! and only when even those back up are frames skipped (counted), never queued without bound; a
+//! recording of a file (`lossless`) waits instead.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -13,7 +15,7 @@ use std::io::{BufWriter, Cursor};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::time::{Duration, Instant};
 
@@ -21,8 +23,8 @@ use egopat3d_data::Intrinsics;
 use egopat3d_online::Prediction;
 use egopat3d_online::draw::draw_prediction;
 use foxglove::messages::{
-    Color, CompressedImage, FrameTransform, Pose, Quaternion, SceneEntity, SceneUpdate,
-    SpherePrimitive, Timestamp, Vector3,
+    Color, CompressedImage, FrameTransform, LinePrimitive, Point3, Pose, Quaternion, SceneEntity,
+    SceneUpdate, SpherePrimitive, Timestamp, Vector3, line_primitive,
 };
 use foxglove::{
     Channel, ChannelBuilder, Context, McapWriteOptions, McapWriter, McapWriterHandle,
@@ -39,6 +41,12 @@ const MAX_VIEW_WIDTH: u32 = 640;
 
 /// MCAP chunk size: a recording cut off by a kill loses at most about this much.
 const CHUNK_BYTES: u64 = 256 * 1024;
+
+/// Frames waiting for the view beyond which a live view's frames go without their images.
+const IMAGE_BACKLOG: usize = 4;
+
+/// Items waiting for the view beyond which a live view skips frames altogether.
+const QUEUE: usize = 64;
 
 /// How often the browser page's picture of a stream is renewed.
 const PAGE_PERIOD: Duration = Duration::from_millis(100);
@@ -87,7 +95,8 @@ pub struct RobotView {
 }
 
 enum Item {
-    Frame(Box<FrameView>),
+    /// A frame, and its image unless the view was behind.
+    Frame(Box<FrameView>, Option<RgbImage>),
     Robot(RobotView),
     Stop,
 }
@@ -105,7 +114,10 @@ pub struct View {
 #[derive(Clone)]
 pub struct ViewSender {
     queue: SyncSender<Item>,
+    /// Frames queued and not yet taken by the view's thread.
+    waiting: Arc<AtomicUsize>,
     skipped: Arc<AtomicU64>,
+    imageless: Arc<AtomicU64>,
     lossless: bool,
     board: Option<Arc<Board>>,
 }
@@ -183,15 +195,19 @@ impl View {
             board: board.clone(),
             pictured: HashMap::new(),
         };
-        let (queue, items) = sync_channel(8);
+        let (queue, items) = sync_channel(QUEUE);
+        let waiting = Arc::new(AtomicUsize::new(0));
+        let taken = waiting.clone();
         let thread = std::thread::Builder::new()
             .name("serve-view".into())
-            .spawn(move || publish(publisher, items))
+            .spawn(move || publish(publisher, items, &taken))
             .map_err(|e| ServeError::Runtime(e.to_string()))?;
         Ok(Some(View {
             sender: ViewSender {
                 queue,
+                waiting,
                 skipped: Arc::new(AtomicU64::new(0)),
+                imageless: Arc::new(AtomicU64::new(0)),
                 lossless: options.lossless,
                 board,
             },
@@ -212,9 +228,14 @@ impl View {
         self.port
     }
 
-    /// Frames skipped because the view was behind.
+    /// Frames skipped altogether because the view was behind.
     pub fn skipped(&self) -> u64 {
         self.sender.skipped.load(Ordering::Relaxed)
+    }
+
+    /// Frames shown and recorded without their image because the view was behind.
+    pub fn imageless(&self) -> u64 {
+        self.sender.imageless.load(Ordering::Relaxed)
     }
 
     /// Publishes what is queued, finishes the recording (its summary and index) and stops the
@@ -233,14 +254,18 @@ impl View {
             server.stop().wait_blocking();
         }
         match publisher {
-            Some(Ok(p)) => match p.mcap {
-                Some(mcap) => mcap.close().map(|_| ()).map_err(|e| {
-                    ServeError::Runtime(format!(
-                        "finishing the recording {}: {e}",
-                        self.record.as_deref().unwrap_or(Path::new("?")).display()
-                    ))
-                }),
-                None => Ok(()),
+            Some(Ok(p)) => match (p.mcap, &self.record) {
+                (Some(mcap), Some(path)) => {
+                    let failed = |e: String| {
+                        ServeError::Runtime(format!(
+                            "finishing the recording {}: {e}",
+                            path.display()
+                        ))
+                    };
+                    mcap.close().map_err(|e| failed(e.to_string()))?;
+                    std::fs::rename(part(path), path).map_err(|e| failed(e.to_string()))
+                }
+                _ => Ok(()),
             },
             Some(Err(_)) => Err(ServeError::Runtime("the view's thread panicked".into())),
             None => Ok(()),
@@ -257,12 +282,23 @@ impl Drop for View {
 }
 
 impl ViewSender {
-    /// Shows a frame, unless a live view is behind (then it is skipped and counted).
-    pub fn frame(&self, frame: FrameView) {
+    /// Shows a frame; a live view that is behind takes it without its image, or skips it
+    /// (both counted).
+    pub fn frame(&self, mut frame: FrameView) {
         if let Some(board) = &self.board {
             board.note(&frame);
         }
-        self.push(Item::Frame(Box::new(frame)));
+        let image = std::mem::take(&mut frame.image);
+        let image = if self.lossless || self.waiting.load(Ordering::Relaxed) < IMAGE_BACKLOG {
+            Some(image)
+        } else {
+            self.imageless.fetch_add(1, Ordering::Relaxed);
+            None
+        };
+        self.waiting.fetch_add(1, Ordering::Relaxed);
+        if !self.push(Item::Frame(Box::new(frame), image)) {
+            self.waiting.fetch_sub(1, Ordering::Relaxed);
+        }
     }
 
     /// Shows the robot.
@@ -278,16 +314,31 @@ impl ViewSender {
         self.board.as_ref()
     }
 
-    fn push(&self, item: Item) {
+    /// Queues `item` (false: skipped, or the view has stopped).
+    fn push(&self, item: Item) -> bool {
         if self.lossless {
-            let _ = self.queue.send(item);
-        } else if let Err(TrySendError::Full(_)) = self.queue.try_send(item) {
-            self.skipped.fetch_add(1, Ordering::Relaxed);
+            return self.queue.send(item).is_ok();
+        }
+        match self.queue.try_send(item) {
+            Ok(()) => true,
+            Err(TrySendError::Full(_)) => {
+                self.skipped.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+            Err(TrySendError::Disconnected(_)) => false,
         }
     }
 }
 
-/// An MCAP writer on `path` with small chunks.
+/// Where a recording is written until it is finished (then renamed to its path): a run killed
+/// while recording leaves `FILE.mcap.part`, which replays up to where it was cut.
+pub fn part(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".part");
+    PathBuf::from(name)
+}
+
+/// An MCAP writer on `path` (through [`part`]) with small chunks.
 fn recording(
     ctx: &Arc<Context>,
     path: &Path,
@@ -296,22 +347,44 @@ fn recording(
         flag: "--record".into(),
         message: format!("{}: {message}", path.display()),
     };
-    let file = File::create(path).map_err(|e| bad(e.to_string()))?;
+    let file = File::create(part(path)).map_err(|e| bad(e.to_string()))?;
     McapWriter::with_options(McapWriteOptions::new().chunk_size(Some(CHUNK_BYTES)))
         .context(ctx)
         .create(BufWriter::new(file))
         .map_err(|e| bad(e.to_string()))
 }
 
-fn publish(mut p: Publisher, items: Receiver<Item>) -> Publisher {
+fn publish(mut p: Publisher, items: Receiver<Item>, waiting: &AtomicUsize) -> Publisher {
     for item in items {
         match item {
-            Item::Frame(frame) => p.frame(*frame),
+            Item::Frame(frame, image) => {
+                waiting.fetch_sub(1, Ordering::Relaxed);
+                p.frame(*frame, image)
+            }
             Item::Robot(robot) => p.robot(robot),
             Item::Stop => break,
         }
     }
     p
+}
+
+/// The ray from the camera through the hand's pixel (`hand`, normalized) out to depth `z` (m).
+fn hand_ray(k: &Intrinsics, hand: [f64; 2], z: f64) -> LinePrimitive {
+    let x = (hand[0] * k.width as f64 - k.cx) / k.fx * z;
+    let y = (hand[1] * k.height as f64 - k.cy) / k.fy * z;
+    LinePrimitive {
+        r#type: line_primitive::Type::LineStrip as i32,
+        thickness: 3.0,
+        scale_invariant: true,
+        points: vec![Point3::default(), Point3 { x, y, z }],
+        color: Some(Color {
+            r: 1.0,
+            g: 0.84,
+            b: 0.0,
+            a: 1.0,
+        }),
+        ..Default::default()
+    }
 }
 
 /// `image` as a JPEG at most [`MAX_VIEW_WIDTH`] wide (None, logged, if it cannot be encoded).
@@ -402,25 +475,24 @@ impl Publisher {
         self.streams.get(&stream)
     }
 
-    fn frame(&mut self, f: FrameView) {
-        if let Some(board) = &self.board {
+    fn frame(&mut self, f: FrameView, image: Option<RgbImage>) {
+        if let (Some(board), Some(image)) = (&self.board, &image) {
             let due = self
                 .pictured
                 .get(&f.stream)
                 .is_none_or(|t| t.elapsed() >= PAGE_PERIOD);
-            if due && let Some(jpeg) = jpeg(&f.image) {
+            if due && let Some(jpeg) = jpeg(image) {
                 self.pictured.insert(f.stream, Instant::now());
-                board.picture(&f, jpeg);
+                board.picture(&f, (image.width(), image.height()), jpeg);
             }
         }
         if !self.logs {
             return;
         }
-        let mut image = f.image.clone();
-        draw_prediction(&mut image, &f.prediction, f.truth, &self.intrinsics);
-        let Some(jpeg) = jpeg(&image) else {
-            return;
-        };
+        let drawn = image.and_then(|mut image| {
+            draw_prediction(&mut image, &f.prediction, f.truth, &self.intrinsics);
+            jpeg(&image)
+        });
         let (time, ns) = (timestamp(f.time_ns), f.time_ns);
         let frame_id = format!("camera{}", f.stream);
         let p = &f.prediction;
@@ -428,6 +500,10 @@ impl Publisher {
         if let Some(t) = f.truth {
             spheres.push(sphere(t, 0.04, [0.9, 0.1, 0.1, 0.9]));
         }
+        let lines = p
+            .hand_position
+            .map(|hand| vec![hand_ray(&self.intrinsics, hand, p.target[2].max(0.3))])
+            .unwrap_or_default();
         let scene = SceneUpdate {
             deletions: Vec::new(),
             entities: vec![SceneEntity {
@@ -436,6 +512,7 @@ impl Publisher {
                 id: "targets".into(),
                 frame_locked: true,
                 spheres,
+                lines,
                 ..Default::default()
             }],
         };
@@ -453,15 +530,17 @@ impl Publisher {
         let Some(c) = self.channels(f.stream) else {
             return;
         };
-        c.image.log_with_time(
-            &CompressedImage {
-                timestamp: Some(time),
-                frame_id: frame_id.clone(),
-                data: jpeg.into(),
-                format: "jpeg".into(),
-            },
-            ns,
-        );
+        if let Some(jpeg) = drawn {
+            c.image.log_with_time(
+                &CompressedImage {
+                    timestamp: Some(time),
+                    frame_id: frame_id.clone(),
+                    data: jpeg.into(),
+                    format: "jpeg".into(),
+                },
+                ns,
+            );
+        }
         c.tf.log_with_time(
             &FrameTransform {
                 timestamp: Some(time),
@@ -496,7 +575,8 @@ impl Publisher {
                 deletions: Vec::new(),
                 entities: vec![SceneEntity {
                     timestamp: Some(time),
-                    frame_id: "base".into(),
+                    // the TCP comes in the cameras' frame, which the view puts at the world's
+                    frame_id: "world".into(),
                     id: "tcp".into(),
                     frame_locked: true,
                     spheres,

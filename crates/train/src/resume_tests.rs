@@ -108,6 +108,14 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
     ] {
         assert!(newest.join(f).is_file(), "{f}");
     }
+    // the run's config records the device it trained on
+    let saved = checkpoint::saved_config(&newest).unwrap();
+    assert_eq!(
+        saved.train.device,
+        Some(format!("{:?}", Device::flex())),
+        "{}",
+        saved.to_toml()
+    );
     let log = std::fs::read_to_string(split.join(egopat3d_runtime::metrics::METRICS_FILE)).unwrap();
     assert_eq!(log.lines().count(), 2);
 

@@ -121,6 +121,12 @@ pub fn train(
     let world = &options.world;
     let started_as = format!("{}\nresume = {}", config.to_toml(), options.resume);
     world.check_same("config", fingerprint(started_as.as_bytes()))?;
+    // the run's config and its checkpoints' record the device it trains on
+    let config = &{
+        let mut c = config.clone();
+        c.train.device = Some(format!("{device:?}"));
+        c
+    };
     let mut inputs = Inputs::new(dataset, cache, config)?;
     let run = &options.out;
     std::fs::create_dir_all(run).map_err(io(run, "creating the run folder"))?;
@@ -365,6 +371,8 @@ fn check_resumable(dir: &Path, config: &ExperimentConfig) -> Result<()> {
     let mut saved = checkpoint::saved_config(dir)?;
     saved.train.epochs = config.train.epochs;
     saved.data = config.data.clone();
+    // The device is recorded, not a setting: a run may resume on another.
+    saved.train.device = config.train.device.clone();
     // Other devices of the same number run the same micro-batches.
     if saved.train.devices.len() == config.train.devices.len() {
         saved.train.devices = config.train.devices.clone();

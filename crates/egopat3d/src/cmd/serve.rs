@@ -188,6 +188,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Err(e) => anyhow::bail!("the robot: {e}"),
     }
     if let Some(view) = view {
+        let (imageless, skipped) = (view.imageless(), view.skipped());
+        if imageless + skipped > 0 {
+            eprintln!(
+                "view: {imageless} frames shown and recorded without their image, {skipped} \
+                 skipped (the view was behind)"
+            );
+        }
         view.close()?;
     }
     Ok(())

@@ -358,6 +358,10 @@ pub struct TrainSection {
     /// holding the model and the optimizer; empty: the one device the run is given.
     #[serde(default)]
     pub devices: Vec<String>,
+    /// The device the run trained on, as `train` recorded it in the run's config (`--device`
+    /// or `BURN_DEVICE` chooses it; a preset leaves it unset).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub device: Option<String>,
 }
 
 /// One micro-batch per step: plain training.
