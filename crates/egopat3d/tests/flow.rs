@@ -157,7 +157,10 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
     let recorded = peer("mcap_summary.py", &[&s(&out.join("hri.mcap"))]);
     let predictions = recorded["/stream0/prediction"]["json"].as_array().unwrap();
     assert_eq!(
-        recorded["/stream0/image"]["log_times"].as_array().unwrap().len(),
+        recorded["/stream0/image"]["log_times"]
+            .as_array()
+            .unwrap()
+            .len(),
         predictions.len()
     );
     assert!(

@@ -21,7 +21,7 @@ pub mod view;
 pub mod worker;
 
 #[cfg(test)]
-mod page_tests;
+mod view_tests;
 #[cfg(test)]
 mod tests;
 

@@ -1,6 +1,8 @@
-//! The browser page in Debian's headless Chromium (scripts/test-setup.sh installs it) against a
-//! server fed by a test client: the screenshot shows the stream's frame with the target marker
-//! where the prediction's pixel says, the hand where its landmarks say, and the top view's trail.
+//! The live view as its users meet it: the browser page in Debian's headless Chromium
+//! (scripts/test-setup.sh installs it) against a server fed by a test client, whose screenshot
+//! shows the stream's frame with the target marker where the prediction's pixel says, the hand
+//! where its landmarks say, and the top view's trail; and the Foxglove server as a Foxglove
+//! WebSocket client meets it.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -189,4 +191,101 @@ fn the_page_shows_the_stream_in_headless_chromium() {
         centroid(&shot, [0xff, 0x98, 0x00], top).is_some(),
         "no trail in the top view"
     );
+}
+
+/// The live view's Foxglove server, as Foxglove's app meets it (subprotocol `foxglove.sdk.v1`):
+/// it advertises each stream's channels with their schemas once the stream's first frame is
+/// shown, and a subscriber gets that stream's prediction.
+#[test]
+fn the_live_view_speaks_foxglove_to_a_subscriber() {
+    use tokio_tungstenite::tungstenite::{self, Message, client::IntoClientRequest};
+
+    let view = View::start(
+        &ViewOptions {
+            foxglove: Some("127.0.0.1:0".parse().unwrap()),
+            ..ViewOptions::default()
+        },
+        post_config(&config()).intrinsics,
+    )
+    .unwrap()
+    .unwrap();
+    let port = view.port().expect("a Foxglove port");
+    let mut request = format!("ws://127.0.0.1:{port}")
+        .into_client_request()
+        .unwrap();
+    request
+        .headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (mut ws, _) = tungstenite::connect(request).unwrap();
+    if let tungstenite::stream::MaybeTlsStream::Plain(tcp) = ws.get_ref() {
+        tcp.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    }
+    let mut p = predictor(&config()).unwrap();
+    let image = image::load_from_memory(&frame_png(0)).unwrap();
+    let prediction = p
+        .predict(
+            StreamId(3),
+            Frame::new(image.clone())
+                .with_landmarks(Some(hand(0.1)))
+                .with_index(0),
+        )
+        .unwrap();
+    let show = || {
+        view.sender().frame(crate::FrameView {
+            stream: 3,
+            time_ns: 1_700_000_000_000_000_000,
+            image: image.to_rgb8(),
+            prediction: prediction.clone(),
+            truth: Some([0.1, 0.0, 0.5]),
+            latency_ms: None,
+            drops: None,
+        })
+    };
+    show();
+    let mut channels = serde_json::Map::new();
+    let mut got = None;
+    for _ in 0..200 {
+        match ws.read().unwrap() {
+            Message::Text(text) => {
+                let op: serde_json::Value = serde_json::from_str(text.as_str()).unwrap();
+                if op["op"] == "advertise" {
+                    for c in op["channels"].as_array().unwrap() {
+                        channels.insert(c["topic"].as_str().unwrap().into(), c.clone());
+                    }
+                    if let Some(c) = channels.get("/stream3/prediction") {
+                        let subscribe = serde_json::json!({"op": "subscribe",
+                            "subscriptions": [{"id": 7, "channelId": c["id"]}]});
+                        ws.send(Message::text(subscribe.to_string())).unwrap();
+                        // a frame after the subscription reaches the subscriber
+                        std::thread::sleep(Duration::from_millis(200));
+                        show();
+                    }
+                }
+            }
+            Message::Binary(bytes) if bytes.first() == Some(&1) => {
+                let sub = u32::from_le_bytes(bytes[1..5].try_into().unwrap());
+                let time = u64::from_le_bytes(bytes[5..13].try_into().unwrap());
+                assert_eq!((sub, time), (7, 1_700_000_000_000_000_000));
+                got = Some(serde_json::from_slice::<serde_json::Value>(&bytes[13..]).unwrap());
+                break;
+            }
+            _ => {}
+        }
+    }
+    for (topic, schema) in [
+        ("/stream3/image", "foxglove.CompressedImage"),
+        ("/stream3/scene", "foxglove.SceneUpdate"),
+        ("/stream3/tf", "foxglove.FrameTransform"),
+    ] {
+        assert_eq!(channels[topic]["schemaName"], schema, "{topic}");
+    }
+    let got = got.expect("the subscriber got no message");
+    // serde_json's default float parser may miss the last bit
+    for c in 0..3 {
+        let recorded = got["target"][c].as_f64().unwrap();
+        assert!((recorded - prediction.target[c]).abs() <= 1e-12, "{got}");
+    }
+    assert_eq!(got["truth"], serde_json::json!([0.1, 0.0, 0.5]));
+    drop(ws);
+    view.close().unwrap();
 }
