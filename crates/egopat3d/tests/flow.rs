@@ -707,7 +707,7 @@ fn two_mpi_ranks_train_as_one_process_accumulating_two_micro_batches() {
         .collect()
     };
     // Open MPI refuses root without these; `--oversubscribe`: 2 ranks on any number of cores.
-    let mpirun = |ranks: &[Vec<String>]| {
+    let job_command = |ranks: &[Vec<String>]| {
         let mut command = Command::new("mpirun");
         command
             .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
@@ -725,6 +725,9 @@ fn two_mpi_ranks_train_as_one_process_accumulating_two_micro_batches() {
                 .args(args);
         }
         command
+    };
+    let mpirun = |ranks: &[Vec<String>]| {
+        job_command(ranks)
             .output()
             .expect("mpirun runs (Open MPI's openmpi-bin)")
     };
@@ -803,6 +806,68 @@ fn two_mpi_ranks_train_as_one_process_accumulating_two_micro_batches() {
         &exported(&cache, &ranks),
         1e-5,
         "resumed job",
+    );
+
+    // A rank killed mid-epoch: mpirun ends the job and names the rank and the signal; the last
+    // checkpoint is whole (written to a temp folder, then renamed), and --resume from it trains
+    // what the straight job trained.
+    let killed = dir.path().join("killed");
+    let job = train(&killed, 2, &[]);
+    let mut running = job_command(&[job.clone(), job])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let epoch_one = killed.join("checkpoints/epoch-001");
+    let rank_one = || -> Option<u32> {
+        // mpirun's children are the ranks; Open MPI gives each its rank in the environment
+        let children =
+            std::fs::read_to_string(format!("/proc/{0}/task/{0}/children", running.id())).ok()?;
+        children.split_whitespace().find_map(|pid| {
+            let environ = std::fs::read(format!("/proc/{pid}/environ")).ok()?;
+            environ
+                .split(|b| *b == 0)
+                .any(|v| v == b"OMPI_COMM_WORLD_RANK=1")
+                .then(|| pid.parse().ok())?
+        })
+    };
+    let started = std::time::Instant::now();
+    while !epoch_one.is_dir() {
+        assert!(
+            started.elapsed().as_secs() < 300,
+            "no first checkpoint in {}",
+            killed.display()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let victim = rank_one().expect("rank 1's process");
+    assert!(
+        Command::new("kill")
+            .args(["-KILL", &victim.to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let out = running.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("rank 1") && stderr.contains("signal 9"),
+        "{stderr}"
+    );
+    assert!(
+        !killed.join("checkpoints/epoch-002").exists(),
+        "the job finished before the kill"
+    );
+    let mut resumed = train(&killed, 2, &[]);
+    resumed.push("--resume".into());
+    succeeded(mpirun(&[resumed.clone(), resumed]));
+    assert_eq!(log(&killed).len(), 2);
+    assert_within(
+        &exported(&cache, &killed),
+        &exported(&cache, &ranks),
+        1e-5,
+        "resumed after a killed rank",
     );
 
     // `test` and `landmarks` under 2 ranks write what one process writes.

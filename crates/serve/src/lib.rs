@@ -21,9 +21,9 @@ pub mod view;
 pub mod worker;
 
 #[cfg(test)]
-mod view_tests;
-#[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod view_tests;
 
 pub use error::ServeError;
 pub use options::ServeOptions;
