@@ -128,6 +128,23 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
         "{first}"
     );
 
+    // --set alone lays a key on the checkpoint's own config (a tiny model here, not the preset's)
+    let hand_depth = egopat3d(
+        &cache,
+        &[
+            &[
+                "predict",
+                "--checkpoint",
+                &s(&run),
+                "--set",
+                "post.depth=hand",
+            ][..],
+            &data,
+        ]
+        .concat(),
+    );
+    assert_eq!(hand_depth.lines().count(), lines.lines().count());
+
     serve_equals_predict(&cache, &run, dir.path());
     video_equals_frames(&cache, &run, dir.path());
     recording_and_replay(&cache, &run, &data, dir.path());
@@ -813,7 +830,7 @@ fn two_mpi_ranks_train_as_one_process_accumulating_two_micro_batches() {
     // what the straight job trained.
     let killed = dir.path().join("killed");
     let job = train(&killed, 2, &[]);
-    let mut running = job_command(&[job.clone(), job])
+    let running = job_command(&[job.clone(), job])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()

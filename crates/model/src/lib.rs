@@ -6,6 +6,7 @@ pub mod backbone;
 pub mod error;
 pub mod fast;
 pub mod hand;
+pub mod hand_depth;
 pub mod head;
 pub mod loss;
 pub mod mlp;

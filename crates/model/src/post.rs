@@ -1,6 +1,7 @@
 //! Post-processing (config section `[post]`): pull the projected prediction towards the hand
 //! when the hand moves little compared with its largest move so far, then back-project at the
-//! predicted depth.
+//! predicted depth (or, with `post.depth = "hand"`, at the predicted depth pulled towards the
+//! hand's own metric depth by the same weight).
 
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -18,6 +19,19 @@ pub enum Distance {
     Squared,
     /// sqrt(dx^2 + dy^2), what the paper writes.
     L2,
+}
+
+/// Where the back-projection's depth comes from (`post.depth`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthSource {
+    /// The network's predicted depth, as the paper does.
+    #[default]
+    Network,
+    /// The network's depth blended towards the hand's own depth
+    /// ([`crate::hand_depth::landmark_depth`] of the position landmark) by the weight that
+    /// blends (u, v) towards the hand: new here, not the paper's.
+    Hand,
 }
 
 /// Config section `[post]`.
@@ -39,6 +53,9 @@ pub struct PostConfig {
     /// Camera intrinsics (`post.intrinsics.*`).
     #[config(default = "Intrinsics::KINECT_4K")]
     pub intrinsics: Intrinsics,
+    /// Where the depth comes from (`post.depth`).
+    #[config(default = "DepthSource::Network")]
+    pub depth: DepthSource,
 }
 
 impl PostConfig {
@@ -58,13 +75,20 @@ impl PostConfig {
     }
 
     /// Post-processes a whole clip: `points[t]` predicted, `hands[t]` the hand position
-    /// ((0, 0) or any zero coordinate when not seen).
-    pub fn apply(&self, points: &[[f64; 3]], hands: &[[f64; 2]]) -> Vec<[f64; 3]> {
+    /// ((0, 0) or any zero coordinate when not seen), `depths[t]` the hand's own depth (used
+    /// with `post.depth = "hand"`; missing entries are None).
+    pub fn apply(
+        &self,
+        points: &[[f64; 3]],
+        hands: &[[f64; 2]],
+        depths: &[Option<f64>],
+    ) -> Vec<[f64; 3]> {
         let mut post = PostProcessor::new(self.clone());
         points
             .iter()
             .zip(hands)
-            .map(|(&p, &h)| post.step(p, h))
+            .enumerate()
+            .map(|(t, (&p, &h))| post.step(p, h, depths.get(t).copied().flatten()))
             .collect()
     }
 }
@@ -89,15 +113,16 @@ impl PostProcessor {
         }
     }
 
-    /// The final point for the next frame from its prediction `p` and hand position `hand`.
-    pub fn step(&mut self, p: [f64; 3], hand: [f64; 2]) -> [f64; 3] {
+    /// The final point for the next frame from its prediction `p`, hand position `hand` and the
+    /// hand's own depth `hand_depth` (read with `post.depth = "hand"`).
+    pub fn step(&mut self, p: [f64; 3], hand: [f64; 2], hand_depth: Option<f64>) -> [f64; 3] {
         let frame = self.frame;
         self.frame += 1;
         if !self.config.enabled {
             return p;
         }
         let k = self.config.intrinsics;
-        let [x, y, z] = p;
+        let [x, y, mut z] = p;
         let [w, h] = k.size();
         let mut u = (k.fx * x / z + k.cx) / w;
         let mut v = (k.fy * y / z + k.cy) / h;
@@ -110,6 +135,9 @@ impl PostProcessor {
                 let r = d / self.running_max;
                 u = r * u + (1.0 - r) * hand[0];
                 v = r * v + (1.0 - r) * hand[1];
+                if let (DepthSource::Hand, Some(zh)) = (self.config.depth, hand_depth) {
+                    z = r * z + (1.0 - r) * zh;
+                }
             }
         }
         self.previous_hand = seen.then_some(hand);
@@ -212,7 +240,31 @@ mod tests {
             POINT,
             [1.0, 0.0, 2.0],
         ];
-        assert_close(&config().apply(&points, &hands), &want);
+        assert_close(&config().apply(&points, &hands, &[]), &want);
+    }
+
+    #[test]
+    fn hand_depth_is_blended_by_the_same_weight() {
+        let (points, hands) = sequence();
+        let depths = vec![Some(1.0); points.len()];
+        // Frame 2: r = 0.25, z = 0.25 * 2 + 0.75 * 1 = 1.25 at pixels (63.75, 45).
+        let mut want = [
+            [0.0, 0.0, 2.0],
+            POINT,
+            [13.75 * 1.25 / 100.0, 5.0 * 1.25 / 100.0, 1.25],
+            POINT,
+            POINT,
+            POINT,
+            [1.0, 0.0, 2.0],
+        ];
+        let hand = config().with_depth(DepthSource::Hand);
+        assert_close(&hand.apply(&points, &hands, &depths), &want);
+        // without the hand's depth at that frame, or with the network's, the paper's point
+        let mut missing = depths.clone();
+        missing[2] = None;
+        want[2] = [0.275, 0.1, 2.0];
+        assert_close(&hand.apply(&points, &hands, &missing), &want);
+        assert_close(&config().apply(&points, &hands, &depths), &want);
     }
 
     #[test]
@@ -230,7 +282,9 @@ mod tests {
             [1.0, 0.0, 2.0],
         ];
         assert_close(
-            &config().with_distance(Distance::L2).apply(&points, &hands),
+            &config()
+                .with_distance(Distance::L2)
+                .apply(&points, &hands, &[]),
             &want,
         );
     }
@@ -241,7 +295,9 @@ mod tests {
         // Frame 7: v = (50 + 40) / 80 = 1.125 -> 90 px >= 80: the reference writes 80 into u.
         points.push([0.0, 0.5, 1.0]);
         hands.push([0.0, 0.0]);
-        let got = config().with_integer_pixels(true).apply(&points, &hands);
+        let got = config()
+            .with_integer_pixels(true)
+            .apply(&points, &hands, &[]);
         // Frame 1: (60, 60) px exactly -> unchanged. Frame 2: (63.75, 45) -> (63, 45) -> x = 0.26.
         // Frame 7: u = 80 (typo), v = 90 -> x = 30 / 100, y = 50 / 100.
         let want = [
@@ -256,7 +312,7 @@ mod tests {
         ];
         assert_close(&got, &want);
         // Without the reference mode v is clamped to 80 px and u stays 50 px.
-        let fixed = config().apply(&points, &hands);
+        let fixed = config().apply(&points, &hands, &[]);
         assert_close(&fixed[7..], &[[0.0, 0.4, 1.0]]);
     }
 
@@ -267,11 +323,11 @@ mod tests {
         let streamed: Vec<_> = points
             .iter()
             .zip(&hands)
-            .map(|(&p, &h)| post.step(p, h))
+            .map(|(&p, &h)| post.step(p, h, None))
             .collect();
-        assert_close(&streamed, &config().apply(&points, &hands));
+        assert_close(&streamed, &config().apply(&points, &hands, &[]));
         assert_close(
-            &config().with_enabled(false).apply(&points, &hands),
+            &config().with_enabled(false).apply(&points, &hands, &[]),
             &points,
         );
     }

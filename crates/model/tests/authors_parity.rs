@@ -182,7 +182,7 @@ fn post_processing_matches_the_reference_in_both_modes() {
                 format!("post_reference_{i}"),
             ),
         ] {
-            let ours: Vec<f64> = config.apply(&points, &hand).concat();
+            let ours: Vec<f64> = config.apply(&points, &hand, &[]).concat();
             let theirs = io.f64s(&name);
             let diff = ours
                 .iter()
@@ -197,7 +197,7 @@ fn post_processing_matches_the_reference_in_both_modes() {
         if i == 0 {
             let raw: Vec<f64> = PostConfig::new()
                 .with_enabled(false)
-                .apply(&points, &hand)
+                .apply(&points, &hand, &[])
                 .concat();
             let post = io.f64s("post_0");
             assert!(raw.iter().zip(&post).any(|(a, b)| (a - b).abs() > 1e-6));

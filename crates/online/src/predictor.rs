@@ -457,7 +457,8 @@ impl Predictor {
             }
             let position = self.hand.position(hand.as_ref());
             let hand_position = [f64::from(position[0]), f64::from(position[1])];
-            let target = stream.post.step(raw, hand_position);
+            let depth = self.hand.depth(hand.as_ref(), &self.post.intrinsics);
+            let target = stream.post.step(raw, hand_position, depth);
             let range = i * bins..(i + 1) * bins;
             out.push(Ok(Prediction {
                 frame,

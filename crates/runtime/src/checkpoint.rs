@@ -239,9 +239,32 @@ pub fn load_model<M: Module>(dir: &Path, mut model: M) -> Result<M> {
         .load_from(&mut store)
         .map_err(|e| RuntimeError::Checkpoint {
             path: file.clone(),
-            message: format!("does not fit the model of this config: {e}"),
+            message: format!(
+                "does not fit the model of this config (was it trained with another? without \
+                 --preset, --config or --set the checkpoint's own config.toml is used): {}",
+                shorten(&e.to_string())
+            ),
         })?;
     Ok(model)
+}
+
+/// A load error cut to its first lines and a count of the tensors that differ: a config of
+/// another size names every tensor of the model.
+fn shorten(error: &str) -> String {
+    const KEEP: usize = 400;
+    if error.len() <= KEEP {
+        return error.to_string();
+    }
+    let cut = (0..=KEEP)
+        .rev()
+        .find(|&i| error.is_char_boundary(i))
+        .unwrap_or(0);
+    format!(
+        "{}... ({} tensors differ in shape, {} in all)",
+        &error[..cut],
+        error.matches("ShapeMismatch").count(),
+        error.matches("path:").count()
+    )
 }
 
 /// Loads a checkpoint's optimizer state and training state.

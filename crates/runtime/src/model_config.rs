@@ -60,6 +60,7 @@ pub fn post_config(c: &ExperimentConfig) -> PostConfig {
         .with_warmup(p.warmup)
         .with_integer_pixels(p.integer_pixels)
         .with_intrinsics(intrinsics)
+        .with_depth(p.depth)
 }
 
 /// `[model.transformer]` -> the Transformer variant's shape.

@@ -85,7 +85,7 @@ pub fn test(
     for &index in &mine {
         let clip = &clips[index];
         let predicted = engine.predict((index, clip), config, &decoder, device)?;
-        let points = post.apply(&predicted.points, &predicted.hands);
+        let points = post.apply(&predicted.points, &predicted.hands, &predicted.depths);
         egopat3d_eval::write_clip_result(
             &options.out,
             &clip.scene,
@@ -143,6 +143,7 @@ enum TestEngine<'a> {
 struct Predicted {
     points: Vec<[f64; 3]>,
     hands: Vec<[f64; 2]>,
+    depths: Vec<Option<f64>>,
     target: Vec<[f64; 3]>,
 }
 
@@ -173,20 +174,21 @@ impl<'a> TestEngine<'a> {
         decoder: &Decoder,
         device: &Device,
     ) -> Result<Predicted> {
-        let (values, hands, target) = match self {
+        let (values, hands, depths, target) = match self {
             TestEngine::Rgb(net, loader) => {
                 let sample = loader.load(clip)?;
                 let input = collate(&[&sample], 1, config.input.size, device);
                 let values = net.clip_positions(input.frames, input.landmarks, decoder)?;
                 let hands = sample.hand.iter().map(|h| h.map(f64::from)).collect();
-                (values, hands, sample.target)
+                (values, hands, sample.hand_depth, sample.target)
             }
             TestEngine::PointCloud(net, inputs) => {
                 let (output, _, mut truth) =
                     inputs.forward(net, &[(index, clip)], (0, 1), config, device)?;
                 let values = host_positions(output.position(decoder).into_data())?;
                 let target = truth.pop().unwrap_or_default();
-                (values, vec![[0.0; 2]; target.len()], target)
+                let n = target.len();
+                (values, vec![[0.0; 2]; n], vec![None; n], target)
             }
         };
         Ok(Predicted {
@@ -195,6 +197,7 @@ impl<'a> TestEngine<'a> {
                 .map(|p| [p[0], p[1], p[2]].map(f64::from))
                 .collect(),
             hands,
+            depths,
             target,
         })
     }

@@ -43,7 +43,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn run_in(args: Args, world: &Arc<World>) -> anyhow::Result<()> {
-    let config = args.config.resolve(&args.dataset)?;
+    // a checkpoint's own config, as predict and serve take it, unless the flags name another
+    let config = match &args.checkpoint {
+        Some(checkpoint) => args.config.for_checkpoint(&args.dataset, checkpoint)?,
+        None => args.config.resolve(&args.dataset)?,
+    };
     if args.config.print_if_asked(&config) {
         return Ok(());
     }

@@ -53,21 +53,29 @@ impl ConfigArgs {
         }
     }
 
-    /// The resolved config, with the dataset flags (if any) written into `[data]`.
-    /// The config a checkpoint runs with: the one saved beside it unless these flags name one
-    /// (the authors' .pth carries none: it takes the given or default preset); `dataset`, when
-    /// given, replaces the saved data source.
+    /// The config a checkpoint runs with: the one saved beside it, with `--set` laid on it,
+    /// unless `--preset`, `--config` or `--scale` name another (the authors' .pth carries none:
+    /// it takes the given or default preset); `dataset`, when given, replaces the saved data
+    /// source.
     pub fn for_checkpoint(
         &self,
         dataset: &DatasetArgs,
         checkpoint: &std::path::Path,
     ) -> anyhow::Result<ExperimentConfig> {
-        let custom = self.preset.is_some() || self.config.is_some() || !self.sets.is_empty();
+        let custom = self.preset.is_some() || self.config.is_some() || self.scale.is_some();
         if custom || egopat3d_runtime::checkpoint::is_torch_file(checkpoint) {
             return self.resolve(dataset);
         }
         let dir = egopat3d_runtime::checkpoint::locate(checkpoint)?;
-        let mut saved = egopat3d_runtime::checkpoint::saved_config(&dir)?;
+        let mut saved = if self.sets.is_empty() {
+            egopat3d_runtime::checkpoint::saved_config(&dir)?
+        } else {
+            resolve(&ConfigSources {
+                file: Some(dir.join(egopat3d_runtime::config::SAVED_CONFIG)),
+                sets: self.sets.clone(),
+                ..ConfigSources::default()
+            })?
+        };
         if let Some(source) = dataset.source() {
             saved.data.set_source(source);
         }

@@ -291,6 +291,10 @@ pub struct PostSection {
     /// Camera intrinsics the predictions are projected with (default: the Azure Kinect at 4K).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub intrinsics: Option<egopat3d_data::Intrinsics>,
+    /// Where the back-projection's depth comes from: the network's (the paper), or that pulled
+    /// towards the hand's own metric depth from its world landmarks (`"hand"`, new here).
+    #[serde(default)]
+    pub depth: egopat3d_model::post::DepthSource,
 }
 
 /// `[inference]`: how `test` and `predict` run the trained network.

@@ -46,6 +46,10 @@ const PRESETS: &[(&str, &str)] = &[
         include_str!("../../../../presets/egopat3dv2_transformer.toml"),
     ),
     (
+        "egopat3dv2_hand_depth",
+        include_str!("../../../../presets/egopat3dv2_hand_depth.toml"),
+    ),
+    (
         "egopat3d_vf",
         include_str!("../../../../presets/egopat3d_vf.toml"),
     ),
@@ -103,7 +107,9 @@ mod tests {
         assert!(text("ResNet101_Replace").is_some());
         assert!(text("nonexistent").is_none());
         assert_eq!(names()[0], DEFAULT);
-        assert_eq!(names().len(), 12);
+        // the 12 Table I rows and the hand-depth variant
+        assert_eq!(names().len(), 13);
+        assert!(text("EgoPAT3Dv2-Hand-Depth").is_some());
     }
 
     #[test]

@@ -70,6 +70,14 @@ fn presets_differ_from_default_exactly_in_their_row_switches() {
                 ("model.positional_encoding", t.clone()),
             ],
         ),
+        // not a Table I row: the hand's own depth in post-processing (issue #17's lever)
+        (
+            "egopat3dv2_hand_depth",
+            vec![
+                ("post.depth", s("hand")),
+                ("hand.position_landmark", Value::Integer(8)),
+            ],
+        ),
         (
             "egopat3d_vf",
             [

@@ -67,6 +67,7 @@ mod tests {
                 .map(|t| [base + t as f32; LANDMARK_FEATURES])
                 .collect(),
             hand: (0..len).map(|t| [base + t as f32, 0.5]).collect(),
+            hand_depth: vec![None; len],
             target: (0..len).map(|t| [t as f64, base as f64, 1.0]).collect(),
         }
     }
