@@ -96,6 +96,25 @@ struct Figures {
     rejected: u64,
 }
 
+impl Figures {
+    /// Counts the prediction of frame `index`: its round trip, the stream's drops; the frames
+    /// sent before it will get none (they were replaced).
+    fn prediction(
+        &mut self,
+        sent_at: &mut std::collections::HashMap<u64, Instant>,
+        index: u64,
+        d: egopat3d_serve::Drops,
+    ) {
+        self.predicted += 1;
+        if let Some(at) = sent_at.remove(&index) {
+            self.latencies_ms.push(1e3 * at.elapsed().as_secs_f64());
+        }
+        sent_at.retain(|&i, _| i > index);
+        (self.replaced, self.rate_limited, self.rejected) =
+            (d.replaced, d.rate_limited, d.rejected);
+    }
+}
+
 fn client(url: String, kind: Kind, fps: f64, seconds: f64, image: Vec<u8>) -> Figures {
     let (mut c, _) = Client::connect(&url, None).expect("connect");
     let mut f = Figures::default();
@@ -144,14 +163,7 @@ fn client(url: String, kind: Kind, fps: f64, seconds: f64, image: Vec<u8>) -> Fi
         match c.try_receive(next - now) {
             Ok(Some(ServerMessage::Prediction {
                 index, drops: d, ..
-            })) => {
-                f.predicted += 1;
-                if let Some(at) = sent_at.remove(&index) {
-                    f.latencies_ms.push(1e3 * at.elapsed().as_secs_f64());
-                }
-                sent_at.retain(|&i, _| i > index);
-                (f.replaced, f.rate_limited, f.rejected) = (d.replaced, d.rate_limited, d.rejected);
-            }
+            })) => f.prediction(&mut sent_at, index, d),
             Ok(Some(ServerMessage::Error { .. })) => f.errors += 1,
             Ok(_) => {}
             Err(e) => panic!("client: {e}"),
@@ -167,13 +179,7 @@ fn client(url: String, kind: Kind, fps: f64, seconds: f64, image: Vec<u8>) -> Fi
         match c.try_receive(Duration::from_millis(200)) {
             Ok(Some(ServerMessage::Prediction {
                 index, drops: d, ..
-            })) => {
-                f.predicted += 1;
-                if let Some(at) = sent_at.remove(&index) {
-                    f.latencies_ms.push(1e3 * at.elapsed().as_secs_f64());
-                }
-                (f.replaced, f.rate_limited, f.rejected) = (d.replaced, d.rate_limited, d.rejected);
-            }
+            })) => f.prediction(&mut sent_at, index, d),
             Ok(Some(_)) => f.errors += 1,
             Ok(None) => break,
             Err(_) => break,

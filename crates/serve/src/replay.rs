@@ -10,10 +10,11 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
+use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema};
 use serde::Serialize;
 
 use crate::error::ServeError;
+use crate::view::foxglove_server;
 
 /// How to replay.
 #[derive(Debug, Clone)]
@@ -72,20 +73,10 @@ pub fn replay(
     }
     let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read: {e}")))?;
     let ctx = Context::new();
-    let server = match options.foxglove {
-        Some(addr) => Some(
-            WebSocketServer::new()
-                .name("egopat3d replay")
-                .context(&ctx)
-                .bind(addr.ip().to_string(), addr.port())
-                .start_blocking()
-                .map_err(|e| ServeError::Options {
-                    flag: "--foxglove".into(),
-                    message: format!("cannot serve Foxglove on {addr}: {e}"),
-                })?,
-        ),
-        None => None,
-    };
+    let server = options
+        .foxglove
+        .map(|addr| foxglove_server(&ctx, addr, "egopat3d replay"))
+        .transpose()?;
     started(server.as_ref().map(|s| s.port()));
     let passes = match (&server, options.times) {
         (None, _) => 1,

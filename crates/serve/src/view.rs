@@ -161,15 +161,7 @@ impl View {
         };
         let (server, port) = match options.foxglove {
             Some(addr) => {
-                let handle = WebSocketServer::new()
-                    .name("egopat3d")
-                    .context(&ctx)
-                    .bind(addr.ip().to_string(), addr.port())
-                    .start_blocking()
-                    .map_err(|e| ServeError::Options {
-                        flag: "--foxglove".into(),
-                        message: format!("cannot serve Foxglove on {addr}: {e}"),
-                    })?;
+                let handle = foxglove_server(&ctx, addr, "egopat3d")?;
                 let port = handle.port();
                 tracing::info!("Foxglove live view on ws://{}:{port}", addr.ip());
                 (Some(handle), Some(port))
@@ -328,6 +320,23 @@ impl ViewSender {
             Err(TrySendError::Disconnected(_)) => false,
         }
     }
+}
+
+/// A Foxglove WebSocket server named `name` on `addr` for the channels of `ctx`.
+pub fn foxglove_server(
+    ctx: &Arc<Context>,
+    addr: SocketAddr,
+    name: &str,
+) -> Result<WebSocketServerHandle, ServeError> {
+    WebSocketServer::new()
+        .name(name)
+        .context(ctx)
+        .bind(addr.ip().to_string(), addr.port())
+        .start_blocking()
+        .map_err(|e| ServeError::Options {
+            flag: "--foxglove".into(),
+            message: format!("cannot serve Foxglove on {addr}: {e}"),
+        })
 }
 
 /// Where a recording is written until it is finished (then renamed to its path): a run killed
