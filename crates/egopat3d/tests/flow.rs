@@ -185,6 +185,14 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
         "{}",
         recorded["/stream0/prediction"]
     );
+    // and the simulated arm of setting 1, at about the camera's rate
+    let arm = recorded["/robot/state"]["json"].as_array().unwrap();
+    assert!(arm.len() >= predictions.len() / 2, "{}", arm.len());
+    assert!(
+        arm.iter()
+            .all(|s| s["setting"] == "avoid" && s["tcp"].is_array())
+    );
+    assert_eq!(recorded["/robot/scene"]["schema"], "foxglove.SceneUpdate");
     let objects: Vec<serde_json::Value> = hri
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())

@@ -331,12 +331,13 @@ pub fn evaluate(
     ))
 }
 
-/// Runs [`evaluate`] and writes `hri_avoid.png` and `hri_reach.png` into `dir`.
+/// Runs [`evaluate`] and writes `hri_avoid.png` and `hri_reach.png` into `dir`; the figures
+/// and the avoid traces.
 pub fn evaluate_and_draw(
     clips: &[Clip],
     opts: &HriOptions,
     dir: &Path,
-) -> Result<(AvoidReport, ReachReport), HriError> {
+) -> Result<(AvoidReport, ReachReport, Vec<Trace>), HriError> {
     let (a, r, ta, tr) = evaluate(clips, opts)?;
     crate::picture::draw(
         &dir.join("hri_avoid.png"),
@@ -352,7 +353,7 @@ pub fn evaluate_and_draw(
         opts,
         false,
     )?;
-    Ok((a, r))
+    Ok((a, r, ta))
 }
 
 /// The per-clip tables `demo --hri` prints: one for each setting.

@@ -86,8 +86,15 @@ pub struct FrameView {
 pub struct RobotView {
     /// Time, ns since the Unix epoch.
     pub time_ns: u64,
+    /// The frame of the points below (`world`: the cameras' frame, where the view puts the
+    /// streams; `base`: the robot's base).
+    pub frame_id: String,
     /// The TCP position (m), in the cameras' frame when a calibration is known.
     pub tcp: [f64; 3],
+    /// The hand, when known (a simulation's).
+    pub hand: Option<[f64; 3]>,
+    /// The true target, when known (a simulation's).
+    pub target: Option<[f64; 3]>,
     /// The ball of setting 1 around the TCP (m), when avoiding.
     pub ball: Option<f64>,
     /// The state as JSON (joints, TCP pose, modes).
@@ -579,13 +586,18 @@ impl Publisher {
         if let Some(radius) = r.ball {
             spheres.push(sphere(r.tcp, 2.0 * radius, [0.6, 0.6, 0.6, 0.25]));
         }
+        if let Some(hand) = r.hand {
+            spheres.push(sphere(hand, 0.03, [1.0, 0.84, 0.0, 1.0]));
+        }
+        if let Some(target) = r.target {
+            spheres.push(sphere(target, 0.04, [0.9, 0.1, 0.1, 0.9]));
+        }
         self.robot_scene.log_with_time(
             &SceneUpdate {
                 deletions: Vec::new(),
                 entities: vec![SceneEntity {
                     timestamp: Some(time),
-                    // the TCP comes in the cameras' frame, which the view puts at the world's
-                    frame_id: "world".into(),
+                    frame_id: r.frame_id,
                     id: "tcp".into(),
                     frame_locked: true,
                     spheres,

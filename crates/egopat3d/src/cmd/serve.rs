@@ -250,6 +250,10 @@ fn start_robot(
         shown = Some(std::time::Instant::now());
         view.robot(RobotView {
             time_ns: egopat3d_serve::unix_ns(),
+            // the TCP in the cameras' frame, which the view puts at the world's
+            frame_id: "world".into(),
+            hand: None,
+            target: None,
             tcp: to_camera.apply(state.tcp()),
             ball: ball.then_some(radius),
             state_json: commands::state_json(state).to_string(),

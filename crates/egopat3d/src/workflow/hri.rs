@@ -16,7 +16,7 @@ use egopat3d_robot::behaviour::Prediction;
 use egopat3d_robot::hri::{self, AvoidReport, Clip, HriOptions, ReachReport};
 use egopat3d_robot::pose::{Transform, Vec3, dist};
 use egopat3d_runtime::config::ExperimentConfig;
-use egopat3d_serve::{FrameView, ViewSender};
+use egopat3d_serve::{FrameView, RobotView, ViewSender};
 
 use super::strip::stream_clip;
 
@@ -113,9 +113,12 @@ pub fn run_hri(
     let bar = egopat3d_data::progress::bar(clips.len() as u64, "streaming", "clips");
     let (mut runs, mut time, mut frames) = (Vec::new(), 0.0, 0usize);
     let start_ns = egopat3d_serve::unix_ns();
+    // each clip's first frame in the stream the view shows
+    let mut firsts = Vec::with_capacity(clips.len());
     for (index, clip) in clips.iter().enumerate() {
         let source = FrameSource::dataset_clip(config, dataset.clone(), cache, split, index)?;
         let (mut predictions, mut done) = (Vec::new(), 0.0f64);
+        firsts.push(frames);
         stream_clip(&mut predictor, StreamId(0), &source, |i, frame, p, took| {
             if let Some(view) = view {
                 view.frame(FrameView {
@@ -171,7 +174,10 @@ pub fn run_hri(
     options.start_fraction = start_fraction;
     options.behaviour.uncertainty = margin;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let (avoid, reach) = hri::evaluate_and_draw(&runs, &options, out)?;
+    let (avoid, reach, traces) = hri::evaluate_and_draw(&runs, &options, out)?;
+    if let Some(view) = view {
+        show_traces(view, &traces, &firsts, start_ns, options.behaviour.radius);
+    }
     Ok(HriOutcome {
         avoid,
         reach,
@@ -213,4 +219,41 @@ fn retreat_margin(
     );
     errors.sort_by(f64::total_cmp);
     Ok(errors[(errors.len() * 95).div_ceil(100) - 1])
+}
+
+/// The simulated arm of setting 1 in the view, clip by clip at its frames' times (base frame):
+/// the TCP with its ball, the hand and the true target, at about the camera's rate.
+fn show_traces(
+    view: &ViewSender,
+    traces: &[hri::Trace],
+    firsts: &[usize],
+    start_ns: u64,
+    radius: f64,
+) {
+    for (trace, &first) in traces.iter().zip(firsts) {
+        let clip_ns = start_ns + (first as f64 * 1e9 / CAMERA_FPS) as u64;
+        let mut next = 0.0;
+        for &(t, tcp) in &trace.tcp {
+            if t < next {
+                continue;
+            }
+            next = t + 1.0 / CAMERA_FPS;
+            let hand = trace
+                .hand
+                .iter()
+                .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+                .map(|h| h.1);
+            view.robot(RobotView {
+                time_ns: clip_ns + (t.max(0.0) * 1e9) as u64,
+                frame_id: "base".into(),
+                tcp,
+                ball: Some(radius),
+                hand,
+                target: Some(trace.target),
+                state_json:
+                    serde_json::json!({"setting": "avoid", "t": t, "tcp": tcp, "hand": hand})
+                        .to_string(),
+            });
+        }
+    }
 }

@@ -50,7 +50,8 @@ fn exact_predictions_clear_the_ball_and_reach_the_target() {
         })
         .collect();
     let dir = tempfile::tempdir().unwrap();
-    let (avoid, reach) = evaluate_and_draw(&clips, &opts, dir.path()).unwrap();
+    let (avoid, reach, traces) = evaluate_and_draw(&clips, &opts, dir.path()).unwrap();
+    assert_eq!(traces.len(), clips.len());
     if let Some(keep) = std::env::var_os("EGOPAT3D_KEEP_PICTURES") {
         for name in ["hri_avoid.png", "hri_reach.png"] {
             std::fs::copy(
