@@ -534,6 +534,41 @@ fn recording_and_replay(cache: &Path, run: &Path, data: &[&str], dir: &Path) {
     let read = part["messages"].as_u64().unwrap();
     assert!(read > 0 && read < 4 * n as u64, "{part}");
     assert!(part["cut_off"].is_string(), "{part}");
+    // a file that is no recording, and a recording into a folder that is not there
+    let junk = dir.join("junk.mcap");
+    std::fs::write(&junk, b"not an mcap file at all").unwrap();
+    for (args, says) in [
+        (vec!["replay".to_string(), s(&junk)], "junk.mcap"),
+        (
+            [
+                &[
+                    "predict",
+                    "--checkpoint",
+                    &s(run),
+                    "--record",
+                    "/nonexistent/x.mcap",
+                ][..],
+                data,
+            ]
+            .concat()
+            .iter()
+            .map(|a| a.to_string())
+            .collect(),
+            "--record: /nonexistent/x.mcap",
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_egopat3d"))
+            .args(&args)
+            .env("EGOPAT3D_CACHE", cache)
+            .env("BURN_DEVICE", "flex")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(says),
+            "{args:?}: {err}"
+        );
+    }
 
     let mut server = Command::new(env!("CARGO_BIN_EXE_egopat3d"))
         .args([
