@@ -145,6 +145,30 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
     );
     assert_eq!(hand_depth.lines().count(), lines.lines().count());
 
+    // `table` trains and scores each row over the seeds, adds Random, and writes its table and plot
+    let table = dir.path().join("table");
+    let rows: Vec<serde_json::Value> = egopat3d(
+        &cache,
+        &[
+            &["table"][..],
+            &config,
+            &data,
+            &["--seeds", "1", "--out", &s(&table), "--json"],
+        ]
+        .concat(),
+    )
+    .lines()
+    .map(|l| serde_json::from_str(l).unwrap())
+    .collect();
+    let names: Vec<&str> = rows
+        .iter()
+        .map(|r| r["name"].as_str().unwrap_or("?"))
+        .collect();
+    assert_eq!(names, ["egopat3dv2", "random"], "{rows:?}");
+    for file in ["eval.csv", "eval.json", "eval.png"] {
+        assert!(table.join(file).is_file(), "{file}");
+    }
+
     serve_equals_predict(&cache, &run, dir.path());
     video_equals_frames(&cache, &run, dir.path());
     recording_and_replay(&cache, &run, &data, dir.path());

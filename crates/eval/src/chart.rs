@@ -17,8 +17,9 @@ pub const DEFAULT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
 
 const SIZE: (u32, u32) = (1400, 700);
 const FONT: &str = "sans-serif";
-/// matplotlib's tab10 colours, one per result folder (repeating after ten).
-const COLORS: [RGBColor; 10] = [
+/// matplotlib's tab10 colours, then black and five of tab20's light ones: one per result
+/// folder, so that every row of Table I and Random differ (repeating after sixteen).
+const COLORS: [RGBColor; 16] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -29,6 +30,12 @@ const COLORS: [RGBColor; 10] = [
     RGBColor(127, 127, 127),
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
+    RGBColor(0, 0, 0),
+    RGBColor(174, 199, 232),
+    RGBColor(255, 187, 120),
+    RGBColor(152, 223, 138),
+    RGBColor(255, 152, 150),
+    RGBColor(197, 176, 213),
 ];
 
 /// Draws the chart of `results` into the PNG `path` (atomically), with text in [`DEFAULT_FONT`].

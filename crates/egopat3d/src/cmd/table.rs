@@ -74,7 +74,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let (dataset, cache) = open_data(&entries[0].config)?;
     let options = TableOptions {
-        root: args.out,
+        root: args.out.clone(),
         seeds: args.seeds,
         split: args.split,
         progress: !args.json,
@@ -85,5 +85,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         print!("{}", egopat3d_eval::markdown_table(&rows));
     }
+    let files = egopat3d_eval::write_reports(&rows, &args.out)?;
+    eprintln!(
+        "table: {}, {}\nplot:  {}",
+        files.csv.display(),
+        files.json.display(),
+        files.png.display()
+    );
     Ok(())
 }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset};
-use egopat3d_eval::{EvalResult, evaluate_dir, overall};
+use egopat3d_eval::{EvalResult, evaluate_dir, overall, run_random_baseline};
 
 use anyhow::{Context, Result};
 use egopat3d_runtime::checkpoint;
@@ -107,7 +107,8 @@ pub fn train_and_score(
     Ok(result)
 }
 
-/// Every entry for every seed; one averaged row per entry.
+/// Every entry for every seed; one averaged row per entry, then the Random baseline's
+/// ("random", over the same seeds), as Table I lists it.
 pub fn run_table(
     entries: &[TableEntry],
     options: &TableOptions,
@@ -132,6 +133,14 @@ pub fn run_table(
         }
         rows.push(average(&entry.name, &per_seed));
     }
+    let mut random = Vec::new();
+    for &seed in &options.seeds {
+        let dir = run_dir(&options.root, "random", seed);
+        run_random_baseline(dataset, &options.split, seed, &dir, true)
+            .with_context(|| format!("the Random baseline in {}", dir.display()))?;
+        random.push(evaluate_dir(&dir).with_context(|| format!("scoring {}", dir.display()))?);
+    }
+    rows.push(average("random", &random));
     Ok(rows)
 }
 
