@@ -881,16 +881,20 @@ fn two_mpi_ranks_train_as_one_process_accumulating_two_micro_batches() {
     let split = dir.path().join("split");
     let first = train(&split, 1, &[]);
     succeeded(mpirun(&[first.clone(), first]));
-    let mut resumed = train(&split, 2, &[]);
-    resumed.push("--resume".into());
-    succeeded(mpirun(&[resumed.clone(), resumed]));
-    assert_eq!(log(&split).len(), 2);
-    assert_within(
-        &exported(&cache, &split),
-        &exported(&cache, &ranks),
-        1e-5,
-        "resumed job",
-    );
+    // --resume to two epochs under 2 ranks gives what the straight job gave
+    let resume_to_two = |run: &Path, what: &str| {
+        let mut resumed = train(run, 2, &[]);
+        resumed.push("--resume".into());
+        succeeded(mpirun(&[resumed.clone(), resumed]));
+        assert_eq!(log(run).len(), 2);
+        assert_within(
+            &exported(&cache, run),
+            &exported(&cache, &ranks),
+            1e-5,
+            what,
+        );
+    };
+    resume_to_two(&split, "resumed job");
 
     // A rank killed mid-epoch: mpirun ends the job and names the rank and the signal; the last
     // checkpoint is whole (written to a temp folder, then renamed), and --resume from it trains
@@ -943,16 +947,7 @@ fn two_mpi_ranks_train_as_one_process_accumulating_two_micro_batches() {
         !killed.join("checkpoints/epoch-002").exists(),
         "the job finished before the kill"
     );
-    let mut resumed = train(&killed, 2, &[]);
-    resumed.push("--resume".into());
-    succeeded(mpirun(&[resumed.clone(), resumed]));
-    assert_eq!(log(&killed).len(), 2);
-    assert_within(
-        &exported(&cache, &killed),
-        &exported(&cache, &ranks),
-        1e-5,
-        "resumed after a killed rank",
-    );
+    resume_to_two(&killed, "resumed after a killed rank");
 
     // `test` and `landmarks` under 2 ranks write what one process writes.
     let tested = |out: &Path| -> Vec<String> {

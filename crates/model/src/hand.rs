@@ -72,16 +72,6 @@ impl LandmarkFeatures {
             .unwrap_or([0.0, 0.0])
     }
 
-    /// The hand's own depth at the position landmark (see [`crate::hand_depth`]); None without
-    /// a hand or its world landmarks.
-    pub fn depth(
-        &self,
-        hand: Option<&HandLandmarks>,
-        k: &egopat3d_data::Intrinsics,
-    ) -> Option<f64> {
-        crate::hand_depth::landmark_depth(k, hand?, self.position_landmark)
-    }
-
     /// Landmark vectors of a padded batch of clips as a tensor [B, T, 42] (missing frames are zeros).
     pub fn features_tensor(
         &self,

@@ -10,6 +10,7 @@ pub use egopat3d_data::Intrinsics;
 
 use crate::error::ModelError;
 use crate::hand::hand_seen;
+use egopat3d_data::types::HandLandmarks;
 
 /// How far the hand moved between two frames (`post.distance`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -72,6 +73,15 @@ impl PostConfig {
             },
             reason: e.to_string(),
         })
+    }
+
+    /// The hand's own depth at landmark `landmark` when post-processing reads it
+    /// (`post.depth = "hand"`); None otherwise, or without a hand or its world landmarks.
+    pub fn hand_depth(&self, hand: Option<&HandLandmarks>, landmark: usize) -> Option<f64> {
+        if !self.enabled || self.depth != DepthSource::Hand {
+            return None;
+        }
+        crate::hand_depth::landmark_depth(&self.intrinsics, hand?, landmark)
     }
 
     /// Post-processes a whole clip: `points[t]` predicted, `hands[t]` the hand position

@@ -457,7 +457,9 @@ impl Predictor {
             }
             let position = self.hand.position(hand.as_ref());
             let hand_position = [f64::from(position[0]), f64::from(position[1])];
-            let depth = self.hand.depth(hand.as_ref(), &self.post.intrinsics);
+            let depth = self
+                .post
+                .hand_depth(hand.as_ref(), self.hand.position_landmark);
             let target = stream.post.step(raw, hand_position, depth);
             let range = i * bins..(i + 1) * bins;
             out.push(Ok(Prediction {

@@ -140,8 +140,8 @@ pub enum HriError {
     },
 }
 
-/// The hand's position at `t` (linear between samples, held at the ends).
-fn hand_at(hand: &[(f64, Vec3)], t: f64) -> Vec3 {
+/// The hand's position at `t` (linear between samples, held at the ends; `hand` not empty).
+pub fn hand_at(hand: &[(f64, Vec3)], t: f64) -> Vec3 {
     let k = hand.partition_point(|(ht, _)| *ht <= t);
     if k == 0 {
         return hand[0].1;

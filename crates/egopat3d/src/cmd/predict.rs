@@ -101,6 +101,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut predictor = Predictor::from_checkpoint(&config, &args.checkpoint, options, &device)?;
     let intrinsics = post_config(&config).intrinsics;
     let view = View::start(&args.view.options(false, true), intrinsics)?;
+    let sender = view.as_ref().map(View::sender);
     let start_ns = egopat3d_serve::unix_ns();
     let bar = egopat3d_data::progress::bar(source.len() as u64, "predicting", "frames");
     let stream = StreamId(0);
@@ -161,8 +162,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 failed,
             },
         )?;
-        if let (Some(view), Some(p)) = (&view, &prediction) {
-            view.sender().frame(FrameView {
+        if let (Some(sender), Some(p)) = (&sender, &prediction) {
+            sender.frame(FrameView {
                 stream: stream.0,
                 time_ns: start_ns + i as u64 * FRAME_NS,
                 image: frame.image.to_rgb8(),

@@ -238,11 +238,7 @@ fn show_traces(
                 continue;
             }
             next = t + 1.0 / CAMERA_FPS;
-            let hand = trace
-                .hand
-                .iter()
-                .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
-                .map(|h| h.1);
+            let hand = (!trace.hand.is_empty()).then(|| hri::hand_at(&trace.hand, t));
             view.robot(RobotView {
                 time_ns: clip_ns + (t.max(0.0) * 1e9) as u64,
                 frame_id: "base".into(),

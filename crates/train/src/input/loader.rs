@@ -22,8 +22,8 @@ pub struct ClipSample {
     pub landmarks: Vec<[f32; LANDMARK_FEATURES]>,
     /// T 2D hand positions (zeros where no hand).
     pub hand: Vec<[f32; 2]>,
-    /// T depths of the hand's own (None where no hand or no world landmarks), for
-    /// `post.depth = "hand"`.
+    /// T depths of the hand's own, with `post.depth = "hand"` (else, or where no hand or no
+    /// world landmarks, None).
     pub hand_depth: Vec<Option<f64>>,
     /// T target points in each frame's camera, metres.
     pub target: Vec<[f64; 3]>,
@@ -38,7 +38,7 @@ pub struct ClipLoader<'a> {
     hand: LandmarkFeatures,
     params: Option<String>,
     recordings: HashMap<(String, String), Arc<RecordingLandmarks>>,
-    intrinsics: egopat3d_data::Intrinsics,
+    post: egopat3d_model::post::PostConfig,
 }
 
 impl<'a> ClipLoader<'a> {
@@ -52,7 +52,7 @@ impl<'a> ClipLoader<'a> {
             hand: egopat3d_runtime::model_config::landmark_features(config),
             params: config.hand.cache_params(),
             recordings: HashMap::new(),
-            intrinsics: egopat3d_runtime::model_config::post_config(config).intrinsics,
+            post: egopat3d_runtime::model_config::post_config(config),
         }
     }
 
@@ -109,7 +109,10 @@ impl<'a> ClipLoader<'a> {
                 .collect(),
             hand_depth: hands
                 .iter()
-                .map(|h| self.hand.depth(h.as_ref(), &self.intrinsics))
+                .map(|h| {
+                    self.post
+                        .hand_depth(h.as_ref(), self.hand.position_landmark)
+                })
                 .collect(),
             target,
         })
