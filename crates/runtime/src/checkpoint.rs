@@ -207,7 +207,9 @@ pub fn load_any_network(
     device: &Device,
 ) -> Result<Network> {
     match config.model.network {
-        crate::config::Network::Rgb => Ok(Network::Rgb(load_network(path, config, device)?)),
+        crate::config::Network::Rgb | crate::config::Network::Full => {
+            Ok(Network::Rgb(load_network(path, config, device)?))
+        }
         crate::config::Network::PointCloud if is_torch_file(path) => {
             let model = crate::model_config::pointcloud_model_config(config);
             let head = crate::model_config::head_config(config);

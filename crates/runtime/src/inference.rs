@@ -85,10 +85,20 @@ pub enum InferenceNet {
 }
 
 impl InferenceNet {
-    /// `model` run as `section` asks: the kernels when the engine is `kernels`, the device is the
+    /// `model` run as `section` asks (an EgoPAT3Dv2_Full model is refused: it needs point
+    /// clouds): the kernels when the engine is `kernels`, the device is the
     /// CPU (flex) and the model has an LSTM; Burn otherwise (said in the log). The Burn module is
     /// dropped part by part as its weights are packed.
     pub fn new(section: &InferenceSection, model: Egopat3dNet, device: &Device) -> Result<Self> {
+        if model.pointcloud.is_some() {
+            return Err(ModelError::Unsupported {
+                what: "an EgoPAT3Dv2_Full model (model.network = \"full\")",
+                reason: "it reads each frame's point cloud beside the frame, which a stream of \
+                         frames does not carry; test it on a dataset with `egopat3d test`"
+                    .into(),
+            }
+            .into());
+        }
         if section.engine == Engine::Burn {
             return Ok(Self::Burn(Box::new(model)));
         }

@@ -73,7 +73,8 @@ pub fn transformer_config(c: &ExperimentConfig) -> TransformerConfig {
         .with_dropout(t.dropout)
 }
 
-/// `[model]` (+ the heads the losses need) -> the network's architecture.
+/// `[model]` (+ the heads the losses need, and EgoPAT3Dv2_Full's point-cloud encoder) -> the
+/// network's architecture.
 pub fn model_config(c: &ExperimentConfig) -> Result<ModelConfig, ConfigError> {
     let backbone = c
         .model
@@ -90,7 +91,10 @@ pub fn model_config(c: &ExperimentConfig) -> Result<ModelConfig, ConfigError> {
         .with_temporal(c.model.temporal)
         .with_positional_encoding(c.model.positional_encoding)
         .with_transformer(transformer_config(c))
-        .with_heads(heads(c)))
+        .with_heads(heads(c))
+        .with_pointcloud(
+            (c.model.network == crate::config::Network::Full).then(|| pointcloud_model_config(c)),
+        ))
 }
 
 /// The network of `config` on `device`, its parameters initialized from the config's seed.
@@ -120,10 +124,13 @@ pub fn pointcloud_model_config(c: &ExperimentConfig) -> PointCloudModelConfig {
         .with_motion(c.pointcloud.motion)
 }
 
-/// The network `model.network` names (RGB or point cloud), initialized from the config's seed.
+/// The network `model.network` names (RGB, point cloud, or EgoPAT3Dv2_Full: the RGB network
+/// with the point-cloud encoder), initialized from the config's seed.
 pub fn init_network(config: &ExperimentConfig, device: &Device) -> Result<Network> {
     match config.model.network {
-        crate::config::Network::Rgb => Ok(Network::Rgb(init_model(config, device)?)),
+        crate::config::Network::Rgb | crate::config::Network::Full => {
+            Ok(Network::Rgb(init_model(config, device)?))
+        }
         crate::config::Network::PointCloud => {
             let head = head_config(config);
             let model = pointcloud_model_config(config);

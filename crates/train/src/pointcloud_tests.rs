@@ -1,6 +1,7 @@
-//! Training and testing the point-cloud rows (EgoPAT3D_VF, EgoPAT3D) on a synthetic v1 set at a
-//! tiny shape: resume gives the straight run's weights, the weights move, the test writes a result folder
-//! the evaluator scores, and a v2 set (no point clouds) is refused naming its file.
+//! Training and testing the point-cloud rows (EgoPAT3D_VF, EgoPAT3D, EgoPAT3Dv2_Full) on a
+//! synthetic v1 set at a tiny shape: resume gives the straight run's weights, the weights move, the
+//! test writes a result folder the evaluator scores, and a v2 set (no point clouds) is refused
+//! naming its file.
 
 use std::path::Path;
 use std::sync::OnceLock;
@@ -23,6 +24,11 @@ fn tiny_v1() -> &'static (tempfile::TempDir, SynthOutput) {
 
 /// `preset` at CPU scale, D = 8, 16 bins, 64 points, `epochs` epochs.
 fn config(preset: &str, epochs: usize) -> ExperimentConfig {
+    config_with(preset, epochs, &[])
+}
+
+/// [`config`] with more `--set`s.
+fn config_with(preset: &str, epochs: usize, extra: &[&str]) -> ExperimentConfig {
     resolve(&ConfigSources {
         preset: Some(preset.into()),
         overlays: vec!["cpu".into()],
@@ -35,6 +41,7 @@ fn config(preset: &str, epochs: usize) -> ExperimentConfig {
         .iter()
         .map(|s| s.to_string())
         .chain([format!("train.epochs={epochs}")])
+        .chain(extra.iter().map(|s| s.to_string()))
         .collect(),
         ..Default::default()
     })
@@ -57,12 +64,16 @@ fn train(
     trainer::train(config, dataset, &cache, &options, &Device::flex()).unwrap()
 }
 
-/// (path, bytes) of every tensor of the point-cloud network.
+/// (path, bytes) of every tensor of the network.
 fn tensors(net: &Network) -> Vec<(String, Vec<u8>)> {
-    let Network::PointCloud(net) = net else {
-        panic!("not the point-cloud network");
-    };
-    crate::test_support::tensors(net)
+    match net {
+        Network::PointCloud(net) => crate::test_support::tensors(net),
+        Network::Rgb(net) => crate::test_support::tensors(net),
+    }
+}
+
+fn find(v: &[(String, Vec<u8>)], name: &str) -> Option<Vec<u8>> {
+    v.iter().find(|t| t.0 == name).map(|t| t.1.clone())
 }
 
 fn weights(run: &Path, config: &ExperimentConfig) -> Vec<(String, Vec<u8>)> {
@@ -117,8 +128,6 @@ fn egopat3d_trains_resumes_to_the_same_weights_and_tests() {
     let (a, b) = (weights(&straight, &config), weights(&split, &config));
     assert_close(&a, &b, 1e-5, "resume vs straight through");
     let init = tensors(&init_network(&config, &Device::flex()).unwrap());
-    let find =
-        |v: &[(String, Vec<u8>)], name: &str| v.iter().find(|t| t.0 == name).map(|t| t.1.clone());
     assert!(find(&a, "x.fc2.weight").is_some());
     assert_ne!(find(&init, "x.fc2.weight"), find(&a, "x.fc2.weight"));
     assert!(a.iter().any(|t| t.0.starts_with("mlp_geometry.")));
@@ -139,6 +148,60 @@ fn egopat3d_vf_trains_without_the_motion_branch_and_tests() {
             .any(|t| t.0.starts_with("mlp_geometry."))
     );
     test_and_score(&config, &dataset, &run, &scratch.path().join("results"));
+}
+
+#[test]
+fn egopat3dv2_full_trains_on_frames_hands_and_points_and_tests_with_post() {
+    let (_, set) = tiny_v1();
+    let dataset = Dataset::open(&set.source).unwrap();
+    let scratch = tempfile::tempdir().unwrap();
+    let run = scratch.path().join("run");
+    Cache::new(run.join("cache"))
+        .fill_landmarks_from_sidecar(&dataset, &set.landmarks, &dataset.splits())
+        .unwrap();
+    let config = config_with(
+        "egopat3dv2_full",
+        1,
+        &["input.size=32", "hand.source=synthetic"],
+    );
+    assert!(config.post.enabled && config.loss.hand && config.loss.time);
+    train(&config, &dataset, &run, false);
+    let (trained, init) = (
+        weights(&run, &config),
+        tensors(&init_network(&config, &Device::flex()).unwrap()),
+    );
+    // The fusion reads v ++ h ++ p (3 x 8 inputs, 8 outputs), and every part trained.
+    let fusion = find(&trained, "fine.fc1.weight").unwrap();
+    assert_eq!(fusion.len(), 3 * 8 * 8 * 4);
+    for name in [
+        "fine.fc1.weight",
+        "hand.fc1.weight",
+        "pointcloud.mlp_semantic.fc1.weight",
+        "pointcloud.mlp_geometry.fc1.weight",
+        "pointcloud.backbone.sa1.linear.weight",
+        "handx.fc2.weight",
+        "time.fc2.weight",
+    ] {
+        let now = find(&trained, name).unwrap_or_else(|| panic!("{name} missing"));
+        assert_ne!(Some(now), find(&init, name), "{name} did not train");
+    }
+    test_and_score(&config, &dataset, &run, &scratch.path().join("results"));
+    // A stream of frames cannot feed it: the predictor's network refuses it by name.
+    let dir = checkpoint::latest(&run).unwrap().unwrap();
+    let Network::Rgb(model) =
+        checkpoint::load_network_weights(&dir, init_network(&config, &Device::flex()).unwrap())
+            .unwrap()
+    else {
+        panic!("EgoPAT3Dv2_Full is the RGB network with the encoder");
+    };
+    let err = egopat3d_runtime::InferenceNet::new(&config.inference, model, &Device::flex())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("EgoPAT3Dv2_Full") && err.contains("point cloud"),
+        "{err}"
+    );
 }
 
 #[test]

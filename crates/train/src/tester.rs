@@ -8,7 +8,8 @@ use std::time::Instant;
 use burn::module::Module;
 use burn::prelude::*;
 use egopat3d_data::{Cache, Clip, Dataset};
-use egopat3d_model::head::Decoder;
+use egopat3d_model::head::{Decoder, Heads};
+use egopat3d_model::model::Egopat3dNet;
 use egopat3d_model::network::Network;
 use indicatif::ProgressBar;
 
@@ -18,7 +19,7 @@ use egopat3d_runtime::world::{World, fingerprint};
 use egopat3d_runtime::{InferenceNet, RuntimeError, checkpoint, model_config};
 
 use crate::error::{Result, TrainError, io};
-use crate::input::{ClipLoader, Inputs, collate};
+use crate::input::{ClipLoader, Inputs, PointLoader, collate, full_batch};
 
 /// What to test and where to write.
 #[derive(Debug, Clone, Default)]
@@ -137,6 +138,8 @@ enum TestEngine<'a> {
     Rgb(InferenceNet, ClipLoader<'a>),
     /// The point-cloud network (Burn), fed drawn points.
     PointCloud(Network, Inputs<'a>),
+    /// EgoPAT3Dv2_Full (Burn), fed frames and drawn points.
+    Full(Box<Egopat3dNet>, ClipLoader<'a>, PointLoader<'a>),
 }
 
 /// One clip's predicted points, hand positions (for post-processing) and ground truth.
@@ -156,6 +159,14 @@ impl<'a> TestEngine<'a> {
         device: &Device,
     ) -> Result<Self> {
         let engine = match checkpoint::load_any_network(checkpoint, config, device)?.valid() {
+            Network::Rgb(model) if model.pointcloud.is_some() => {
+                tracing::info!("testing EgoPAT3Dv2_Full with burn (frames and point clouds)");
+                TestEngine::Full(
+                    Box::new(model),
+                    ClipLoader::new(dataset, cache, config),
+                    PointLoader::new(dataset, config)?,
+                )
+            }
             Network::Rgb(model) => {
                 let net = InferenceNet::new(&config.inference, model, device)?;
                 tracing::info!("testing with {}", net.describe());
@@ -179,6 +190,16 @@ impl<'a> TestEngine<'a> {
                 let sample = loader.load(clip)?;
                 let input = collate(&[&sample], 1, config.input.size, device);
                 let values = net.clip_positions(input.frames, input.landmarks, decoder)?;
+                let hands = sample.hand.iter().map(|h| h.map(f64::from)).collect();
+                (values, hands, sample.hand_depth, sample.target)
+            }
+            TestEngine::Full(net, frames, points) => {
+                let (input, cloud, mut samples) =
+                    full_batch((frames, points), &[(index, clip)], (0, 1), config, device)?;
+                let output =
+                    net.forward_full_clip(input.frames, input.landmarks, &cloud, Heads::Target)?;
+                let values = host_positions(output.position(decoder).into_data())?;
+                let sample = samples.pop().unwrap_or_default();
                 let hands = sample.hand.iter().map(|h| h.map(f64::from)).collect();
                 (values, hands, sample.hand_depth, sample.target)
             }

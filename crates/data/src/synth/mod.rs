@@ -66,10 +66,10 @@ pub fn generate(cfg: &SynthConfig) -> Result<SynthOutput, SynthError> {
         p.height
     );
     let bar = progress::bar(total as u64, "rendering", "frames");
-    let stride = (cfg.layout == Layout::V1).then_some(p.point_stride);
+    let cloud_points = (cfg.layout == Layout::V1).then_some(p.cloud_points);
     let out = Outputs::create(&cfg.out_dir, cfg.layout)?;
     let written = jobs.iter().try_for_each(|job| {
-        let frames = workers::render_job(job, &k, stride, &bar)?;
+        let frames = workers::render_job(job, &k, cloud_points, &bar)?;
         output::write_job(&out, cfg.layout, job, &frames)
     });
     bar.finish_and_clear();

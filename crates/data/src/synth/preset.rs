@@ -29,8 +29,8 @@ pub struct PresetParams {
     pub lines: usize,
     /// Objects on the table, inclusive range.
     pub objects: (usize, usize),
-    /// Point-cloud sampling step in pixels (v1 files).
-    pub point_stride: usize,
+    /// Fewest points of a frame's voxel-downsampled cloud (v1 files).
+    pub cloud_points: usize,
 }
 
 impl SynthPreset {
@@ -58,7 +58,7 @@ impl SynthPreset {
                 unseen_recordings: 1,
                 lines: 2,
                 objects: (4, 5),
-                point_stride: 16,
+                cloud_points: 8192,
             },
             SynthPreset::Small => PresetParams {
                 width: 384,
@@ -69,7 +69,7 @@ impl SynthPreset {
                 unseen_recordings: 2,
                 lines: 4,
                 objects: (4, 6),
-                point_stride: 12,
+                cloud_points: 8192,
             },
             SynthPreset::Full => PresetParams {
                 width: 448,
@@ -80,7 +80,7 @@ impl SynthPreset {
                 unseen_recordings: 2,
                 lines: 6,
                 objects: (4, 7),
-                point_stride: 8,
+                cloud_points: 8192,
             },
         }
     }

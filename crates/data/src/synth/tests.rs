@@ -158,7 +158,17 @@ fn files_have_the_documented_paths_dtypes_and_shapes() {
                         Layout::pointcolor_path(&r.scene, &r.recording, f),
                     ] {
                         let ds = frames.dataset(&p).expect(&p);
-                        assert_eq!(ds.shape(), vec![20 * 11, 3], "{p}");
+                        let shape = ds.shape();
+                        // Voxel-downsampled to at least 8192 of the 320 x 180 pixels.
+                        assert!(
+                            shape[1] == 3 && (8192..320 * 180).contains(&shape[0]),
+                            "{p}: {shape:?}"
+                        );
+                        let values = ds.read_raw::<f32>().unwrap();
+                        assert!(values.iter().all(|v| v.is_finite()), "{p}");
+                        if p.contains("pointcolor") {
+                            assert!(values.iter().all(|v| (0.0..=1.0).contains(v)), "{p}");
+                        }
                     }
                 }
             }

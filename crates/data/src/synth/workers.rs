@@ -21,7 +21,7 @@ fn render_frame(
     job: &Job,
     f: usize,
     k: &Intrinsics,
-    point_stride: Option<usize>,
+    cloud_points: Option<usize>,
 ) -> Result<FrameOut, SynthError> {
     let plan = &job.plan;
     let state = plan.hand_states[f];
@@ -49,7 +49,7 @@ fn render_frame(
             .apply_inverse(arm.joints[TIP])
             .to_array()
             .map(|v| v as f32),
-        cloud: point_stride.map(|s| extras::point_cloud(&frame, k, s)),
+        cloud: cloud_points.map(|n| extras::point_cloud(&frame, k, n)),
     })
 }
 
@@ -57,7 +57,7 @@ fn render_frame(
 pub(super) fn render_job(
     job: &Job,
     k: &Intrinsics,
-    point_stride: Option<usize>,
+    cloud_points: Option<usize>,
     bar: &indicatif::ProgressBar,
 ) -> Result<Vec<FrameOut>, SynthError> {
     let n = job.plan.frames();
@@ -72,7 +72,7 @@ pub(super) fn render_job(
                     (1 + w..=n)
                         .step_by(workers)
                         .map(|f| {
-                            let out = render_frame(job, f, k, point_stride);
+                            let out = render_frame(job, f, k, cloud_points);
                             bar.inc(1);
                             (f, out)
                         })

@@ -72,8 +72,20 @@ fn summary(s: Summary) -> anyhow::Result<()> {
         (None, None) => presets::DEFAULT.to_string(),
     };
     let net = model_config::init_network(&config, &device).context("building the network")?;
-    let shape = match config.model.network {
-        Network::Rgb => format!(
+    let points = || {
+        format!(
+            "{:?} on {} points, {}",
+            config.pointcloud.backbone,
+            config.pointcloud.points,
+            if config.pointcloud.motion {
+                "motion input"
+            } else {
+                "no motion input"
+            }
+        )
+    };
+    let rgb = || {
+        format!(
             "{}, {}, {:?} temporal model, heads {}",
             config.model.backbone,
             if config.model.hand_input {
@@ -83,17 +95,12 @@ fn summary(s: Summary) -> anyhow::Result<()> {
             },
             config.model.temporal,
             model_config::heads(&config).name()
-        ),
-        Network::PointCloud => format!(
-            "{:?} on {} points, {}, LSTM, heads x/y/z",
-            config.pointcloud.backbone,
-            config.pointcloud.points,
-            if config.pointcloud.motion {
-                "motion input"
-            } else {
-                "no motion input"
-            }
-        ),
+        )
+    };
+    let shape = match config.model.network {
+        Network::Rgb => rgb(),
+        Network::PointCloud => format!("{}, LSTM, heads x/y/z", points()),
+        Network::Full => format!("{}, with {}", rgb(), points()),
     };
     println!(
         "{name}: {shape}, D = {}, G = {}: {} parameters",

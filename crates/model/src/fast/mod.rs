@@ -79,8 +79,16 @@ impl FastNet {
             z,
             positional_encoding,
             width,
+            pointcloud,
             ..
         } = model;
+        if pointcloud.is_some() {
+            return Err(ModelError::Unsupported {
+                what: "EgoPAT3Dv2_Full's point-cloud encoder",
+                reason: "the kernels run frames and landmarks only; run this model with Burn"
+                    .into(),
+            });
+        }
         let TemporalNet::Lstm(stack) = temporalnet else {
             return Err(ModelError::Unsupported {
                 what: "the Transformer temporal model",

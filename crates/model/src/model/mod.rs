@@ -2,6 +2,10 @@
 //! `rgb_backbone -> v_t`; `hand(LM_t) -> h_t`; `fine(v_t ++ h_t) -> u_t`; `temporalnet(u_1..u_t) -> o_t`
 //! with the LSTM's state at t = 1 from `initiala{1,2}(u_1)` (cells) and `contin{1,2}(u_1)` (hidden);
 //! `x, y, z, time (o_t)` and `handx, handy (v_t)`.
+//!
+//! EgoPAT3Dv2_Full (our design; Table I's row has no reference code) adds EgoPAT3D's point-cloud
+//! encoder as `pointcloud(P_t, m_t) -> p_t` ([`crate::pointcloud::PointBranch`]) and widens the
+//! fusion to `fine(v_t ++ h_t ++ p_t)`; everything else is the EgoPAT3Dv2 network.
 
 use burn::nn::LstmState;
 use burn::prelude::*;
@@ -16,6 +20,7 @@ use crate::hand::LANDMARK_FEATURES;
 use crate::head::{HeadConfig, Heads};
 use crate::mlp::{Mlp, MlpConfig};
 use crate::output::{ClipOutput, StepOutput};
+use crate::pointcloud::{PointBranch, PointClip, PointCloudModelConfig};
 use crate::positional;
 use crate::temporal::{
     StackedLstmConfig, Temporal, TemporalNet, TemporalState, TransformerConfig,
@@ -47,6 +52,8 @@ pub struct ModelConfig {
     /// The Transformer variant's shape (`model.transformer.*`).
     #[config(default = "TransformerConfig::new()")]
     pub transformer: TransformerConfig,
+    /// EgoPAT3Dv2_Full's point-cloud encoder (its width must be `width`); none in the RGB rows.
+    pub pointcloud: Option<PointCloudModelConfig>,
 }
 
 /// The network. Field names are the reference `Baseline_RGB`'s state_dict prefixes.
@@ -56,8 +63,11 @@ pub struct Egopat3dNet {
     pub rgb_backbone: Backbone,
     /// phi: landmarks -> h_t, Linear(42 -> 2D), BN, ReLU, Linear(2D -> D); absent without hand input.
     pub hand: Option<Mlp>,
-    /// Fusion: v_t ++ h_t -> u_t, Linear(2D -> D), BN, ReLU, Linear(D -> D); absent without hand input.
+    /// Fusion: v_t ++ h_t (++ p_t) -> u_t, Linear(2D (3D) -> D), BN, ReLU, Linear(D -> D); absent
+    /// without hand and point-cloud input.
     pub fine: Option<Mlp>,
+    /// EgoPAT3Dv2_Full's point-cloud encoder: point clouds (+ motion) -> p_t [B, T, D].
+    pub pointcloud: Option<PointBranch>,
     /// The temporal model.
     pub temporalnet: TemporalNet,
     /// MLP_c1: u_1 -> cell state of LSTM layer 0, Linear(D -> 2D), BN, ReLU, Linear(2D -> D).
@@ -107,6 +117,18 @@ impl ModelConfig {
         if self.positional_encoding {
             positional::check_width(self.width)?;
         }
+        if let Some(points) = &self.pointcloud
+            && points.width() != self.width
+        {
+            return Err(ModelError::Config {
+                key: "model.width",
+                reason: format!(
+                    "the point-cloud encoder's width {} differs from model.width = {}",
+                    points.width(),
+                    self.width
+                ),
+            });
+        }
         let t = &self.transformer;
         if self.temporal == Temporal::Transformer
             && (t.n_heads == 0 || !self.width.is_multiple_of(t.n_heads))
@@ -135,10 +157,15 @@ impl ModelConfig {
             |d_input, d_hidden, d_output| MlpConfig::new(d_input, d_hidden, d_output).init(device);
         let head_mlp = || mlp(d, 5 * d, head.bins);
         let hand_head = || self.heads.hand().then(head_mlp);
+        let inputs = 1 + usize::from(self.hand_input) + usize::from(self.pointcloud.is_some());
         Ok(Egopat3dNet {
             rgb_backbone: self.backbone_config().init(device),
             hand: self.hand_input.then(|| mlp(LANDMARK_FEATURES, 2 * d, d)),
-            fine: self.hand_input.then(|| mlp(2 * d, d, d)),
+            fine: (inputs > 1).then(|| mlp(inputs * d, d, d)),
+            pointcloud: match &self.pointcloud {
+                Some(points) => Some(points.init_branch(device)?),
+                None => None,
+            },
             temporalnet: match self.temporal {
                 Temporal::Lstm => TemporalNet::Lstm(StackedLstmConfig::new(d).init(device)),
                 Temporal::Transformer => TemporalNet::Transformer(self.transformer.init(d, device)),
@@ -174,6 +201,28 @@ impl Egopat3dNet {
         landmarks: Tensor<3>,
         heads: Heads,
     ) -> Result<ClipOutput, ModelError> {
+        self.forward_inputs(images, landmarks, None, heads)
+    }
+
+    /// [`Egopat3dNet::forward_clip`] of EgoPAT3Dv2_Full, with the clips' point clouds (and motion).
+    pub fn forward_full_clip(
+        &self,
+        images: Tensor<5>,
+        landmarks: Tensor<3>,
+        points: &PointClip,
+        heads: Heads,
+    ) -> Result<ClipOutput, ModelError> {
+        self.forward_inputs(images, landmarks, Some(points), heads)
+    }
+
+    /// The whole-clip forward of either.
+    fn forward_inputs(
+        &self,
+        images: Tensor<5>,
+        landmarks: Tensor<3>,
+        points: Option<&PointClip>,
+        heads: Heads,
+    ) -> Result<ClipOutput, ModelError> {
         let [batch, frames, _, _, _] = images.dims();
         check_shape(
             "images",
@@ -201,7 +250,19 @@ impl Egopat3dNet {
                 .collect(),
             1,
         );
-        let features = self.fuse_clip(visual, landmarks, 0);
+        let points = match points {
+            Some(clip) => {
+                check_shape(
+                    "point xyz",
+                    &clip.xyz.dims(),
+                    &[Some(batch), Some(frames), None, None],
+                    "[B, T, N, 3] (B, T as the images)",
+                )?;
+                Some(self.point_features(clip)?)
+            }
+            None => None,
+        };
+        let features = self.fuse_clip(visual, landmarks, points, 0)?;
         let temporal = match &self.temporalnet {
             TemporalNet::Lstm(lstm) => {
                 let first = features.fused.clone().narrow(1, 0, 1).squeeze_dim(1);
@@ -256,7 +317,12 @@ impl Egopat3dNet {
     ) -> Result<(StreamState, StepOutput), ModelError> {
         check_step_inputs(&visual, &landmarks, self.width)?;
         let frame = state.as_ref().map_or(0, |s| s.frame);
-        let features = self.fuse_clip(visual.unsqueeze_dim(1), landmarks.unsqueeze_dim(1), frame);
+        let features = self.fuse_clip(
+            visual.unsqueeze_dim(1),
+            landmarks.unsqueeze_dim(1),
+            None,
+            frame,
+        )?;
         let (visual, fused) = (features.visual.squeeze_dim::<2>(1), features.fused);
         let (temporal, memory) = match (&self.temporalnet, state.map(|s| s.temporal)) {
             (TemporalNet::Lstm(lstm), previous) => {
@@ -314,14 +380,43 @@ impl Egopat3dNet {
         )
     }
 
-    /// v [B, T, D] and landmarks [B, T, 42] of frames `start..` -> (v, u).
-    fn fuse_clip(&self, visual: Tensor<3>, landmarks: Tensor<3>, start: usize) -> Features {
-        let fused = match (&self.hand, &self.fine) {
-            (Some(hand), Some(fine)) => {
-                let h = hand.forward_frames(landmarks);
-                fine.forward_frames(Tensor::cat(vec![visual.clone(), h], 2))
+    /// p [B, T, D] of point-cloud clips, by the point-cloud encoder.
+    fn point_features(&self, clip: &PointClip) -> Result<Tensor<3>, ModelError> {
+        match &self.pointcloud {
+            Some(branch) => branch.forward(clip),
+            None => Err(ModelError::Shape {
+                what: "point clouds",
+                expected: "none: this network has no point-cloud encoder".into(),
+                got: clip.xyz.dims().to_vec(),
+            }),
+        }
+    }
+
+    /// v [B, T, D], landmarks [B, T, 42] and point features p [B, T, D] of frames `start..` ->
+    /// (v, u). The point features are required exactly when the network has the encoder.
+    fn fuse_clip(
+        &self,
+        visual: Tensor<3>,
+        landmarks: Tensor<3>,
+        points: Option<Tensor<3>>,
+        start: usize,
+    ) -> Result<Features, ModelError> {
+        if self.pointcloud.is_some() && points.is_none() {
+            return Err(ModelError::Shape {
+                what: "point clouds",
+                expected: "each frame's point cloud: EgoPAT3Dv2_Full reads them beside the frames \
+                           (whole clips only, not streamed frame by frame)"
+                    .into(),
+                got: Vec::new(),
+            });
+        }
+        let fused = match &self.fine {
+            Some(fine) => {
+                let hand = self.hand.as_ref().map(|h| h.forward_frames(landmarks));
+                let inputs = std::iter::once(visual.clone()).chain(hand).chain(points);
+                fine.forward_frames(Tensor::cat(inputs.collect(), 2))
             }
-            _ => visual.clone(),
+            None => visual.clone(),
         };
         let fused = if self.positional_encoding {
             let [_, frames, width] = fused.dims();
@@ -330,7 +425,7 @@ impl Egopat3dNet {
         } else {
             fused
         };
-        Features { visual, fused }
+        Ok(Features { visual, fused })
     }
 }
 

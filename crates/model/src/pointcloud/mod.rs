@@ -8,28 +8,34 @@
 //! m_t is the 18-number motion vector: the 12 entries of frame t's own 3x4 odometry matrix,
 //! row-major (not chained), then its 6 IMU values.
 //!
-//! ## EgoPAT3Dv2_Full (design, not yet built)
+//! ## EgoPAT3Dv2_Full
 //!
 //! Table I's EgoPAT3Dv2_Full (point cloud + motion + RGB) has no reference code. Our design keeps
 //! the EgoPAT3Dv2 network ([`crate::model`]: ConvNeXt-Tiny, hand MLP, LSTM with the learned
 //! initial state, x/y/z/hand/time heads, the full loss and the hand-guided post-processing) and
-//! adds EgoPAT3D's point-cloud branch fused as EgoPAT3D fuses it: `p_t = fine_pointcloud(
-//! mlp_semantic(backbone(P_t)) ++ mlp_geometry(m_t))` exactly as this module computes u_t (same
-//! widths and field names under a `pointcloud.` prefix), and the EgoPAT3Dv2 fusion MLP widened
-//! from 2D to 3D inputs: `u_t = fine(v_t ++ h_t ++ p_t)`, Linear(3D -> D), BN, ReLU, Linear(D ->
-//! D). The hand head stays on v_t. At D = 1024 it adds [`FULL_EXTRA_PARAMETERS`] parameters to
-//! the EgoPAT3Dv2 network: the PointConv backbone (18,901,713), `mlp_semantic` (2,101,248),
-//! `mlp_geometry` (2,141,184), the point-cloud `fine` (3,149,824) and 1024 x 1024 more weights in
-//! `fine`'s first Linear (1,048,576).
+//! adds EgoPAT3D's point-cloud encoder ([`PointBranch`], the field `pointcloud` of
+//! [`crate::model::Egopat3dNet`]) fused as EgoPAT3D fuses it: `p_t = fine(mlp_semantic(
+//! backbone(P_t)) ++ mlp_geometry(m_t))` exactly as this module computes u_t (same widths and
+//! field names under a `pointcloud.` prefix), and the EgoPAT3Dv2 fusion MLP widened from 2D to 3D
+//! inputs: `u_t = fine(v_t ++ h_t ++ p_t)`, Linear(3D -> D), BN, ReLU, Linear(D -> D). The hand
+//! head stays on v_t. At D = 1024 it adds [`FULL_EXTRA_PARAMETERS`] parameters to the EgoPAT3Dv2
+//! network: the PointConv backbone (18,901,713), `mlp_semantic` (2,101,248), `mlp_geometry`
+//! (2,141,184), the point-cloud `fine` (3,149,824) and 1024 x 1024 more weights in `fine`'s first
+//! Linear (1,048,576).
 
 use burn::prelude::*;
 
-use crate::error::{ModelError, check_shape};
+mod branch;
+
+pub use branch::PointBranch;
+
+use crate::error::ModelError;
 use crate::head::HeadConfig;
 use crate::mlp::{Mlp, MlpConfig};
 use crate::output::ClipOutput;
-use crate::pointconv::{Geometry, PointConvBackbone, PointConvConfig};
+use crate::pointconv::{PointConvBackbone, PointConvConfig};
 use crate::temporal::{StackedLstm, StackedLstmConfig, learned_initial_state};
+use branch::PointParts;
 
 /// Width of the motion vector m_t: a 3x4 odometry matrix and 6 IMU values.
 pub use egopat3d_data::sensors::MOTION_FEATURES;
@@ -139,54 +145,13 @@ impl PointCloudNet {
         clip: &PointClip,
         pointconv: &PointConvConfig,
     ) -> Result<ClipOutput, ModelError> {
-        let [batch, frames, n, _] = clip.xyz.dims();
-        check_shape(
-            "point xyz",
-            &clip.xyz.dims(),
-            &[None, None, None, Some(3)],
-            "[B, T, N, 3]",
-        )?;
-        check_shape(
-            "point colour",
-            &clip.colour.dims(),
-            &[
-                Some(batch),
-                Some(frames),
-                Some(n),
-                Some(pointconv.point_features),
-            ],
-            "[B, T, N, F] (B, T, N as the xyz)",
-        )?;
-        if frames == 0 || n == 0 {
-            return Err(ModelError::Shape {
-                what: "point xyz",
-                expected: "at least one frame of at least one point".into(),
-                got: clip.xyz.dims().to_vec(),
-            });
+        let fused = PointParts {
+            backbone: &self.backbone,
+            mlp_semantic: &self.mlp_semantic,
+            mlp_geometry: self.mlp_geometry.as_ref(),
+            fine: self.fine.as_ref(),
         }
-        let device = clip.xyz.device();
-        let features = if self.mlp_semantic.uses_batch_statistics(&device) {
-            let per_frame = (0..frames)
-                .map(|t| {
-                    let frame = |x: &Tensor<4>| x.clone().narrow(1, t, 1).squeeze_dim::<3>(1);
-                    self.backbone
-                        .forward(frame(&clip.xyz), frame(&clip.colour), pointconv)
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            Tensor::stack(per_frame, 1)
-        } else {
-            let fold = |x: &Tensor<4>| {
-                let [_, _, _, c] = x.dims();
-                x.clone().reshape([batch * frames, n, c])
-            };
-            let geometry = Geometry::compute(fold(&clip.xyz), pointconv, pointconv.geometry)?;
-            let f = self
-                .backbone
-                .forward_geometry(fold(&clip.colour), &geometry);
-            let [_, d] = f.dims();
-            f.reshape([batch, frames, d])
-        };
-        let fused = self.fuse(features, clip.motion.clone(), batch, frames)?;
+        .encode(clip, pointconv)?;
         let first = fused.clone().narrow(1, 0, 1).squeeze_dim::<2>(1);
         let states = learned_initial_state(
             [&self.initiala1, &self.initiala2],
@@ -202,40 +167,6 @@ impl PointCloudNet {
             hand_y: None,
             time: None,
         })
-    }
-
-    /// f [B, T, D] (and m [B, T, 18]) -> u [B, T, D].
-    fn fuse(
-        &self,
-        features: Tensor<3>,
-        motion: Option<Tensor<3>>,
-        batch: usize,
-        frames: usize,
-    ) -> Result<Tensor<3>, ModelError> {
-        let semantic = self.mlp_semantic.forward_frames(features);
-        match (&self.mlp_geometry, &self.fine, motion) {
-            (Some(geometry), Some(fine), Some(motion)) => {
-                check_shape(
-                    "motion",
-                    &motion.dims(),
-                    &[Some(batch), Some(frames), Some(MOTION_FEATURES)],
-                    "[B, T, 18] (B, T as the points)",
-                )?;
-                let g = geometry.forward_frames(motion);
-                Ok(fine.forward_frames(Tensor::cat(vec![semantic, g], 2)))
-            }
-            (None, _, None) => Ok(semantic),
-            (Some(_), _, None) => Err(ModelError::Shape {
-                what: "motion",
-                expected: "[B, T, 18]: this model has the motion branch".into(),
-                got: Vec::new(),
-            }),
-            (_, _, Some(motion)) => Err(ModelError::Shape {
-                what: "motion",
-                expected: "none: this model was built without the motion branch".into(),
-                got: motion.dims().to_vec(),
-            }),
-        }
     }
 }
 

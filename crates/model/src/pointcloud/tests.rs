@@ -139,3 +139,149 @@ fn wrong_inputs_are_errors_naming_them() {
     let err = net.forward_clip(&few, &config.pointconv).unwrap_err();
     assert!(err.to_string().contains("sa1"), "{err}");
 }
+
+/// EgoPAT3Dv2_Full at CPU scale: ConvNeXt-mini at D = 16 with the small encoder.
+fn full(motion: bool) -> (crate::model::Egopat3dNet, HeadConfig) {
+    let head = HeadConfig::new().with_bins(32);
+    let net = crate::model::ModelConfig::new()
+        .with_backbone(crate::backbone::BackboneName::ConvnextMini)
+        .with_width(16)
+        .with_pointcloud(Some(small(motion)))
+        .init(&head, &Device::flex())
+        .unwrap();
+    (net, head)
+}
+
+fn frames(batch: usize, t: usize, device: &Device) -> (Tensor<5>, Tensor<3>) {
+    let images = Tensor::random(
+        [batch, t, 3, 32, 32],
+        burn::tensor::Distribution::Normal(0.0, 1.0),
+        device,
+    );
+    let landmarks = Tensor::random(
+        [batch, t, crate::hand::LANDMARK_FEATURES],
+        burn::tensor::Distribution::Default,
+        device,
+    );
+    (images, landmarks)
+}
+
+#[test]
+fn the_full_row_is_egopat3dv2_plus_its_point_cloud_encoder() {
+    let device = Device::flex();
+    let net = crate::model::ModelConfig::new()
+        .with_pointcloud(Some(PointCloudModelConfig::new()))
+        .init(&head(), &device)
+        .unwrap();
+    // EgoPAT3Dv2's 260,614,240 (model::tests) and the encoder with the wider fusion.
+    assert_eq!(net.parameter_count(), 260_614_240 + FULL_EXTRA_PARAMETERS);
+    let fine = net.fine.as_ref().unwrap();
+    assert_eq!(
+        crate::backbone::keys::parameter_count(fine),
+        crate::backbone::keys::parameter_count(&MlpConfig::new(3 * 1024, 1024, 1024).init(&device))
+    );
+    let branch = net.pointcloud.as_ref().unwrap();
+    assert!(branch.mlp_geometry.is_some() && branch.fine.is_some());
+    // A width other than the network's is a config error.
+    let err = crate::model::ModelConfig::new()
+        .with_width(16)
+        .with_pointcloud(Some(PointCloudModelConfig::cpu_scale(8, true)))
+        .init(&head(), &device)
+        .unwrap_err();
+    assert!(err.to_string().contains("model.width"), "{err}");
+}
+
+#[test]
+fn a_full_clip_reads_frames_hands_and_points_and_trains_the_encoder() {
+    for motion in [false, true] {
+        let device = Device::flex().autodiff();
+        let head = HeadConfig::new().with_bins(32);
+        let net = crate::model::ModelConfig::new()
+            .with_backbone(crate::backbone::BackboneName::ConvnextMini)
+            .with_width(16)
+            .with_pointcloud(Some(small(motion)))
+            .init(&head, &device)
+            .unwrap();
+        let (images, landmarks) = frames(2, 3, &device);
+        let points = clip(2, 3, 64, motion, &device);
+        let out = net
+            .forward_full_clip(
+                images,
+                landmarks,
+                &points,
+                crate::head::Heads::TargetHandTime,
+            )
+            .unwrap();
+        assert_eq!(out.x.dims(), [2, 3, 32]);
+        let loss = (out.x.sum() + out.hand_x.unwrap().sum() + out.time.unwrap().sum()).backward();
+        let branch = net.pointcloud.as_ref().unwrap();
+        let mut weights = vec![
+            ("fine", net.fine.as_ref().unwrap().fc1.weight.val()),
+            (
+                "pointcloud.mlp_semantic",
+                branch.mlp_semantic.fc1.weight.val(),
+            ),
+            (
+                "pointcloud.backbone.sa1",
+                branch.backbone.sa1.linear.weight.val(),
+            ),
+        ];
+        if motion {
+            let geometry = branch.mlp_geometry.as_ref().unwrap();
+            weights.push(("pointcloud.mlp_geometry", geometry.fc1.weight.val()));
+        }
+        for (name, weight) in weights {
+            let grad = weight
+                .grad(&loss)
+                .unwrap_or_else(|| panic!("no gradient for {name}"));
+            assert!(
+                grad.abs().sum().into_scalar::<f32>() > 0.0,
+                "zero gradient for {name} (motion {motion})"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_full_model_without_its_points_is_an_error_never_a_guess() {
+    let device = Device::flex();
+    let (net, _) = full(true);
+    let (images, landmarks) = frames(1, 2, &device);
+    let heads = crate::head::Heads::Target;
+    let err = net
+        .forward_clip(images.clone(), landmarks.clone(), heads)
+        .unwrap_err();
+    assert!(err.to_string().contains("point cloud"), "{err}");
+    let first = |x: Tensor<5>| x.narrow(1, 0, 1).squeeze_dim::<4>(1);
+    let err = net
+        .step(
+            None,
+            first(images.clone()),
+            landmarks.clone().narrow(1, 0, 1).squeeze_dim(1),
+            heads,
+        )
+        .unwrap_err();
+    assert!(err.to_string().contains("point cloud"), "{err}");
+    // Points of another clip length.
+    let short = clip(1, 1, 64, true, &device);
+    let err = net
+        .forward_full_clip(images.clone(), landmarks.clone(), &short, heads)
+        .unwrap_err();
+    assert!(err.to_string().contains("point xyz"), "{err}");
+    // The kernels engine does not run the encoder.
+    let err = crate::fast::FastNet::from_model_owned(net, crate::fast::Precision::F32)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("point-cloud"), "{err}");
+    // An RGB network given points.
+    let rgb = crate::model::ModelConfig::new()
+        .with_backbone(crate::backbone::BackboneName::ConvnextMini)
+        .with_width(16)
+        .init(&HeadConfig::new().with_bins(32), &device)
+        .unwrap();
+    let points = clip(1, 2, 64, true, &device);
+    let err = rgb
+        .forward_full_clip(images, landmarks, &points, heads)
+        .unwrap_err();
+    assert!(err.to_string().contains("no point-cloud encoder"), "{err}");
+}

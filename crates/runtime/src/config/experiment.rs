@@ -158,9 +158,20 @@ pub enum Network {
     Rgb,
     /// Point clouds (+ motion): PointConv and EgoPAT3D's `Baseline` (rows EgoPAT3D_VF, EgoPAT3D).
     PointCloud,
+    /// Frames, hand landmarks, point clouds and motion: EgoPAT3Dv2 with EgoPAT3D's point-cloud
+    /// encoder fused in (row EgoPAT3Dv2_Full, our design; needs the v1 file).
+    Full,
 }
 
-/// `[pointcloud]`: what the point-cloud network reads and its backbone's scale.
+impl Network {
+    /// Whether the network reads point clouds (from the EgoPAT3D v1 file).
+    pub fn reads_points(self) -> bool {
+        matches!(self, Network::PointCloud | Network::Full)
+    }
+}
+
+/// `[pointcloud]`: what the point-cloud networks (EgoPAT3D's, EgoPAT3Dv2_Full's encoder) read and
+/// their backbone's scale.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PointCloudSection {

@@ -57,6 +57,10 @@ const PRESETS: &[(&str, &str)] = &[
         "egopat3d",
         include_str!("../../../../presets/egopat3d.toml"),
     ),
+    (
+        "egopat3dv2_full",
+        include_str!("../../../../presets/egopat3dv2_full.toml"),
+    ),
 ];
 
 /// (name, TOML text) of every shipped overlay (`--scale NAME`).
@@ -107,9 +111,10 @@ mod tests {
         assert!(text("ResNet101_Replace").is_some());
         assert!(text("nonexistent").is_none());
         assert_eq!(names()[0], DEFAULT);
-        // the 12 Table I rows and the hand-depth variant
-        assert_eq!(names().len(), 13);
+        // the 13 Table I rows besides Random and the hand-depth variant
+        assert_eq!(names().len(), 14);
         assert!(text("EgoPAT3Dv2-Hand-Depth").is_some());
+        assert!(text("EgoPAT3Dv2_Full").is_some());
     }
 
     #[test]

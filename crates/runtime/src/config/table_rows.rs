@@ -101,6 +101,7 @@ fn presets_differ_from_default_exactly_in_their_row_switches() {
             ]
             .concat(),
         ),
+        ("egopat3dv2_full", vec![("model.network", s("full"))]),
     ];
     assert_eq!(
         expected.iter().map(|(n, _)| *n).collect::<Vec<_>>(),

@@ -87,9 +87,16 @@ pub fn check(c: &ExperimentConfig) -> Result<(), ConfigError> {
     Ok(())
 }
 
-/// The point-cloud network trains with the loss `Ori` alone and has no hand input.
+/// The point-cloud networks draw at least one point; EgoPAT3D's trains with the loss `Ori` alone
+/// and has no hand input.
 fn pointcloud_checks(c: &ExperimentConfig) -> Result<(), ConfigError> {
-    if c.model.network != super::Network::PointCloud {
+    if !c.model.network.reads_points() {
+        return Ok(());
+    }
+    if c.pointcloud.points == 0 {
+        return Err(invalid("pointcloud.points", "must be >= 1"));
+    }
+    if c.model.network == super::Network::Full {
         return Ok(());
     }
     for (key, on) in [
@@ -105,9 +112,6 @@ fn pointcloud_checks(c: &ExperimentConfig) -> Result<(), ConfigError> {
                  x/y/z heads alone, the loss Ori, no hand input or post-processing)",
             ));
         }
-    }
-    if c.pointcloud.points == 0 {
-        return Err(invalid("pointcloud.points", "must be >= 1"));
     }
     Ok(())
 }

@@ -12,7 +12,7 @@ use egopat3d_runtime::config::{ExperimentConfig, Normalize};
 use egopat3d_runtime::pixels::append_chw;
 
 /// One clip, ready to batch: T frames of pixels, landmark features, hand positions and targets.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct ClipSample {
     /// Number of frames T.
     pub len: usize,

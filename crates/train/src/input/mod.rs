@@ -10,6 +10,6 @@ mod points;
 
 pub use batch::{ClipBatch, collate};
 pub use loader::{ClipLoader, ClipSample};
-pub use network::Inputs;
+pub use network::{Inputs, full_batch};
 pub use order::{batches, epoch_order, mix_seed};
 pub use points::{PointLoader, PointSample, collate_points};
