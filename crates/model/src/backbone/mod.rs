@@ -76,6 +76,9 @@ impl BackboneConfig {
             BackboneName::Resnet50 => resnet(BlockKind::Bottleneck, [3, 4, 6, 3]),
             BackboneName::Resnet101 => resnet(BlockKind::Bottleneck, [3, 4, 23, 3]),
             BackboneName::Resnet152 => resnet(BlockKind::Bottleneck, [3, 8, 36, 3]),
+            BackboneName::ResnetMini => Architecture::ResNet(
+                ResNetConfig::new(BlockKind::Bottleneck, [1, 1, 1, 1], num_outputs).with_width(8),
+            ),
         }
     }
 

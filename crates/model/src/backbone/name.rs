@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
-/// A torchvision backbone architecture (plus one CPU-scale ConvNeXt of the same shape).
+/// A torchvision backbone architecture (plus a CPU-scale ConvNeXt and ResNet of the same shapes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BackboneName {
@@ -26,6 +26,9 @@ pub enum BackboneName {
     Resnet152,
     /// A CPU-scale ConvNeXt (dims [16, 32, 64, 128], depths [1, 1, 1, 1]); not in torchvision.
     ConvnextMini,
+    /// A CPU-scale ResNet (Bottleneck, layers [1, 1, 1, 1], planes 8..64, so 32..256 channels out
+    /// of the layers); not in torchvision.
+    ResnetMini,
 }
 
 /// A backbone name that is not one of [`BackboneName::ALL`].
@@ -40,7 +43,7 @@ pub struct UnknownBackbone {
 
 impl BackboneName {
     /// Every backbone, in the order of the help text.
-    pub const ALL: [BackboneName; 9] = [
+    pub const ALL: [BackboneName; 10] = [
         BackboneName::ConvnextTiny,
         BackboneName::ConvnextSmall,
         BackboneName::ConvnextBase,
@@ -50,6 +53,7 @@ impl BackboneName {
         BackboneName::Resnet101,
         BackboneName::Resnet152,
         BackboneName::ConvnextMini,
+        BackboneName::ResnetMini,
     ];
 
     /// The name as torchvision (and configs) spell it, e.g. `convnext_tiny`.
@@ -64,6 +68,17 @@ impl BackboneName {
             BackboneName::Resnet101 => "resnet101",
             BackboneName::Resnet152 => "resnet152",
             BackboneName::ConvnextMini => "convnext_mini",
+            BackboneName::ResnetMini => "resnet_mini",
+        }
+    }
+
+    /// The CPU-scale backbone of this one's family: `convnext_mini` for a ConvNeXt,
+    /// `resnet_mini` for a ResNet.
+    pub fn mini(self) -> BackboneName {
+        if self.is_convnext() {
+            BackboneName::ConvnextMini
+        } else {
+            BackboneName::ResnetMini
         }
     }
 

@@ -40,24 +40,27 @@ pub struct ResNetConfig {
     pub layers: [usize; 4],
     /// Width of the last Linear `fc` (1000 for torchvision's ImageNet classifier).
     pub num_outputs: usize,
+    /// Planes of the stem and `layer1` (torchvision: 64); each later layer doubles them.
+    #[config(default = 64)]
+    pub width: usize,
 }
 
 /// A ResNet image classifier / feature extractor.
 #[derive(Module, Debug)]
 pub struct ResNet {
-    /// Conv2d(3 -> 64, 7x7, stride 2, padding 3, no bias).
+    /// Conv2d(3 -> w, 7x7, stride 2, padding 3, no bias); w = 64 in torchvision.
     pub conv1: Conv2d,
-    /// BatchNorm2d(64).
+    /// BatchNorm2d(w).
     pub bn1: BatchNorm,
     /// MaxPool2d(3x3, stride 2, padding 1).
     pub maxpool: MaxPool2d,
-    /// 64 planes, stride 1.
+    /// w planes, stride 1.
     pub layer1: Vec<ResidualBlock>,
-    /// 128 planes, stride 2.
+    /// 2w planes, stride 2.
     pub layer2: Vec<ResidualBlock>,
-    /// 256 planes, stride 2.
+    /// 4w planes, stride 2.
     pub layer3: Vec<ResidualBlock>,
-    /// 512 planes, stride 2.
+    /// 8w planes, stride 2.
     pub layer4: Vec<ResidualBlock>,
     /// The last Linear.
     pub fc: Linear,
@@ -145,7 +148,8 @@ fn bn(channels: usize, device: &Device) -> BatchNorm {
 impl ResNetConfig {
     /// Builds the network with torchvision's initialization.
     pub fn init(&self, device: &Device) -> ResNet {
-        let mut in_planes = 64;
+        let w = self.width;
+        let mut in_planes = w;
         let mut layer = |planes: usize, blocks: usize, stride: usize| -> Vec<ResidualBlock> {
             (0..blocks)
                 .map(|j| {
@@ -158,14 +162,14 @@ impl ResNetConfig {
         };
         let [l1, l2, l3, l4] = self.layers;
         let (layer1, layer2, layer3, layer4) = (
-            layer(64, l1, 1),
-            layer(128, l2, 2),
-            layer(256, l3, 2),
-            layer(512, l4, 2),
+            layer(w, l1, 1),
+            layer(2 * w, l2, 2),
+            layer(4 * w, l3, 2),
+            layer(8 * w, l4, 2),
         );
         ResNet {
-            conv1: conv([3, 64], 7, 2, device),
-            bn1: bn(64, device),
+            conv1: conv([3, w], 7, 2, device),
+            bn1: bn(w, device),
             maxpool: MaxPool2dConfig::new([3, 3])
                 .with_strides([2, 2])
                 .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
@@ -178,9 +182,9 @@ impl ResNetConfig {
         }
     }
 
-    /// Width of the pooled feature the `fc` reads (512 x expansion).
+    /// Width of the pooled feature the `fc` reads (8w x expansion: 512 x expansion in torchvision).
     pub fn pooled_dim(&self) -> usize {
-        512 * self.block.expansion()
+        8 * self.width * self.block.expansion()
     }
 
     fn block(

@@ -40,7 +40,9 @@ pub fn resolve_table(sources: &ConfigSources) -> Result<Table, ConfigError> {
             name: name.clone(),
             known: presets::overlay_names().join(", "),
         })?;
-        merge(&mut table, parse(text, &format!("overlay {name}"))?);
+        let mut overlay = parse(text, &format!("overlay {name}"))?;
+        scale_backbone(&table, &mut overlay);
+        merge(&mut table, overlay);
     }
     for set in &sources.sets {
         apply_set(&mut table, set)?;
@@ -102,6 +104,34 @@ fn with_extends(
             Ok(base)
         }
         None => Ok(own),
+    }
+}
+
+/// An overlay's `model.backbone = "mini"` names the CPU-scale backbone of the family below it
+/// (`convnext_mini` under a ConvNeXt, `resnet_mini` under a ResNet), so the ResNet rows stay
+/// ResNets at CPU scale. An unknown backbone below is left for validation to name.
+fn scale_backbone(below: &Table, overlay: &mut Table) {
+    let Some(Value::Table(model)) = overlay.get_mut("model") else {
+        return;
+    };
+    if model.get("backbone").and_then(Value::as_str) != Some("mini") {
+        return;
+    }
+    let family = below
+        .get("model")
+        .and_then(|m| m.get("backbone"))
+        .and_then(Value::as_str)
+        .and_then(|name| name.parse::<egopat3d_model::backbone::BackboneName>().ok());
+    match family {
+        Some(name) => {
+            model.insert(
+                "backbone".into(),
+                Value::String(name.mini().as_str().into()),
+            );
+        }
+        None => {
+            model.remove("backbone");
+        }
     }
 }
 
@@ -180,6 +210,33 @@ mod tests {
         apply_set(&mut t, "a=1").unwrap();
         let e = apply_set(&mut t, "a.b=2").unwrap_err().to_string();
         assert!(e.contains("a.b=2") && e.contains("not a section"), "{e}");
+    }
+
+    #[test]
+    fn the_cpu_overlay_keeps_each_backbone_family() {
+        for (preset, want) in [
+            ("egopat3dv2", "convnext_mini"),
+            ("convnext_only", "convnext_mini"),
+            ("resnet50_only", "resnet_mini"),
+            ("resnet101_replace", "resnet_mini"),
+        ] {
+            let table = resolve_table(&ConfigSources {
+                preset: Some(preset.into()),
+                overlays: vec!["cpu".into()],
+                ..Default::default()
+            })
+            .unwrap();
+            assert_eq!(table["model"]["backbone"].as_str(), Some(want), "{preset}");
+        }
+        // A --set after the overlay still wins.
+        let table = resolve_table(&ConfigSources {
+            preset: Some("resnet50_only".into()),
+            overlays: vec!["cpu".into()],
+            sets: vec!["model.backbone=convnext_mini".into()],
+            ..Default::default()
+        })
+        .unwrap();
+        assert_eq!(table["model"]["backbone"].as_str(), Some("convnext_mini"));
     }
 
     #[test]

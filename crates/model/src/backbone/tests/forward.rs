@@ -191,6 +191,7 @@ fn output_shapes() {
         (BackboneName::ConvnextTiny, [1, 3, 32, 32], 16),
         (BackboneName::Resnet18, [2, 3, 40, 40], 16),
         (BackboneName::Resnet50, [1, 3, 32, 32], 16),
+        (BackboneName::ResnetMini, [2, 3, 64, 64], 64),
     ];
     for (name, shape, out_dim) in cases {
         let backbone = BackboneConfig::new(name, out_dim, false).init(&device);

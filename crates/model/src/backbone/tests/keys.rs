@@ -58,6 +58,11 @@ fn torchvision_convnext(dims: [usize; 4], depths: [usize; 4]) -> Keys {
 
 /// `torchvision.models.resnet.ResNet(block, layers).state_dict()` keys and shapes.
 fn torchvision_resnet(bottleneck: bool, layers: [usize; 4]) -> Keys {
+    torchvision_resnet_of_width(bottleneck, layers, 64)
+}
+
+/// torchvision's ResNet keys with `w` planes in the stem and layer1 (64 in torchvision).
+fn torchvision_resnet_of_width(bottleneck: bool, layers: [usize; 4], w: usize) -> Keys {
     let mut k = Keys::new();
     let bn = |k: &mut Keys, p: &str, c: usize| {
         for leaf in ["weight", "bias", "running_mean", "running_var"] {
@@ -66,10 +71,10 @@ fn torchvision_resnet(bottleneck: bool, layers: [usize; 4]) -> Keys {
         insert(k, format!("{p}.num_batches_tracked"), &[]);
     };
     let expansion = if bottleneck { 4 } else { 1 };
-    insert(&mut k, "conv1.weight".into(), &[64, 3, 7, 7]);
-    bn(&mut k, "bn1", 64);
-    let mut inplanes = 64;
-    for (l, (planes, blocks)) in [64, 128, 256, 512].into_iter().zip(layers).enumerate() {
+    insert(&mut k, "conv1.weight".into(), &[w, 3, 7, 7]);
+    bn(&mut k, "bn1", w);
+    let mut inplanes = w;
+    for (l, (planes, blocks)) in [w, 2 * w, 4 * w, 8 * w].into_iter().zip(layers).enumerate() {
         for j in 0..blocks {
             let p = format!("layer{}.{j}", l + 1);
             let out = planes * expansion;
@@ -98,7 +103,7 @@ fn torchvision_resnet(bottleneck: bool, layers: [usize; 4]) -> Keys {
             inplanes = out;
         }
     }
-    insert(&mut k, "fc.weight".into(), &[1000, 512 * expansion]);
+    insert(&mut k, "fc.weight".into(), &[1000, 8 * w * expansion]);
     insert(&mut k, "fc.bias".into(), &[1000]);
     k
 }
@@ -114,6 +119,7 @@ fn torchvision_keys(name: BackboneName) -> Keys {
         BackboneName::Resnet50 => torchvision_resnet(true, [3, 4, 6, 3]),
         BackboneName::Resnet101 => torchvision_resnet(true, [3, 4, 23, 3]),
         BackboneName::Resnet152 => torchvision_resnet(true, [3, 8, 36, 3]),
+        BackboneName::ResnetMini => torchvision_resnet_of_width(true, [1, 1, 1, 1], 8),
     }
 }
 
