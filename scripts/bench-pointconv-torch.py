@@ -47,13 +47,13 @@ def main():
     net.eval()
     with torch.no_grad():
         ms = median_ms(1, 5, lambda: net(xyz, colour))
-    print(f"PyTorch {torch.__version__} ({torch.get_num_threads()} threads) forward:{ms:>16.2} ms/frame")
+    print(f"PyTorch {torch.__version__} ({torch.get_num_threads()} threads) forward:{ms:>16.2f} ms/frame")
     net.train()
     xyz2, colour2 = xyz.repeat(2, 1, 1), colour.repeat(2, 1, 1)
     xyz2[1] = xyz2[1].flip(-1)  # a second frame: the same points in another order
     colour2[1] = colour2[1].flip(-1)
     ms = median_ms(1, 3, lambda: net(xyz2, colour2).sum().backward())
-    print(f"PyTorch training step (fwd + bwd, 2 frames):{ms / 2:>10.2} ms/frame")
+    print(f"PyTorch training step (fwd + bwd, 2 frames):{ms / 2:>10.2f} ms/frame")
 
 
 if __name__ == "__main__":
