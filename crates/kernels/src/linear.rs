@@ -11,6 +11,7 @@
 mod amx;
 mod cpu;
 
+pub use cpu::bf16_units;
 pub(crate) use cpu::has_avx512;
 pub(crate) mod direct;
 mod finish;
@@ -144,6 +145,18 @@ enum Weights {
     Bf16(Vnni),
 }
 
+impl Weights {
+    /// f32 `weight [k, n]` packed for every f32 kernel (the panels carry `bias`).
+    fn f32(weight: &[f32], bias: Option<&[f32]>, k: usize, n: usize) -> Self {
+        Weights::F32 {
+            transposed: Transposed::new(weight, k, n),
+            dense: (weight.len() <= DENSE_COPY_MAX_VALUES).then(|| weight.to_vec()),
+            panels: (weight.len() <= DIRECT_MAX_VALUES)
+                .then(|| direct::Panels::new(weight, bias, k, n)),
+        }
+    }
+}
+
 /// A Linear layer with packed weights.
 #[derive(Debug, Clone)]
 pub struct Linear {
@@ -164,23 +177,20 @@ impl Linear {
         n: usize,
         precision: Precision,
     ) -> Result<Self, KernelError> {
-        check_weights(
-            &format!("{what}.weight"),
-            weight,
-            k * n,
-            &format!("[{k}, {n}]"),
-        )?;
-        if let Some(b) = bias {
-            check_weights(&format!("{what}.bias"), b, n, &format!("[{n}]"))?;
-        }
+        check_layer(what, weight, bias, k, n)?;
         let weights = match precision {
-            Precision::F32 => Weights::F32 {
-                transposed: Transposed::new(weight, k, n),
-                dense: (weight.len() <= DENSE_COPY_MAX_VALUES).then(|| weight.to_vec()),
-                panels: (weight.len() <= DIRECT_MAX_VALUES)
-                    .then(|| direct::Panels::new(weight, bias, k, n)),
-            },
-            Precision::Bf16 => Weights::Bf16(Vnni::new(weight, k, n)),
+            Precision::F32 => Weights::f32(weight, bias, k, n),
+            Precision::Bf16 if cpu::bf16_units().is_some() => {
+                Weights::Bf16(Vnni::new(weight, k, n))
+            }
+            // No bf16 units: the f32 kernels on the bf16-rounded weights.
+            Precision::Bf16 => {
+                let rounded: Vec<f32> = weight
+                    .iter()
+                    .map(|&w| pack::bf16_value(pack::bf16_bits(w)))
+                    .collect();
+                Weights::f32(&rounded, bias, k, n)
+            }
         };
         Ok(Self {
             k,
@@ -189,6 +199,30 @@ impl Linear {
             weights,
             bias: bias.map(<[f32]>::to_vec),
         })
+    }
+
+    /// A bf16 layer packed in VNNI blocks whatever the CPU (tests and benchmarks of the bf16
+    /// GEMV on CPUs without bf16 units, where [`Linear::new`] keeps rounded f32 weights).
+    pub fn bf16_packed(
+        what: &str,
+        weight: &[f32],
+        bias: Option<&[f32]>,
+        k: usize,
+        n: usize,
+    ) -> Result<Self, KernelError> {
+        check_layer(what, weight, bias, k, n)?;
+        Ok(Self {
+            k,
+            n,
+            precision: Precision::Bf16,
+            weights: Weights::Bf16(Vnni::new(weight, k, n)),
+            bias: bias.map(<[f32]>::to_vec),
+        })
+    }
+
+    /// Whether the weights are kept in f32 (f32 layers, and bf16 ones on CPUs without bf16 units).
+    fn f32_weights(&self) -> bool {
+        matches!(self.weights, Weights::F32 { .. })
     }
 
     /// Input features K.
@@ -209,7 +243,7 @@ impl Linear {
     /// Whether [`Linear::forward_with`] can run `kernel` for this layer on this CPU.
     pub fn supports(&self, kernel: Kernel) -> bool {
         match kernel {
-            Kernel::Gemm => self.precision == Precision::F32,
+            Kernel::Gemm => self.f32_weights(),
             Kernel::GemvAvx512 => cpu::has_avx512(),
             Kernel::GemvPortable => true,
             Kernel::Direct => {
@@ -221,7 +255,7 @@ impl Linear {
                     }
                 ) && cpu::has_avx512()
             }
-            Kernel::Amx => self.precision == Precision::Bf16 && cpu::has_amx(),
+            Kernel::Amx => !self.f32_weights() && cpu::has_amx(),
         }
     }
 
@@ -239,19 +273,24 @@ impl Linear {
     /// The kernel [`Linear::forward`] runs for `m` rows.
     pub fn kernel_for(&self, m: usize) -> Kernel {
         let avx512 = cpu::has_avx512();
-        match self.precision {
-            Precision::F32 if m <= F32_GEMV_MAX_ROWS && avx512 => Kernel::GemvAvx512,
-            Precision::F32
-                if self.k <= DIRECT_MAX_K
-                    && m * self.k * self.n <= DIRECT_MAX_MACS
-                    && self.supports(Kernel::Direct) =>
-            {
-                Kernel::Direct
-            }
-            Precision::F32 => Kernel::Gemm,
-            Precision::Bf16 if m >= BF16_AMX_MIN_ROWS && cpu::has_amx() => Kernel::Amx,
-            Precision::Bf16 if avx512 => Kernel::GemvAvx512,
-            Precision::Bf16 => Kernel::GemvPortable,
+        if !self.f32_weights() {
+            return if m >= BF16_AMX_MIN_ROWS && cpu::has_amx() {
+                Kernel::Amx
+            } else if avx512 {
+                Kernel::GemvAvx512
+            } else {
+                Kernel::GemvPortable
+            };
+        }
+        if m <= F32_GEMV_MAX_ROWS && avx512 {
+            Kernel::GemvAvx512
+        } else if self.k <= DIRECT_MAX_K
+            && m * self.k * self.n <= DIRECT_MAX_MACS
+            && self.supports(Kernel::Direct)
+        {
+            Kernel::Direct
+        } else {
+            Kernel::Gemm
         }
     }
 
@@ -505,4 +544,24 @@ impl<'a> OutRows<'a> {
         // SAFETY: in bounds (asserted); exclusivity is the caller's guarantee.
         unsafe { std::slice::from_raw_parts_mut(self.ptr.add(r * self.n + j0), len) }
     }
+}
+
+/// Checks a layer's weight `[k, n]` and bias `[n]`, naming `what.weight` / `what.bias`.
+fn check_layer(
+    what: &str,
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    k: usize,
+    n: usize,
+) -> Result<(), KernelError> {
+    check_weights(
+        &format!("{what}.weight"),
+        weight,
+        k * n,
+        &format!("[{k}, {n}]"),
+    )?;
+    if let Some(b) = bias {
+        check_weights(&format!("{what}.bias"), b, n, &format!("[{n}]"))?;
+    }
+    Ok(())
 }

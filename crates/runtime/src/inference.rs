@@ -113,6 +113,16 @@ impl InferenceNet {
         let precision = match section.precision {
             InferencePrecision::F32 => Precision::F32,
             InferencePrecision::Bf16 => Precision::Bf16,
+            InferencePrecision::Auto => match egopat3d_model::fast::bf16_units() {
+                Some(units) => {
+                    tracing::info!("inference.precision = auto: bf16 ({units} on this CPU)");
+                    Precision::Bf16
+                }
+                None => {
+                    tracing::info!("inference.precision = auto: f32 (this CPU has no bf16 units)");
+                    Precision::F32
+                }
+            },
         };
         let net = FastNet::from_model_owned(model, precision)?;
         Ok(Self::Kernels(Box::new(net)))
@@ -229,4 +239,43 @@ pub fn host_positions(positions: TensorData) -> Result<Vec<f32>> {
             what: "decoded positions",
             message: format!("{e:?}"),
         })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use egopat3d_model::backbone::BackboneName;
+    use egopat3d_model::head::HeadConfig;
+    use egopat3d_model::model::ModelConfig;
+
+    fn small() -> Egopat3dNet {
+        ModelConfig::new()
+            .with_backbone(BackboneName::ConvnextMini)
+            .with_width(16)
+            .init(&HeadConfig::new().with_bins(8), &Device::flex())
+            .unwrap()
+    }
+
+    #[test]
+    fn auto_precision_is_bf16_only_with_bf16_units_and_exact_f32_in_test() {
+        let auto = InferenceSection {
+            engine: Engine::Kernels,
+            precision: InferencePrecision::Auto,
+        };
+        let net = InferenceNet::new(&auto, small(), &Device::flex()).unwrap();
+        let want = match egopat3d_model::fast::bf16_units() {
+            Some(_) => "kernels (bf16)",
+            None => "kernels (f32)",
+        };
+        assert_eq!(net.describe(), want);
+        // `test` runs exact f32 under auto, and keeps an explicit choice.
+        assert_eq!(auto.exact().precision, InferencePrecision::F32);
+        let bf16 = InferenceSection {
+            precision: InferencePrecision::Bf16,
+            ..auto
+        };
+        assert_eq!(bf16.exact().precision, InferencePrecision::Bf16);
+        let net = InferenceNet::new(&bf16.exact(), small(), &Device::flex()).unwrap();
+        assert_eq!(net.describe(), "kernels (bf16)");
+    }
 }

@@ -168,7 +168,7 @@ impl<'a> TestEngine<'a> {
                 )
             }
             Network::Rgb(model) => {
-                let net = InferenceNet::new(&config.inference, model, device)?;
+                let net = InferenceNet::new(&config.inference.exact(), model, device)?;
                 tracing::info!("testing with {}", net.describe());
                 TestEngine::Rgb(net, ClipLoader::new(dataset, cache, config))
             }

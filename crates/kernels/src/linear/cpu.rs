@@ -14,6 +14,20 @@ pub(crate) fn has_avx512() -> bool {
     }
 }
 
+/// The bf16 multiply units this CPU has, by name ("AMX", "AVX512-BF16"), or none: where it has
+/// none, a bf16 layer runs the f32 kernels on its bf16-rounded weights (the same products, at
+/// f32's speed, instead of widening bf16 in software).
+pub fn bf16_units() -> Option<&'static str> {
+    if has_amx() {
+        return Some("AMX");
+    }
+    #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx512bf16") {
+        return Some("AVX512-BF16");
+    }
+    None
+}
+
 /// AMX-TILE and AMX-BF16 are present and Linux granted this process the tile data state.
 pub(super) fn has_amx() -> bool {
     static AMX: OnceLock<bool> = OnceLock::new();

@@ -174,10 +174,18 @@ fn every_kernel_matches_the_f64_reference() {
         let residual = random(&mut rng, m * n);
         let slopes = random(&mut rng, n);
         let (xr, wr) = (bf16(&x), bf16(&w));
-        for precision in [Precision::F32, Precision::Bf16] {
-            let linear = Linear::new("test", &w, Some(&b), k, n, precision).expect("valid");
+        // F32, Bf16 as this CPU runs it (VNNI blocks with bf16 units, else the f32 kernels on
+        // rounded weights), and Bf16 in VNNI blocks whatever the CPU.
+        let layers = [
+            ("", Linear::new("test", &w, Some(&b), k, n, Precision::F32)),
+            ("", Linear::new("test", &w, Some(&b), k, n, Precision::Bf16)),
+            (" packed", Linear::bf16_packed("test", &w, Some(&b), k, n)),
+        ];
+        for (packed, linear) in layers {
+            let linear = linear.expect("valid");
+            let precision = linear.precision();
             for kernel in KERNELS.into_iter().filter(|&kn| linear.supports(kn)) {
-                ran.insert(format!("{precision:?}/{kernel:?}"));
+                ran.insert(format!("{precision:?}{packed}/{kernel:?}"));
                 for (e, epilogue) in EPILOGUES.into_iter().enumerate() {
                     let what = format!("{precision:?} {kernel:?} {epilogue:?} m{m} k{k} n{n}");
                     let mut out = out0.clone();
@@ -207,12 +215,22 @@ fn every_kernel_matches_the_f64_reference() {
             }
         }
     }
-    let mut expected = vec!["Bf16/GemvPortable", "F32/Gemm", "F32/GemvPortable"];
+    let mut expected = vec![
+        "Bf16 packed/GemvPortable",
+        "Bf16/GemvPortable",
+        "F32/Gemm",
+        "F32/GemvPortable",
+    ];
     if cpu_flag("avx512f") {
-        expected.extend(["Bf16/GemvAvx512", "F32/GemvAvx512", "F32/Direct"]);
+        expected.extend(["Bf16 packed/GemvAvx512", "F32/GemvAvx512", "F32/Direct"]);
+    }
+    let bf16_units = cpu_flag("avx512_bf16") || (cpu_flag("amx_tile") && cpu_flag("amx_bf16"));
+    if !bf16_units {
+        // Without bf16 units a bf16 layer runs the f32 kernels (on rounded weights).
+        expected.push("Bf16/Gemm");
     }
     if cpu_flag("avx512f") && cpu_flag("amx_tile") && cpu_flag("amx_bf16") {
-        expected.push("Bf16/Amx");
+        expected.extend(["Bf16/Amx", "Bf16 packed/Amx"]);
     }
     for path in expected {
         assert!(ran.contains(path), "{path} did not run (ran {ran:?})");
@@ -266,7 +284,23 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
         amx,
         "AMX use vs /proc/cpuinfo"
     );
-    assert!(!bf16_layer.supports(Kernel::Gemm));
+    // A bf16 layer keeps VNNI blocks where the CPU multiplies bf16, else f32 weights for gemm.
+    let bf16_units = cpu_flag("avx512_bf16") || amx;
+    assert_eq!(bf16_layer.supports(Kernel::Gemm), !bf16_units);
+    assert_eq!(egopat3d_kernels::linear::bf16_units().is_some(), bf16_units);
+    let packed = Linear::bf16_packed("p", &w, None, 64, 48).expect("valid");
+    assert!(!packed.supports(Kernel::Gemm));
+    if !bf16_units {
+        assert_eq!(bf16_layer.kernel_for(many), direct);
+        assert_eq!(
+            packed.kernel_for(many),
+            if cpu_flag("avx512f") {
+                Kernel::GemvAvx512
+            } else {
+                Kernel::GemvPortable
+            }
+        );
+    }
     assert!(!f32_layer.supports(Kernel::Amx));
     // The chosen kernel gives the reference result: 64 * 0.5 * 1 = 32 per output.
     let x = vec![1.0f32; BF16_AMX_MIN_ROWS * 64];

@@ -15,6 +15,7 @@ mod state;
 
 pub use backbone::convnext_weights;
 pub use egopat3d_kernels::Precision;
+pub use egopat3d_kernels::linear::bf16_units;
 pub use state::FastState;
 
 use burn::prelude::*;

@@ -320,6 +320,18 @@ pub struct InferenceSection {
     pub precision: InferencePrecision,
 }
 
+impl InferenceSection {
+    /// The section `test` runs: `precision = "auto"` is exact f32 there (scores are compared with
+    /// the reference's); an explicit precision is kept.
+    pub fn exact(self) -> Self {
+        let precision = match self.precision {
+            InferencePrecision::Auto => InferencePrecision::F32,
+            other => other,
+        };
+        Self { precision, ..self }
+    }
+}
+
 /// The implementation that runs a trained network at inference.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -336,10 +348,15 @@ pub enum Engine {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InferencePrecision {
-    /// f32: the same numbers as Burn to rounding.
+    /// bf16 where the CPU has bf16 units (AMX, AVX512-BF16), else f32 (said in the log), for
+    /// `predict` and `serve`; `test` runs exact f32.
     #[default]
+    Auto,
+    /// f32: the same numbers as Burn to rounding.
     F32,
     /// bf16 weights (and bf16 products on AMX): half the weight traffic, ~3 significant digits.
+    /// On a CPU without bf16 units the f32 kernels run on the bf16-rounded weights (the same
+    /// products, never slower than f32).
     Bf16,
 }
 
