@@ -290,7 +290,10 @@ impl DepthwiseConv2d {
         let [oh, ow] = self.output_shape(height, width);
         let (row_in, row_out) = (width * c, ow * c);
         assert!(
-            row_in > 0 && row_out > 0 && band.len() % row_in == 0 && out.len() % row_out == 0,
+            row_in > 0
+                && row_out > 0
+                && band.len().is_multiple_of(row_in)
+                && out.len().is_multiple_of(row_out),
             "DepthwiseConv2d band of whole rows"
         );
         let rows = out.len() / row_out;

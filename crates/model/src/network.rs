@@ -7,6 +7,9 @@ use crate::model::Egopat3dNet;
 use crate::pointcloud::PointCloudNet;
 
 /// A network of Table I.
+// Built once per run and moved rarely, so the variants' size gap is harmless (and the Module
+// derive does not see through a Box).
+#[allow(clippy::large_enum_variant)]
 #[derive(Module, Debug)]
 pub enum Network {
     /// Frames (+ hand landmarks).

@@ -137,7 +137,7 @@ enum TestEngine<'a> {
     /// The RGB network on the `[inference]` engine, fed through the caches.
     Rgb(InferenceNet, ClipLoader<'a>),
     /// The point-cloud network (Burn), fed drawn points.
-    PointCloud(Network, Inputs<'a>),
+    PointCloud(Box<Network>, Inputs<'a>),
     /// EgoPAT3Dv2_Full (Burn), fed frames and drawn points.
     Full(Box<Egopat3dNet>, ClipLoader<'a>, PointLoader<'a>),
 }
@@ -172,7 +172,7 @@ impl<'a> TestEngine<'a> {
                 tracing::info!("testing with {}", net.describe());
                 TestEngine::Rgb(net, ClipLoader::new(dataset, cache, config))
             }
-            net => TestEngine::PointCloud(net, Inputs::new(dataset, cache, config)?),
+            net => TestEngine::PointCloud(Box::new(net), Inputs::new(dataset, cache, config)?),
         };
         Ok(engine)
     }

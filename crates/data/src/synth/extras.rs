@@ -93,27 +93,34 @@ fn voxel_down_sample(xyz: &[[f64; 3]], rgb: &[[f64; 3]], size: f64) -> (Vec<f32>
     }
     let origin = low.map(|l| l - size * 0.5);
     let mut slot = std::collections::HashMap::with_capacity(xyz.len() / 4);
-    // Per voxel: position sum, colour sum, count.
-    let mut sums: Vec<([f64; 3], [f64; 3], f64)> = Vec::new();
+    let mut sums: Vec<VoxelSum> = Vec::new();
     for (p, c) in xyz.iter().zip(rgb) {
         let key = [0, 1, 2].map(|i| ((p[i] - origin[i]) / size).floor() as i64);
         let at = *slot.entry(key).or_insert_with(|| {
-            sums.push(([0.0; 3], [0.0; 3], 0.0));
+            sums.push(VoxelSum::default());
             sums.len() - 1
         });
         let s = &mut sums[at];
         for i in 0..3 {
-            s.0[i] += p[i];
-            s.1[i] += c[i];
+            s.xyz[i] += p[i];
+            s.rgb[i] += c[i];
         }
-        s.2 += 1.0;
+        s.count += 1.0;
     }
-    let mean = |pick: fn(&([f64; 3], [f64; 3], f64)) -> [f64; 3]| {
+    let mean = |pick: fn(&VoxelSum) -> [f64; 3]| {
         sums.iter()
-            .flat_map(|s| pick(s).map(|v| (v / s.2) as f32))
+            .flat_map(|s| pick(s).map(|v| (v / s.count) as f32))
             .collect()
     };
-    (mean(|s| s.0), mean(|s| s.1))
+    (mean(|s| s.xyz), mean(|s| s.rgb))
+}
+
+/// One voxel's sums: positions, colours, points.
+#[derive(Default)]
+struct VoxelSum {
+    xyz: [f64; 3],
+    rgb: [f64; 3],
+    count: f64,
 }
 
 #[cfg(test)]

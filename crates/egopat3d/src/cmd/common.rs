@@ -62,6 +62,8 @@ impl DeviceArgs {
 /// Runs `body` as this process's rank of its job: alone, or one of the processes `mpirun` /
 /// `srun` started (the `mpi` feature). An error on one rank stops the whole job.
 pub fn in_world(body: impl FnOnce(&Arc<World>) -> anyhow::Result<()>) -> anyhow::Result<()> {
+    // One thread holds the job's world; under `mpi` its communicator is neither Send nor Sync.
+    #[allow(clippy::arc_with_non_send_sync)]
     let world = Arc::new(World::from_env()?);
     let result = body(&world);
     if let Err(error) = &result {

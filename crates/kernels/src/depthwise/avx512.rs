@@ -85,6 +85,8 @@ unsafe fn interior<const N: usize, const B: usize, const KW: usize, const S: usi
 ///
 /// # Safety
 /// As [`interior`]; the `B` blocks from `ch` lie inside the channels (the last up to `last`).
+// `b` picks the block's mask, its pointers and its accumulators at once.
+#[allow(clippy::needless_range_loop)]
 #[target_feature(enable = "avx512f")]
 unsafe fn interior_blocks<const N: usize, const B: usize, const KW: usize, const S: usize>(
     t: &Taps,

@@ -14,6 +14,9 @@ use egopat3d_runtime::model_config;
 use super::{ClipBatch, ClipLoader, ClipSample, PointLoader, collate, collate_points};
 use crate::error::{Result, TrainError};
 
+/// A batch's head scores, loss targets and each clip's per-frame ground truth on the host.
+pub type Forwarded = (ClipOutput, ClipTargets, Vec<Vec<[f64; 3]>>);
+
 /// The input pipeline of `model.network`.
 pub enum Inputs<'a> {
     /// Frames through the caches.
@@ -50,7 +53,7 @@ impl<'a> Inputs<'a> {
         (epoch, padded): (usize, usize),
         config: &ExperimentConfig,
         device: &Device,
-    ) -> Result<(ClipOutput, ClipTargets, Vec<Vec<[f64; 3]>>)> {
+    ) -> Result<Forwarded> {
         match (self, net) {
             (Inputs::Rgb(loader), Network::Rgb(model)) => {
                 let samples = clips
