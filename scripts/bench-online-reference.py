@@ -47,7 +47,7 @@ if what == "hands":
 
 import torch
 
-from reference_model import Baseline, G, decode
+from reference_model import G, Baseline, decode
 
 torch.set_num_threads(os.cpu_count() or 2)
 

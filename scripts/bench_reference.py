@@ -1,15 +1,17 @@
 """PyTorch reference of the EgoPAT3Dv2 network (METHOD.md, the authors' Baseline_RGB layout),
-timed on the shapes the Rust bench uses: argv = batch frames steps infer size [device: cpu|cuda]."""
+timed on the shapes the Rust bench uses: argv = batch frames steps infer size [device: cpu|cuda]
+[scale: full|cpu]."""
 import statistics
 import sys
 import time
 
 import torch
 
-from reference_model import Baseline, G, decode
+from reference_model import Baseline, decode
 
 batch, frames, steps, infer, size = map(int, sys.argv[1:6])
 dev = torch.device(sys.argv[6] if len(sys.argv) > 6 else "cpu")
+scale = sys.argv[7] if len(sys.argv) > 7 else "full"
 torch.set_num_threads(torch.get_num_threads())
 
 
@@ -18,9 +20,9 @@ def sync():
         torch.cuda.synchronize()
 
 
-model = Baseline().to(dev)
-print(f"[torch {torch.__version__}] {dev}, threads {torch.get_num_threads()}, parameters {sum(p.numel() for p in model.parameters()):,}")
-grid = torch.linspace(-1, 1, G, device=dev)
+model = Baseline(scale).to(dev)
+print(f"[torch {torch.__version__}] {dev}, {scale} scale, threads {torch.get_num_threads()}, parameters {sum(p.numel() for p in model.parameters()):,}")
+grid = torch.linspace(-1, 1, model.bins, device=dev)
 opt = torch.optim.Adam(model.parameters(), lr=1e-4, weight_decay=1e-5)
 times = []
 for step in range(steps + 1):

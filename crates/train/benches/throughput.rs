@@ -8,7 +8,7 @@
 //! BENCH_PRESET (egopat3dv2), BENCH_SCALE (unset, or `cpu`).
 //! When EGOPAT3D_TORCH_PYTHON names a Python with torch + torchvision, the PyTorch reference
 //! (scripts/bench_reference.py) runs on the same shapes in the same process run, on
-//! BENCH_TORCH_DEVICE (`cpu`, or `cuda`).
+//! BENCH_TORCH_DEVICE (`cpu`, or `cuda`), at the same scale (the CPU scale's ConvNeXt, D and G).
 
 use std::time::Instant;
 
@@ -160,6 +160,7 @@ fn reference(batch: usize, frames: usize, steps: usize, infer: usize, size: usiz
         .arg(script)
         .args([batch, frames, steps, infer, size].map(|v| v.to_string()))
         .arg(std::env::var("BENCH_TORCH_DEVICE").unwrap_or_else(|_| "cpu".into()))
+        .arg(std::env::var("BENCH_SCALE").unwrap_or_else(|_| "full".into()))
         .status();
     if let Err(e) = status {
         println!("[torch] could not run {script}: {e}");
