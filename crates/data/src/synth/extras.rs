@@ -44,9 +44,9 @@ pub fn imu_rows(poses: &[Pose], rng: &mut impl Rng) -> Vec<f64> {
 /// A point cloud from a rendered frame's depth, as the authors' rgbd2pointcloud step makes one:
 /// every pixel back-projected into the camera frame with its colour in [0, 1] (Open3D's RGB),
 /// then voxel-downsampled (Open3D's `voxel_down_sample`: the mean position and colour of the
-/// points in each cube of a grid anchored half a voxel below the cloud's minimum) with the
-/// largest voxel, found in a few refinements, that keeps at least `min_points` points (all
-/// pixels when the frame has fewer). Voxels come in the order of their first pixel. Returns
+/// points in each cube of a grid anchored half a voxel below the cloud's minimum) with a voxel
+/// size refined from 5 cm until at least `min_points` points remain (all pixels when the frame
+/// has fewer). Voxels come in the order of their first pixel. Returns
 /// (xyz, colour), each (P, 3) row-major.
 pub fn point_cloud(frame: &Frame, k: &Intrinsics, min_points: usize) -> (Vec<f32>, Vec<f32>) {
     let mut xyz = Vec::with_capacity(frame.width * frame.height);
