@@ -2,6 +2,7 @@
 same 224x224 frames (PNG files in a folder), timed per frame.
 
   python bench-online-reference.py model DIR N   # Baseline_RGB (ConvNeXt-Tiny, D=1024, G=5120), torch venv
+  python bench-online-reference.py model_bf16 DIR N   # the same under torch.autocast("cpu", dtype=torch.bfloat16)
   python bench-online-reference.py hands DIR N   # mp.solutions.hands, a fresh detector per frame, mediapipe venv
 
 The model step is the authors' test-time forward: backbone, hand MLP, fusion, 2-layer LSTM with the
@@ -55,12 +56,14 @@ torch.set_num_threads(os.cpu_count() or 2)
 model = Baseline().eval()
 grid = torch.linspace(-1, 1, G)
 times, state = [], None
-with torch.no_grad():
+# PyTorch's own bf16 (oneDNN; AMX or AVX512-BF16 where the CPU has them) for "model_bf16".
+autocast = torch.autocast("cpu", dtype=torch.bfloat16, enabled=what == "model_bf16")
+with torch.no_grad(), autocast:
     for i, frame in enumerate(frames):
         t0 = time.perf_counter()
         image = torch.from_numpy(frame.copy()).permute(2, 0, 1).float().unsqueeze(0)  # raw 0..255, as the reference
         heads, state = model.step(image, torch.zeros(1, 42), state)
-        x, y, z = (float(decode(h, grid)) for h in heads[:3])
+        x, y, z = (float(decode(h.float(), grid)) for h in heads[:3])
         u, v = (1808.2 * x / z + 1942.3) / 3840, (1807.9 * y / z + 1123.8) / 2160
         if i >= WARMUP:
             times.append(time.perf_counter() - t0)

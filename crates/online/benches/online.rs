@@ -52,6 +52,7 @@ fn main() {
         frames.len()
     );
     let mut best = 0.0f64;
+    let mut by_engine = Vec::new();
     for (engine, precision) in ENGINES {
         let out = Command::new(std::env::current_exe().expect("bench binary"))
             .env(
@@ -74,9 +75,10 @@ fn main() {
             .and_then(|v| v.trim().parse::<f64>().ok())
         {
             best = best.max(fps);
+            by_engine.push(((engine, precision), fps));
         }
     }
-    reference(&frames_dir, frames.len(), best);
+    reference(&frames_dir, frames.len(), best, &by_engine);
 }
 
 /// One engine (`engine:precision:frames dir`) over the frames: FPS, the profile, FLOP/s, RSS.
@@ -420,7 +422,7 @@ fn run_reference(python: &Path, what: &str, dir: &Path, n: usize) -> Result<f64,
 }
 
 /// The PyTorch reference (model in the torch venv, MediaPipe in the mediapipe venv) on the same frames.
-fn reference(dir: &Path, n: usize, ours_fps: f64) {
+fn reference(dir: &Path, n: usize, ours_fps: f64, by_engine: &[((&str, &str), f64)]) {
     println!("\n== PyTorch reference (scripts/bench-online-reference.py) ==");
     let Some(torch) = venv_python("EGOPAT3D_REF_VENV", ".cache/torch-venv") else {
         println!(
@@ -470,4 +472,32 @@ fn reference(dir: &Path, n: usize, ours_fps: f64) {
         "egopat3d {ours_fps:.2} FPS vs reference {ref_fps:.2} FPS: ratio {:.2}x",
         ours_fps / ref_fps
     );
+    // Precision against precision: the kernels in f32 vs PyTorch f32, in bf16 vs its bf16 autocast.
+    let ours = |precision: &str| {
+        by_engine
+            .iter()
+            .find(|((e, p), _)| *e == "kernels" && *p == precision)
+            .map(|(_, fps)| *fps)
+    };
+    if let Some(f32_fps) = ours("f32") {
+        println!(
+            "f32 vs f32: egopat3d {f32_fps:.2} FPS vs reference {ref_fps:.2} FPS: ratio {:.2}x",
+            f32_fps / ref_fps
+        );
+    }
+    match run_reference(&torch, "model_bf16", dir, n) {
+        Ok(bf16_ms) => {
+            let ref_bf16 = 1e3 / (bf16_ms + hands_ms);
+            println!(
+                "reference bf16 (torch.autocast): model {bf16_ms:.1} ms + MediaPipe {hands_ms:.1} ms = {ref_bf16:.2} FPS"
+            );
+            if let Some(bf16_fps) = ours("bf16") {
+                println!(
+                    "bf16 vs bf16: egopat3d {bf16_fps:.2} FPS vs reference {ref_bf16:.2} FPS: ratio {:.2}x",
+                    bf16_fps / ref_bf16
+                );
+            }
+        }
+        Err(e) => println!("reference bf16 failed: {e}"),
+    }
 }
