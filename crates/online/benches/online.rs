@@ -51,7 +51,6 @@ fn main() {
          its own process (for its peak RSS), one stream",
         frames.len()
     );
-    let mut best = 0.0f64;
     let mut by_engine = Vec::new();
     for (engine, precision) in ENGINES {
         let out = Command::new(std::env::current_exe().expect("bench binary"))
@@ -74,11 +73,10 @@ fn main() {
             .find_map(|l| l.strip_prefix("FPS "))
             .and_then(|v| v.trim().parse::<f64>().ok())
         {
-            best = best.max(fps);
             by_engine.push(((engine, precision), fps));
         }
     }
-    reference(&frames_dir, frames.len(), best, &by_engine);
+    reference(&frames_dir, frames.len(), &by_engine);
 }
 
 /// One engine (`engine:precision:frames dir`) over the frames: FPS, the profile, FLOP/s, RSS.
@@ -422,7 +420,9 @@ fn run_reference(python: &Path, what: &str, dir: &Path, n: usize) -> Result<f64,
 }
 
 /// The PyTorch reference (model in the torch venv, MediaPipe in the mediapipe venv) on the same frames.
-fn reference(dir: &Path, n: usize, ours_fps: f64, by_engine: &[((&str, &str), f64)]) {
+/// `by_engine`: each engine's (engine, precision) and FPS; the fastest is compared first.
+fn reference(dir: &Path, n: usize, by_engine: &[((&str, &str), f64)]) {
+    let ours_fps = by_engine.iter().map(|(_, fps)| *fps).fold(0.0, f64::max);
     println!("\n== PyTorch reference (scripts/bench-online-reference.py) ==");
     let Some(torch) = venv_python("EGOPAT3D_REF_VENV", ".cache/torch-venv") else {
         println!(

@@ -140,16 +140,15 @@ fn wrong_inputs_are_errors_naming_them() {
     assert!(err.to_string().contains("sa1"), "{err}");
 }
 
-/// EgoPAT3Dv2_Full at CPU scale: ConvNeXt-mini at D = 16 with the small encoder.
-fn full(motion: bool) -> (crate::model::Egopat3dNet, HeadConfig) {
-    let head = HeadConfig::new().with_bins(32);
-    let net = crate::model::ModelConfig::new()
+/// EgoPAT3Dv2_Full at CPU scale on `device`: ConvNeXt-mini at D = 16 with the small encoder,
+/// 32 bins.
+fn full(motion: bool, device: &Device) -> crate::model::Egopat3dNet {
+    crate::model::ModelConfig::new()
         .with_backbone(crate::backbone::BackboneName::ConvnextMini)
         .with_width(16)
         .with_pointcloud(Some(small(motion)))
-        .init(&head, &Device::flex())
-        .unwrap();
-    (net, head)
+        .init(&HeadConfig::new().with_bins(32), device)
+        .unwrap()
 }
 
 fn frames(batch: usize, t: usize, device: &Device) -> (Tensor<5>, Tensor<3>) {
@@ -195,13 +194,7 @@ fn the_full_row_is_egopat3dv2_plus_its_point_cloud_encoder() {
 fn a_full_clip_reads_frames_hands_and_points_and_trains_the_encoder() {
     for motion in [false, true] {
         let device = Device::flex().autodiff();
-        let head = HeadConfig::new().with_bins(32);
-        let net = crate::model::ModelConfig::new()
-            .with_backbone(crate::backbone::BackboneName::ConvnextMini)
-            .with_width(16)
-            .with_pointcloud(Some(small(motion)))
-            .init(&head, &device)
-            .unwrap();
+        let net = full(motion, &device);
         let (images, landmarks) = frames(2, 3, &device);
         let points = clip(2, 3, 64, motion, &device);
         let out = net
@@ -245,7 +238,7 @@ fn a_full_clip_reads_frames_hands_and_points_and_trains_the_encoder() {
 #[test]
 fn a_full_model_without_its_points_is_an_error_never_a_guess() {
     let device = Device::flex();
-    let (net, _) = full(true);
+    let net = full(true, &device);
     let (images, landmarks) = frames(1, 2, &device);
     let heads = crate::head::Heads::Target;
     let err = net
