@@ -2,7 +2,8 @@
 # The GPU check (#12), for a machine with an NVIDIA GPU, in one run of a few minutes:
 #   1. Vulkan on the GPU: NVIDIA's ICD from the driver; the Vulkan loader from $EGOPAT3D_VULKAN_LIB
 #      (a folder holding libvulkan.so.1, e.g. one `prepare` filled) when the machine lacks it;
-#   2. the flex-vs-GPU parity test (crates/train/src/gpu_tests.rs) on the GPU;
+#   2. the flex-vs-GPU parity tests on the GPU: training and testing (crates/train/src/gpu_tests.rs),
+#      the streaming engine and a device index that is not there (egopat3d-runtime's lib tests);
 #   3. full-size training throughput (ConvNeXt-Tiny, D 1024, G 5120, batch 8 x 25-frame clips)
 #      and streaming inference on the GPU, beside PyTorch CUDA in the same run when the machine's
 #      Python imports a CUDA torch (EGOPAT3D_TORCH_PYTHON, default python3).
@@ -28,8 +29,9 @@ if [ "${1:-}" = "prepare" ]; then
   out="${2:?usage: gpu-check.sh prepare DIR}"
   mkdir -p "$out"
   cp "$(built test -p egopat3d-train --lib --features egopat3d-train/wgpu)" "$out/gpu_parity"
+  cp "$(built test -p egopat3d-runtime --lib --features egopat3d-runtime/wgpu)" "$out/gpu_stream"
   cp "$(built bench --features egopat3d-train/wgpu -p egopat3d-train --bench throughput)" "$out/throughput"
-  strip "$out/gpu_parity" "$out/throughput"
+  strip "$out/gpu_parity" "$out/gpu_stream" "$out/throughput"
   loader="$(ldconfig -p | awk '/libvulkan.so.1 /{print $NF; exit}')"
   [ -n "$loader" ] && cp -L "$loader" "$out/libvulkan.so.1"
   du -sh "$out"
@@ -67,12 +69,15 @@ echo "gpu-check: VK_DRIVER_FILES=$VK_DRIVER_FILES"
 export EGOPAT3D_TEST_GPU="${EGOPAT3D_TEST_GPU:-wgpu:0}" BURN_DEVICE=flex
 if [ -n "${EGOPAT3D_PREBUILT:-}" ]; then
   parity="$EGOPAT3D_PREBUILT/gpu_parity"
+  stream="$EGOPAT3D_PREBUILT/gpu_stream"
   throughput="$EGOPAT3D_PREBUILT/throughput"
 else
   parity="$(built test -p egopat3d-train --lib --features egopat3d-train/wgpu)"
+  stream="$(built test -p egopat3d-runtime --lib --features egopat3d-runtime/wgpu)"
   throughput="$(built bench --features egopat3d-train/wgpu -p egopat3d-train --bench throughput)"
 fi
 "$parity" gpu_tests --nocapture
+"$stream" device:: inference:: --nocapture
 
 # 3. Throughput beside PyTorch CUDA.
 python="${EGOPAT3D_TORCH_PYTHON:-python3}"

@@ -47,11 +47,16 @@ enum Command {
     Robot(cmd::robot::Args),
 }
 
+/// The log filter without `RUST_LOG`: our info lines, and the GPU stack's warnings only (cubecl
+/// logs every kernel it autotunes at info).
+const DEFAULT_LOG: &str =
+    "info,cubecl_runtime=warn,cubecl_wgpu=warn,wgpu_core=warn,wgpu_hal=warn,naga=warn";
+
 fn main() {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG)),
         )
         .with_writer(std::io::stderr)
         .init();

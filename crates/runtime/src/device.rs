@@ -100,16 +100,79 @@ pub fn parse(name: &str) -> Result<Device> {
     }
 }
 
+/// The device `name` names, checked to compute ([`check`]).
+pub fn open(name: &str) -> Result<Device> {
+    let device = parse(name)?;
+    check(&device, name)?;
+    Ok(device)
+}
+
 /// The device of `--device` when given, else of `BURN_DEVICE`, else Burn's default (a GPU
-/// backend when one is built in, flex otherwise).
+/// backend when one is built in, flex otherwise), checked to compute ([`check`]).
 pub fn choose(name: Option<&str>) -> Result<Device> {
     if let Some(name) = name {
-        return parse(name);
+        return open(name);
     }
     match std::env::var(DEVICE_ENV) {
-        Ok(name) if !name.trim().is_empty() => parse(&name),
-        _ => Ok(Device::default()),
+        Ok(name) if !name.trim().is_empty() => open(&name),
+        _ => {
+            let device = Device::default();
+            check(&device, "the default device")?;
+            Ok(device)
+        }
     }
+}
+
+/// Runs one small kernel on `device` (named `name` in the error): a GPU backend finds its adapter
+/// and driver here, so a device that does not exist (`wgpu:7`) or a machine without a Vulkan
+/// driver is an error naming the device, not a panic inside the first operation of a run.
+pub fn check(device: &Device, name: &str) -> Result<()> {
+    if *device == Device::flex() {
+        return Ok(());
+    }
+    // cubecl reports a missing adapter by panicking, on its device thread and then on ours; the
+    // panics' texts (any thread's, while the probe runs) become the error instead of the default
+    // hook's report.
+    let texts = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let sink = texts.clone();
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if let Ok(mut texts) = sink.lock() {
+            texts.push(panic_text(info.payload()));
+        }
+    }));
+    let probe = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let t = burn::tensor::Tensor::<1>::from_floats([1.0, 2.0, 3.0], device);
+        (t * 2.0).sum().into_scalar::<f32>()
+    }));
+    std::panic::set_hook(hook);
+    let fail = |message: String| RuntimeError::Device {
+        name: name.to_string(),
+        message,
+    };
+    match probe {
+        Ok(sum) if sum == 12.0 => Ok(()),
+        Ok(sum) => Err(fail(format!(
+            "a test kernel on {device:?} summed 2 x [1, 2, 3] to {sum}, not 12"
+        ))),
+        Err(_) => {
+            let texts = texts.lock().map(|t| t.join("; ")).unwrap_or_default();
+            Err(fail(format!(
+                "{device:?} cannot compute ({texts}); is the device there and its driver \
+                 installed (Vulkan: `vulkaninfo --summary` lists the adapters; \
+                 VK_DRIVER_FILES picks a driver)?"
+            )))
+        }
+    }
+}
+
+/// A panic's message, where it has one.
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "a panic without a message".into())
 }
 
 /// Which device of a backend.
@@ -154,5 +217,20 @@ mod tests {
             let e = parse("cuda:0").unwrap_err().to_string();
             assert!(e.contains("without the `cuda` backend"), "{e}");
         }
+        check(&Device::flex(), "flex").unwrap();
+    }
+
+    /// A GPU index no machine has is an error naming it when opened, not a panic in a run.
+    #[cfg(feature = "wgpu")]
+    #[test]
+    fn a_gpu_that_is_not_there_is_an_error_naming_it() {
+        let e = open("wgpu:4242").unwrap_err().to_string();
+        assert!(
+            e.contains("wgpu:4242") && e.contains("cannot compute"),
+            "{e}"
+        );
+        eprintln!("{e}");
+        // The probe's panic leaves the process able to compute elsewhere.
+        check(&Device::flex(), "flex").unwrap();
     }
 }

@@ -103,7 +103,14 @@ impl InferenceNet {
             return Ok(Self::Burn(Box::new(model)));
         }
         if *device != Device::flex() {
-            tracing::info!("inference on {device:?}: Burn (the kernels run on the CPU only)");
+            if section.precision == InferencePrecision::Bf16 {
+                tracing::warn!(
+                    "inference on {device:?}: Burn in f32; inference.precision = \"bf16\" is the \
+                     CPU kernels' (they run on flex only)"
+                );
+            } else {
+                tracing::info!("inference on {device:?}: Burn (the kernels run on the CPU only)");
+            }
             return Ok(Self::Burn(Box::new(model)));
         }
         if matches!(model.temporalnet, TemporalNet::Transformer(_)) {
@@ -277,5 +284,59 @@ mod tests {
         assert_eq!(bf16.exact().precision, InferencePrecision::Bf16);
         let net = InferenceNet::new(&bf16.exact(), small(), &Device::flex()).unwrap();
         assert_eq!(net.describe(), "kernels (bf16)");
+    }
+
+    /// The streaming engine on the GPU backend (`$EGOPAT3D_TEST_GPU`, default `wgpu`; Mesa's
+    /// lavapipe in CI) is Burn, and steps as Burn on flex does: the same weights and frames,
+    /// every step's x, y and z scores within 1e-4 of their scale, the state kept on the device.
+    #[cfg(feature = "wgpu")]
+    #[test]
+    fn the_streaming_engine_steps_on_the_gpu_as_on_flex() {
+        use burn::module::Module;
+        use burn::tensor::Distribution;
+        let name = std::env::var("EGOPAT3D_TEST_GPU").unwrap_or_else(|_| "wgpu".into());
+        let gpu = crate::device::open(&name).unwrap();
+        let flex = Device::flex();
+        let model = small();
+        let kernels = InferenceSection {
+            engine: Engine::Kernels,
+            precision: InferencePrecision::Auto,
+        };
+        let burn = InferenceSection {
+            engine: Engine::Burn,
+            ..kernels
+        };
+        let on_flex = InferenceNet::new(&burn, model.clone(), &flex).unwrap();
+        let on_gpu = InferenceNet::new(&kernels, model.fork(&gpu), &gpu).unwrap();
+        assert_eq!(on_gpu.describe(), "burn", "the kernels are the CPU's alone");
+        let (mut state_flex, mut state_gpu) = (None, None);
+        for t in 0..3 {
+            let image =
+                Tensor::<4>::random([1, 3, 32, 32], Distribution::Uniform(-2.0, 2.0), &flex);
+            let marks = Tensor::<2>::random([1, 42], Distribution::Uniform(0.0, 1.0), &flex);
+            let step = |net: &InferenceNet, state, d: &Device| {
+                let visual = net.visual(image.clone().to_device(d)).unwrap();
+                net.step_from_visual_feature(state, visual, marks.clone().to_device(d))
+                    .unwrap()
+            };
+            let (next_flex, out_flex) = step(&on_flex, state_flex.take(), &flex);
+            let (next_gpu, out_gpu) = step(&on_gpu, state_gpu.take(), &gpu);
+            for (what, a, b) in [
+                ("x", out_flex.x, out_gpu.x),
+                ("y", out_flex.y, out_gpu.y),
+                ("z", out_flex.z, out_gpu.z),
+            ] {
+                let a = a.into_data().try_to_vec::<f32>().unwrap();
+                let b = b.into_data().try_to_vec::<f32>().unwrap();
+                let scale = a.iter().fold(0f32, |m, v| m.max(v.abs()));
+                let worst = a
+                    .iter()
+                    .zip(&b)
+                    .fold(0f32, |m, (p, q)| m.max((p - q).abs()));
+                assert!(worst <= 1e-4 * scale, "step {t} {what}: {worst} of {scale}");
+                eprintln!("step {t} {what}: within {:.1e} relative", worst / scale);
+            }
+            (state_flex, state_gpu) = (Some(next_flex), Some(next_gpu));
+        }
     }
 }

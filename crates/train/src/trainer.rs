@@ -99,7 +99,7 @@ fn replicas(config: &ExperimentConfig, device: &Device) -> Result<Vec<Device>> {
         .train
         .devices
         .iter()
-        .map(|name| egopat3d_runtime::device::parse(name))
+        .map(|name| egopat3d_runtime::device::open(name))
         .collect::<std::result::Result<Vec<_>, _>>()?;
     tracing::info!(
         "training on {} devices ({}), the model and the optimizer on the first",
