@@ -997,3 +997,20 @@ fn two_mpi_ranks_train_as_one_process_accumulating_two_micro_batches() {
     assert!(stderr.contains("ranks 1 have another config"), "{stderr}");
     assert!(!other.join("checkpoints").exists());
 }
+
+/// `demo --set` with a key no config has fails naming it before the synthetic set is written.
+#[test]
+fn demo_set_with_a_bad_key_fails_before_writing_anything() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let run = Command::new(env!("CARGO_BIN_EXE_egopat3d"))
+        .args(["demo", "--train", "--set", "train.epoks=30", "--out"])
+        .arg(&out)
+        .env("EGOPAT3D_CACHE", dir.path().join("cache"))
+        .env("BURN_DEVICE", "flex")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success() && err.contains("epoks"), "{err}");
+    assert!(!out.join("synth").exists(), "the set was written first");
+}

@@ -50,6 +50,10 @@ pub struct Args {
     /// With --hri: the live view and the recording of the streamed clips.
     #[command(flatten)]
     pub view: super::common::ViewArgs,
+    /// Config overrides (`key=value`, as `train --set`) laid on the demo's preset and scale, e.g.
+    /// `--set train.epochs=30`; the runs trained are kept only while these stay the same.
+    #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with_all = ["baseline", "hri"])]
+    pub sets: Vec<String>,
     /// Seed of the synthetic set, the training run and the Random baseline.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -112,7 +116,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .out
             .unwrap_or_else(|| PathBuf::from(folder).join(format!("seed-{}", args.seed)));
         let device = args.device.choose()?;
-        return super::train::demo_train((args.seed, args.json), root, scale, &device);
+        return super::train::demo_train(
+            (args.seed, args.json),
+            root,
+            (scale, &args.sets),
+            &device,
+        );
+    }
+    if !args.sets.is_empty() {
+        anyhow::bail!("demo --set applies to the demo's training run; a dataset demo trains none");
     }
     if args.train {
         anyhow::bail!(

@@ -173,7 +173,7 @@ fn run_in(args: Args, world: &Arc<World>) -> anyhow::Result<()> {
 pub fn demo_train(
     (seed, json): (u64, bool),
     root: PathBuf,
-    scale: DemoScale,
+    (scale, sets): (DemoScale, &[String]),
     device: &Device,
 ) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
@@ -181,7 +181,7 @@ pub fn demo_train(
         seed,
         root,
         presets: vec![egopat3d_runtime::config::presets::DEFAULT.to_string()],
-        sets: Vec::new(),
+        sets: sets.to_vec(),
         scale,
         progress: !json,
     };

@@ -100,6 +100,16 @@ pub fn demo_config(
 
 /// Runs the demo: one scored row per preset, then the Random baseline's ("random").
 pub fn run_demo(options: &DemoOptions, device: &Device) -> Result<DemoOutcome> {
+    // A bad preset or `--set` fails here, before the synthetic set is written.
+    for preset in &options.presets {
+        let scale = (options.seed, options.scale);
+        demo_config(
+            preset,
+            scale,
+            &options.sets,
+            egopat3d_data::Intrinsics::KINECT_4K,
+        )?;
+    }
     let set = egopat3d_data::synth::generate(&SynthConfig {
         preset: SynthPreset::Small,
         seed: options.seed,
