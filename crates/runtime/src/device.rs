@@ -151,7 +151,7 @@ pub fn check(device: &Device, name: &str) -> Result<()> {
         message,
     };
     match probe {
-        Ok(sum) if sum == 12.0 => Ok(()),
+        Ok(12.0) => Ok(()),
         Ok(sum) => Err(fail(format!(
             "a test kernel on {device:?} summed 2 x [1, 2, 3] to {sum}, not 12"
         ))),
