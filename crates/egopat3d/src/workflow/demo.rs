@@ -100,16 +100,21 @@ pub fn demo_config(
 
 /// Runs the demo: one scored row per preset, then the Random baseline's ("random").
 pub fn run_demo(options: &DemoOptions, device: &Device) -> Result<DemoOutcome> {
-    // A bad preset or `--set` fails here, before the synthetic set is written.
-    for preset in &options.presets {
-        let scale = (options.seed, options.scale);
-        demo_config(
-            preset,
-            scale,
-            &options.sets,
-            egopat3d_data::Intrinsics::KINECT_4K,
-        )?;
-    }
+    // Resolved before the synthetic set is written, so a bad preset or `--set` fails first; the
+    // set's own intrinsics replace the placeholder once it exists.
+    let scale = (options.seed, options.scale);
+    let configs = options
+        .presets
+        .iter()
+        .map(|p| {
+            demo_config(
+                p,
+                scale,
+                &options.sets,
+                egopat3d_data::Intrinsics::KINECT_4K,
+            )
+        })
+        .collect::<Result<Vec<_>>>()?;
     let set = egopat3d_data::synth::generate(&SynthConfig {
         preset: SynthPreset::Small,
         seed: options.seed,
@@ -120,11 +125,9 @@ pub fn run_demo(options: &DemoOptions, device: &Device) -> Result<DemoOutcome> {
     let cache = Cache::new(options.root.join("cache"));
     let dataset = Dataset::open(&set.source)?;
     cache.fill_landmarks_from_sidecar(&dataset, &set.landmarks, &dataset.splits())?;
-    let intrinsics = set.intrinsics;
     let (mut rows, mut runs) = (Vec::new(), Vec::new());
-    for preset in &options.presets {
-        let scale = (options.seed, options.scale);
-        let config = demo_config(preset, scale, &options.sets, intrinsics)?;
+    for (preset, mut config) in options.presets.iter().zip(configs) {
+        config.post.intrinsics = Some(set.intrinsics);
         let run = options.root.join(preset);
         if !same_config(&run, &config)? {
             std::fs::remove_dir_all(&run).or_else(ignore_missing(&run))?;
