@@ -2,7 +2,10 @@
 //! (`model.bpk`, with BatchNorm statistics and parameter ids), the optimizer state
 //! (`optimizer.bpk`), the training state (`state.json`: epochs done, metrics so far) and the
 //! resolved config. A folder is written under a temp name and renamed into place, so a folder
-//! with the final name is always complete; older epochs are removed after the rename.
+//! with the final name is always complete; older epochs are removed after the rename. With
+//! `train.select = "val_loss"` the epoch with the lowest validation loss so far is also kept, as
+//! `checkpoints/best/` (model, state and config, no optimizer): the checkpoint a run folder stands
+//! for in `test`, `predict` and `serve`.
 //!
 //! Learning-rate schedule and every random draw are functions of (seed, epoch, step), so these
 //! files are all a run needs to continue bit-identically.
@@ -28,6 +31,8 @@ pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
 pub const STATE_FILE: &str = "state.json";
 /// Sub-folder of a run holding its checkpoints.
 pub const CHECKPOINTS: &str = "checkpoints";
+/// Sub-folder of `checkpoints/` holding the epoch of lowest validation loss.
+pub const BEST: &str = "best";
 
 /// What a checkpoint records beside the tensors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +50,11 @@ pub struct TrainState {
 /// The folder of epoch `epoch`'s checkpoint (1-based) in run folder `run`.
 pub fn epoch_dir(run: &Path, epoch: usize) -> PathBuf {
     run.join(CHECKPOINTS).join(format!("epoch-{epoch:03}"))
+}
+
+/// The folder of the best epoch's checkpoint in run folder `run`.
+pub fn best_dir(run: &Path) -> PathBuf {
+    run.join(CHECKPOINTS).join(BEST)
 }
 
 /// The newest complete checkpoint folder of a run, if any.
@@ -87,6 +97,26 @@ pub fn locate(path: &Path) -> Result<PathBuf> {
     if !path.exists() {
         return Err(bad("does not exist"));
     }
+    let best = best_dir(path);
+    if best.join(MODEL_FILE).is_file() {
+        let epoch = read_state(&best).map_or_else(|_| "?".into(), |s| s.epochs_done.to_string());
+        tracing::info!(
+            "checkpoint: {} (epoch {epoch}, the lowest validation loss; pass an epoch's folder \
+             for another)",
+            best.display()
+        );
+        return Ok(best);
+    }
+    if let Ok(config) = ExperimentConfig::load(&path.join(crate::config::SAVED_CONFIG))
+        && config.train.select == crate::config::Select::ValLoss
+        && latest(path)?.is_some()
+    {
+        tracing::warn!(
+            "{}: no best epoch kept (trained before train.select existed, or with no \
+             validation clips): using the last epoch",
+            path.display()
+        );
+    }
     latest(path)?.ok_or_else(|| {
         bad("is neither a checkpoint folder (with model.bpk) nor a run folder with checkpoints/")
     })
@@ -101,7 +131,38 @@ pub fn save<M: Module>(
     config: &ExperimentConfig,
 ) -> Result<PathBuf> {
     let target = epoch_dir(run, state.epochs_done);
-    let tmp = egopat3d_data::atomic::temp_path(&target);
+    write_folder(&target, model, Some(optimizer), state, config)?;
+    for epoch in 1..state.epochs_done {
+        let old = epoch_dir(run, epoch);
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(io(&old, "removing an older checkpoint"))?;
+        }
+    }
+    Ok(target)
+}
+
+/// Writes the model of epoch `state.epochs_done` atomically as the run's best checkpoint
+/// (replacing the one before).
+pub fn save_best<M: Module>(
+    run: &Path,
+    model: &M,
+    state: &TrainState,
+    config: &ExperimentConfig,
+) -> Result<PathBuf> {
+    let target = best_dir(run);
+    write_folder(&target, model, None, state, config)?;
+    Ok(target)
+}
+
+/// Writes a checkpoint folder under a temp name and renames it over `target`.
+fn write_folder<M: Module>(
+    target: &Path,
+    model: &M,
+    optimizer: Option<&ModuleOptimizer>,
+    state: &TrainState,
+    config: &ExperimentConfig,
+) -> Result<()> {
+    let tmp = egopat3d_data::atomic::temp_path(target);
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(io(&tmp, "removing a stale temp checkpoint"))?;
     }
@@ -114,12 +175,14 @@ pub fn save<M: Module>(
                 path: tmp.join(MODEL_FILE),
                 message: format!("writing the model: {e}"),
             })?;
-        optimizer
-            .save(tmp.join(OPTIMIZER_FILE))
-            .map_err(|e| RuntimeError::Checkpoint {
-                path: tmp.join(OPTIMIZER_FILE),
-                message: format!("writing the optimizer state: {e}"),
-            })?;
+        if let Some(optimizer) = optimizer {
+            optimizer
+                .save(tmp.join(OPTIMIZER_FILE))
+                .map_err(|e| RuntimeError::Checkpoint {
+                    path: tmp.join(OPTIMIZER_FILE),
+                    message: format!("writing the optimizer state: {e}"),
+                })?;
+        }
         let json = serde_json::to_vec_pretty(state).map_err(|e| RuntimeError::Checkpoint {
             path: tmp.join(STATE_FILE),
             message: e.to_string(),
@@ -127,21 +190,15 @@ pub fn save<M: Module>(
         std::fs::write(tmp.join(STATE_FILE), json).map_err(io(tmp.join(STATE_FILE), "writing"))?;
         config.save_beside(&tmp)?;
         if target.exists() {
-            std::fs::remove_dir_all(&target).map_err(io(&target, "replacing a checkpoint"))?;
+            std::fs::remove_dir_all(target).map_err(io(target, "replacing a checkpoint"))?;
         }
-        std::fs::rename(&tmp, &target).map_err(io(&target, "renaming the checkpoint into place"))
+        std::fs::rename(&tmp, target).map_err(io(target, "renaming the checkpoint into place"))
     })();
     if let Err(e) = written {
         let _ = std::fs::remove_dir_all(&tmp);
         return Err(e);
     }
-    for epoch in 1..state.epochs_done {
-        let old = epoch_dir(run, epoch);
-        if old.exists() {
-            std::fs::remove_dir_all(&old).map_err(io(&old, "removing an older checkpoint"))?;
-        }
-    }
-    Ok(target)
+    Ok(())
 }
 
 /// Whether `path` is a PyTorch or safetensors weights file (e.g. the authors' checkpoint) rather
@@ -188,6 +245,19 @@ pub fn save_network(
     match model {
         Network::Rgb(m) => save(run, m, optimizer, state, config),
         Network::PointCloud(m) => save(run, m, optimizer, state, config),
+    }
+}
+
+/// Saves a [`Network`] as [`save_best`] does, its module alone as [`save_network`] does.
+pub fn save_best_network(
+    run: &Path,
+    model: &Network,
+    state: &TrainState,
+    config: &ExperimentConfig,
+) -> Result<PathBuf> {
+    match model {
+        Network::Rgb(m) => save_best(run, m, state, config),
+        Network::PointCloud(m) => save_best(run, m, state, config),
     }
 }
 
@@ -281,13 +351,17 @@ pub fn load_training(
             path: file.clone(),
             message: format!("reading the optimizer state: {e}"),
         })?;
+    Ok((optimizer, read_state(dir)?))
+}
+
+/// Reads a checkpoint folder's training state.
+pub fn read_state(dir: &Path) -> Result<TrainState> {
     let file = dir.join(STATE_FILE);
     let text = std::fs::read(&file).map_err(io(&file, "reading the training state"))?;
-    let state = serde_json::from_slice(&text).map_err(|e| RuntimeError::Checkpoint {
+    serde_json::from_slice(&text).map_err(|e| RuntimeError::Checkpoint {
         path: file,
         message: format!("not a training state: {e}"),
-    })?;
-    Ok((optimizer, state))
+    })
 }
 
 /// The config saved in a checkpoint folder.

@@ -94,12 +94,41 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
     let find = |v: &[(String, Vec<u8>)]| v.iter().find(|t| t.0 == name).map(|t| t.1.clone());
     assert!(find(&a).is_some());
     assert_ne!(find(&init), find(&a), "{name} did not train");
-    // Only the newest checkpoint is kept, and it is complete.
-    let kept: Vec<_> = std::fs::read_dir(split.join(checkpoint::CHECKPOINTS))
+    // Only the newest checkpoint is kept, and it is complete; beside it the best epoch's.
+    let mut kept: Vec<_> = std::fs::read_dir(split.join(checkpoint::CHECKPOINTS))
         .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
-    assert_eq!(kept.len(), 1);
+    kept.sort();
+    assert_eq!(kept, [checkpoint::BEST, "epoch-002"]);
     let newest = checkpoint::latest(&split).unwrap().unwrap();
+    let lowest = (0..2)
+        .min_by(|&a, &b| {
+            full.metrics[a]
+                .val_loss
+                .total_cmp(&full.metrics[b].val_loss)
+        })
+        .unwrap();
+    let best = checkpoint::best_dir(&split);
+    let state = checkpoint::read_state(&best).unwrap();
+    assert_eq!(state.epochs_done, lowest + 1, "{:?}", full.metrics);
+    // (as JSON read back: to rounding)
+    assert_eq!(state.metrics.len(), lowest + 1);
+    for (kept, ran) in state.metrics.iter().zip(&resumed.metrics) {
+        assert_eq!(kept.epoch, ran.epoch);
+        assert!((kept.val_loss - ran.val_loss).abs() <= 1e-12 * ran.val_loss.abs());
+    }
+    assert!(!best.join(checkpoint::OPTIMIZER_FILE).exists());
+    assert!(best.join(checkpoint::MODEL_FILE).is_file());
+    // a run folder stands for its best epoch; with train.select = "last", for its last
+    assert_eq!(checkpoint::locate(&split).unwrap(), best);
+    let last = scratch.path().join("last");
+    run(&tiny_config(1, &["train.select=\"last\""]), &last, false);
+    assert!(!checkpoint::best_dir(&last).exists());
+    assert_eq!(
+        checkpoint::locate(&last).unwrap(),
+        checkpoint::latest(&last).unwrap().unwrap()
+    );
     for f in [
         checkpoint::MODEL_FILE,
         checkpoint::OPTIMIZER_FILE,

@@ -18,7 +18,7 @@ use egopat3d_model::network::Network;
 use indicatif::ProgressBar;
 
 use egopat3d_runtime::checkpoint::{self, TrainState};
-use egopat3d_runtime::config::ExperimentConfig;
+use egopat3d_runtime::config::{ExperimentConfig, Select};
 use egopat3d_runtime::metrics::{EpochMetrics, write_log};
 use egopat3d_runtime::model_config;
 use egopat3d_runtime::optimizer::optimizer;
@@ -312,8 +312,17 @@ pub fn train(
             );
         }
         state.epochs_done = epoch + 1;
+        let lowest = val_loss.is_finite()
+            && state
+                .metrics
+                .iter()
+                .all(|m| !m.val_loss.is_finite() || val_loss < m.val_loss);
         state.metrics.push(metrics);
         if world.is_root() {
+            // the best first: an interrupted run resumes at an epoch whose best is written
+            if t.select == Select::ValLoss && lowest {
+                checkpoint::save_best_network(run, &model, &state, config)?;
+            }
             last = checkpoint::save_network(run, &model, &optim, &state, config)?;
             write_log(run, &state.metrics)?;
         }

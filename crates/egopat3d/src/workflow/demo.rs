@@ -10,7 +10,7 @@ use egopat3d_eval::{EvalResult, evaluate_dir, run_random_baseline};
 
 use anyhow::{Context, Result};
 use egopat3d_runtime::checkpoint;
-use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
+use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, Select, resolve};
 
 use super::table::{ScoredRun, train_and_score};
 
@@ -165,7 +165,12 @@ fn same_config(run: &Path, config: &ExperimentConfig) -> Result<bool> {
     let Some(dir) = checkpoint::latest(run)? else {
         return Ok(false);
     };
-    Ok(checkpoint::saved_config(&dir).is_ok_and(|saved| saved == *config))
+    // a run from before train.select existed has no best epoch to test
+    let selected = config.train.select == Select::Last
+        || checkpoint::best_dir(run)
+            .join(checkpoint::MODEL_FILE)
+            .is_file();
+    Ok(selected && checkpoint::saved_config(&dir).is_ok_and(|saved| saved == *config))
 }
 
 /// Treats "not found" as done when removing an old run.

@@ -380,6 +380,9 @@ pub struct TrainSection {
     pub step_size: usize,
     /// StepLR factor.
     pub gamma: f64,
+    /// The checkpoint a run folder stands for in `test`, `predict` and `serve`.
+    #[serde(default)]
+    pub select: Select,
     /// Seed of initialization, shuffling and stochastic layers.
     pub seed: u64,
     /// Micro-batches of `batch_size` clips each device runs per optimizer step, their gradients
@@ -394,6 +397,18 @@ pub struct TrainSection {
     /// or `BURN_DEVICE` chooses it; a preset leaves it unset).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub device: Option<String>,
+}
+
+/// `train.select`: which epoch's weights a finished run is tested and served with.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Select {
+    /// The last epoch's.
+    Last,
+    /// The epoch with the lowest validation loss, kept as `checkpoints/best/` (the authors
+    /// tested chosen epochs besides the 30th; the validation split is there to choose them).
+    #[default]
+    ValLoss,
 }
 
 /// One micro-batch per step: plain training.
