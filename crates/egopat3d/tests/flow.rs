@@ -168,6 +168,24 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
     for file in ["eval.csv", "eval.json", "eval.png"] {
         assert!(table.join(file).is_file(), "{file}");
     }
+    // as a Markdown table (the runs reused), with the paper's rows of the same names below it
+    let printed = egopat3d(
+        &cache,
+        &[
+            &["table"][..],
+            &config,
+            &data,
+            &["--seeds", "1", "--out", &s(&table)],
+        ]
+        .concat(),
+    );
+    let (ours, paper) = printed.split_once("The paper's Table I").expect(&printed);
+    assert_eq!(ours.matches("| egopat3dv2 |").count(), 1, "{printed}");
+    assert!(
+        paper.contains("| egopat3dv2 | 20.36 | 19.07 |"),
+        "{printed}"
+    );
+    assert!(paper.contains("| random | 50.83 |"), "{printed}");
 
     serve_equals_predict(&cache, &run, dir.path());
     video_equals_frames(&cache, &run, dir.path());

@@ -84,6 +84,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         print!("{}", egopat3d_eval::json_lines(&rows));
     } else {
         print!("{}", egopat3d_eval::markdown_table(&rows));
+        let paper = egopat3d_eval::paper_rows(&rows);
+        if !paper.is_empty() {
+            print!(
+                "\nThe paper's Table I (released EgoPAT3Dv2 data, seen test set), the same rows:\n\n{}",
+                egopat3d_eval::markdown_table(&paper)
+            );
+        }
     }
     let files = egopat3d_eval::write_reports(&rows, &args.out)?;
     eprintln!(
