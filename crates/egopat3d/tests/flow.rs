@@ -688,18 +688,7 @@ fn exported(cache: &Path, run: &Path) -> Vec<(String, Vec<f32>)> {
     let file = run.join("exported.safetensors");
     let s = |p: &Path| p.to_str().unwrap().to_string();
     // the newest epoch's folder: the run folder itself stands for its best epoch
-    let newest = std::fs::read_dir(run.join("checkpoints"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            p.file_name()
-                .unwrap()
-                .to_str()
-                .unwrap()
-                .starts_with("epoch-")
-        })
-        .max()
-        .unwrap();
+    let newest = egopat3d_runtime::checkpoint::latest(run).unwrap().unwrap();
     egopat3d(
         cache,
         &[

@@ -57,6 +57,12 @@ pub fn best_dir(run: &Path) -> PathBuf {
     run.join(CHECKPOINTS).join(BEST)
 }
 
+/// The best epoch's checkpoint folder of a run, if one was kept (`train.select = "val_loss"`).
+pub fn best(run: &Path) -> Option<PathBuf> {
+    let dir = best_dir(run);
+    dir.join(MODEL_FILE).is_file().then_some(dir)
+}
+
 /// The newest complete checkpoint folder of a run, if any.
 pub fn latest(run: &Path) -> Result<Option<PathBuf>> {
     let dir = run.join(CHECKPOINTS);
@@ -97,8 +103,7 @@ pub fn locate(path: &Path) -> Result<PathBuf> {
     if !path.exists() {
         return Err(bad("does not exist"));
     }
-    let best = best_dir(path);
-    if best.join(MODEL_FILE).is_file() {
+    if let Some(best) = best(path) {
         let epoch = read_state(&best).map_or_else(|_| "?".into(), |s| s.epochs_done.to_string());
         tracing::info!(
             "checkpoint: {} (epoch {epoch}, the lowest validation loss; pass an epoch's folder \
@@ -107,9 +112,10 @@ pub fn locate(path: &Path) -> Result<PathBuf> {
         );
         return Ok(best);
     }
+    let newest = latest(path)?;
     if let Ok(config) = ExperimentConfig::load(&path.join(crate::config::SAVED_CONFIG))
         && config.train.select == crate::config::Select::ValLoss
-        && latest(path)?.is_some()
+        && newest.is_some()
     {
         tracing::warn!(
             "{}: no best epoch kept (trained before train.select existed, or with no \
@@ -117,7 +123,7 @@ pub fn locate(path: &Path) -> Result<PathBuf> {
             path.display()
         );
     }
-    latest(path)?.ok_or_else(|| {
+    newest.ok_or_else(|| {
         bad("is neither a checkpoint folder (with model.bpk) nor a run folder with checkpoints/")
     })
 }

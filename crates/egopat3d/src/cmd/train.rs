@@ -163,8 +163,9 @@ fn run_in(args: Args, world: &Arc<World>) -> anyhow::Result<()> {
             last.val_loss,
             run.checkpoint.display()
         );
-        let best = egopat3d_runtime::checkpoint::best_dir(&out);
-        if let Ok(state) = egopat3d_runtime::checkpoint::read_state(&best) {
+        if let Some(best) = egopat3d_runtime::checkpoint::best(&out)
+            && let Ok(state) = egopat3d_runtime::checkpoint::read_state(&best)
+        {
             println!(
                 "test, predict and serve take the run's best epoch, {} (the lowest val loss): {}",
                 state.epochs_done,

@@ -166,10 +166,7 @@ fn same_config(run: &Path, config: &ExperimentConfig) -> Result<bool> {
         return Ok(false);
     };
     // a run from before train.select existed has no best epoch to test
-    let selected = config.train.select == Select::Last
-        || checkpoint::best_dir(run)
-            .join(checkpoint::MODEL_FILE)
-            .is_file();
+    let selected = config.train.select == Select::Last || checkpoint::best(run).is_some();
     Ok(selected && checkpoint::saved_config(&dir).is_ok_and(|saved| saved == *config))
 }
 
