@@ -12,6 +12,7 @@ pub mod loss;
 pub mod mlp;
 pub mod model;
 pub mod network;
+pub mod ops;
 pub mod output;
 pub mod pointcloud;
 pub mod pointconv;

@@ -196,11 +196,12 @@ pub fn train(
     let mut last = checkpoint::latest(run)?.unwrap_or_else(|| run.clone());
     for epoch in state.epochs_done..t.epochs {
         let started = Instant::now();
-        let lr = t.lr_at(epoch);
+        let mut lr = t.lr_at(epoch);
         let order = epoch_order(t.seed, epoch, train_clips.len());
         let (mut sum, mut count, mut clips) = (0.0, 0usize, 0usize);
         let micro = batches(&order, t.batch_size);
         for (step, group) in micro.chunks(t.micro_batches() * world.size()).enumerate() {
+            lr = t.lr_at_step(epoch, state.steps);
             let step_clips: usize = group.iter().map(Vec::len).sum();
             let mut accumulator = GradientsAccumulator::<Network>::new();
             let mut value = 0.0;

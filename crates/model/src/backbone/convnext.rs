@@ -93,7 +93,12 @@ pub struct CnBlock {
 
 /// A LayerNorm over the channels of an NCHW tensor (torchvision's `LayerNorm2d`).
 pub fn layer_norm_2d(norm: &LayerNorm, x: Tensor<4>) -> Tensor<4> {
-    norm.forward(x.permute([0, 2, 3, 1])).permute([0, 3, 1, 2])
+    normalize(norm, x.permute([0, 2, 3, 1])).permute([0, 3, 1, 2])
+}
+
+/// `norm` over the last dimension (torchvision's epsilon), through the training extension on flex.
+fn normalize<const D: usize>(norm: &LayerNorm, x: Tensor<D>) -> Tensor<D> {
+    crate::ops::layer_norm_forward(norm, LAYER_NORM_EPS, x)
 }
 
 fn layer_norm(channels: usize, device: &Device) -> LayerNorm {
@@ -203,7 +208,7 @@ impl ConvNeXt {
         }
         let [b, c, h, w] = x.dims();
         let pooled = x.reshape([b, c, h * w]).mean_dim(2).reshape([b, c]);
-        self.norm.forward(pooled)
+        normalize(&self.norm, pooled)
     }
 
     /// `[B, 3, H, W]` images to `[B, num_outputs]`.
@@ -215,10 +220,10 @@ impl ConvNeXt {
 impl CnBlock {
     /// `[B, C, H, W]` to `[B, C, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let branch = self.dwconv.forward(x.clone()).permute([0, 2, 3, 1]);
+        let branch = crate::ops::depthwise_forward(&self.dwconv, x.clone()).permute([0, 2, 3, 1]);
         let branch = self
             .pwconv2
-            .forward(gelu(self.pwconv1.forward(self.norm.forward(branch))));
+            .forward(gelu(self.pwconv1.forward(normalize(&self.norm, branch))));
         let [dim, _, _] = self.layer_scale.dims();
         let branch = branch * self.layer_scale.val().reshape([1, 1, 1, dim]);
         self.stochastic_depth.forward(branch.permute([0, 3, 1, 2])) + x

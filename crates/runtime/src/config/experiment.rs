@@ -380,6 +380,11 @@ pub struct TrainSection {
     pub step_size: usize,
     /// StepLR factor.
     pub gamma: f64,
+    /// Linear learning-rate warm-up over the first this many optimizer steps of the run: step k
+    /// (0-based) trains at (k + 1) / warmup_steps of the StepLR rate; 0 (the default, the
+    /// paper's): none.
+    #[serde(default)]
+    pub warmup_steps: usize,
     /// The checkpoint a run folder stands for in `test`, `predict` and `serve`.
     #[serde(default)]
     pub select: Select,
@@ -453,6 +458,18 @@ impl TrainSection {
     /// The learning rate of a (0-based) epoch: StepLR stepped once per epoch.
     pub fn lr_at(&self, epoch: usize) -> f64 {
         self.lr * self.gamma.powi((epoch / self.step_size) as i32)
+    }
+
+    /// The learning rate of the run's (0-based) optimizer step `step`, in (0-based) `epoch`:
+    /// the StepLR rate scaled by the linear warm-up.
+    pub fn lr_at_step(&self, epoch: usize, step: usize) -> f64 {
+        let warm = self.warmup_steps;
+        let ramp = if step < warm {
+            (step + 1) as f64 / warm as f64
+        } else {
+            1.0
+        };
+        self.lr_at(epoch) * ramp
     }
 
     /// Micro-batches per optimizer step: `accumulate` on each of the devices.

@@ -186,6 +186,35 @@ mod tests {
     }
 
     #[test]
+    fn warmup_ramps_the_step_lr_linearly_then_follows_steplr() {
+        // The CPU overlay: lr 1e-3, StepLR step 5, gamma 0.7; warm-up over 4 optimizer steps.
+        let mut s = sources("egopat3dv2", &["train.warmup_steps=4"]);
+        s.overlays.push("cpu".into());
+        let t = resolve(&s).unwrap().train;
+        let got: Vec<f64> = [
+            (0, 0),
+            (0, 1),
+            (0, 2),
+            (0, 3),
+            (0, 4),
+            (4, 40),
+            (5, 50),
+            (10, 99),
+        ]
+        .iter()
+        .map(|&(epoch, step)| t.lr_at_step(epoch, step))
+        .collect();
+        let want = [2.5e-4, 5e-4, 7.5e-4, 1e-3, 1e-3, 1e-3, 7e-4, 4.9e-4];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-15, "{got:?} vs {want:?}");
+        }
+        // The paper's protocol has none: every step trains at the StepLR rate.
+        let plain = resolve(&sources("egopat3dv2", &[])).unwrap().train;
+        assert_eq!(plain.warmup_steps, 0);
+        assert_eq!(plain.lr_at_step(0, 0), plain.lr);
+    }
+
+    #[test]
     fn toml_round_trip_is_identity() {
         let mut s = sources(
             "post+hand",

@@ -1,0 +1,124 @@
+//! LayerNorm over the last dimension: the forward pass is flex's fused LayerNorm, the backward
+//! pass [`egopat3d_kernels::norm_grad`] instead of the gradients of the ten tensor operations
+//! Burn's autodiff writes it in.
+
+use burn::backend::autodiff::NodeId;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::flex::FlexTensor;
+use burn::backend::ops::ModuleOps;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, Backend, Dispatch, Flex, backend_extension};
+use burn::nn::LayerNorm;
+use burn::tensor::{Shape, Tensor};
+use egopat3d_kernels::norm_grad::layer_norm_backward;
+
+use super::{flex_tensor, on_flex, values};
+
+/// LayerNorm with a bias over the last dimension.
+#[backend_extension(Flex, Autodiff)]
+pub trait LayerNormBackend: Backend {
+    /// `(x - mean) / sqrt(var + epsilon) * gamma + beta` over the last dimension of `x`.
+    fn layer_norm_affine(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        epsilon: f64,
+    ) -> FloatTensor<Self>;
+}
+
+impl LayerNormBackend for Flex {
+    fn layer_norm_affine(
+        x: FlexTensor,
+        gamma: FlexTensor,
+        beta: FlexTensor,
+        epsilon: f64,
+    ) -> FlexTensor {
+        Flex::layer_norm(x, gamma, Some(beta), epsilon)
+    }
+}
+
+#[derive(Debug)]
+struct LayerNormGrad;
+
+impl Backward<Flex, 3> for LayerNormGrad {
+    type State = (NodeId, NodeId, f64);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x, node_gamma, node_beta] = ops.parents;
+        let grad: FlexTensor = grads.consume::<Flex>(&ops.node);
+        let (x_state, gamma_state, epsilon) = ops.state;
+        let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
+        let gamma: FlexTensor = checkpointer.retrieve_node_output(gamma_state);
+        let shape = x.layout().shape().clone();
+        let width = gamma.layout().shape()[0];
+        let g = layer_norm_backward(&values(&x), &values(&gamma), &values(&grad), epsilon as f32)
+            .unwrap_or_else(|e| panic!("layer norm backward: {e}"));
+        if let Some(node) = node_x {
+            grads.register::<Flex>(node.id, flex_tensor(g.input, shape));
+        }
+        if let Some(node) = node_gamma {
+            grads.register::<Flex>(node.id, flex_tensor(g.gamma, Shape::new([width])));
+        }
+        if let Some(node) = node_beta {
+            grads.register::<Flex>(node.id, flex_tensor(g.beta, Shape::new([width])));
+        }
+    }
+}
+
+impl<C: CheckpointStrategy> LayerNormBackend for Autodiff<Flex, C> {
+    fn layer_norm_affine(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        epsilon: f64,
+    ) -> FloatTensor<Self> {
+        let forward = |x: &FloatTensor<Self>, g: &FloatTensor<Self>, b: &FloatTensor<Self>| {
+            Flex::layer_norm_affine(
+                x.primitive().clone(),
+                g.primitive().clone(),
+                b.primitive().clone(),
+                epsilon,
+            )
+        };
+        match LayerNormGrad
+            .prepare::<C>([x.node(), gamma.node(), beta.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(mut prep) => {
+                let state = (prep.checkpoint(&x), prep.checkpoint(&gamma), epsilon);
+                let output = forward(&x, &gamma, &beta);
+                prep.finish(state, output)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(forward(&x, &gamma, &beta)),
+        }
+    }
+}
+
+/// `norm` (with a bias, its epsilon `epsilon`: Burn keeps it private) applied to `x`: the
+/// extension on flex for f32, `LayerNorm::forward` elsewhere.
+pub fn layer_norm_forward<const D: usize>(
+    norm: &LayerNorm,
+    epsilon: f64,
+    x: Tensor<D>,
+) -> Tensor<D> {
+    match &norm.beta {
+        Some(beta) if on_flex(&x.device()) && x.dtype() == burn::tensor::DType::F32 => {
+            Tensor::from_dispatch(<Dispatch as LayerNormBackend>::layer_norm_affine(
+                x.into_dispatch(),
+                norm.gamma.val().into_dispatch(),
+                beta.val().into_dispatch(),
+                epsilon,
+            ))
+        }
+        _ => norm.forward(x),
+    }
+}

@@ -1,0 +1,132 @@
+//! The extensions against Burn's own modules: the same output, and the same gradients of the
+//! input and every parameter under autodiff (<= 1e-4 of each tensor's largest entry), on the
+//! shapes of the CPU-scale and full-size ConvNeXt stages.
+
+use super::{depthwise_forward, layer_norm_forward};
+use burn::module::Param;
+use burn::nn::conv::Conv2dConfig;
+use burn::nn::{LayerNormConfig, PaddingConfig2d};
+use burn::tensor::{Device, Distribution, Tensor};
+
+fn flat<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap()
+}
+
+/// Largest |a - b| over the largest |b| (1 when b is all zeros).
+fn relative(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-30);
+    a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs())) / scale
+}
+
+#[test]
+fn extension_matches_burn_conv2d_forward_and_gradients() {
+    let device = Device::flex().autodiff();
+    assert!(super::on_flex(&device), "the extension path is the one tested");
+    for [b, c, h, w] in [[6, 16, 16, 16], [2, 96, 14, 12], [3, 8, 2, 2]] {
+        let conv = Conv2dConfig::new([c, c], [7, 7])
+            .with_groups(c)
+            .with_padding(PaddingConfig2d::Explicit(3, 3, 3, 3))
+            .init(&device);
+        let x = Tensor::<4>::random([b, c, h, w], Distribution::Uniform(-1.0, 1.0), &device)
+            .require_grad();
+        // A loss that weighs each output differently, so that every gradient entry matters.
+        let weights = Tensor::<4>::random([b, c, h, w], Distribution::Uniform(-1.0, 1.0), &device);
+        let mut outputs = Vec::new();
+        let mut grads = Vec::new();
+        for custom in [true, false] {
+            let x = x.clone();
+            let y = if custom {
+                depthwise_forward(&conv, x.clone())
+            } else {
+                conv.forward(x.clone())
+            };
+            let g = (y.clone() * weights.clone()).sum().backward();
+            let bias = conv.bias.as_ref().unwrap();
+            outputs.push(flat(y));
+            grads.push([
+                flat(x.grad(&g).unwrap()),
+                flat(conv.weight.grad(&g).unwrap()),
+                flat(bias.grad(&g).unwrap()),
+            ]);
+        }
+        let shape = [b, c, h, w];
+        assert!(
+            relative(&outputs[0], &outputs[1]) < 1e-6,
+            "{shape:?} output"
+        );
+        for (k, what) in ["input", "weight", "bias"].iter().enumerate() {
+            let r = relative(&grads[0][k], &grads[1][k]);
+            assert!(r <= 1e-4, "{shape:?} {what} gradient: {r:e} relative");
+        }
+    }
+}
+
+#[test]
+fn layer_norm_extension_matches_burn_layer_norm_forward_and_gradients() {
+    let device = Device::flex().autodiff();
+    assert!(super::on_flex(&device), "the extension path is the one tested");
+    let eps = 1e-6;
+    for [b, c, h, w] in [[6, 16, 16, 16], [2, 96, 7, 5], [4, 128, 1, 1]] {
+        let mut norm = LayerNormConfig::new(c).with_epsilon(eps).init(&device);
+        // Parameters away from their ones / zeros start, so that their gradients are tested.
+        norm.gamma = Param::from_tensor(Tensor::random(
+            [c],
+            Distribution::Uniform(0.5, 1.5),
+            &device,
+        ));
+        norm.beta = Some(Param::from_tensor(Tensor::random(
+            [c],
+            Distribution::Uniform(-0.5, 0.5),
+            &device,
+        )));
+        let x = Tensor::<4>::random([b, c, h, w], Distribution::Uniform(-2.0, 3.0), &device)
+            .require_grad();
+        let weights = Tensor::<4>::random([b, h, w, c], Distribution::Uniform(-1.0, 1.0), &device);
+        let mut outputs = Vec::new();
+        let mut grads = Vec::new();
+        for custom in [true, false] {
+            // Channels last through a permutation, as ConvNeXt's LayerNorm2d: a strided input.
+            let xs = x.clone().permute([0, 2, 3, 1]);
+            let y = if custom {
+                layer_norm_forward(&norm, eps, xs)
+            } else {
+                norm.forward(xs)
+            };
+            let g = (y.clone() * weights.clone()).sum().backward();
+            let beta = norm.beta.as_ref().unwrap();
+            outputs.push(flat(y));
+            grads.push([
+                flat(x.grad(&g).unwrap()),
+                flat(norm.gamma.grad(&g).unwrap()),
+                flat(beta.grad(&g).unwrap()),
+            ]);
+        }
+        let shape = [b, c, h, w];
+        assert!(
+            relative(&outputs[0], &outputs[1]) < 1e-6,
+            "{shape:?} output"
+        );
+        for (k, what) in ["input", "gamma", "beta"].iter().enumerate() {
+            let r = relative(&grads[0][k], &grads[1][k]);
+            assert!(r <= 1e-4, "{shape:?} {what} gradient: {r:e} relative");
+        }
+    }
+}
+
+#[test]
+fn other_convolutions_take_burns_path() {
+    // Stride 2 and a dense convolution are not the extension's: the result is Conv2d's own.
+    let device = Device::flex();
+    let x = Tensor::<4>::random([1, 4, 9, 9], Distribution::Default, &device);
+    for conv in [
+        Conv2dConfig::new([4, 4], [3, 3])
+            .with_groups(4)
+            .with_stride([2, 2])
+            .init(&device),
+        Conv2dConfig::new([4, 4], [3, 3]).init(&device),
+    ] {
+        let want = flat(conv.forward(x.clone()));
+        assert_eq!(flat(depthwise_forward(&conv, x.clone())), want);
+    }
+}
