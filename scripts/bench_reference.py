@@ -43,7 +43,7 @@ for step in range(steps + 1):
     if step > 0:
         times.append(time.perf_counter() - t0)
 s = statistics.median(times)
-print(f"[torch] training, batch {batch} x {frames} frames: {s:.2f} s/step = {batch / s:.3f} clips/s; "
+print(f"[torch] training, batch {batch} x {frames} frames: {s:.3f} s/step = {batch / s:.3f} clips/s; "
       f"extrapolated to 25-frame clips: {batch / s * frames / 25:.4f} clips/s")
 model.eval()
 times = []

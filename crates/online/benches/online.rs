@@ -22,6 +22,7 @@ use egopat3d_data::{Dataset, Layout, SynthConfig, SynthPreset};
 use egopat3d_model::temporal::TemporalNet;
 use egopat3d_online::predictor::inference_model;
 use egopat3d_online::{Frame, HandsSetup, InferenceNet, Predictor, PredictorOptions, StreamId};
+use egopat3d_runtime::bench::BenchLine;
 use egopat3d_runtime::config::{ConfigSources, resolve};
 use image::{DynamicImage, RgbImage};
 
@@ -68,15 +69,49 @@ fn main() {
                 String::from_utf8_lossy(&out.stderr)
             );
         }
-        if let Some(fps) = text
-            .lines()
-            .find_map(|l| l.strip_prefix("FPS "))
-            .and_then(|v| v.trim().parse::<f64>().ok())
-        {
-            by_engine.push(((engine, precision), fps));
+        let value = |key: &str| {
+            text.lines()
+                .find_map(|l| l.strip_prefix(key))
+                .and_then(|v| v.trim().parse::<f64>().ok())
+        };
+        if let Some(fps) = value("FPS ") {
+            let measured = Measured {
+                fps,
+                rss_mib: value("RSS "),
+                peak_fraction: value("PEAK "),
+            };
+            by_engine.push(((engine, precision), measured));
         }
     }
-    reference(&frames_dir, frames.len(), &by_engine);
+    let references = reference(&frames_dir, frames.len(), &by_engine);
+    for (bench, precision, reference) in [
+        ("online_f32", "f32", references.f32),
+        ("online_bf16", "bf16", references.bf16),
+    ] {
+        if let Some((_, m)) = by_engine
+            .iter()
+            .find(|((e, p), _)| *e == "kernels" && *p == precision)
+        {
+            let mut line = BenchLine::fps(bench, m.fps, reference);
+            line.rss_mib = m.rss_mib;
+            line.peak_fraction = m.peak_fraction;
+            line.print();
+        }
+    }
+}
+
+/// One engine's figures, read from its process's output.
+struct Measured {
+    fps: f64,
+    rss_mib: Option<f64>,
+    peak_fraction: Option<f64>,
+}
+
+/// The reference pipeline's FPS in f32 and under bf16 autocast, where each ran.
+#[derive(Default)]
+struct References {
+    f32: Option<f64>,
+    bf16: Option<f64>,
 }
 
 /// One engine (`engine:precision:frames dir`) over the frames: FPS, the profile, FLOP/s, RSS.
@@ -153,7 +188,7 @@ fn child(spec: &str) {
     }
     let seconds = started.elapsed().as_secs_f64();
     let fps = frames.len() as f64 / seconds;
-    let hwm = vm_hwm_mib();
+    let hwm = egopat3d_runtime::bench::peak_rss_mib();
     let profile = predictor.profile().clone();
     println!(
         "full pipeline: {fps:.2} FPS ({:.1} ms/frame), hand found in {with_hand}/{} frames",
@@ -194,6 +229,8 @@ fn child(spec: &str) {
     );
     println!("peak RSS (VmHWM) of this single-stream process: {hwm:.0} MiB");
     println!("FPS {fps:.3}");
+    println!("RSS {hwm:.1}");
+    println!("PEAK {:.4}", flops.total / network_s / peak);
 }
 
 /// Backbone alone and the rest of the step alone, median ms per frame over the frames.
@@ -362,27 +399,24 @@ fn cpu_peak() -> (f64, String) {
         })
         .unwrap_or(2600.0);
     let cores = rayon_threads() as f64;
-    let peak = cores * mhz * 1e6 * 32.0 * 2.0;
+    // Two FMA units a core; an FMA of 16 (AVX-512) or 8 (AVX2) lanes is 2 FLOP a lane.
+    #[cfg(target_arch = "x86_64")]
+    let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+    #[cfg(not(target_arch = "x86_64"))]
+    let avx512 = false;
+    let (per_unit, isa) = if avx512 {
+        (32.0, "AVX-512")
+    } else {
+        (16.0, "AVX2")
+    };
+    let peak = cores * mhz * 1e6 * per_unit * 2.0;
     (
         peak,
         format!(
-            "{cores} cores x {:.2} GHz x 32 f32 FLOP/cycle per AVX-512 FMA unit x 2 units",
+            "{cores} cores x {:.2} GHz x {per_unit} f32 FLOP/cycle per {isa} FMA unit x 2 units",
             mhz / 1e3
         ),
     )
-}
-
-/// VmHWM of this process, MiB.
-fn vm_hwm_mib() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|v| v.parse::<f64>().ok())
-        })
-        .map_or(f64::NAN, |kib| kib / 1024.0)
 }
 
 /// The workspace root (benches run in the crate's folder).
@@ -420,16 +454,16 @@ fn run_reference(python: &Path, what: &str, dir: &Path, n: usize) -> Result<f64,
 }
 
 /// The PyTorch reference (model in the torch venv, MediaPipe in the mediapipe venv) on the same frames.
-/// `by_engine`: each engine's (engine, precision) and FPS; the fastest is compared first.
-fn reference(dir: &Path, n: usize, by_engine: &[((&str, &str), f64)]) {
-    let ours_fps = by_engine.iter().map(|(_, fps)| *fps).fold(0.0, f64::max);
+/// `by_engine`: each engine's (engine, precision) and figures; the fastest is compared first.
+fn reference(dir: &Path, n: usize, by_engine: &[((&str, &str), Measured)]) -> References {
+    let ours_fps = by_engine.iter().map(|(_, m)| m.fps).fold(0.0, f64::max);
     println!("\n== PyTorch reference (scripts/bench-online-reference.py) ==");
     let Some(torch) = venv_python("EGOPAT3D_REF_VENV", ".cache/torch-venv") else {
         println!(
             "reference NOT run: no torch venv (set EGOPAT3D_REF_VENV to a venv with torch + torchvision, \
                   e.g. one made by scripts/bench-reference.sh)"
         );
-        return;
+        return References::default();
     };
     let has_mp = |p: &Path| {
         Command::new(p)
@@ -444,7 +478,7 @@ fn reference(dir: &Path, n: usize, by_engine: &[((&str, &str), f64)]) {
         Ok(ms) => ms,
         Err(e) => {
             println!("reference model failed: {e}");
-            return;
+            return References::default();
         }
     };
     let hands_ms = match mediapipe
@@ -477,7 +511,11 @@ fn reference(dir: &Path, n: usize, by_engine: &[((&str, &str), f64)]) {
         by_engine
             .iter()
             .find(|((e, p), _)| *e == "kernels" && *p == precision)
-            .map(|(_, fps)| *fps)
+            .map(|(_, m)| m.fps)
+    };
+    let mut references = References {
+        f32: Some(ref_fps),
+        bf16: None,
     };
     if let Some(f32_fps) = ours("f32") {
         println!(
@@ -488,6 +526,7 @@ fn reference(dir: &Path, n: usize, by_engine: &[((&str, &str), f64)]) {
     match run_reference(&torch, "model_bf16", dir, n) {
         Ok(bf16_ms) => {
             let ref_bf16 = 1e3 / (bf16_ms + hands_ms);
+            references.bf16 = Some(ref_bf16);
             println!(
                 "reference bf16 (torch.autocast): model {bf16_ms:.1} ms + MediaPipe {hands_ms:.1} ms = {ref_bf16:.2} FPS"
             );
@@ -500,4 +539,5 @@ fn reference(dir: &Path, n: usize, by_engine: &[((&str, &str), f64)]) {
         }
         Err(e) => println!("reference bf16 failed: {e}"),
     }
+    references
 }

@@ -2,6 +2,7 @@
 //! `extends`, `--set`, validation) and the model it resolves to, the checkpoint format, the
 //! inference engine, input pixel preparation and the device choice.
 
+pub mod bench;
 pub mod checkpoint;
 pub mod config;
 pub mod device;

@@ -17,6 +17,7 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use egopat3d_model::head::Heads;
 use egopat3d_model::loss::ClipTargets;
+use egopat3d_runtime::bench::{BenchLine, peak_rss_mib};
 use egopat3d_runtime::config::{ConfigSources, resolve};
 use egopat3d_runtime::model_config::{self, init_model};
 use egopat3d_runtime::optimizer::optimizer;
@@ -50,6 +51,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     let names = std::env::var("BENCH_DEVICES").unwrap_or_else(|_| "flex".into());
+    let mut ours = Vec::new();
     for backend in names.split(',') {
         let device = egopat3d_runtime::device::parse(backend)?;
         let decoder = model_config::head_config(&config).decoder(&device)?;
@@ -104,6 +106,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         let step_s = median(&mut times);
+        ours.push((backend.to_string(), step_s, peak_rss_mib()));
         let clips_per_s = batch as f64 / step_s;
         println!(
             "[{backend}] training, batch {batch} x {frames} frames: {step_s:.2} s/step = {clips_per_s:.3} clips/s; \
@@ -135,7 +138,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             1.0 / frame_s
         );
     }
-    reference(batch, frames, steps, infer, size);
+    let theirs = reference(batch, frames, steps, infer, size);
+    let scale = if config.input.size == 224 {
+        "full"
+    } else {
+        "cpu_scale"
+    };
+    for (backend, step_s, rss) in ours {
+        // The bench's name says the scale; a device other than flex is named after it.
+        let bench = match backend.as_str() {
+            "flex" => format!("train_{scale}"),
+            other => format!("train_{scale}_{other}"),
+        };
+        let mut line = BenchLine::s_per_step(&bench, step_s, theirs);
+        line.rss_mib = Some(rss);
+        line.print();
+    }
     Ok(())
 }
 
@@ -144,25 +162,38 @@ fn median(v: &mut [f64]) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
-/// Runs the PyTorch reference model on the same shapes when a torch Python is named.
-fn reference(batch: usize, frames: usize, steps: usize, infer: usize, size: usize) {
+/// Runs the PyTorch reference model on the same shapes when a torch Python is named; its
+/// training step (s), when it ran.
+fn reference(batch: usize, frames: usize, steps: usize, infer: usize, size: usize) -> Option<f64> {
     let Ok(python) = std::env::var("EGOPAT3D_TORCH_PYTHON") else {
         println!(
             "[torch] skipped: set EGOPAT3D_TORCH_PYTHON to a Python with torch + torchvision (scripts/bench-reference.sh makes one)"
         );
-        return;
+        return None;
     };
     let script = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../scripts/bench_reference.py"
     );
-    let status = std::process::Command::new(python)
+    let output = std::process::Command::new(python)
         .arg(script)
         .args([batch, frames, steps, infer, size].map(|v| v.to_string()))
         .arg(std::env::var("BENCH_TORCH_DEVICE").unwrap_or_else(|_| "cpu".into()))
         .arg(std::env::var("BENCH_SCALE").unwrap_or_else(|_| "full".into()))
-        .status();
-    if let Err(e) = status {
-        println!("[torch] could not run {script}: {e}");
-    }
+        .stderr(std::process::Stdio::inherit())
+        .output();
+    let text = match output {
+        Ok(out) => String::from_utf8_lossy(&out.stdout).into_owned(),
+        Err(e) => {
+            println!("[torch] could not run {script}: {e}");
+            return None;
+        }
+    };
+    print!("{text}");
+    // "[torch] training, batch 8 x 25 frames: 0.38 s/step = ..."
+    text.lines()
+        .find(|l| l.starts_with("[torch] training"))
+        .and_then(|l| l.split(": ").nth(1))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
 }

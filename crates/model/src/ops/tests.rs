@@ -22,7 +22,10 @@ fn relative(a: &[f32], b: &[f32]) -> f32 {
 #[test]
 fn extension_matches_burn_conv2d_forward_and_gradients() {
     let device = Device::flex().autodiff();
-    assert!(super::on_flex(&device), "the extension path is the one tested");
+    assert!(
+        super::on_flex(&device),
+        "the extension path is the one tested"
+    );
     for [b, c, h, w] in [[6, 16, 16, 16], [2, 96, 14, 12], [3, 8, 2, 2]] {
         let conv = Conv2dConfig::new([c, c], [7, 7])
             .with_groups(c)
@@ -65,7 +68,10 @@ fn extension_matches_burn_conv2d_forward_and_gradients() {
 #[test]
 fn layer_norm_extension_matches_burn_layer_norm_forward_and_gradients() {
     let device = Device::flex().autodiff();
-    assert!(super::on_flex(&device), "the extension path is the one tested");
+    assert!(
+        super::on_flex(&device),
+        "the extension path is the one tested"
+    );
     let eps = 1e-6;
     for [b, c, h, w] in [[6, 16, 16, 16], [2, 96, 7, 5], [4, 128, 1, 1]] {
         let mut norm = LayerNormConfig::new(c).with_epsilon(eps).init(&device);
