@@ -185,6 +185,7 @@ pub fn depthwise_backward(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_values::uniform as values;
 
     /// The forward convolution written as its definition, in f64.
     fn forward(s: DepthwiseShape, x: &[f64], weight: &[f64]) -> Vec<f64> {
@@ -213,18 +214,6 @@ mod tests {
             }
         }
         y
-    }
-
-    fn values(n: usize, seed: u64) -> Vec<f32> {
-        let mut state = seed;
-        (0..n)
-            .map(|_| {
-                state = state
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-            })
-            .collect()
     }
 
     /// Each gradient entry against the central difference of L = sum(y * grad) (linear in each

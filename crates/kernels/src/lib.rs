@@ -18,6 +18,8 @@ pub mod norm;
 pub mod norm_grad;
 pub mod pointcloud;
 pub mod precision;
+#[cfg(test)]
+mod test_values;
 pub mod window;
 
 pub use buffer::AlignedBuf;

@@ -93,18 +93,7 @@ pub fn layer_norm_backward(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn values(n: usize, seed: u64) -> Vec<f32> {
-        let mut state = seed;
-        (0..n)
-            .map(|_| {
-                state = state
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-            })
-            .collect()
-    }
+    use crate::test_values::uniform as values;
 
     /// L = sum(y * weights) of the LayerNorm in f64.
     fn loss(x: &[f64], gamma: &[f64], beta: &[f64], weights: &[f64], eps: f64) -> f64 {

@@ -2,11 +2,10 @@
 //! backward pass [`egopat3d_kernels::depthwise_grad`] instead of Burn's generic one (a grouped
 //! transposed convolution for the input and an im2col convolution per channel for the weight).
 
-use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::autodiff::ops::{Backward, Ops};
 use burn::backend::flex::FlexTensor;
 use burn::backend::ops::{ConvOptions, ModuleOps};
 use burn::backend::tensor::FloatTensor;
@@ -16,7 +15,7 @@ use burn::nn::conv::Conv2d;
 use burn::tensor::{Shape, Tensor};
 use egopat3d_kernels::depthwise_grad::{DepthwiseShape, depthwise_backward};
 
-use super::{flex_tensor, on_flex, values};
+use super::{Saved, backward, flex_tensor, on_flex, record, values};
 
 /// A stride-1 depthwise convolution with bias, one filter per channel.
 #[backend_extension(Flex, Autodiff)]
@@ -50,7 +49,7 @@ impl DepthwiseBackend for Flex {
 struct DepthwiseGrad;
 
 impl Backward<Flex, 3> for DepthwiseGrad {
-    type State = (NodeId, NodeId, usize);
+    type State = Saved<usize>;
 
     fn backward(
         self,
@@ -58,36 +57,24 @@ impl Backward<Flex, 3> for DepthwiseGrad {
         grads: &mut Gradients,
         checkpointer: &mut Checkpointer,
     ) {
-        let [node_x, node_weight, node_bias] = ops.parents;
-        let grad: FlexTensor = grads.consume::<Flex>(&ops.node);
-        let (x_state, weight_state, padding) = ops.state;
-        let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
-        let weight: FlexTensor = checkpointer.retrieve_node_output(weight_state);
-        let dims = x.layout().shape().clone();
-        let [batch, channels, height, width] = [dims[0], dims[1], dims[2], dims[3]];
-        let kernel = weight.layout().shape()[2];
-        let shape = DepthwiseShape {
-            batch,
-            channels,
-            height,
-            width,
-            kernel,
-            padding,
-        };
-        let g = depthwise_backward(shape, &values(&x), &values(&weight), &values(&grad))
-            .unwrap_or_else(|e| panic!("depthwise backward: {e}"));
-        if let Some(node) = node_x {
-            grads.register::<Flex>(node.id, flex_tensor(g.input, dims.clone()));
-        }
-        if let Some(node) = node_weight {
-            grads.register::<Flex>(
-                node.id,
+        backward(ops, grads, checkpointer, |x, weight, grad, padding| {
+            let dims = x.layout().shape().clone();
+            let shape = DepthwiseShape {
+                batch: dims[0],
+                channels: dims[1],
+                height: dims[2],
+                width: dims[3],
+                kernel: weight.layout().shape()[2],
+                padding,
+            };
+            let g = depthwise_backward(shape, &values(&x), &values(&weight), &values(&grad))
+                .unwrap_or_else(|e| panic!("depthwise backward: {e}"));
+            [
+                flex_tensor(g.input, dims.clone()),
                 flex_tensor(g.weight, weight.layout().shape().clone()),
-            );
-        }
-        if let Some(node) = node_bias {
-            grads.register::<Flex>(node.id, flex_tensor(g.bias, Shape::new([channels])));
-        }
+                flex_tensor(g.bias, Shape::new([dims[1]])),
+            ]
+        });
     }
 }
 
@@ -98,26 +85,12 @@ impl<C: CheckpointStrategy> DepthwiseBackend for Autodiff<Flex, C> {
         bias: FloatTensor<Self>,
         padding: usize,
     ) -> FloatTensor<Self> {
-        let forward = |x: &FloatTensor<Self>, w: &FloatTensor<Self>, b: &FloatTensor<Self>| {
-            Flex::depthwise_conv2d(
-                x.primitive().clone(),
-                w.primitive().clone(),
-                b.primitive().clone(),
-                padding,
-            )
-        };
-        match DepthwiseGrad
-            .prepare::<C>([x.node(), weight.node(), bias.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(mut prep) => {
-                let state = (prep.checkpoint(&x), prep.checkpoint(&weight), padding);
-                let output = forward(&x, &weight, &bias);
-                prep.finish(state, output)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(forward(&x, &weight, &bias)),
-        }
+        record::<_, C, _>(
+            DepthwiseGrad,
+            [x, weight, bias],
+            padding,
+            Flex::depthwise_conv2d,
+        )
     }
 }
 

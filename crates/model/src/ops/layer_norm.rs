@@ -2,11 +2,10 @@
 //! pass [`egopat3d_kernels::norm_grad`] instead of the gradients of the ten tensor operations
 //! Burn's autodiff writes it in.
 
-use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::autodiff::ops::{Backward, Ops};
 use burn::backend::flex::FlexTensor;
 use burn::backend::ops::ModuleOps;
 use burn::backend::tensor::FloatTensor;
@@ -15,7 +14,7 @@ use burn::nn::LayerNorm;
 use burn::tensor::{Shape, Tensor};
 use egopat3d_kernels::norm_grad::layer_norm_backward;
 
-use super::{flex_tensor, on_flex, values};
+use super::{Saved, backward, flex_tensor, on_flex, record, values};
 
 /// LayerNorm with a bias over the last dimension.
 #[backend_extension(Flex, Autodiff)]
@@ -44,7 +43,7 @@ impl LayerNormBackend for Flex {
 struct LayerNormGrad;
 
 impl Backward<Flex, 3> for LayerNormGrad {
-    type State = (NodeId, NodeId, f64);
+    type State = Saved<f64>;
 
     fn backward(
         self,
@@ -52,24 +51,17 @@ impl Backward<Flex, 3> for LayerNormGrad {
         grads: &mut Gradients,
         checkpointer: &mut Checkpointer,
     ) {
-        let [node_x, node_gamma, node_beta] = ops.parents;
-        let grad: FlexTensor = grads.consume::<Flex>(&ops.node);
-        let (x_state, gamma_state, epsilon) = ops.state;
-        let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
-        let gamma: FlexTensor = checkpointer.retrieve_node_output(gamma_state);
-        let shape = x.layout().shape().clone();
-        let width = gamma.layout().shape()[0];
-        let g = layer_norm_backward(&values(&x), &values(&gamma), &values(&grad), epsilon as f32)
-            .unwrap_or_else(|e| panic!("layer norm backward: {e}"));
-        if let Some(node) = node_x {
-            grads.register::<Flex>(node.id, flex_tensor(g.input, shape));
-        }
-        if let Some(node) = node_gamma {
-            grads.register::<Flex>(node.id, flex_tensor(g.gamma, Shape::new([width])));
-        }
-        if let Some(node) = node_beta {
-            grads.register::<Flex>(node.id, flex_tensor(g.beta, Shape::new([width])));
-        }
+        backward(ops, grads, checkpointer, |x, gamma, grad, epsilon| {
+            let width = Shape::new([gamma.layout().shape()[0]]);
+            let g =
+                layer_norm_backward(&values(&x), &values(&gamma), &values(&grad), epsilon as f32)
+                    .unwrap_or_else(|e| panic!("layer norm backward: {e}"));
+            [
+                flex_tensor(g.input, x.layout().shape().clone()),
+                flex_tensor(g.gamma, width.clone()),
+                flex_tensor(g.beta, width),
+            ]
+        });
     }
 }
 
@@ -80,26 +72,12 @@ impl<C: CheckpointStrategy> LayerNormBackend for Autodiff<Flex, C> {
         beta: FloatTensor<Self>,
         epsilon: f64,
     ) -> FloatTensor<Self> {
-        let forward = |x: &FloatTensor<Self>, g: &FloatTensor<Self>, b: &FloatTensor<Self>| {
-            Flex::layer_norm_affine(
-                x.primitive().clone(),
-                g.primitive().clone(),
-                b.primitive().clone(),
-                epsilon,
-            )
-        };
-        match LayerNormGrad
-            .prepare::<C>([x.node(), gamma.node(), beta.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(mut prep) => {
-                let state = (prep.checkpoint(&x), prep.checkpoint(&gamma), epsilon);
-                let output = forward(&x, &gamma, &beta);
-                prep.finish(state, output)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(forward(&x, &gamma, &beta)),
-        }
+        record::<_, C, _>(
+            LayerNormGrad,
+            [x, gamma, beta],
+            epsilon,
+            Flex::layer_norm_affine,
+        )
     }
 }
 

@@ -11,9 +11,76 @@ mod tests;
 pub use depthwise::{DepthwiseBackend, depthwise_forward};
 pub use layer_norm::{LayerNormBackend, layer_norm_forward};
 
-use burn::backend::DispatchDevice;
+use burn::backend::autodiff::NodeId;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, DispatchDevice, Flex};
 use burn::tensor::{Device, Shape, TensorData};
+
+/// What a three-input extension (input, weight, bias) keeps for its backward pass: the input's
+/// and the weight's checkpoints, and its own parameter.
+type Saved<P> = (NodeId, NodeId, P);
+
+/// A three-input extension on flex's autodiff graph: `forward(x, weight, bias, param)` on flex,
+/// with `op` (its backward pass) recorded over the three when any is tracked.
+fn record<O, C, P>(
+    op: O,
+    [x, weight, bias]: [FloatTensor<Autodiff<Flex, C>>; 3],
+    param: P,
+    forward: fn(FlexTensor, FlexTensor, FlexTensor, P) -> FlexTensor,
+) -> FloatTensor<Autodiff<Flex, C>>
+where
+    O: Backward<Flex, 3, State = Saved<P>>,
+    C: CheckpointStrategy,
+    P: Clone + Send + std::fmt::Debug + 'static,
+{
+    let run = |p: P| {
+        forward(
+            x.primitive().clone(),
+            weight.primitive().clone(),
+            bias.primitive().clone(),
+            p,
+        )
+    };
+    match op
+        .prepare::<C>([x.node(), weight.node(), bias.node()])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(mut prep) => {
+            let state = (prep.checkpoint(&x), prep.checkpoint(&weight), param.clone());
+            prep.finish(state, run(param))
+        }
+        OpsKind::UnTracked(prep) => prep.finish(run(param)),
+    }
+}
+
+/// The backward pass of a [`record`]ed extension: `gradients(x, weight, output gradient, param)`
+/// gives those of the input, the weight and the bias; the tracked ones are registered.
+fn backward<P>(
+    ops: Ops<Saved<P>, 3>,
+    grads: &mut Gradients,
+    checkpointer: &mut Checkpointer,
+    gradients: impl FnOnce(FlexTensor, FlexTensor, FlexTensor, P) -> [FlexTensor; 3],
+) {
+    let output_grad = grads.consume::<Flex>(&ops.node);
+    let (x, weight, param) = ops.state;
+    let x = checkpointer.retrieve_node_output(x);
+    let weight = checkpointer.retrieve_node_output(weight);
+    for (parent, grad) in ops
+        .parents
+        .into_iter()
+        .zip(gradients(x, weight, output_grad, param))
+    {
+        if let Some(node) = parent {
+            grads.register::<Flex>(node.id, grad);
+        }
+    }
+}
 
 /// Whether tensors on `device` run on flex (with or without autodiff).
 fn on_flex(device: &Device) -> bool {

@@ -19,6 +19,33 @@ fn relative(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs())) / scale
 }
 
+/// Runs `extension` and `burn` (the same layer both ways) on `x` under the loss sum(y * weights)
+/// and asserts equal outputs and equal gradients of `x` and of each parameter `params` reads.
+fn assert_same_as_burn<const D: usize>(
+    what: &str,
+    x: Tensor<4>,
+    weights: Tensor<D>,
+    extension: impl Fn(Tensor<4>) -> Tensor<D>,
+    burn: impl Fn(Tensor<4>) -> Tensor<D>,
+    params: impl Fn(&burn::tensor::Gradients) -> Vec<(&'static str, Vec<f32>)>,
+) {
+    let x = x.require_grad();
+    let run = |forward: &dyn Fn(Tensor<4>) -> Tensor<D>| {
+        let y = forward(x.clone());
+        let g = (y.clone() * weights.clone()).sum().backward();
+        let mut grads = vec![("input", flat(x.grad(&g).unwrap()))];
+        grads.extend(params(&g));
+        (flat(y), grads)
+    };
+    let (ours, our_grads) = run(&extension);
+    let (theirs, their_grads) = run(&burn);
+    assert!(relative(&ours, &theirs) < 1e-6, "{what} output");
+    for ((name, a), (_, b)) in our_grads.iter().zip(&their_grads) {
+        let r = relative(a, b);
+        assert!(r <= 1e-4, "{what} {name} gradient: {r:e} relative");
+    }
+}
+
 #[test]
 fn extension_matches_burn_conv2d_forward_and_gradients() {
     let device = Device::flex().autodiff();
@@ -31,37 +58,23 @@ fn extension_matches_burn_conv2d_forward_and_gradients() {
             .with_groups(c)
             .with_padding(PaddingConfig2d::Explicit(3, 3, 3, 3))
             .init(&device);
-        let x = Tensor::<4>::random([b, c, h, w], Distribution::Uniform(-1.0, 1.0), &device)
-            .require_grad();
+        let x = Tensor::<4>::random([b, c, h, w], Distribution::Uniform(-1.0, 1.0), &device);
         // A loss that weighs each output differently, so that every gradient entry matters.
         let weights = Tensor::<4>::random([b, c, h, w], Distribution::Uniform(-1.0, 1.0), &device);
-        let mut outputs = Vec::new();
-        let mut grads = Vec::new();
-        for custom in [true, false] {
-            let x = x.clone();
-            let y = if custom {
-                depthwise_forward(&conv, x.clone())
-            } else {
-                conv.forward(x.clone())
-            };
-            let g = (y.clone() * weights.clone()).sum().backward();
-            let bias = conv.bias.as_ref().unwrap();
-            outputs.push(flat(y));
-            grads.push([
-                flat(x.grad(&g).unwrap()),
-                flat(conv.weight.grad(&g).unwrap()),
-                flat(bias.grad(&g).unwrap()),
-            ]);
-        }
-        let shape = [b, c, h, w];
-        assert!(
-            relative(&outputs[0], &outputs[1]) < 1e-6,
-            "{shape:?} output"
+        assert_same_as_burn(
+            &format!("depthwise {:?}", [b, c, h, w]),
+            x,
+            weights,
+            |x| depthwise_forward(&conv, x),
+            |x| conv.forward(x),
+            |g| {
+                let bias = conv.bias.as_ref().unwrap();
+                vec![
+                    ("weight", flat(conv.weight.grad(g).unwrap())),
+                    ("bias", flat(bias.grad(g).unwrap())),
+                ]
+            },
         );
-        for (k, what) in ["input", "weight", "bias"].iter().enumerate() {
-            let r = relative(&grads[0][k], &grads[1][k]);
-            assert!(r <= 1e-4, "{shape:?} {what} gradient: {r:e} relative");
-        }
     }
 }
 
@@ -86,37 +99,24 @@ fn layer_norm_extension_matches_burn_layer_norm_forward_and_gradients() {
             Distribution::Uniform(-0.5, 0.5),
             &device,
         )));
-        let x = Tensor::<4>::random([b, c, h, w], Distribution::Uniform(-2.0, 3.0), &device)
-            .require_grad();
+        let x = Tensor::<4>::random([b, c, h, w], Distribution::Uniform(-2.0, 3.0), &device);
         let weights = Tensor::<4>::random([b, h, w, c], Distribution::Uniform(-1.0, 1.0), &device);
-        let mut outputs = Vec::new();
-        let mut grads = Vec::new();
-        for custom in [true, false] {
-            // Channels last through a permutation, as ConvNeXt's LayerNorm2d: a strided input.
-            let xs = x.clone().permute([0, 2, 3, 1]);
-            let y = if custom {
-                layer_norm_forward(&norm, eps, xs)
-            } else {
-                norm.forward(xs)
-            };
-            let g = (y.clone() * weights.clone()).sum().backward();
-            let beta = norm.beta.as_ref().unwrap();
-            outputs.push(flat(y));
-            grads.push([
-                flat(x.grad(&g).unwrap()),
-                flat(norm.gamma.grad(&g).unwrap()),
-                flat(beta.grad(&g).unwrap()),
-            ]);
-        }
-        let shape = [b, c, h, w];
-        assert!(
-            relative(&outputs[0], &outputs[1]) < 1e-6,
-            "{shape:?} output"
+        // Channels last through a permutation, as ConvNeXt's LayerNorm2d: a strided input.
+        let last = |x: Tensor<4>| x.permute([0, 2, 3, 1]);
+        assert_same_as_burn(
+            &format!("layer norm {:?}", [b, c, h, w]),
+            x,
+            weights,
+            |x| layer_norm_forward(&norm, eps, last(x)),
+            |x| norm.forward(last(x)),
+            |g| {
+                let beta = norm.beta.as_ref().unwrap();
+                vec![
+                    ("gamma", flat(norm.gamma.grad(g).unwrap())),
+                    ("beta", flat(beta.grad(g).unwrap())),
+                ]
+            },
         );
-        for (k, what) in ["input", "gamma", "beta"].iter().enumerate() {
-            let r = relative(&grads[0][k], &grads[1][k]);
-            assert!(r <= 1e-4, "{shape:?} {what} gradient: {r:e} relative");
-        }
     }
 }
 
