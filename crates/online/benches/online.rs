@@ -88,10 +88,7 @@ fn main() {
         ("online_f32", "f32", references.f32),
         ("online_bf16", "bf16", references.bf16),
     ] {
-        if let Some((_, m)) = by_engine
-            .iter()
-            .find(|((e, p), _)| *e == "kernels" && *p == precision)
-        {
+        if let Some(m) = kernels_at(&by_engine, precision) {
             let mut line = BenchLine::fps(bench, m.fps, reference);
             line.rss_mib = m.rss_mib;
             line.peak_fraction = m.peak_fraction;
@@ -105,6 +102,17 @@ struct Measured {
     fps: f64,
     rss_mib: Option<f64>,
     peak_fraction: Option<f64>,
+}
+
+/// The kernels engine's figures at `precision`, where it ran.
+fn kernels_at<'a>(
+    by_engine: &'a [((&str, &str), Measured)],
+    precision: &str,
+) -> Option<&'a Measured> {
+    by_engine
+        .iter()
+        .find(|((e, p), _)| *e == "kernels" && *p == precision)
+        .map(|(_, m)| m)
 }
 
 /// The reference pipeline's FPS in f32 and under bf16 autocast, where each ran.
@@ -507,12 +515,7 @@ fn reference(dir: &Path, n: usize, by_engine: &[((&str, &str), Measured)]) -> Re
         ours_fps / ref_fps
     );
     // Precision against precision: the kernels in f32 vs PyTorch f32, in bf16 vs its bf16 autocast.
-    let ours = |precision: &str| {
-        by_engine
-            .iter()
-            .find(|((e, p), _)| *e == "kernels" && *p == precision)
-            .map(|(_, m)| m.fps)
-    };
+    let ours = |precision: &str| kernels_at(by_engine, precision).map(|m| m.fps);
     let mut references = References {
         f32: Some(ref_fps),
         bf16: None,

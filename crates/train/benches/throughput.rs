@@ -37,9 +37,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         env("BENCH_INFER", 10),
     );
     let preset = std::env::var("BENCH_PRESET").unwrap_or_else(|_| "egopat3dv2".into());
+    let overlay = std::env::var("BENCH_SCALE").ok();
     let config = resolve(&ConfigSources {
         preset: Some(preset.clone()),
-        overlays: std::env::var("BENCH_SCALE").into_iter().collect(),
+        overlays: overlay.clone().into_iter().collect(),
         ..Default::default()
     })?;
     let size = config.input.size;
@@ -139,13 +140,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     let theirs = reference(batch, frames, steps, infer, size);
-    let scale = if config.input.size == 224 {
-        "full"
-    } else {
-        "cpu_scale"
-    };
+    // The bench's name says the overlay it ran at (`cpu`: "cpu_scale"), none: "full".
+    let scale = overlay.map_or_else(|| "full".to_string(), |o| format!("{o}_scale"));
     for (backend, step_s, rss) in ours {
-        // The bench's name says the scale; a device other than flex is named after it.
+        // A device other than flex is named after it.
         let bench = match backend.as_str() {
             "flex" => format!("train_{scale}"),
             other => format!("train_{scale}_{other}"),

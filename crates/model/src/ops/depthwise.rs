@@ -15,7 +15,7 @@ use burn::nn::conv::Conv2d;
 use burn::tensor::{Shape, Tensor};
 use egopat3d_kernels::depthwise_grad::{DepthwiseShape, depthwise_backward};
 
-use super::{Saved, backward, flex_tensor, on_flex, record, values};
+use super::{Saved, backward, flex_tensor, record, routed, values};
 
 /// A stride-1 depthwise convolution with bias, one filter per channel.
 #[backend_extension(Flex, Autodiff)]
@@ -109,9 +109,7 @@ pub fn depthwise_forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
         && conv.dilation == [1, 1]
         && x.dims()[1] == channels;
     match (&conv.bias, padding) {
-        (Some(bias), Some(padding))
-            if fits && on_flex(&x.device()) && x.dtype() == burn::tensor::DType::F32 =>
-        {
+        (Some(bias), Some(padding)) if fits && routed(&x) => {
             Tensor::from_dispatch(<Dispatch as DepthwiseBackend>::depthwise_conv2d(
                 x.into_dispatch(),
                 conv.weight.val().into_dispatch(),

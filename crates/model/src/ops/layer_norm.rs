@@ -14,7 +14,7 @@ use burn::nn::LayerNorm;
 use burn::tensor::{Shape, Tensor};
 use egopat3d_kernels::norm_grad::layer_norm_backward;
 
-use super::{Saved, backward, flex_tensor, on_flex, record, values};
+use super::{Saved, backward, flex_tensor, record, routed, values};
 
 /// LayerNorm with a bias over the last dimension.
 #[backend_extension(Flex, Autodiff)]
@@ -89,7 +89,7 @@ pub fn layer_norm_forward<const D: usize>(
     x: Tensor<D>,
 ) -> Tensor<D> {
     match &norm.beta {
-        Some(beta) if on_flex(&x.device()) && x.dtype() == burn::tensor::DType::F32 => {
+        Some(beta) if routed(&x) => {
             Tensor::from_dispatch(<Dispatch as LayerNormBackend>::layer_norm_affine(
                 x.into_dispatch(),
                 norm.gamma.val().into_dispatch(),

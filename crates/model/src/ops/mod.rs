@@ -19,7 +19,7 @@ use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, DispatchDevice, Flex};
-use burn::tensor::{Device, Shape, TensorData};
+use burn::tensor::{DType, Device, Shape, Tensor, TensorData};
 
 /// What a three-input extension (input, weight, bias) keeps for its backward pass: the input's
 /// and the weight's checkpoints, and its own parameter.
@@ -88,6 +88,11 @@ fn on_flex(device: &Device) -> bool {
         device.clone().inner().as_dispatch(),
         DispatchDevice::Flex(_)
     )
+}
+
+/// Whether `x` may take an extension: an f32 tensor on flex.
+fn routed<const D: usize>(x: &Tensor<D>) -> bool {
+    on_flex(&x.device()) && x.dtype() == DType::F32
 }
 
 /// A flex tensor's values, in its logical (row-major) order.
