@@ -42,7 +42,106 @@ pub fn gelu_inplace(values: &mut [f32]) {
         unsafe { avx512::gelu(values) };
         return;
     }
+    #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        unsafe { avx2::gelu(values) };
+        return;
+    }
     values.iter_mut().for_each(|v| *v = gelu(*v));
+}
+
+/// Exact GELU of each of `x` into `gelu`, and its derivative `Phi(x) + x phi(x)` into
+/// `derivative` (the backward pass's two factors, in one pass). Panics on unequal lengths.
+pub fn gelu_with_derivative(x: &[f32], gelu: &mut [f32], derivative: &mut [f32]) {
+    assert!(
+        x.len() == gelu.len() && x.len() == derivative.len(),
+        "gelu_with_derivative: {} inputs, {} and {} outputs",
+        x.len(),
+        gelu.len(),
+        derivative.len()
+    );
+    #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        unsafe { avx2::gelu_with_derivative(x, gelu, derivative) };
+        return;
+    }
+    parts_into(x, gelu, derivative);
+}
+
+/// [`gelu_parts`] over slices (a loop LLVM vectorizes for the target features it is compiled
+/// with).
+#[inline(always)]
+fn parts_into(x: &[f32], gelu: &mut [f32], derivative: &mut [f32]) {
+    for ((&x, g), d) in x.iter().zip(gelu).zip(derivative) {
+        (*g, *d) = gelu_parts(x);
+    }
+}
+
+/// 1 / sqrt(2 pi), the standard normal density at 0.
+const FRAC_1_SQRT_2PI: f32 = 0.398_942_3;
+
+/// Exact GELU of `x` and its derivative, in f32 without branches (so that loops over it
+/// vectorize; `mul_add` is one instruction where FMA is enabled, a library call elsewhere): the steps of the portable `gelu` with `phi(x) = exp(-x^2 / 2) / sqrt(2 pi)` from
+/// [`exp_neg`]. Beyond `|x| / sqrt 2 >= 3.92` GELU is `max(x, 0)` and its derivative the step
+/// (the dropped `x phi(x)` is below 5e-7 there); NaN gives NaN for both.
+#[inline(always)]
+fn gelu_parts(x: f32) -> (f32, f32) {
+    let a = x.abs() * FRAC_1_SQRT_2;
+    let z = a.min(ERF_CLAMP);
+    let z2 = z * z;
+    let horner = |coefficients: &[f32]| {
+        coefficients
+            .iter()
+            .fold(0.0, |acc: f32, &c| acc.mul_add(z2, c))
+    };
+    let erf = z * horner(&ERF_NUMERATOR) / horner(&ERF_DENOMINATOR);
+    let tail = 0.5 - 0.5 * erf;
+    let positive = x >= 0.0;
+    let step = if positive { 1.0 } else { 0.0 };
+    let far = a >= ERF_ONE;
+    let xt = x * tail;
+    let gelu = if far {
+        if positive { x } else { 0.0 }
+    } else if positive {
+        x - xt
+    } else {
+        xt
+    };
+    let cdf = if positive { 1.0 - tail } else { tail };
+    let derivative = if far {
+        step
+    } else {
+        cdf + x * exp_neg(z2) * FRAC_1_SQRT_2PI
+    };
+    (gelu, derivative)
+}
+
+/// `e^-s` for `s` in [0, 16] in f32: `2^n e^r` with `n` rounded from `-s log2 e` (the
+/// 1.5 * 2^23 trick, whose sum's low bits hold `n`), `r = -s - n ln 2` in two parts and
+/// `e^r` by its degree-6 Taylor polynomial (relative error below 2e-7 for |r| <= ln 2 / 2).
+#[inline(always)]
+fn exp_neg(s: f32) -> f32 {
+    const ROUND: f32 = 12_582_912.0;
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    const TAYLOR: [f32; 7] = [
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ];
+    let shifted = -s * std::f32::consts::LOG2_E + ROUND;
+    let n = shifted - ROUND;
+    let r = (-n).mul_add(LN2_LO, (-n).mul_add(LN2_HI, -s));
+    let poly = TAYLOR.iter().fold(0.0, |acc: f32, &c| acc.mul_add(r, c));
+    // The sum's bits are 0x4B40_0000 + n; shifted by 23, its constant part leaves the word.
+    let scale = f32::from_bits(shifted.to_bits().wrapping_add(127) << 23);
+    poly * scale
 }
 
 /// ReLU in place (NaN stays NaN, as on the vector paths: a corrupt input stays visible).
@@ -87,6 +186,25 @@ fn gelu(x: f32) -> f32 {
     let x = f64::from(x);
     let xt = x * (0.5 - 0.5 * erf);
     (if x >= 0.0 { x - xt } else { xt }) as f32
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    //! The branch-free f32 GELU compiled for AVX2 and FMA (LLVM vectorizes it 8 lanes wide).
+
+    use super::{gelu_parts, parts_into};
+
+    /// GELU in place.
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) fn gelu(values: &mut [f32]) {
+        values.iter_mut().for_each(|v| *v = gelu_parts(*v).0);
+    }
+
+    /// GELU and its derivative.
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) fn gelu_with_derivative(x: &[f32], gelu: &mut [f32], derivative: &mut [f32]) {
+        parts_into(x, gelu, derivative);
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -187,6 +305,48 @@ mod tests {
         let got: Vec<f32> = values.iter().map(|&x| gelu(x)).collect();
         let error = max_error(&values, &got);
         assert!(error <= 1e-6, "portable GELU max abs error {error}");
+    }
+
+    /// GELU's derivative in f64: Phi(x) + x phi(x).
+    fn derivative_reference(x: f32) -> f64 {
+        let x = f64::from(x);
+        let cdf = 0.5 * (1.0 + libm::erf(x / std::f64::consts::SQRT_2));
+        cdf + x * (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
+    }
+
+    #[test]
+    fn gelu_with_derivative_matches_f64_on_a_dense_grid() {
+        let values = grid();
+        for vector in [true, false] {
+            let (mut g, mut d) = (vec![0.0; values.len()], vec![0.0; values.len()]);
+            if vector {
+                gelu_with_derivative(&values, &mut g, &mut d);
+            } else {
+                parts_into(&values, &mut g, &mut d);
+            }
+            let error = max_error(&values, &g);
+            assert!(
+                error <= 1e-6,
+                "GELU max abs error {error} (vector {vector})"
+            );
+            let error = values
+                .iter()
+                .zip(&d)
+                .map(|(&x, &y)| (f64::from(y) - derivative_reference(x)).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                error <= 1e-6,
+                "derivative max abs error {error} (vector {vector})"
+            );
+        }
+        let specials = [f32::INFINITY, f32::NEG_INFINITY, f32::NAN, 0.0, -30.0];
+        let (mut g, mut d) = ([0.0; 5], [0.0; 5]);
+        gelu_with_derivative(&specials, &mut g, &mut d);
+        assert_eq!((g[0], d[0]), (f32::INFINITY, 1.0));
+        assert_eq!((g[1], d[1]), (0.0, 0.0));
+        assert!(g[2].is_nan() && d[2].is_nan());
+        assert_eq!((g[3], d[3]), (0.0, 0.5));
+        assert_eq!((g[4], d[4]), (0.0, 0.0));
     }
 
     #[test]

@@ -10,7 +10,6 @@ use burn::config::Config;
 use burn::module::{Initializer, Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
-use burn::tensor::activation::gelu;
 use burn::tensor::{Device, Tensor};
 
 /// LayerNorm epsilon torchvision's ConvNeXt uses everywhere.
@@ -221,11 +220,12 @@ impl CnBlock {
     /// `[B, C, H, W]` to `[B, C, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let branch = crate::ops::depthwise_forward(&self.dwconv, x.clone()).permute([0, 2, 3, 1]);
-        let branch = self
-            .pwconv2
-            .forward(gelu(self.pwconv1.forward(normalize(&self.norm, branch))));
-        let [dim, _, _] = self.layer_scale.dims();
-        let branch = branch * self.layer_scale.val().reshape([1, 1, 1, dim]);
+        let branch = crate::ops::channel_mlp_forward(
+            &self.pwconv1,
+            &self.pwconv2,
+            self.layer_scale.val(),
+            normalize(&self.norm, branch),
+        );
         self.stochastic_depth.forward(branch.permute([0, 3, 1, 2])) + x
     }
 }

@@ -49,7 +49,7 @@ impl DepthwiseBackend for Flex {
 struct DepthwiseGrad;
 
 impl Backward<Flex, 3> for DepthwiseGrad {
-    type State = Saved<usize>;
+    type State = Saved<usize, 3>;
 
     fn backward(
         self,
@@ -57,7 +57,7 @@ impl Backward<Flex, 3> for DepthwiseGrad {
         grads: &mut Gradients,
         checkpointer: &mut Checkpointer,
     ) {
-        backward(ops, grads, checkpointer, |x, weight, grad, padding| {
+        backward(ops, grads, checkpointer, |[x, weight, _], grad, padding| {
             let dims = x.layout().shape().clone();
             let shape = DepthwiseShape {
                 batch: dims[0],
@@ -85,12 +85,9 @@ impl<C: CheckpointStrategy> DepthwiseBackend for Autodiff<Flex, C> {
         bias: FloatTensor<Self>,
         padding: usize,
     ) -> FloatTensor<Self> {
-        record::<_, C, _>(
-            DepthwiseGrad,
-            [x, weight, bias],
-            padding,
-            Flex::depthwise_conv2d,
-        )
+        record::<_, C, _, 3>(DepthwiseGrad, [x, weight, bias], |[x, weight, bias]| {
+            (Flex::depthwise_conv2d(x, weight, bias, padding), padding)
+        })
     }
 }
 

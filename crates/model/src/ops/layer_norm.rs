@@ -43,7 +43,7 @@ impl LayerNormBackend for Flex {
 struct LayerNormGrad;
 
 impl Backward<Flex, 3> for LayerNormGrad {
-    type State = Saved<f64>;
+    type State = Saved<f64, 3>;
 
     fn backward(
         self,
@@ -51,7 +51,7 @@ impl Backward<Flex, 3> for LayerNormGrad {
         grads: &mut Gradients,
         checkpointer: &mut Checkpointer,
     ) {
-        backward(ops, grads, checkpointer, |x, gamma, grad, epsilon| {
+        backward(ops, grads, checkpointer, |[x, gamma, _], grad, epsilon| {
             let width = Shape::new([gamma.layout().shape()[0]]);
             let g =
                 layer_norm_backward(&values(&x), &values(&gamma), &values(&grad), epsilon as f32)
@@ -72,12 +72,9 @@ impl<C: CheckpointStrategy> LayerNormBackend for Autodiff<Flex, C> {
         beta: FloatTensor<Self>,
         epsilon: f64,
     ) -> FloatTensor<Self> {
-        record::<_, C, _>(
-            LayerNormGrad,
-            [x, gamma, beta],
-            epsilon,
-            Flex::layer_norm_affine,
-        )
+        record::<_, C, _, 3>(LayerNormGrad, [x, gamma, beta], |[x, gamma, beta]| {
+            (Flex::layer_norm_affine(x, gamma, beta, epsilon), epsilon)
+        })
     }
 }
 

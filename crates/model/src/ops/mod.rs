@@ -3,13 +3,17 @@
 //! `egopat3d-kernels` with a hand-written gradient, checked against Burn's autodiff in
 //! [`tests`]. On other devices the layers run Burn's own modules unchanged.
 
+mod channel_mlp;
 mod depthwise;
 mod layer_norm;
 #[cfg(test)]
 mod tests;
 
+pub use channel_mlp::{ChannelMlpBackend, channel_mlp_forward};
 pub use depthwise::{DepthwiseBackend, depthwise_forward};
 pub use layer_norm::{LayerNormBackend, layer_norm_forward};
+
+use std::borrow::Cow;
 
 use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
@@ -21,60 +25,53 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, DispatchDevice, Flex};
 use burn::tensor::{DType, Device, Shape, Tensor, TensorData};
 
-/// What a three-input extension (input, weight, bias) keeps for its backward pass: the input's
-/// and the weight's checkpoints, and its own parameter.
-type Saved<P> = (NodeId, NodeId, P);
+/// What an extension of `N` inputs keeps for its backward pass: its inputs' checkpoints and what
+/// its forward pass computed for it.
+type Saved<S, const N: usize> = ([NodeId; N], S);
 
-/// A three-input extension on flex's autodiff graph: `forward(x, weight, bias, param)` on flex,
-/// with `op` (its backward pass) recorded over the three when any is tracked.
-fn record<O, C, P>(
+/// An extension of `N` inputs on flex's autodiff graph: `forward` on flex's tensors gives the
+/// output and the state `op` (its backward pass) needs, recorded over the inputs when any is
+/// tracked.
+fn record<O, C, S, const N: usize>(
     op: O,
-    [x, weight, bias]: [FloatTensor<Autodiff<Flex, C>>; 3],
-    param: P,
-    forward: fn(FlexTensor, FlexTensor, FlexTensor, P) -> FlexTensor,
+    inputs: [FloatTensor<Autodiff<Flex, C>>; N],
+    forward: impl FnOnce([FlexTensor; N]) -> (FlexTensor, S),
 ) -> FloatTensor<Autodiff<Flex, C>>
 where
-    O: Backward<Flex, 3, State = Saved<P>>,
+    O: Backward<Flex, N, State = Saved<S, N>>,
     C: CheckpointStrategy,
-    P: Clone + Send + std::fmt::Debug + 'static,
+    S: Clone + Send + std::fmt::Debug + 'static,
 {
-    let run = |p: P| {
-        forward(
-            x.primitive().clone(),
-            weight.primitive().clone(),
-            bias.primitive().clone(),
-            p,
-        )
-    };
+    let primitives = inputs.each_ref().map(|t| t.primitive().clone());
     match op
-        .prepare::<C>([x.node(), weight.node(), bias.node()])
+        .prepare::<C>(inputs.each_ref().map(|t| t.node()))
         .compute_bound()
         .stateful()
     {
         OpsKind::Tracked(mut prep) => {
-            let state = (prep.checkpoint(&x), prep.checkpoint(&weight), param.clone());
-            prep.finish(state, run(param))
+            let checkpoints = inputs.each_ref().map(|t| prep.checkpoint(t));
+            let (output, state) = forward(primitives);
+            prep.finish((checkpoints, state), output)
         }
-        OpsKind::UnTracked(prep) => prep.finish(run(param)),
+        OpsKind::UnTracked(prep) => prep.finish(forward(primitives).0),
     }
 }
 
-/// The backward pass of a [`record`]ed extension: `gradients(x, weight, output gradient, param)`
-/// gives those of the input, the weight and the bias; the tracked ones are registered.
-fn backward<P>(
-    ops: Ops<Saved<P>, 3>,
+/// The backward pass of a [`record`]ed extension: `gradients(inputs, output gradient, state)`
+/// gives those of the inputs, in their order; the tracked ones are registered.
+fn backward<S, const N: usize>(
+    ops: Ops<Saved<S, N>, N>,
     grads: &mut Gradients,
     checkpointer: &mut Checkpointer,
-    gradients: impl FnOnce(FlexTensor, FlexTensor, FlexTensor, P) -> [FlexTensor; 3],
+    gradients: impl FnOnce([FlexTensor; N], FlexTensor, S) -> [FlexTensor; N],
 ) {
     let output_grad = grads.consume::<Flex>(&ops.node);
-    let (x, weight, param) = ops.state;
-    let x = checkpointer.retrieve_node_output(x);
-    let weight = checkpointer.retrieve_node_output(weight);
+    let (checkpoints, state) = ops.state;
+    let inputs = checkpoints.map(|id| checkpointer.retrieve_node_output(id));
     for (parent, grad) in ops
         .parents
         .into_iter()
-        .zip(gradients(x, weight, output_grad, param))
+        .zip(gradients(inputs, output_grad, state))
     {
         if let Some(node) = parent {
             grads.register::<Flex>(node.id, grad);
@@ -95,15 +92,20 @@ fn routed<const D: usize>(x: &Tensor<D>) -> bool {
     on_flex(&x.device()) && x.dtype() == DType::F32
 }
 
-/// A flex tensor's values, in its logical (row-major) order.
-fn values(t: &FlexTensor) -> Vec<f32> {
-    t.to_contiguous()
-        .into_data()
-        .try_into_vec::<f32>()
-        .unwrap_or_else(|e| {
-            // The extensions are only routed here for the f32 parameters Burn's modules hold.
-            panic!("a backend extension expected an f32 tensor: {e:?}")
-        })
+/// A flex tensor's values, in its logical (row-major) order: borrowed when it is contiguous.
+fn values(t: &FlexTensor) -> Cow<'_, [f32]> {
+    if let Some(values) = t.as_slice::<f32>() {
+        return Cow::Borrowed(values);
+    }
+    Cow::Owned(
+        t.to_contiguous()
+            .into_data()
+            .try_into_vec::<f32>()
+            .unwrap_or_else(|e| {
+                // The extensions are only routed here for the f32 parameters Burn's modules hold.
+                panic!("a backend extension expected an f32 tensor: {e:?}")
+            }),
+    )
 }
 
 /// A flex tensor of `values` in `shape`.

@@ -2,10 +2,11 @@
 //! input and every parameter under autodiff (<= 1e-4 of each tensor's largest entry), on the
 //! shapes of the CPU-scale and full-size ConvNeXt stages.
 
-use super::{depthwise_forward, layer_norm_forward};
+use super::{channel_mlp_forward, depthwise_forward, layer_norm_forward};
 use burn::module::Param;
 use burn::nn::conv::Conv2dConfig;
-use burn::nn::{LayerNormConfig, PaddingConfig2d};
+use burn::nn::{LayerNormConfig, LinearConfig, PaddingConfig2d};
+use burn::tensor::activation::gelu;
 use burn::tensor::{Device, Distribution, Tensor};
 
 fn flat<const D: usize>(t: Tensor<D>) -> Vec<f32> {
@@ -39,7 +40,8 @@ fn assert_same_as_burn<const D: usize>(
     };
     let (ours, our_grads) = run(&extension);
     let (theirs, their_grads) = run(&burn);
-    assert!(relative(&ours, &theirs) < 1e-6, "{what} output");
+    let r = relative(&ours, &theirs);
+    assert!(r < 1e-6, "{what} output: {r:e} relative");
     for ((name, a), (_, b)) in our_grads.iter().zip(&their_grads) {
         let r = relative(a, b);
         assert!(r <= 1e-4, "{what} {name} gradient: {r:e} relative");
@@ -114,6 +116,46 @@ fn layer_norm_extension_matches_burn_layer_norm_forward_and_gradients() {
                 vec![
                     ("gamma", flat(norm.gamma.grad(g).unwrap())),
                     ("beta", flat(beta.grad(g).unwrap())),
+                ]
+            },
+        );
+    }
+}
+
+#[test]
+fn channel_mlp_extension_matches_burn_linears_forward_and_gradients() {
+    let device = Device::flex().autodiff();
+    assert!(
+        super::on_flex(&device),
+        "the extension path is the one tested"
+    );
+    // CPU-scale stage 0 (more rows than a block), a full-size stage-3 width, a ragged one.
+    for [b, h, w, c] in [[8, 16, 16, 16], [2, 7, 5, 96], [3, 2, 3, 5]] {
+        let uniform = |len: usize, scale: f64| {
+            Tensor::<1>::random([len], Distribution::Uniform(-scale, scale), &device)
+        };
+        let mut pw1 = LinearConfig::new(c, 4 * c).init(&device);
+        let mut pw2 = LinearConfig::new(4 * c, c).init(&device);
+        // Biases and a layer scale away from their zero / 1e-6 start, so that all gradients count.
+        pw1.bias = Some(Param::from_tensor(uniform(4 * c, 0.5)));
+        pw2.bias = Some(Param::from_tensor(uniform(c, 0.5)));
+        let scale = Param::from_tensor(uniform(c, 1.0).reshape([c, 1, 1]));
+        let x = Tensor::<4>::random([b, h, w, c], Distribution::Uniform(-2.0, 2.0), &device);
+        let weights = Tensor::<4>::random([b, h, w, c], Distribution::Uniform(-1.0, 1.0), &device);
+        assert_same_as_burn(
+            &format!("channel MLP {:?}", [b, h, w, c]),
+            x,
+            weights,
+            |x| channel_mlp_forward(&pw1, &pw2, scale.val(), x),
+            |x| pw2.forward(gelu(pw1.forward(x))) * scale.val().reshape([1, 1, 1, c]),
+            |g| {
+                let grad = |p: &Param<Tensor<1>>| flat(p.grad(g).unwrap());
+                vec![
+                    ("W1", flat(pw1.weight.grad(g).unwrap())),
+                    ("b1", grad(pw1.bias.as_ref().unwrap())),
+                    ("W2", flat(pw2.weight.grad(g).unwrap())),
+                    ("b2", grad(pw2.bias.as_ref().unwrap())),
+                    ("layer scale", flat(scale.grad(g).unwrap())),
                 ]
             },
         );
