@@ -60,6 +60,7 @@ fn main() {
         )
         .with_writer(std::io::stderr)
         .init();
+    egopat3d_runtime::memory::reuse_freed_memory();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Data(a) => cmd::data::run(a),

@@ -8,6 +8,7 @@ pub mod config;
 pub mod device;
 pub mod error;
 pub mod inference;
+pub mod memory;
 pub mod metrics;
 pub mod model_config;
 pub mod optimizer;

@@ -30,6 +30,8 @@ fn env(name: &str, default: usize) -> usize {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // As the egopat3d binary runs.
+    egopat3d_runtime::memory::reuse_freed_memory();
     let (batch, frames, steps, infer) = (
         env("BENCH_BATCH", 8),
         env("BENCH_FRAMES", 2),
@@ -88,19 +90,36 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 lengths: vec![frames; batch],
             };
             let started = Instant::now();
+            let mut phases = Vec::new();
+            let mut lap = |name: &'static str| -> Result<(), Box<dyn std::error::Error>> {
+                device.sync()?;
+                phases.push((name, started.elapsed().as_secs_f64()));
+                Ok(())
+            };
             let output = model.forward_clip(images, landmarks, heads)?;
             let parts = loss.loss(&output, &targets, &decoder)?;
+            lap("forward + loss")?;
             let grads = GradientsParams::from_grads(parts.total.backward(), &model);
+            lap("backward")?;
             model = optim.step(config.train.lr, model, grads);
-            device.sync()?;
+            lap("Adam")?;
             let s = started.elapsed().as_secs_f64();
+            let split: Vec<String> = phases
+                .iter()
+                .scan(0.0, |before, &(name, at)| {
+                    let part = format!("{name} {:.2}", at - *before);
+                    *before = at;
+                    Some(part)
+                })
+                .collect();
             println!(
-                "  [{backend}] train step {step}{}: {s:.2} s",
+                "  [{backend}] train step {step}{}: {s:.2} s ({})",
                 if step == 0 {
                     " (warm-up, not counted)"
                 } else {
                     ""
-                }
+                },
+                split.join(", ")
             );
             if step > 0 {
                 times.push(s);

@@ -1,14 +1,17 @@
 //! Burn backend extensions for the training hot spots Burn's generic autodiff runs slowly on
-//! `flex`: each forward pass is flex's own operation, each backward pass a kernel of
-//! `egopat3d-kernels` with a hand-written gradient, checked against Burn's autodiff in
-//! [`tests`]. On other devices the layers run Burn's own modules unchanged.
+//! `flex`: the depthwise convolution, LayerNorm and ConvNeXt's channel MLP, each a kernel of
+//! `egopat3d-kernels` forward and a hand-written gradient backward, checked against Burn's
+//! autodiff in [`tests`]; and Adam's step in one pass (checked against Burn's Adam where the
+//! runtime's optimizer uses it). On other devices the layers run Burn's own modules unchanged.
 
+mod adam;
 mod channel_mlp;
 mod depthwise;
 mod layer_norm;
 #[cfg(test)]
 mod tests;
 
+pub use adam::{AdamBackend, AdamStep, adam_step};
 pub use channel_mlp::{ChannelMlpBackend, channel_mlp_forward};
 pub use depthwise::{DepthwiseBackend, depthwise_forward};
 pub use layer_norm::{LayerNormBackend, layer_norm_forward};
@@ -88,7 +91,7 @@ fn on_flex(device: &Device) -> bool {
 }
 
 /// Whether `x` may take an extension: an f32 tensor on flex.
-fn routed<const D: usize>(x: &Tensor<D>) -> bool {
+pub fn routed<const D: usize>(x: &Tensor<D>) -> bool {
     on_flex(&x.device()) && x.dtype() == DType::F32
 }
 
