@@ -331,6 +331,28 @@ mod tests {
     use super::*;
     use crate::test_values::uniform;
 
+    /// `[W1, b1, W2, b2, γ]` for widths C and H, drawn from seeds `seed..seed + 5`.
+    fn params(c: usize, h: usize, seed: u64) -> [Vec<f32>; 5] {
+        [c * h, h, h * c, c, c]
+            .into_iter()
+            .zip(seed..)
+            .map(|(n, s)| uniform(n, s))
+            .collect::<Vec<_>>()
+            .try_into()
+            .unwrap()
+    }
+
+    /// The parameters `[W1, b1, W2, b2, γ]` as the kernels take them.
+    fn borrow<'a>([w1, b1, w2, b2, scale]: &[&'a Vec<f32>; 5]) -> MlpWeights<'a> {
+        MlpWeights {
+            w1,
+            b1,
+            w2,
+            b2,
+            scale,
+        }
+    }
+
     /// The MLP in f64, its loss `sum(y * weights)`.
     struct Reference {
         x: Vec<f64>,
@@ -384,16 +406,9 @@ mod tests {
         // 300 rows: two full blocks and a partial one; widths that are not multiples of 8.
         for (m, c, h) in [(300, 5, 12), (3, 16, 64), (1, 1, 1)] {
             let x = uniform(m * c, 1);
-            let (w1, b1, w2) = (uniform(c * h, 2), uniform(h, 3), uniform(h * c, 4));
-            let (b2, scale) = (uniform(c, 5), uniform(c, 6));
+            let [w1, b1, w2, b2, scale] = params(c, h, 2);
             let weights = uniform(m * c, 7);
-            let w = MlpWeights {
-                w1: &w1,
-                b1: &b1,
-                w2: &w2,
-                b2: &b2,
-                scale: &scale,
-            };
+            let w = borrow(&[&w1, &b1, &w2, &b2, &scale]);
             let fwd = channel_mlp_forward(&x, &w).unwrap();
             let grads = channel_mlp_backward(&x, &w, &fwd.hidden, &fwd.branch, &weights).unwrap();
             let d = |v: &[f32]| v.iter().map(|&a| f64::from(a)).collect::<Vec<_>>();
@@ -440,15 +455,9 @@ mod tests {
     fn gradients_do_not_depend_on_the_thread_count() {
         let (m, c, h) = (2000, 16, 64);
         let x = uniform(m * c, 11);
-        let (w1, b1, w2) = (uniform(c * h, 12), uniform(h, 13), uniform(h * c, 14));
-        let (b2, scale, grad) = (uniform(c, 15), uniform(c, 16), uniform(m * c, 17));
-        let w = MlpWeights {
-            w1: &w1,
-            b1: &b1,
-            w2: &w2,
-            b2: &b2,
-            scale: &scale,
-        };
+        let [w1, b1, w2, b2, scale] = params(c, h, 12);
+        let grad = uniform(m * c, 17);
+        let w = borrow(&[&w1, &b1, &w2, &b2, &scale]);
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)

@@ -34,8 +34,8 @@ pub trait ChannelMlpBackend: Backend {
     ) -> FloatTensor<Self>;
 }
 
-/// The forward kernel over flex tensors `[x, w1, b1, w2, b2, scale]`.
-fn run(inputs: &[FlexTensor; 6]) -> MlpForward {
+/// `kernel(x, weights)` over flex tensors `[x, w1, b1, w2, b2, scale]`.
+fn with_values<R>(inputs: &[FlexTensor; 6], kernel: impl FnOnce(&[f32], &MlpWeights) -> R) -> R {
     let [x, w1, b1, w2, b2, scale] = inputs.each_ref().map(values);
     let weights = MlpWeights {
         w1: &w1,
@@ -44,7 +44,12 @@ fn run(inputs: &[FlexTensor; 6]) -> MlpForward {
         b2: &b2,
         scale: &scale,
     };
-    forward_kernel(&x, &weights).unwrap_or_else(|e| panic!("channel MLP forward: {e}"))
+    kernel(&x, &weights)
+}
+
+/// The forward kernel over flex tensors `[x, w1, b1, w2, b2, scale]`.
+fn run(inputs: &[FlexTensor; 6]) -> MlpForward {
+    with_values(inputs, forward_kernel).unwrap_or_else(|e| panic!("channel MLP forward: {e}"))
 }
 
 impl ChannelMlpBackend for Flex {
@@ -82,17 +87,10 @@ impl Backward<Flex, 6> for ChannelMlpGrad {
         checkpointer: &mut Checkpointer,
     ) {
         backward(ops, grads, checkpointer, |inputs, grad, saved| {
-            let [x, w1, b1, w2, b2, scale] = inputs.each_ref().map(values);
-            let weights = MlpWeights {
-                w1: &w1,
-                b1: &b1,
-                w2: &w2,
-                b2: &b2,
-                scale: &scale,
-            };
-            let g =
-                channel_mlp_backward(&x, &weights, &saved.hidden, &saved.branch, &values(&grad))
-                    .unwrap_or_else(|e| panic!("channel MLP backward: {e}"));
+            let g = with_values(&inputs, |x, w| {
+                channel_mlp_backward(x, w, &saved.hidden, &saved.branch, &values(&grad))
+            })
+            .unwrap_or_else(|e| panic!("channel MLP backward: {e}"));
             let shape = |i: usize| inputs[i].layout().shape().clone();
             [g.input, g.w1, g.b1, g.w2, g.b2, g.scale]
                 .into_iter()
