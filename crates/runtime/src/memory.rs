@@ -1,6 +1,6 @@
 //! The process's allocator settings. glibc's malloc hands every freed block above its mmap
 //! threshold back to the kernel, so that each training step's fresh activations and gradients
-//! fault in and zero their pages again (a quarter of a full-size step on flex): here freed
+//! fault in and zero their pages again (about a fifth of a full-size step on flex): here freed
 //! blocks up to the largest threshold glibc allows stay in the heap for the next step, as
 //! PyTorch's CPU users get from jemalloc or tcmalloc.
 

@@ -1,8 +1,9 @@
 //! Burn backend extensions for the training hot spots Burn's generic autodiff runs slowly on
-//! `flex`: the depthwise convolution, LayerNorm and ConvNeXt's channel MLP, each a kernel of
-//! `egopat3d-kernels` forward and a hand-written gradient backward, checked against Burn's
-//! autodiff in [`tests`]; and Adam's step in one pass (checked against Burn's Adam where the
-//! runtime's optimizer uses it). On other devices the layers run Burn's own modules unchanged.
+//! `flex`: the depthwise convolution and LayerNorm (flex's own forward pass, a hand-written
+//! gradient of `egopat3d-kernels` backward) and ConvNeXt's channel MLP (kernels both ways), each
+//! checked against Burn's autodiff in [`tests`]; and Adam's step in one pass (checked against
+//! Burn's Adam where the runtime's optimizer uses it). On other devices the layers run Burn's
+//! own modules unchanged.
 
 mod adam;
 mod channel_mlp;
