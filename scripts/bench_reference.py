@@ -29,13 +29,21 @@ for step in range(steps + 1):
     images = torch.randn(batch, frames, 3, size, size, device=dev)
     lms = torch.rand(batch, frames, 42, device=dev)
     gt = torch.rand(batch, frames, 3, device=dev) - 0.5
+    hand = torch.rand(batch, frames, 2, device=dev) * 0.8 + 0.1
     sync()
     t0 = time.perf_counter()
     state, loss = None, 0
     for t in range(frames):
         out, state = model.step(images[:, t], lms[:, t], state)
+        # METHOD.md's full loss, as egopat3d's bench trains it: position, then 0.1 x time and
+        # 0.1 x hand position (seen where both coordinates are non-zero) through all six heads.
         p = torch.stack([decode(s, grid) for s in out[:3]], 1)
-        loss = loss + (25 / frames) * (2 - t / frames) * ((p - gt[:, t]) ** 2).sum(1).mean()
+        h = torch.stack([decode(s, grid) for s in out[3:5]], 1)
+        seen = ((hand[:, t, 0] != 0) & (hand[:, t, 1] != 0)).float()
+        frame = (((p - gt[:, t]) ** 2).sum(1)
+                 + 0.1 * (decode(out[5], grid) - t / frames) ** 2
+                 + 0.1 * seen * ((h - hand[:, t]) ** 2).sum(1))
+        loss = loss + (25 / frames) * (2 - t / frames) * frame.mean()
     opt.zero_grad()
     loss.backward()
     opt.step()

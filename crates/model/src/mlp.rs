@@ -55,20 +55,163 @@ impl Mlp {
 
     /// A clip: [B, T, d_input] -> [B, T, d_output], the same as [`Mlp::forward`] frame by frame.
     ///
-    /// In training mode each frame is its own BatchNorm batch, as in the reference (which calls
-    /// every block once per frame); in inference mode the frames are folded into one call.
+    /// The Linears see all B x T rows at once (one pass over each weight, one weight gradient). In
+    /// training mode BatchNorm still takes its statistics per frame, as the reference (which
+    /// calls every block once per frame) does; in inference mode it uses the running ones.
     pub fn forward_frames(&self, x: Tensor<3>) -> Tensor<3> {
         let [batch, frames, features] = x.dims();
-        if self.uses_batch_statistics(&x.device()) {
-            let outputs = x
-                .iter_dim(1)
-                .map(|frame| self.forward(frame.squeeze_dim(1)))
-                .collect();
-            Tensor::stack(outputs, 1)
+        let rows = |x: Tensor<2>| {
+            let [_, width] = x.dims();
+            x.reshape([batch, frames, width])
+        };
+        let x = rows(self.fc1.forward(x.reshape([batch * frames, features])));
+        let x = if self.uses_batch_statistics(&x.device()) {
+            self.norm_per_frame(x)
         } else {
-            let y = self.forward(x.reshape([batch * frames, features]));
-            let [_, out] = y.dims();
-            y.reshape([batch, frames, out])
+            let [_, _, hidden] = x.dims();
+            rows(self.norm.forward(x.reshape([batch * frames, hidden])))
+        };
+        let [_, _, hidden] = x.dims();
+        let x = self.activation.forward(x.reshape([batch * frames, hidden]));
+        rows(self.fc2.forward(x))
+    }
+
+    /// Training-mode BatchNorm over [B, T, C] with each frame its own batch: one
+    /// `batch_norm_train` over B samples of T x C channels (gamma and beta repeated per frame),
+    /// then the running statistics moved frame after frame as T calls of `BatchNorm` move them.
+    fn norm_per_frame(&self, x: Tensor<3>) -> Tensor<3> {
+        let [batch, frames, hidden] = x.dims();
+        let norm = &self.norm;
+        let per_frame = |p: Tensor<1>| {
+            p.reshape([1, hidden])
+                .repeat_dim(0, frames)
+                .reshape([frames * hidden])
+        };
+        let result = burn::tensor::module::batch_norm_train(
+            x.reshape([batch, frames * hidden]),
+            per_frame(norm.gamma.val()),
+            per_frame(norm.beta.val()),
+            norm.epsilon,
+        );
+        let device = result.output.device();
+        let momentum = norm.momentum;
+        let run = |state: Tensor<1>, batch_values: Tensor<1>| {
+            let batch_values = batch_values.detach().reshape([frames, hidden]);
+            (0..frames).fold(state.to_device(&device), |state, t| {
+                let frame = batch_values.clone().narrow(0, t, 1).reshape([hidden]);
+                state
+                    .mul_scalar(1.0 - momentum)
+                    .add(frame.mul_scalar(momentum))
+            })
+        };
+        let mean = run(norm.running_mean.value_sync(), result.mean);
+        let var = run(norm.running_var.value_sync(), result.variance);
+        norm.running_mean.update(mean.detach());
+        norm.running_var.update(var.detach());
+        result.output.reshape([batch, frames, hidden])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+        t.into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    fn assert_close(name: &str, ours: Vec<f32>, theirs: Vec<f32>, tolerance: f32) {
+        assert_eq!(ours.len(), theirs.len(), "{name}: lengths");
+        let scale = theirs.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
+        for (i, (a, b)) in ours.iter().zip(&theirs).enumerate() {
+            assert!(
+                (a - b).abs() <= tolerance * scale,
+                "{name}[{i}]: {a} vs {b} (scale {scale})"
+            );
         }
+    }
+
+    /// Training mode: the batched Linears with per-frame statistics give what calling the
+    /// block (Burn's BatchNorm module) once per frame gives: outputs, every gradient, and
+    /// running statistics after two clips.
+    #[test]
+    fn frames_at_once_match_one_call_per_frame_in_training() {
+        let device = Device::flex().autodiff();
+        let ours = MlpConfig::new(6, 10, 7).init(&device);
+        let per_frame = ours.clone();
+        let clip = |seed: f64| {
+            Tensor::<3>::random([5, 3, 6], Distribution::Normal(seed, 1.5), &device).require_grad()
+        };
+        for (round, seed) in [0.3, -0.7].into_iter().enumerate() {
+            let x = clip(seed);
+            let theirs_x = x.clone().detach().require_grad();
+            let y = ours.forward_frames(x.clone());
+            let frames = (0..3)
+                .map(|t| per_frame.forward(theirs_x.clone().narrow(1, t, 1).squeeze_dim(1)))
+                .collect();
+            let theirs_y = Tensor::stack(frames, 1);
+            assert_close("output", values(y.clone()), values(theirs_y.clone()), 1e-5);
+            // A loss that weighs every output differently.
+            let weights = Tensor::<3>::random([5, 3, 7], Distribution::Normal(0.0, 1.0), &device);
+            let g = (y * weights.clone()).sum().backward();
+            let h = (theirs_y * weights).sum().backward();
+            let grad = |t: Tensor<1>, g| values(t.grad(g).unwrap());
+            let grad2 = |t: Tensor<2>, g| values(t.grad(g).unwrap());
+            assert_close(
+                "x",
+                values(x.grad(&g).unwrap()),
+                values(theirs_x.grad(&h).unwrap()),
+                1e-4,
+            );
+            assert_close(
+                "fc1.weight",
+                grad2(ours.fc1.weight.val(), &g),
+                grad2(per_frame.fc1.weight.val(), &h),
+                1e-4,
+            );
+            assert_close(
+                "fc2.weight",
+                grad2(ours.fc2.weight.val(), &g),
+                grad2(per_frame.fc2.weight.val(), &h),
+                1e-4,
+            );
+            assert_close(
+                "gamma",
+                grad(ours.norm.gamma.val(), &g),
+                grad(per_frame.norm.gamma.val(), &h),
+                1e-4,
+            );
+            assert_close(
+                "beta",
+                grad(ours.norm.beta.val(), &g),
+                grad(per_frame.norm.beta.val(), &h),
+                1e-4,
+            );
+            // fc1's bias has no gradient to speak of: BatchNorm subtracts it again.
+            let bias = |m: &Mlp, g| grad(m.fc2.bias.as_ref().unwrap().val(), g);
+            assert_close("fc2.bias", bias(&ours, &g), bias(&per_frame, &h), 1e-4);
+            for (name, a, b) in [
+                (
+                    "running_mean",
+                    &ours.norm.running_mean,
+                    &per_frame.norm.running_mean,
+                ),
+                (
+                    "running_var",
+                    &ours.norm.running_var,
+                    &per_frame.norm.running_var,
+                ),
+            ] {
+                let (a, b) = (values(a.value_sync()), values(b.value_sync()));
+                assert_close(&format!("{name} after clip {round}"), a, b, 1e-6);
+            }
+        }
+        // The statistics moved away from their initial values, so the comparison above bites.
+        assert!(
+            values(ours.norm.running_mean.value_sync())
+                .iter()
+                .any(|v| v.abs() > 1e-2)
+        );
     }
 }
