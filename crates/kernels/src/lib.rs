@@ -17,6 +17,7 @@ pub mod depthwise;
 pub mod depthwise_grad;
 pub mod error;
 mod lanes;
+pub mod limits;
 pub mod linear;
 pub mod norm;
 pub mod norm_grad;

@@ -3,8 +3,9 @@
 //!
 //! Prints, per inference engine (Burn; the kernels in f32 and bf16), each run in its own process:
 //! FPS, the profile (hands, preprocess, network, post; backbone vs the rest; Burn's LSTM vs
-//! heads; ms per frame), FLOP/s reached against the CPU's peak, peak RSS (VmHWM) of the
-//! single-stream predictor; then, when the Python venvs exist, the reference's FPS and the ratio
+//! heads; ms per frame), FLOP/s against the CPU's measured FMA peak and GEMM rate, the weight
+//! bytes per frame after the backbone against the measured read bandwidth, peak RSS (VmHWM) of
+//! the single-stream predictor; then, when the Python venvs exist, the reference's FPS and the ratio
 //! to the fastest engine.
 //!
 //! Run: `cargo bench -p egopat3d-online --bench online`. Env: EGOPAT3D_BENCH_FRAMES (default 24);
@@ -22,7 +23,7 @@ use egopat3d_data::{Dataset, Layout, SynthConfig, SynthPreset};
 use egopat3d_model::temporal::TemporalNet;
 use egopat3d_online::predictor::inference_model;
 use egopat3d_online::{Frame, HandsSetup, InferenceNet, Predictor, PredictorOptions, StreamId};
-use egopat3d_runtime::bench::BenchLine;
+use egopat3d_runtime::bench::{BenchLine, measure_limits, median};
 use egopat3d_runtime::config::{ConfigSources, resolve};
 use image::{DynamicImage, RgbImage};
 
@@ -223,22 +224,30 @@ fn child(spec: &str) {
         );
     }
     let network_s = (split.0 + split.1) / 1e3;
-    let (peak, assumption) = cpu_peak();
+    let limits = measure_limits();
+    // The part after the backbone reads each weight once per frame (2 FLOP a weight): memory-bound.
+    let weight_bytes = if precision == "bf16" { 2.0 } else { 4.0 };
+    let rest_bytes = (flops.total - flops.backbone) / 2.0 * weight_bytes;
+    println!("{}", limits.describe());
     println!(
         "FLOP per frame {:.2} G (backbone {:.2} G from torchvision's MACs, linear layers 2 x params); \
-         the network alone reached {:.1} GFLOP/s = {:.1}% of the f32 peak {:.0} GFLOP/s ({assumption}); \
-         backbone {:.1} GFLOP/s",
+         the network alone reached {:.1} GFLOP/s = {:.1}% of the measured f32 FMA peak \
+         ({:.1}% of the measured GEMM); backbone {:.1} GFLOP/s; MLPs + LSTM + heads read \
+         {:.0} MB of weights per frame at {:.1} GB/s = {:.1}% of the measured read bandwidth",
         flops.total / 1e9,
         flops.backbone / 1e9,
         flops.total / network_s / 1e9,
-        100.0 * flops.total / network_s / peak,
-        peak / 1e9,
+        100.0 * flops.total / network_s / limits.fma_flops,
+        100.0 * flops.total / network_s / limits.gemm_flops,
         flops.backbone / (split.0 / 1e3) / 1e9,
+        rest_bytes / 1e6,
+        rest_bytes / (split.1 / 1e3) / 1e9,
+        100.0 * rest_bytes / (split.1 / 1e3) / limits.read_bandwidth,
     );
     println!("peak RSS (VmHWM) of this single-stream process: {hwm:.0} MiB");
     println!("FPS {fps:.3}");
     println!("RSS {hwm:.1}");
-    println!("PEAK {:.4}", flops.total / network_s / peak);
+    println!("PEAK {:.4}", flops.total / network_s / limits.fma_flops);
 }
 
 /// Backbone alone and the rest of the step alone, median ms per frame over the frames.
@@ -385,46 +394,8 @@ fn network_parts(
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-}
-
 fn rayon_threads() -> usize {
     std::thread::available_parallelism().map_or(1, usize::from)
-}
-
-/// Peak f32 FLOP/s: cores x clock x 16 lanes x 2 (FMA) x 2 FMA units (AVX-512), clock from
-/// /proc/cpuinfo's "cpu MHz" (the nominal clock of this KVM guest; turbo is not visible).
-fn cpu_peak() -> (f64, String) {
-    let mhz = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("cpu MHz"))
-                .and_then(|l| l.split(':').nth(1))
-                .and_then(|v| v.trim().parse::<f64>().ok())
-        })
-        .unwrap_or(2600.0);
-    let cores = rayon_threads() as f64;
-    // Two FMA units a core; an FMA of 16 (AVX-512) or 8 (AVX2) lanes is 2 FLOP a lane.
-    #[cfg(target_arch = "x86_64")]
-    let avx512 = std::arch::is_x86_feature_detected!("avx512f");
-    #[cfg(not(target_arch = "x86_64"))]
-    let avx512 = false;
-    let (per_unit, isa) = if avx512 {
-        (32.0, "AVX-512")
-    } else {
-        (16.0, "AVX2")
-    };
-    let peak = cores * mhz * 1e6 * per_unit * 2.0;
-    (
-        peak,
-        format!(
-            "{cores} cores x {:.2} GHz x {per_unit} f32 FLOP/cycle per {isa} FMA unit x 2 units",
-            mhz / 1e3
-        ),
-    )
 }
 
 /// The workspace root (benches run in the crate's folder).

@@ -1,7 +1,10 @@
 //! The one JSON line per comparison that every bench prints beside its tables, for scripts:
-//! `{"bench", "egopat3d", "reference", "unit", "ratio", "rss_mib", "cpu", "peak_fraction"}`.
+//! `{"bench", "egopat3d", "reference", "unit", "ratio", "rss_mib", "cpu", "peak_fraction"}`,
+//! and this machine's measured limits (FMA peak, GEMM rate, bandwidth) the fractions divide by.
 
 use serde::Serialize;
+
+pub use egopat3d_kernels::limits::{Limits, measure as measure_limits};
 
 /// One comparison of egopat3d with the reference.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -75,6 +78,18 @@ impl BenchLine {
     }
 }
 
+/// The median as Python's `statistics.median` takes it (the mean of the middle two of an even
+/// count), so that our figures and the reference's are read alike; NaN for none.
+pub fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    match n {
+        0 => f64::NAN,
+        _ if n % 2 == 1 => values[n / 2],
+        _ => (values[n / 2 - 1] + values[n / 2]) / 2.0,
+    }
+}
+
 /// This process's peak resident set (VmHWM), MiB; NaN where it cannot be read.
 pub fn peak_rss_mib() -> f64 {
     std::fs::read_to_string("/proc/self/status")
@@ -143,6 +158,14 @@ mod tests {
         ] {
             assert!(json.get(key).is_some(), "{key} missing from {json}");
         }
+    }
+
+    /// Python's `statistics.median` gives 8.5, 2 and nan for these.
+    #[test]
+    fn median_averages_the_middle_two_of_an_even_count() {
+        assert_eq!(median(vec![9.0, 12.0, 8.0, 7.0]), 8.5);
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
+        assert!(median(Vec::new()).is_nan());
     }
 
     #[test]

@@ -9,15 +9,18 @@
 //! When EGOPAT3D_TORCH_PYTHON names a Python with torch + torchvision, the PyTorch reference
 //! (scripts/bench_reference.py) runs on the same shapes in the same process run, on
 //! BENCH_TORCH_DEVICE (`cpu`, or `cuda`), at the same scale (the CPU scale's ConvNeXt, D and G).
+//! Each step's FLOP (3 forward passes: the backbone's MACs, every other parameter once) is set
+//! against this machine's measured f32 FMA peak and GEMM rate (`kernels::limits`).
 
 use std::time::Instant;
 
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use burn::tensor::Distribution;
+use egopat3d_model::backbone::keys::parameter_count;
 use egopat3d_model::head::Heads;
 use egopat3d_model::loss::ClipTargets;
-use egopat3d_runtime::bench::{BenchLine, peak_rss_mib};
+use egopat3d_runtime::bench::{BenchLine, measure_limits, median, peak_rss_mib};
 use egopat3d_runtime::config::{ConfigSources, resolve};
 use egopat3d_runtime::model_config::{self, init_model};
 use egopat3d_runtime::optimizer::optimizer;
@@ -61,6 +64,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // Training: batch x frames clips, full loss, one Adam step each.
         let autodiff = device.clone().autodiff();
         let mut model = init_model(&config, &autodiff)?;
+        // FLOP of one frame's forward pass: the backbone's MACs, every other parameter once
+        // (Linears and LSTM gates), 2 FLOP a MAC; a training step counts 3 forward passes.
+        let backbone_macs = model_config::model_config(&config)?
+            .backbone_config()
+            .macs(size);
+        let other_params = model.parameter_count() - parameter_count(&model.rgb_backbone);
+        let step_flops = backbone_macs
+            .map(|macs| 3.0 * 2.0 * (macs + other_params as f64) * (batch * frames) as f64);
         let mut optim = optimizer(&config);
         let loss = model_config::loss_config(&config);
         let heads = model_config::heads(&config);
@@ -125,8 +136,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 times.push(s);
             }
         }
-        let step_s = median(&mut times);
-        ours.push((backend.to_string(), step_s, peak_rss_mib()));
+        let step_s = median(times);
+        ours.push((backend.to_string(), step_s, peak_rss_mib(), step_flops));
         let clips_per_s = batch as f64 / step_s;
         println!(
             "[{backend}] training, batch {batch} x {frames} frames: {step_s:.2} s/step = {clips_per_s:.3} clips/s; \
@@ -151,7 +162,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 times.push(started.elapsed().as_secs_f64());
             }
         }
-        let frame_s = median(&mut times);
+        let frame_s = median(times);
         println!(
             "[{backend}] inference, streaming batch 1: {:.1} ms/frame = {:.2} frames/s",
             frame_s * 1e3,
@@ -159,9 +170,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     let theirs = reference(batch, frames, steps, infer, size);
+    let limits = measure_limits();
+    println!("{}", limits.describe());
     // The bench's name says the overlay it ran at (`cpu`: "cpu_scale"), none: "full".
     let scale = overlay.map_or_else(|| "full".to_string(), |o| format!("{o}_scale"));
-    for (backend, step_s, rss) in ours {
+    for (backend, step_s, rss, step_flops) in ours {
         // A device other than flex is named after it.
         let bench = match backend.as_str() {
             "flex" => format!("train_{scale}"),
@@ -169,14 +182,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         let mut line = BenchLine::s_per_step(&bench, step_s, theirs);
         line.rss_mib = Some(rss);
+        // Of this CPU's measured FMA peak; other devices have their own.
+        if let Some(flops) = step_flops.filter(|_| backend == "flex") {
+            let rate = flops / step_s;
+            println!(
+                "[{backend}] training step: {:.0} GFLOP (3 x forward), {:.1} GFLOP/s = {:.1}% of the \
+                 measured f32 FMA peak, {:.1}% of the measured {}^3 GEMM",
+                flops / 1e9,
+                rate / 1e9,
+                100.0 * rate / limits.fma_flops,
+                100.0 * rate / limits.gemm_flops,
+                limits.gemm_size
+            );
+            if let Some(t) = theirs {
+                println!(
+                    "[torch] training step: {:.1} GFLOP/s = {:.1}% of the measured f32 FMA peak",
+                    flops / t / 1e9,
+                    100.0 * flops / t / limits.fma_flops
+                );
+            }
+            line.peak_fraction = Some(rate / limits.fma_flops);
+        }
         line.print();
     }
     Ok(())
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// Runs the PyTorch reference model on the same shapes when a torch Python is named; its

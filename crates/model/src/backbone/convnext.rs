@@ -133,6 +133,24 @@ fn linear(d_input: usize, d_output: usize, device: &Device) -> Linear {
 }
 
 impl ConvNeXtConfig {
+    /// Multiply-accumulates of one `size` x `size` image as torchvision counts them (convolutions
+    /// and Linears; norms and activations not counted): 4.456 G for tiny at 224 with its classifier.
+    pub fn macs(&self, size: usize) -> f64 {
+        let mut side = size / 4;
+        // Stem: 4x4 stride-4 convolution from 3 channels.
+        let mut macs = (side * side * self.dims[0] * 3 * 16) as f64;
+        for (stage, (&c, depth)) in self.dims.iter().zip(self.depths).enumerate() {
+            if stage > 0 {
+                // Downsampling: 2x2 stride-2 convolution from the previous stage's channels.
+                side /= 2;
+                macs += (side * side * c * self.dims[stage - 1] * 4) as f64;
+            }
+            // Block: 7x7 depthwise, then Linear C -> 4C -> C on every pixel.
+            macs += (depth * side * side * (c * 49 + 2 * c * 4 * c)) as f64;
+        }
+        macs + (self.dims[3] * self.num_outputs) as f64
+    }
+
     /// Builds the network with torchvision's initialization.
     pub fn init(&self, device: &Device) -> ConvNeXt {
         let [d0, _, _, d3] = self.dims;

@@ -55,6 +55,14 @@ impl BackboneConfig {
         }
     }
 
+    /// Multiply-accumulates of one `size` x `size` image, where counted (the ConvNeXts).
+    pub fn macs(&self, size: usize) -> Option<f64> {
+        match self.architecture() {
+            Architecture::ConvNeXt(config) => Some(config.macs(size)),
+            Architecture::ResNet(_) => None,
+        }
+    }
+
     /// The architecture config this name stands for.
     pub fn architecture(&self) -> Architecture {
         let num_outputs = self.feature_dim();

@@ -75,3 +75,24 @@ fn counting_does_not_materialize_parameters() {
     assert!(!net.head.weight.is_initialized());
     assert!(!net.stages[2][26].pwconv1.weight.is_initialized());
 }
+
+/// Multiply-accumulates at 224 x 224 against torchvision's published `_ops` (GFLOPS as its
+/// weights' metadata writes them: MACs of convolutions and Linears) for the three ConvNeXts.
+#[test]
+fn convnext_macs_match_torchvisions_published_operations() {
+    for (name, published) in [
+        (BackboneName::ConvnextTiny, 4.456),
+        (BackboneName::ConvnextSmall, 8.684),
+        (BackboneName::ConvnextBase, 15.355),
+    ] {
+        let macs = BackboneConfig::new(name, 1000, true).macs(224).unwrap();
+        assert!(
+            (macs / 1e9 - published).abs() < 1e-3,
+            "{name:?}: {macs} MACs, torchvision publishes {published} G"
+        );
+    }
+    assert_eq!(
+        BackboneConfig::new(BackboneName::Resnet50, 1000, true).macs(224),
+        None
+    );
+}

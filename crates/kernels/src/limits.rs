@@ -1,0 +1,280 @@
+//! This machine's limits, measured rather than assumed: the f32 FMA peak (independent FMA chains
+//! in registers on every thread), the rate of one large f32 GEMM (the `gemm` crate the kernels
+//! use) and the memory bandwidth (a parallel read and a STREAM triad over arrays far larger than
+//! the caches; lengths a multiple of 16). The benches divide their figures by these.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+/// Independent accumulator chains per thread: enough to cover the FMA latency on both units.
+const CHAINS: usize = 12;
+
+/// Values per bandwidth array (3 x 128 MiB for the triad).
+const STREAM_VALUES: usize = 32 << 20;
+
+/// What one [`measure`] found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Limits {
+    /// Threads used (rayon's pool).
+    pub threads: usize,
+    /// The vector instructions of the FMA measurement ("AVX-512", "AVX2+FMA", "portable").
+    pub isa: &'static str,
+    /// f32 FLOP/s of register-resident FMAs on every thread.
+    pub fma_flops: f64,
+    /// f32 FLOP/s of a `gemm_size`-cubed GEMM on every thread.
+    pub gemm_flops: f64,
+    /// M = N = K of that GEMM.
+    pub gemm_size: usize,
+    /// Bytes/s read by a parallel sum.
+    pub read_bandwidth: f64,
+    /// Bytes/s of the triad `a = b + s c` (three arrays counted, as STREAM does).
+    pub triad_bandwidth: f64,
+}
+
+impl Limits {
+    /// One line for the benches' output.
+    pub fn describe(&self) -> String {
+        format!(
+            "measured on {} threads: f32 FMA peak {:.1} GFLOP/s ({}), f32 GEMM {n}^3 {:.1} GFLOP/s, \
+             memory read {:.1} GB/s, triad {:.1} GB/s",
+            self.threads,
+            self.fma_flops / 1e9,
+            self.isa,
+            self.gemm_flops / 1e9,
+            self.read_bandwidth / 1e9,
+            self.triad_bandwidth / 1e9,
+            n = self.gemm_size,
+        )
+    }
+}
+
+/// Measures every limit (about a second; allocates 384 MiB for the bandwidth and frees it).
+pub fn measure() -> Limits {
+    measure_with(50_000_000, 1536, STREAM_VALUES)
+}
+
+/// [`measure`] with `iterations` FMA rounds, an `n`-cubed GEMM and `values`-value arrays.
+fn measure_with(iterations: usize, gemm_size: usize, values: usize) -> Limits {
+    let (isa, fma_flops) = fma_peak(iterations);
+    let (read_bandwidth, triad_bandwidth) = bandwidth(values);
+    Limits {
+        threads: rayon::current_num_threads(),
+        isa,
+        fma_flops,
+        gemm_flops: gemm_rate(gemm_size),
+        gemm_size,
+        read_bandwidth,
+        triad_bandwidth,
+    }
+}
+
+/// Best of `tries` timings of `run`, seconds.
+fn best_of(tries: usize, mut run: impl FnMut()) -> f64 {
+    (0..tries)
+        .map(|_| {
+            let t = Instant::now();
+            run();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// FMAs on every thread at once: (isa, FLOP/s).
+fn fma_peak(iterations: usize) -> (&'static str, f64) {
+    let (isa, lanes) = fma_isa();
+    let threads = rayon::current_num_threads();
+    let mut sink = 0f32;
+    let seconds = best_of(3, || {
+        sink += rayon::broadcast(|ctx| fma_chains(iterations, 0.999_9 + ctx.index() as f32 * 1e-9))
+            .iter()
+            .sum::<f32>();
+    });
+    // The sums are used, so the chains cannot be optimised away.
+    assert!(sink.is_finite(), "the FMA chains diverged");
+    let flops = (threads * iterations * CHAINS * lanes * 2) as f64;
+    (isa, flops / seconds)
+}
+
+/// The instruction set [`fma_chains`] runs and its f32 lanes.
+fn fma_isa() -> (&'static str, usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx512f") {
+            return ("AVX-512", 16);
+        }
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            return ("AVX2+FMA", 8);
+        }
+    }
+    ("portable", 1)
+}
+
+/// `iterations` rounds of [`CHAINS`] independent FMAs `r = r a + b`; returns their sum.
+fn fma_chains(iterations: usize, a: f32) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx512f") {
+            // SAFETY: AVX-512 F was detected just above.
+            return unsafe { x86::chains_avx512(iterations, a) };
+        }
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            // SAFETY: AVX2 and FMA were detected just above.
+            return unsafe { x86::chains_avx2(iterations, a) };
+        }
+    }
+    let mut acc = [a; CHAINS];
+    for _ in 0..iterations {
+        for r in &mut acc {
+            *r = r.mul_add(a, 1e-6);
+        }
+    }
+    acc.iter().sum()
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    use super::CHAINS;
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn chains_avx2(iterations: usize, a: f32) -> f32 {
+        let (va, vb) = (_mm256_set1_ps(a), _mm256_set1_ps(1e-6));
+        let mut acc = [va; CHAINS];
+        for _ in 0..iterations {
+            for r in &mut acc {
+                *r = _mm256_fmadd_ps(*r, va, vb);
+            }
+        }
+        let mut sum = _mm256_setzero_ps();
+        for r in acc {
+            sum = _mm256_add_ps(sum, r);
+        }
+        let mut lanes = [0f32; 8];
+        // SAFETY: `lanes` holds the 8 values stored.
+        unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), sum) };
+        lanes.iter().sum()
+    }
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn chains_avx512(iterations: usize, a: f32) -> f32 {
+        let (va, vb) = (_mm512_set1_ps(a), _mm512_set1_ps(1e-6));
+        let mut acc = [va; CHAINS];
+        for _ in 0..iterations {
+            for r in &mut acc {
+                *r = _mm512_fmadd_ps(*r, va, vb);
+            }
+        }
+        let mut sum = _mm512_setzero_ps();
+        for r in acc {
+            sum = _mm512_add_ps(sum, r);
+        }
+        _mm512_reduce_add_ps(sum)
+    }
+}
+
+/// FLOP/s of an `n`-cubed f32 GEMM on rayon's threads (best of three).
+fn gemm_rate(n: usize) -> f64 {
+    let a: Vec<f32> = (0..n * n).map(|i| (i % 7) as f32 * 0.1).collect();
+    let b: Vec<f32> = (0..n * n).map(|i| (i % 5) as f32 * 0.1).collect();
+    let mut c = vec![0f32; n * n];
+    let mut run = || {
+        // SAFETY: a, b and c each hold n x n row-major values (row stride n, column stride 1),
+        // and c is borrowed mutably, so it aliases neither operand.
+        unsafe {
+            gemm::gemm(
+                n,
+                n,
+                n,
+                c.as_mut_ptr(),
+                1,
+                n as isize,
+                false,
+                a.as_ptr(),
+                1,
+                n as isize,
+                b.as_ptr(),
+                1,
+                n as isize,
+                0.0,
+                1.0,
+                false,
+                false,
+                false,
+                gemm::Parallelism::Rayon(0),
+            )
+        }
+    };
+    run();
+    2.0 * (n * n * n) as f64 / best_of(3, run)
+}
+
+/// (read, triad) bytes/s over `values`-value arrays on rayon's threads (best of three).
+fn bandwidth(values: usize) -> (f64, f64) {
+    let chunk = 1 << 16;
+    let b = vec![1f32; values];
+    let c = vec![2f32; values];
+    let mut a = vec![0f32; values];
+    let bytes = (values * std::mem::size_of::<f32>()) as f64;
+    let mut total = 0f64;
+    let read = best_of(3, || {
+        total += b
+            .par_chunks(chunk)
+            .map(|x| {
+                // Sixteen partial sums, so the adds vectorise instead of waiting on each other.
+                let mut lanes = [0f32; 16];
+                for v in x.chunks_exact(16) {
+                    lanes.iter_mut().zip(v).for_each(|(s, v)| *s += v);
+                }
+                lanes.iter().sum::<f32>() as f64
+            })
+            .sum::<f64>();
+    });
+    assert!(total > 0.0, "the read pass summed nothing");
+    let triad = best_of(3, || {
+        a.par_chunks_mut(chunk)
+            .zip(b.par_chunks(chunk))
+            .zip(c.par_chunks(chunk))
+            .for_each(|((a, b), c)| {
+                for ((a, b), c) in a.iter_mut().zip(b).zip(c) {
+                    *a = b + 3.0 * c;
+                }
+            });
+    });
+    assert_eq!(a[values - 1], 7.0, "the triad did not run");
+    (bytes / read, 3.0 * bytes / triad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The FMA chains compute what their scalar recurrence does (so the timed loop is the work
+    /// counted), and every measurement gives a positive, finite rate.
+    #[test]
+    fn chains_match_the_scalar_recurrence_and_rates_are_positive() {
+        let (a, n) = (0.999f32, 1000);
+        let mut r = a as f64;
+        for _ in 0..n {
+            r = r * a as f64 + 1e-6;
+        }
+        let (_, lanes) = fma_isa();
+        let expected = r * (CHAINS * lanes) as f64;
+        let got = fma_chains(n, a) as f64;
+        assert!(
+            (got - expected).abs() < 1e-3 * expected,
+            "{got} vs {expected}"
+        );
+        let limits = measure_with(20_000, 96, 1 << 20);
+        for (name, v) in [
+            ("fma", limits.fma_flops),
+            ("gemm", limits.gemm_flops),
+            ("read", limits.read_bandwidth),
+            ("triad", limits.triad_bandwidth),
+        ] {
+            assert!(v.is_finite() && v > 0.0, "{name}: {v}");
+        }
+        assert!(limits.describe().contains(limits.isa));
+    }
+}
