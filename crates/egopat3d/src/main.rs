@@ -60,8 +60,14 @@ fn main() {
         )
         .with_writer(std::io::stderr)
         .init();
-    egopat3d_runtime::memory::reuse_freed_memory();
     let cli = Cli::parse();
+    // Training keeps its freed memory for the next step; predict and serve give theirs back.
+    if matches!(
+        cli.command,
+        Command::Train(_) | Command::Demo(_) | Command::Table(_)
+    ) {
+        egopat3d_runtime::memory::reuse_freed_memory();
+    }
     let result = match cli.command {
         Command::Data(a) => cmd::data::run(a),
         Command::Synth(a) => cmd::synth::run(a),

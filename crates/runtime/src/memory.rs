@@ -3,9 +3,11 @@
 //! the kernel above its trim threshold, so each training step's fresh activations and weight
 //! gradients (the heads' are 105 MB each at full size) fault in and zero their pages again. Here
 //! every block comes from the heap and freed memory stays there for the next step, as PyTorch's
-//! CPU users get from jemalloc or tcmalloc: the process keeps its peak resident set. (glibc still
-//! maps blocks above 64 MiB that a secondary thread's arena cannot hold; the tensors that large
-//! are allocated by the thread running the graph, on the main heap.)
+//! CPU users get from jemalloc or tcmalloc: the process keeps its peak resident set, so the
+//! `egopat3d` binary sets this for the commands that train (`train`, `demo`, `table`) and leaves
+//! `predict` and `serve` on glibc's defaults. (glibc still maps blocks above 64 MiB that a
+//! secondary thread's arena cannot hold; tensors that large are allocated by the thread running
+//! the graph, on the main heap.)
 
 /// Every block from the heap, none mapped on its own, and the heap never trimmed (glibc reads
 /// -1 as the largest threshold). Nothing changes elsewhere than glibc, or with
