@@ -138,6 +138,7 @@ mod x86 {
 
     use super::CHAINS;
 
+    /// [`super::fma_chains`] on 8-lane AVX2 FMAs.
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn chains_avx2(iterations: usize, a: f32) -> f32 {
         let (va, vb) = (_mm256_set1_ps(a), _mm256_set1_ps(1e-6));
@@ -157,6 +158,7 @@ mod x86 {
         lanes.iter().sum()
     }
 
+    /// [`super::fma_chains`] on 16-lane AVX-512 FMAs.
     #[target_feature(enable = "avx512f")]
     pub(super) fn chains_avx512(iterations: usize, a: f32) -> f32 {
         let (va, vb) = (_mm512_set1_ps(a), _mm512_set1_ps(1e-6));

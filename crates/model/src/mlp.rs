@@ -156,41 +156,30 @@ mod tests {
             let weights = Tensor::<3>::random([5, 3, 7], Distribution::Normal(0.0, 1.0), &device);
             let g = (y * weights.clone()).sum().backward();
             let h = (theirs_y * weights).sum().backward();
-            let grad = |t: Tensor<1>, g| values(t.grad(g).unwrap());
-            let grad2 = |t: Tensor<2>, g| values(t.grad(g).unwrap());
             assert_close(
                 "x",
                 values(x.grad(&g).unwrap()),
                 values(theirs_x.grad(&h).unwrap()),
                 1e-4,
             );
-            assert_close(
-                "fc1.weight",
-                grad2(ours.fc1.weight.val(), &g),
-                grad2(per_frame.fc1.weight.val(), &h),
-                1e-4,
-            );
-            assert_close(
-                "fc2.weight",
-                grad2(ours.fc2.weight.val(), &g),
-                grad2(per_frame.fc2.weight.val(), &h),
-                1e-4,
-            );
-            assert_close(
-                "gamma",
-                grad(ours.norm.gamma.val(), &g),
-                grad(per_frame.norm.gamma.val(), &h),
-                1e-4,
-            );
-            assert_close(
-                "beta",
-                grad(ours.norm.beta.val(), &g),
-                grad(per_frame.norm.beta.val(), &h),
-                1e-4,
-            );
             // fc1's bias has no gradient to speak of: BatchNorm subtracts it again.
-            let bias = |m: &Mlp, g| grad(m.fc2.bias.as_ref().unwrap().val(), g);
-            assert_close("fc2.bias", bias(&ours, &g), bias(&per_frame, &h), 1e-4);
+            let parameters = |m: &Mlp, g| {
+                let grad1 = |t: Tensor<1>| values(t.grad(g).unwrap());
+                let grad2 = |t: Tensor<2>| values(t.grad(g).unwrap());
+                [
+                    ("fc1.weight", grad2(m.fc1.weight.val())),
+                    ("fc2.weight", grad2(m.fc2.weight.val())),
+                    ("fc2.bias", grad1(m.fc2.bias.as_ref().unwrap().val())),
+                    ("gamma", grad1(m.norm.gamma.val())),
+                    ("beta", grad1(m.norm.beta.val())),
+                ]
+            };
+            for ((name, a), (_, b)) in parameters(&ours, &g)
+                .into_iter()
+                .zip(parameters(&per_frame, &h))
+            {
+                assert_close(name, a, b, 1e-4);
+            }
             for (name, a, b) in [
                 (
                     "running_mean",
