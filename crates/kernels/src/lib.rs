@@ -19,6 +19,7 @@ pub mod error;
 mod lanes;
 pub mod limits;
 pub mod linear;
+mod matmul;
 pub mod norm;
 pub mod norm_grad;
 pub mod pointcloud;

@@ -182,31 +182,15 @@ fn gemm_rate(n: usize) -> f64 {
     let b: Vec<f32> = (0..n * n).map(|i| (i % 5) as f32 * 0.1).collect();
     let mut c = vec![0f32; n * n];
     let mut run = || {
-        // SAFETY: a, b and c each hold n x n row-major values (row stride n, column stride 1),
-        // and c is borrowed mutably, so it aliases neither operand.
-        unsafe {
-            gemm::gemm(
-                n,
-                n,
-                n,
-                c.as_mut_ptr(),
-                1,
-                n as isize,
-                false,
-                a.as_ptr(),
-                1,
-                n as isize,
-                b.as_ptr(),
-                1,
-                n as isize,
-                0.0,
-                1.0,
-                false,
-                false,
-                false,
-                gemm::Parallelism::Rayon(0),
-            )
-        }
+        crate::matmul::matmul(
+            &mut c,
+            n,
+            [n, n, n],
+            (&a, n, 1),
+            (&b, n, 1),
+            false,
+            gemm::Parallelism::Rayon(0),
+        )
     };
     run();
     2.0 * (n * n * n) as f64 / best_of(3, run)

@@ -27,6 +27,7 @@ use rayon::prelude::*;
 
 use crate::activation;
 use crate::error::{KernelError, check_weights};
+use crate::matmul::matmul;
 use crate::precision::Precision;
 use pack::{Transposed, Vnni, pad_rows};
 
@@ -429,37 +430,20 @@ impl Linear {
         fused: Fused,
     ) {
         let accumulate = epilogue == Epilogue::Accumulate;
-        let (rhs, rhs_cs, rhs_rs) = match dense {
-            Some(d) => (d.as_ptr(), 1, self.n as isize),
-            None => (w.data.as_ptr(), w.stride as isize, 1),
+        // rhs element (kk, j) is `dense[kk * n + j]` or `W^T[j * stride + kk]`.
+        let rhs = match dense {
+            Some(d) => (d, self.n, 1),
+            None => (&w.data[..], 1, w.stride),
         };
-        // SAFETY: dst is `out [m, n]` row-major and lhs `x [m, k]` row-major (lengths asserted by
-        // the caller); rhs element (kk, j) is `dense[kk * n + j]` (`k * n` long, checked at
-        // construction) or `W^T[j * stride + kk]`, inside `w.data` for kk < k <= stride and
-        // j < n <= rows.
-        unsafe {
-            gemm::gemm(
-                m,
-                self.n,
-                self.k,
-                out.as_mut_ptr(),
-                1,
-                self.n as isize,
-                accumulate,
-                x.as_ptr(),
-                1,
-                self.k as isize,
-                rhs,
-                rhs_cs,
-                rhs_rs,
-                1.0,
-                1.0,
-                false,
-                false,
-                false,
-                gemm::Parallelism::Rayon(0),
-            );
-        }
+        matmul(
+            out,
+            self.n,
+            [m, self.n, self.k],
+            (x, self.k, 1),
+            rhs,
+            accumulate,
+            gemm::Parallelism::Rayon(0),
+        );
         let activate = matches!(
             epilogue,
             Epilogue::Relu | Epilogue::Gelu | Epilogue::Clamp { .. }
