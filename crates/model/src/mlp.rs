@@ -139,7 +139,10 @@ mod tests {
     fn frames_at_once_match_one_call_per_frame_in_training() {
         let device = Device::flex().autodiff();
         let ours = MlpConfig::new(6, 10, 7).init(&device);
-        let per_frame = ours.clone();
+        // Same weights, its own running statistics (a clone would share them).
+        let per_frame = MlpConfig::new(6, 10, 7)
+            .init(&device)
+            .load_record(ours.clone().into_record());
         let clip = |seed: f64| {
             Tensor::<3>::random([5, 3, 6], Distribution::Normal(seed, 1.5), &device).require_grad()
         };
@@ -147,6 +150,8 @@ mod tests {
             let x = clip(seed);
             let theirs_x = x.clone().detach().require_grad();
             let y = ours.forward_frames(x.clone());
+            let state = |m: &Mlp| values(m.norm.running_mean.value_sync());
+            assert_ne!(state(&ours), state(&per_frame), "the states are shared");
             let frames = (0..3)
                 .map(|t| per_frame.forward(theirs_x.clone().narrow(1, t, 1).squeeze_dim(1)))
                 .collect();

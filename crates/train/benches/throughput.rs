@@ -194,7 +194,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 100.0 * rate / limits.gemm_flops,
                 limits.gemm_size
             );
-            if let Some(t) = theirs {
+            // PyTorch's figure against this CPU's peak only when it ran on this CPU.
+            let torch_on_cpu = std::env::var("BENCH_TORCH_DEVICE")
+                .as_deref()
+                .unwrap_or("cpu")
+                == "cpu";
+            if let Some(t) = theirs.filter(|_| torch_on_cpu) {
                 println!(
                     "[torch] training step: {:.1} GFLOP/s = {:.1}% of the measured f32 FMA peak",
                     flops / t / 1e9,
