@@ -24,12 +24,11 @@ use egopat3d_model::temporal::TemporalNet;
 use egopat3d_online::predictor::inference_model;
 use egopat3d_online::{Frame, HandsSetup, InferenceNet, Predictor, PredictorOptions, StreamId};
 use egopat3d_runtime::bench::{BenchLine, measure_limits, median};
-use egopat3d_runtime::config::{ConfigSources, resolve};
+use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
+use egopat3d_runtime::model_config::model_config;
 use image::{DynamicImage, RgbImage};
 
 const SIZE: u32 = 224;
-/// torchvision's figure for convnext_tiny at 224x224: 4.46 G multiply-adds ("GFLOPS" in its docs).
-const CONVNEXT_TINY_MACS: f64 = 4.46e9;
 
 /// The engines compared, as `[inference]` values: (engine, precision).
 const ENGINES: [(&str, &str); 3] = [("burn", "f32"), ("kernels", "f32"), ("kernels", "bf16")];
@@ -159,7 +158,7 @@ fn child(spec: &str) {
         ..Default::default()
     };
     let model = inference_model(&config, &device).expect("model");
-    let flops = flops(&model);
+    let flops = flops(&model, &config);
     let burn_parts = (engine == "burn").then(|| network_parts(&model, &frames, &device));
     let mut predictor = Predictor::new(&config, model, options, &device).expect("predictor");
     println!(
@@ -323,8 +322,9 @@ struct Flops {
     total: f64,
 }
 
-/// FLOP of one frame: the backbone from torchvision's MACs, every Linear as 2 x its parameters.
-fn flops(model: &egopat3d_model::model::Egopat3dNet) -> Flops {
+/// FLOP of one frame: the backbone's MACs as torchvision counts them, every Linear as 2 x its
+/// parameters.
+fn flops(model: &egopat3d_model::model::Egopat3dNet, config: &ExperimentConfig) -> Flops {
     let TemporalNet::Lstm(lstm) = &model.temporalnet else {
         panic!("the default preset has an LSTM");
     };
@@ -335,7 +335,12 @@ fn flops(model: &egopat3d_model::model::Egopat3dNet) -> Flops {
             + model.fine.as_ref().map_or(0, |m| m.num_params())
             + lstm.num_params()
     });
-    let backbone = 2.0 * CONVNEXT_TINY_MACS;
+    let backbone = 2.0
+        * model_config(config)
+            .expect("the default preset")
+            .backbone_config()
+            .macs(SIZE as usize)
+            .expect("the default preset's ConvNeXt has a MAC count");
     Flops {
         backbone,
         total: backbone + hand + heads,
