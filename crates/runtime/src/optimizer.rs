@@ -36,24 +36,31 @@ fn burn_adam(betas: [f64; 2], weight_decay: f64) -> AdamConfig {
 pub struct FusedAdam {
     /// Burn's Adam, for the tensors the kernel does not take.
     burn: Adam,
-    /// The hyper-parameters (`lr` and `time` set per step).
-    step: AdamStep,
+    /// β1 and β2.
+    betas: [f32; 2],
+    /// The L2 penalty added to the gradient.
+    weight_decay: f32,
 }
 
 impl FusedAdam {
     /// Adam with these betas and L2 weight decay and [`ADAM_EPSILON`].
     pub fn new(betas: [f64; 2], weight_decay: f64) -> Self {
-        let (beta_1, beta_2, decay) = (betas[0] as f32, betas[1] as f32, weight_decay as f32);
         FusedAdam {
             burn: burn_adam(betas, weight_decay).build(),
-            step: AdamStep {
-                lr: 0.0,
-                beta_1,
-                beta_2,
-                epsilon: ADAM_EPSILON,
-                weight_decay: Some(decay),
-                time: 0,
-            },
+            betas: betas.map(|b| b as f32),
+            weight_decay: weight_decay as f32,
+        }
+    }
+
+    /// The kernel's step number `time` at learning rate `lr`.
+    fn step_at(&self, lr: LearningRate, time: usize) -> AdamStep {
+        AdamStep {
+            lr: lr as f32,
+            beta_1: self.betas[0],
+            beta_2: self.betas[1],
+            epsilon: ADAM_EPSILON,
+            weight_decay: Some(self.weight_decay),
+            time,
         }
     }
 }
@@ -75,12 +82,8 @@ impl Optimizer for FusedAdam {
             Some(AdamState { momentum }) => (momentum.time, [momentum.moment_1, momentum.moment_2]),
             None => (0, [0, 1].map(|_| tensor.zeros_like())),
         };
-        let step = AdamStep {
-            lr: lr as f32,
-            time: time + 1,
-            ..self.step
-        };
-        let (tensor, [moment_1, moment_2]) = adam_step(tensor, grad, moments, step);
+        let (tensor, [moment_1, moment_2]) =
+            adam_step(tensor, grad, moments, self.step_at(lr, time + 1));
         let momentum = AdaptiveMomentumState::new(time + 1, moment_1, moment_2);
         (tensor, Some(AdamState::new(momentum)))
     }
