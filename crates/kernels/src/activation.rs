@@ -84,8 +84,9 @@ const FRAC_1_SQRT_2PI: f32 = 0.398_942_3;
 
 /// Exact GELU of `x` and its derivative, in f32 without branches (so that loops over it
 /// vectorize; `mul_add` is one instruction where FMA is enabled, a library call elsewhere): the
-/// steps of the portable `gelu` with `phi(x) = exp(-x^2 / 2) / sqrt(2 pi)` from [`exp_neg`]. Beyond `|x| / sqrt 2 >= 3.92` GELU is `max(x, 0)` and its derivative the step
-/// (the dropped `x phi(x)` is below 5e-7 there); NaN gives NaN for both.
+/// steps of the portable `gelu` with `phi(x) = exp(-x^2 / 2) / sqrt(2 pi)` from [`exp_neg`].
+/// Beyond `|x| / sqrt 2 >= 3.92` GELU is `max(x, 0)` and its derivative the step (the dropped
+/// `x phi(x)` is below 5e-7 there); NaN gives NaN for both.
 #[inline(always)]
 fn gelu_parts(x: f32) -> (f32, f32) {
     let a = x.abs() * FRAC_1_SQRT_2;

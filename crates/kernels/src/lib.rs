@@ -2,8 +2,8 @@
 //! weights packed once (f32 through `gemm`, bf16 through Intel AMX tiles where the CPU has them),
 //! dense and depthwise convolution, LayerNorm and GELU over channels-last buffers, a ConvNeXt
 //! built from them; for training, the backward passes of the depthwise convolution and LayerNorm,
-//! ConvNeXt's channel MLP both ways and a one-pass Adam step; and PointConv's point-cloud
-//! geometry (FPS, kNN, kernel density). No Burn types here: callers hand weights in as plain
+//! ConvNeXt's channel MLP both ways and a one-pass Adam step; PointConv's point-cloud geometry
+//! (FPS, kNN, kernel density); and the machine's measured limits the benches divide by. No Burn types here: callers hand weights in as plain
 //! `f32` slices, and the model and hands crates check every kernel against Burn / tract in
 //! parity tests.
 
