@@ -214,11 +214,14 @@ impl LinearCase {
         let f32_auto = self.time(&self.f32_layer, None);
         let f32_kernel = self.f32_layer.kernel_for(self.shape.m);
         self.report(&format!("f32 auto ({f32_kernel:?})"), f32_auto, 4);
-        for kernel in [Kernel::Gemm, Kernel::Direct, Kernel::GemvAvx512] {
-            if kernel != f32_kernel
-                && self.f32_layer.supports(kernel)
-                && (few || kernel != Kernel::GemvAvx512)
-            {
+        for kernel in [
+            Kernel::Gemm,
+            Kernel::Direct,
+            Kernel::GemvAvx512,
+            Kernel::GemvAvx2,
+        ] {
+            let gemv = matches!(kernel, Kernel::GemvAvx512 | Kernel::GemvAvx2);
+            if kernel != f32_kernel && self.f32_layer.supports(kernel) && (few || !gemv) {
                 self.report(
                     &format!("f32 {kernel:?}"),
                     self.time(&self.f32_layer, Some(kernel)),

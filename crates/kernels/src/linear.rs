@@ -3,7 +3,7 @@
 //! The weights are packed once (see `pack`): f32 transposed to `[N, K]` rows, bf16 in AMX's VNNI
 //! blocks.
 //! Few rows (`m` up to [`F32_GEMV_MAX_ROWS`], or bf16 below [`BF16_AMX_MIN_ROWS`]) run GEMV
-//! kernels that stream the weights once; many rows run `gemm` (f32) or AMX tiles (bf16), except
+//! kernels that stream the weights once (AVX-512, else AVX2 + FMA for f32 weights); many rows run `gemm` (f32) or AMX tiles (bf16), except
 //! f32 layers of small K (up to [`DIRECT_MAX_K`]: mobile 1x1 convolutions), which run the
 //! register-blocked AVX-512 tiles of `direct`.
 //! Every kernel applies bias and epilogue per output block it owns.
@@ -120,6 +120,8 @@ pub enum Kernel {
     Gemm,
     /// Dot-product GEMV with AVX-512 FMA (f32 weights, or bf16 weights widened to f32).
     GemvAvx512,
+    /// The f32 dot-product GEMV with AVX2 + FMA (f32 weights; CPUs without AVX-512).
+    GemvAvx2,
     /// The same GEMV in plain Rust (any CPU).
     GemvPortable,
     /// Register-blocked AVX-512 tiles of 8 rows x 32 columns over 32-column weight panels (f32
@@ -246,6 +248,7 @@ impl Linear {
         match kernel {
             Kernel::Gemm => self.f32_weights(),
             Kernel::GemvAvx512 => cpu::has_avx512(),
+            Kernel::GemvAvx2 => self.f32_weights() && cpu::has_avx2_fma(),
             Kernel::GemvPortable => true,
             Kernel::Direct => {
                 matches!(
@@ -285,6 +288,8 @@ impl Linear {
         }
         if m <= F32_GEMV_MAX_ROWS && avx512 {
             Kernel::GemvAvx512
+        } else if m <= F32_GEMV_MAX_ROWS && cpu::has_avx2_fma() {
+            Kernel::GemvAvx2
         } else if self.k <= DIRECT_MAX_K
             && m * self.k * self.n <= DIRECT_MAX_MACS
             && self.supports(Kernel::Direct)
@@ -385,7 +390,11 @@ impl Linear {
         epilogue: Epilogue,
     ) {
         let (k, n, bias) = (self.k, self.n, self.bias.as_deref());
-        let simd = kernel == Kernel::GemvAvx512;
+        let simd = match kernel {
+            Kernel::GemvAvx512 => gemv::Simd::Avx512,
+            Kernel::GemvAvx2 => gemv::Simd::Avx2,
+            _ => gemv::Simd::None,
+        };
         let macs = m * k * n;
         match (&self.weights, kernel) {
             (Weights::F32 { transposed: w, .. }, _) => gemv::forward(
@@ -410,7 +419,16 @@ impl Linear {
                     out,
                     bias,
                     epilogue,
-                    |j0, width, acc| gemv::bf16_columns(w, &x_pad, m, (j0, width), acc, simd),
+                    |j0, width, acc| {
+                        gemv::bf16_columns(
+                            w,
+                            &x_pad,
+                            m,
+                            (j0, width),
+                            acc,
+                            simd == gemv::Simd::Avx512,
+                        )
+                    },
                 )
             }
         }

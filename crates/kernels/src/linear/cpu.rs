@@ -14,6 +14,18 @@ pub(crate) fn has_avx512() -> bool {
     }
 }
 
+/// AVX2 and FMA (the f32 GEMV on CPUs without AVX-512).
+pub(crate) fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// The bf16 multiply units this CPU has, by name ("AMX", "AVX512-BF16"), or none: where it has
 /// none, a bf16 layer runs the f32 kernels on its bf16-rounded weights (the same products, at
 /// f32's speed, instead of widening bf16 in software).

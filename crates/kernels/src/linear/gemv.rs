@@ -71,8 +71,19 @@ pub(super) fn forward(
     }
 }
 
+/// The vector instructions an f32 GEMV call runs on (the caller checked the CPU has them).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Simd {
+    /// Plain Rust.
+    None,
+    /// AVX2 + FMA.
+    Avx2,
+    /// AVX-512 F.
+    Avx512,
+}
+
 /// f32: `acc[r, c] = x[r] . W^T[j0 + c]` for `m` rows of `x [m, k]` and `width` columns (a
-/// multiple of [`F32_COLUMNS`] within `w.rows`); `simd`: AVX-512, which the caller checked.
+/// multiple of [`F32_COLUMNS`] within `w.rows`), on `simd`, which the caller checked.
 pub(super) fn f32_columns(
     w: &Transposed,
     k: usize,
@@ -80,16 +91,17 @@ pub(super) fn f32_columns(
     m: usize,
     (j0, width): (usize, usize),
     acc: &mut [f32],
-    simd: bool,
+    simd: Simd,
 ) {
     assert!(j0 + width <= w.rows && x.len() == m * k && acc.len() == m * width);
     #[cfg(target_arch = "x86_64")]
-    if simd {
+    match simd {
         // SAFETY: the caller checked AVX-512 F; lengths are asserted above.
-        unsafe { avx512::f32_columns(w, k, x, m, j0, width, acc) };
-        return;
+        Simd::Avx512 => return unsafe { avx512::f32_columns(w, k, x, m, j0, width, acc) },
+        // SAFETY: the caller checked AVX2 and FMA; lengths are asserted above.
+        Simd::Avx2 => return unsafe { avx2::f32_columns(w, k, x, m, j0, width, acc) },
+        Simd::None => {}
     }
-    let _ = simd;
     for c in 0..width {
         let w_row = &w.data[(j0 + c) * w.stride..][..k];
         for (r, x_row) in x.chunks_exact(k.max(1)).take(m).enumerate() {
@@ -149,6 +161,127 @@ pub(super) fn bf16_columns(
             }
             acc[r * width + b * VNNI_COLUMNS..][..VNNI_COLUMNS].copy_from_slice(&sums);
         }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    //! The f32 dot-product GEMV on 8-lane vectors: blocks of `R` rows x `C` columns whose
+    //! `R * C` sums, `R` input vectors and one weight vector fit the 16 ymm registers.
+
+    use std::arch::x86_64::*;
+
+    use super::super::pack::Transposed;
+    use super::ROW_BLOCK;
+
+    /// AVX2 version of `super::f32_columns` (same contract, lengths checked there).
+    ///
+    /// # Safety
+    /// AVX2 and FMA; `x.len() == m * k`, `acc.len() == m * width`, `j0 + width <= w.rows`,
+    /// `width` a multiple of 8.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn f32_columns(
+        w: &Transposed,
+        k: usize,
+        x: &[f32],
+        m: usize,
+        j0: usize,
+        width: usize,
+        acc: &mut [f32],
+    ) {
+        let wp = w.data.as_ptr();
+        let ld = w.stride;
+        for c0 in (0..width).step_by(8) {
+            for r0 in (0..m).step_by(ROW_BLOCK) {
+                // SAFETY: rows r0 .. r0 + rows of x, W^T rows j0 + c0 .. j0 + c0 + 8 and the acc
+                // block they write are in bounds by the function's contract.
+                unsafe {
+                    let xp = x.as_ptr().add(r0 * k);
+                    let w0 = wp.add((j0 + c0) * ld);
+                    let ap = acc.as_mut_ptr().add(r0 * width + c0);
+                    match (m - r0).min(ROW_BLOCK) {
+                        1 => dots::<1, 8>(xp, k, w0, ld, ap, width),
+                        2 => {
+                            dots::<2, 4>(xp, k, w0, ld, ap, width);
+                            dots::<2, 4>(xp, k, w0.add(4 * ld), ld, ap.add(4), width);
+                        }
+                        rows => {
+                            for c in (0..8).step_by(2) {
+                                let (wc, ac) = (w0.add(c * ld), ap.add(c));
+                                if rows == 3 {
+                                    dots::<3, 2>(xp, k, wc, ld, ac, width);
+                                } else {
+                                    dots::<4, 2>(xp, k, wc, ld, ac, width);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// `acc[r * ld_acc + c] = x[r * k ..][..k] . w[c * ld_w ..][..k]` for `R` rows, `C` columns.
+    ///
+    /// # Safety
+    /// AVX2 and FMA; `x` readable for `R * k`, `w` for `C * ld_w` (`ld_w >= k` rounded up to 16,
+    /// zero padded), `acc` writable at the `R x C` positions.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn dots<const R: usize, const C: usize>(
+        x: *const f32,
+        k: usize,
+        w: *const f32,
+        ld_w: usize,
+        acc: *mut f32,
+        ld_acc: usize,
+    ) {
+        let mut sums = [[_mm256_setzero_ps(); C]; R];
+        let body = k / 8 * 8;
+        for kk in (0..body).step_by(8) {
+            // SAFETY: 8 values from kk < body are inside every row of x and of W^T.
+            let xv: [__m256; R] =
+                std::array::from_fn(|r| unsafe { _mm256_loadu_ps(x.add(r * k + kk)) });
+            for c in 0..C {
+                // SAFETY: as above.
+                let wv = unsafe { _mm256_loadu_ps(w.add(c * ld_w + kk)) };
+                for r in 0..R {
+                    sums[r][c] = _mm256_fmadd_ps(xv[r], wv, sums[r][c]);
+                }
+            }
+        }
+        if body < k {
+            // The last k - body values of each x row (masked); W^T's padding past k is zero.
+            let lanes: [i32; 8] = std::array::from_fn(|l| if body + l < k { -1 } else { 0 });
+            // SAFETY: an 8-value array.
+            let mask = unsafe { _mm256_loadu_si256(lanes.as_ptr().cast()) };
+            // SAFETY: the mask limits each x read to its row's k values; W^T rows hold 8 values
+            // from body (their length is a multiple of 16 >= k).
+            let xv: [__m256; R] =
+                std::array::from_fn(|r| unsafe { _mm256_maskload_ps(x.add(r * k + body), mask) });
+            for c in 0..C {
+                // SAFETY: as above.
+                let wv = unsafe { _mm256_loadu_ps(w.add(c * ld_w + body)) };
+                for r in 0..R {
+                    sums[r][c] = _mm256_fmadd_ps(xv[r], wv, sums[r][c]);
+                }
+            }
+        }
+        for (r, row_sums) in sums.iter().enumerate() {
+            for (c, &s) in row_sums.iter().enumerate() {
+                // SAFETY: within the R x C block the caller made writable.
+                unsafe { *acc.add(r * ld_acc + c) = sum8(s) };
+            }
+        }
+    }
+
+    /// The sum of a vector's 8 lanes.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn sum8(v: __m256) -> f32 {
+        let four = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let two = _mm_add_ps(four, _mm_movehl_ps(four, four));
+        _mm_cvtss_f32(_mm_add_ss(two, _mm_movehdup_ps(two)))
     }
 }
 

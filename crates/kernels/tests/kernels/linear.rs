@@ -9,10 +9,11 @@ use egopat3d_kernels::{Epilogue, Fused, KernelError, Linear, Precision};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const KERNELS: [Kernel; 5] = [
+const KERNELS: [Kernel; 6] = [
     Kernel::Gemm,
     Kernel::Direct,
     Kernel::GemvAvx512,
+    Kernel::GemvAvx2,
     Kernel::GemvPortable,
     Kernel::Amx,
 ];
@@ -28,12 +29,15 @@ const EPILOGUES: [Epilogue; 5] = [
     },
 ];
 
-/// (m, k, n): odd sizes, a K of 42 as the model's first MLP, one GEMV and one AMX case big enough
+/// (m, k, n): odd sizes (every GEMV row block), a K of 42 as the model's first MLP, one GEMV and one AMX case big enough
 /// to be split over threads, K = 0 (bias only), and MediaPipe hands 1x1 convolutions (odd N and
 /// K among them; one big enough for the direct kernel to split over threads, two of at most 16
 /// outputs).
-const SHAPES: [(usize, usize, usize); 16] = [
+const SHAPES: [(usize, usize, usize); 18] = [
     (1, 42, 5),
+    // Two and fourteen rows: the AVX2 GEMV's 2-row block, and its 4-row blocks then a 2-row one.
+    (2, 61, 19),
+    (14, 130, 24),
     (3, 42, 5),
     (1, 1, 1),
     (5, 300, 70),
@@ -224,6 +228,9 @@ fn every_kernel_matches_the_f64_reference() {
     if cpu_flag("avx512f") {
         expected.extend(["Bf16 packed/GemvAvx512", "F32/GemvAvx512", "F32/Direct"]);
     }
+    if cpu_flag("avx2") && cpu_flag("fma") {
+        expected.push("F32/GemvAvx2");
+    }
     let bf16_units = cpu_flag("avx512_bf16") || (cpu_flag("amx_tile") && cpu_flag("amx_bf16"));
     if !bf16_units {
         // Without bf16 units a bf16 layer runs the f32 kernels (on rounded weights).
@@ -277,6 +284,11 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
     if cpu_flag("avx512f") {
         assert_eq!(f32_layer.kernel_for(1), Kernel::GemvAvx512);
         assert_eq!(bf16_layer.kernel_for(1), Kernel::GemvAvx512);
+    } else if cpu_flag("avx2") && cpu_flag("fma") {
+        // f32 weights (and bf16-rounded ones: no bf16 units without AVX-512) on AVX2.
+        assert_eq!(f32_layer.kernel_for(F32_GEMV_MAX_ROWS), Kernel::GemvAvx2);
+        assert_eq!(bf16_layer.kernel_for(1), Kernel::GemvAvx2);
+        assert!(!packed_supports_avx2(&w));
     }
     let amx = cpu_flag("amx_tile") && cpu_flag("amx_bf16") && cpu_flag("avx512f");
     assert_eq!(
@@ -307,6 +319,12 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
     let mut out = vec![0.0f32; BF16_AMX_MIN_ROWS * 48];
     bf16_layer.forward(&x, BF16_AMX_MIN_ROWS, &mut out, Epilogue::None);
     assert!(out.iter().all(|&v| v == 32.0), "{out:?}");
+}
+
+/// Whether a layer in VNNI blocks claims the f32-only AVX2 GEMV.
+fn packed_supports_avx2(w: &[f32]) -> bool {
+    let packed = Linear::bf16_packed("p", w, None, 64, 48).expect("valid");
+    packed.supports(Kernel::GemvAvx2)
 }
 
 #[test]
