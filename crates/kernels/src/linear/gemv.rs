@@ -239,38 +239,48 @@ mod avx2 {
         let mut sums = [[_mm256_setzero_ps(); C]; R];
         let body = k / 8 * 8;
         for kk in (0..body).step_by(8) {
-            // SAFETY: 8 values from kk < body are inside every row of x and of W^T.
-            let xv: [__m256; R] =
-                std::array::from_fn(|r| unsafe { _mm256_loadu_ps(x.add(r * k + kk)) });
-            for c in 0..C {
-                // SAFETY: as above.
-                let wv = unsafe { _mm256_loadu_ps(w.add(c * ld_w + kk)) };
-                for r in 0..R {
-                    sums[r][c] = _mm256_fmadd_ps(xv[r], wv, sums[r][c]);
-                }
-            }
+            // SAFETY: 8 values from kk < body are inside every row of x.
+            let xv = std::array::from_fn(|r| unsafe { _mm256_loadu_ps(x.add(r * k + kk)) });
+            // SAFETY: W^T rows hold 8 values from kk.
+            unsafe { step(&mut sums, xv, w, ld_w, kk) };
         }
         if body < k {
-            // The last k - body values of each x row (masked); W^T's padding past k is zero.
+            // The last k - body values of each x row, masked.
             let lanes: [i32; 8] = std::array::from_fn(|l| if body + l < k { -1 } else { 0 });
             // SAFETY: an 8-value array.
             let mask = unsafe { _mm256_loadu_si256(lanes.as_ptr().cast()) };
-            // SAFETY: the mask limits each x read to its row's k values; W^T rows hold 8 values
-            // from body (their length is a multiple of 16 >= k).
-            let xv: [__m256; R] =
+            // SAFETY: the mask limits each read to its row's k values.
+            let xv =
                 std::array::from_fn(|r| unsafe { _mm256_maskload_ps(x.add(r * k + body), mask) });
-            for c in 0..C {
-                // SAFETY: as above.
-                let wv = unsafe { _mm256_loadu_ps(w.add(c * ld_w + body)) };
-                for r in 0..R {
-                    sums[r][c] = _mm256_fmadd_ps(xv[r], wv, sums[r][c]);
-                }
-            }
+            // SAFETY: W^T rows hold 8 values from body < k (they are padded to 16, zeros past k).
+            unsafe { step(&mut sums, xv, w, ld_w, body) };
         }
         for (r, row_sums) in sums.iter().enumerate() {
             for (c, &s) in row_sums.iter().enumerate() {
                 // SAFETY: within the R x C block the caller made writable.
                 unsafe { *acc.add(r * ld_acc + c) = sum8(s) };
+            }
+        }
+    }
+
+    /// `sums[r][c] += xv[r] * w[c * ld_w + kk ..][..8]`.
+    ///
+    /// # Safety
+    /// AVX2 and FMA; `w` readable for 8 values from `c * ld_w + kk` for every `c < C`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn step<const R: usize, const C: usize>(
+        sums: &mut [[__m256; C]; R],
+        xv: [__m256; R],
+        w: *const f32,
+        ld_w: usize,
+        kk: usize,
+    ) {
+        for c in 0..C {
+            // SAFETY: the caller's guarantee.
+            let wv = unsafe { _mm256_loadu_ps(w.add(c * ld_w + kk)) };
+            for (row, &xr) in sums.iter_mut().zip(&xv) {
+                row[c] = _mm256_fmadd_ps(xr, wv, row[c]);
             }
         }
     }
