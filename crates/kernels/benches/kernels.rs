@@ -9,7 +9,9 @@ use egopat3d_kernels::convnext::{
     Timings,
 };
 use egopat3d_kernels::linear::Kernel;
-use egopat3d_kernels::{DepthwiseConv2d, Epilogue, LayerNorm, Linear, LinearWeights, Precision};
+use egopat3d_kernels::{
+    DepthwiseConv2d, Epilogue, LayerNorm, Linear, LinearWeights, Precision, Rows,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -135,7 +137,17 @@ impl LinearCase {
         let weight = random(rng, shape.k * shape.n);
         let bias = random(rng, shape.n);
         let x = random(rng, shape.m * shape.k);
-        let build = |p| Linear::new(shape.what, &weight, Some(&bias), shape.k, shape.n, p);
+        let rows = Rows::of(shape.m);
+        let build = |p| {
+            Linear::new(
+                shape.what,
+                weight.clone(),
+                Some(&bias),
+                [shape.k, shape.n],
+                p,
+                rows,
+            )
+        };
         let f32_layer = build(Precision::F32).expect("random weights are finite");
         let bf16_layer = build(Precision::Bf16).expect("random weights are finite");
         Self {
@@ -286,7 +298,8 @@ fn heads(rng: &mut ChaCha8Rng) {
                 [(1024, 5120), (5120, 5120)].map(|(k, n)| {
                     let w = random(rng, k * n);
                     let b = random(rng, n);
-                    Linear::new("head", &w, Some(&b), k, n, precision).expect("finite weights")
+                    Linear::new("head", w, Some(&b), [k, n], precision, Rows::Few)
+                        .expect("finite weights")
                 })
             })
             .collect();
@@ -490,7 +503,7 @@ fn convnext_section() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let weights = tiny_weights(&mut rng);
     for precision in [Precision::F32, Precision::Bf16] {
-        let net = ConvNeXt::new(&weights, precision).expect("finite weights");
+        let net = ConvNeXt::new(weights.clone(), precision).expect("finite weights");
         for (batch, runs) in [(1, 9), (4, 3)] {
             let images = random(&mut rng, batch * 3 * 224 * 224);
             let mut scratch = Scratch::default();

@@ -5,8 +5,8 @@
 
 use crate::error::{KernelError, check_weights};
 #[cfg(target_arch = "x86_64")]
-use crate::linear::direct::{Panels, Rows, rows_on_panels};
-use crate::linear::{Epilogue, Fused, Linear};
+use crate::linear::direct::{InputRows, Panels, rows_on_panels};
+use crate::linear::{Epilogue, Fused, Linear, Rows};
 use crate::precision::Precision;
 use crate::window::{check_window, tap_range, window_output};
 #[cfg(target_arch = "x86_64")]
@@ -31,11 +31,12 @@ pub struct Conv2d {
 
 impl Conv2d {
     /// From `weight` laid out `[kh, kw, Cin, Cout]` (torch's `[Cout, Cin, kh, kw]` and TFLite's
-    /// `[Cout, kh, kw, Cin]` transposed), `bias` `[Cout]`, padding `[top, left, bottom, right]`.
+    /// `[Cout, kh, kw, Cin]` transposed; kept without a copy in f32), `bias` `[Cout]`, padding
+    /// `[top, left, bottom, right]`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         what: &str,
-        weight: &[f32],
+        weight: Vec<f32>,
         bias: Option<&[f32]>,
         inputs: usize,
         outputs: usize,
@@ -48,11 +49,13 @@ impl Conv2d {
         check_window(what, kernel, stride)?;
         check_weights(
             &format!("{what}.weight"),
-            weight,
+            &weight,
             kh * kw * inputs * outputs,
             &format!("[{kh}, {kw}, {inputs}, {outputs}]"),
         )?;
-        let linear = Linear::new(what, weight, bias, kh * kw * inputs, outputs, precision)?;
+        // One row per output pixel.
+        let k = kh * kw * inputs;
+        let linear = Linear::new(what, weight, bias, [k, outputs], precision, Rows::Many)?;
         Ok(Self {
             inputs,
             kernel,
@@ -206,7 +209,7 @@ impl Conv2d {
             .enumerate()
             .for_each(|(row, dst)| {
                 let (b, oy) = (row / oh, row % oh);
-                let input = Rows {
+                let input = InputRows {
                     base: padded[(b * ph + oy * sh) * pw * c..].as_ptr(),
                     step: sw * c,
                     offsets: Some(&offsets),
@@ -325,7 +328,7 @@ mod tests {
             let bias: Vec<f32> = (0..cout).map(|_| rng.random_range(-1.0..1.0)).collect();
             let conv = Conv2d::new(
                 "conv",
-                &weight,
+                weight.clone(),
                 Some(&bias),
                 cin,
                 cout,
@@ -399,7 +402,7 @@ mod tests {
     fn rejects_bad_weights() {
         let err = Conv2d::new(
             "c",
-            &[0.0; 7],
+            vec![0.0; 7],
             None,
             1,
             2,
@@ -411,7 +414,7 @@ mod tests {
         assert!(matches!(err, Err(KernelError::WeightSize { .. })));
         let err = Conv2d::new(
             "c",
-            &[0.0; 8],
+            vec![0.0; 8],
             None,
             1,
             2,

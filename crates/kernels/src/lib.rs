@@ -32,6 +32,6 @@ pub use buffer::AlignedBuf;
 pub use conv::Conv2d;
 pub use depthwise::DepthwiseConv2d;
 pub use error::KernelError;
-pub use linear::{Epilogue, Fused, Linear, LinearWeights};
+pub use linear::{Epilogue, Fused, Linear, LinearWeights, Rows};
 pub use norm::LayerNorm;
 pub use precision::Precision;

@@ -38,12 +38,31 @@ pub const F32_GEMV_MAX_ROWS: usize = 16;
 /// bf16 layers use AMX tiles from this many rows on (where the CPU has AMX), GEMV below.
 pub const BF16_AMX_MIN_ROWS: usize = 8;
 
-/// f32 layers with at most this many weights also keep `W [K, N]` for `gemm` (which runs up to
-/// twice as fast on it as on `W^T` for large K); larger ones (the MLP heads, run at few rows)
-/// keep `W^T` only, which `gemm` reads as a column-major right-hand side.
-pub const DENSE_COPY_MAX_VALUES: usize = 1 << 22;
+/// The rows a layer's calls have, which decides the one layout its f32 weights are kept in (a
+/// call of any other row count still runs, through `gemm`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rows {
+    /// Up to [`F32_GEMV_MAX_ROWS`] (one row per stream: the MLPs, the LSTM, the heads): `W^T`,
+    /// which the GEMV kernels stream and `gemm` reads as a column-major right-hand side.
+    Few,
+    /// More (pixels or tokens: convolutions, ConvNeXt's pointwise layers): `W [K, N]` as given,
+    /// for `gemm` (up to twice as fast on it as on `W^T` for large K), and for small layers the
+    /// panels of [`Kernel::Direct`].
+    Many,
+}
 
-/// f32 layers with at most this many weights also keep the 32-column panels of
+impl Rows {
+    /// The kind of a layer whose calls have `rows` rows.
+    pub fn of(rows: usize) -> Self {
+        if rows <= F32_GEMV_MAX_ROWS {
+            Rows::Few
+        } else {
+            Rows::Many
+        }
+    }
+}
+
+/// f32 layers of [`Rows::Many`] with at most this many weights also keep the 32-column panels of
 /// [`Kernel::Direct`].
 pub const DIRECT_MAX_VALUES: usize = 1 << 18;
 
@@ -134,14 +153,15 @@ pub enum Kernel {
 /// The packed weights, per precision.
 #[derive(Debug, Clone)]
 enum Weights {
-    /// f32 `W^T` (rows padded to 16 K values and to 8 rows) for the GEMV, and, for layers up to
-    /// [`DENSE_COPY_MAX_VALUES`], the `[K, N]` original too (`gemm` runs faster on it).
-    F32 {
-        /// `W^T`.
-        transposed: Transposed,
-        /// `W [K, N]` row-major.
-        dense: Option<Vec<f32>>,
-        /// `W` in 32-column panels (with the bias), for layers up to [`DIRECT_MAX_VALUES`].
+    /// f32 `W^T` (rows padded to 16 K values and to 8 rows) for the GEMV and `gemm`
+    /// ([`Rows::Few`]).
+    Transposed(Transposed),
+    /// f32 `W [K, N]` row-major for `gemm` and, for layers up to [`DIRECT_MAX_VALUES`], in
+    /// 32-column panels (with the bias) for [`Kernel::Direct`] ([`Rows::Many`]).
+    Dense {
+        /// `W [K, N]`.
+        weight: Vec<f32>,
+        /// The panels.
         panels: Option<direct::Panels>,
     },
     /// bf16 VNNI blocks of 16 columns, padded to 32 K values and 32 columns (AMX tiles).
@@ -149,13 +169,15 @@ enum Weights {
 }
 
 impl Weights {
-    /// f32 `weight [k, n]` packed for every f32 kernel (the panels carry `bias`).
-    fn f32(weight: &[f32], bias: Option<&[f32]>, k: usize, n: usize) -> Self {
-        Weights::F32 {
-            transposed: Transposed::new(weight, k, n),
-            dense: (weight.len() <= DENSE_COPY_MAX_VALUES).then(|| weight.to_vec()),
-            panels: (weight.len() <= DIRECT_MAX_VALUES)
-                .then(|| direct::Panels::new(weight, bias, k, n)),
+    /// f32 `weight [k, n]` in the layout of `rows` (the panels carry `bias`).
+    fn f32(weight: Vec<f32>, bias: Option<&[f32]>, k: usize, n: usize, rows: Rows) -> Self {
+        match rows {
+            Rows::Few => Weights::Transposed(Transposed::new(&weight, k, n)),
+            Rows::Many => Weights::Dense {
+                panels: (weight.len() <= DIRECT_MAX_VALUES)
+                    .then(|| direct::Panels::new(&weight, bias, k, n)),
+                weight,
+            },
         }
     }
 }
@@ -171,28 +193,29 @@ pub struct Linear {
 }
 
 impl Linear {
-    /// Packs `weight` (`[k, n]` row-major, as Burn's `Linear.weight`) and `bias` (`[n]`).
+    /// Packs `weight` (`[k, n]` row-major, as Burn's `Linear.weight`; kept as it is, without a
+    /// copy, for [`Rows::Many`] in f32) and `bias` (`[n]`) for calls of `rows`.
     pub fn new(
         what: &str,
-        weight: &[f32],
+        weight: Vec<f32>,
         bias: Option<&[f32]>,
-        k: usize,
-        n: usize,
+        [k, n]: [usize; 2],
         precision: Precision,
+        rows: Rows,
     ) -> Result<Self, KernelError> {
-        check_layer(what, weight, bias, k, n)?;
+        check_layer(what, &weight, bias, k, n)?;
         let weights = match precision {
-            Precision::F32 => Weights::f32(weight, bias, k, n),
+            Precision::F32 => Weights::f32(weight, bias, k, n, rows),
             Precision::Bf16 if cpu::bf16_units().is_some() => {
-                Weights::Bf16(Vnni::new(weight, k, n))
+                Weights::Bf16(Vnni::new(&weight, k, n))
             }
             // No bf16 units: the f32 kernels on the bf16-rounded weights.
             Precision::Bf16 => {
-                let rounded: Vec<f32> = weight
-                    .iter()
-                    .map(|&w| pack::bf16_value(pack::bf16_bits(w)))
-                    .collect();
-                Weights::f32(&rounded, bias, k, n)
+                let mut rounded = weight;
+                rounded
+                    .iter_mut()
+                    .for_each(|w| *w = pack::bf16_value(pack::bf16_bits(*w)));
+                Weights::f32(rounded, bias, k, n, rows)
             }
         };
         Ok(Self {
@@ -225,7 +248,7 @@ impl Linear {
 
     /// Whether the weights are kept in f32 (f32 layers, and bf16 ones on CPUs without bf16 units).
     fn f32_weights(&self) -> bool {
-        matches!(self.weights, Weights::F32 { .. })
+        !matches!(self.weights, Weights::Bf16(_))
     }
 
     /// Input features K.
@@ -247,27 +270,27 @@ impl Linear {
     pub fn supports(&self, kernel: Kernel) -> bool {
         match kernel {
             Kernel::Gemm => self.f32_weights(),
-            Kernel::GemvAvx512 => cpu::has_avx512(),
-            Kernel::GemvAvx2 => self.f32_weights() && cpu::has_avx2_fma(),
-            Kernel::GemvPortable => true,
-            Kernel::Direct => {
-                matches!(
-                    &self.weights,
-                    Weights::F32 {
-                        panels: Some(_),
-                        ..
-                    }
-                ) && cpu::has_avx512()
+            // The GEMV kernels stream W^T or the VNNI blocks.
+            Kernel::GemvAvx512 => self.gemv_weights() && cpu::has_avx512(),
+            Kernel::GemvAvx2 => {
+                matches!(self.weights, Weights::Transposed(_)) && cpu::has_avx2_fma()
             }
+            Kernel::GemvPortable => self.gemv_weights(),
+            Kernel::Direct => self.direct_panels().is_some(),
             Kernel::Amx => !self.f32_weights() && cpu::has_amx(),
         }
+    }
+
+    /// Whether the weights are in a layout the GEMV kernels stream (`W^T` or VNNI blocks).
+    fn gemv_weights(&self) -> bool {
+        !matches!(self.weights, Weights::Dense { .. })
     }
 
     /// The 32-column panels of [`Kernel::Direct`] when this layer keeps them and the CPU has
     /// AVX-512 (for products whose rows are gathered, as `Conv2d` does).
     pub(crate) fn direct_panels(&self) -> Option<&direct::Panels> {
         match &self.weights {
-            Weights::F32 {
+            Weights::Dense {
                 panels: Some(p), ..
             } if cpu::has_avx512() => Some(p),
             _ => None,
@@ -286,9 +309,10 @@ impl Linear {
                 Kernel::GemvPortable
             };
         }
-        if m <= F32_GEMV_MAX_ROWS && avx512 {
+        let few = m <= F32_GEMV_MAX_ROWS && self.gemv_weights();
+        if few && avx512 {
             Kernel::GemvAvx512
-        } else if m <= F32_GEMV_MAX_ROWS && cpu::has_avx2_fma() {
+        } else if few && cpu::has_avx2_fma() {
             Kernel::GemvAvx2
         } else if self.k <= DIRECT_MAX_K
             && m * self.k * self.n <= DIRECT_MAX_MACS
@@ -360,15 +384,16 @@ impl Linear {
         }
         let (k, n) = (self.k, self.n);
         match (&self.weights, kernel) {
-            (
-                Weights::F32 {
-                    transposed, dense, ..
-                },
-                Kernel::Gemm,
-            ) => self.gemm(transposed, dense.as_deref(), x, m, out, epilogue, fused),
+            // rhs element (kk, j) is `W[kk * n + j]` or `W^T[j * stride + kk]`.
+            (Weights::Dense { weight, .. }, Kernel::Gemm) => {
+                self.gemm((weight, n, 1), x, m, out, epilogue, fused)
+            }
+            (Weights::Transposed(w), Kernel::Gemm) => {
+                self.gemm((&w.data, 1, w.stride), x, m, out, epilogue, fused)
+            }
             #[cfg(target_arch = "x86_64")]
             (
-                Weights::F32 {
+                Weights::Dense {
                     panels: Some(p), ..
                 },
                 Kernel::Direct,
@@ -397,7 +422,7 @@ impl Linear {
         };
         let macs = m * k * n;
         match (&self.weights, kernel) {
-            (Weights::F32 { transposed: w, .. }, _) => gemv::forward(
+            (Weights::Transposed(w), _) => gemv::forward(
                 n,
                 m,
                 macs,
@@ -431,16 +456,15 @@ impl Linear {
                     },
                 )
             }
+            (Weights::Dense { .. }, _) => unreachable!("forward_fused_with checks the kernel"),
         }
     }
 
-    /// The f32 `gemm` path: `out (+)= x W` in place (on `dense` `W` where kept, else on `W^T`),
-    /// then bias, activation and `fused` over row chunks.
-    #[allow(clippy::too_many_arguments)]
+    /// The f32 `gemm` path: `out (+)= x W` in place (`rhs`: the weights, their row and column
+    /// strides), then bias, activation and `fused` over row chunks.
     fn gemm(
         &self,
-        w: &Transposed,
-        dense: Option<&[f32]>,
+        rhs: (&[f32], usize, usize),
         x: &[f32],
         m: usize,
         out: &mut [f32],
@@ -448,11 +472,6 @@ impl Linear {
         fused: Fused,
     ) {
         let accumulate = epilogue == Epilogue::Accumulate;
-        // rhs element (kk, j) is `dense[kk * n + j]` or `W^T[j * stride + kk]`.
-        let rhs = match dense {
-            Some(d) => (d, self.n, 1),
-            None => (&w.data[..], 1, w.stride),
-        };
         matmul(
             out,
             self.n,

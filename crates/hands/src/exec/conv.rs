@@ -1,7 +1,7 @@
 //! CONV_2D, DEPTHWISE_CONV_2D and FULLY_CONNECTED lowered onto egopat3d-kernels, with TFLite's
 //! SAME / VALID padding and fused activations.
 
-use egopat3d_kernels::{Conv2d, DepthwiseConv2d, Epilogue, Linear, Precision};
+use egopat3d_kernels::{Conv2d, DepthwiseConv2d, Epilogue, Linear, Precision, Rows};
 use tract_tflite::tflite::{ActivationFunctionType, Padding};
 
 use super::ctx::{Ctx, PlanError};
@@ -125,17 +125,25 @@ pub fn conv2d(cx: &Ctx) -> Result<Lowered, PlanError> {
     // [Cout, kh, kw, Cin] -> [kh, kw, Cin, Cout] (for 1x1: [Cin, Cout]).
     let hwio = outputs_last(&w, cout);
     let kernel = if [kh, kw, oh, ow] == [1, 1, h, wd] {
-        let linear = Linear::new(&what, &hwio, Some(&b), cin, cout, Precision::F32)
-            .map_err(|e| cx.bad(e))?;
+        let rows = n * h * wd;
+        let linear = Linear::new(
+            &what,
+            hwio,
+            Some(&b),
+            [cin, cout],
+            Precision::F32,
+            Rows::of(rows),
+        )
+        .map_err(|e| cx.bad(e))?;
         Kernel::Linear {
             linear,
-            rows: n * h * wd,
+            rows,
             epilogue,
         }
     } else {
         let conv = Conv2d::new(
             &what,
-            &hwio,
+            hwio,
             Some(&b),
             cin,
             cout,
@@ -233,11 +241,11 @@ pub fn fully_connected(cx: &Ctx) -> Result<Lowered, PlanError> {
     let (epilogue, post) = activation(cx, o.fused_activation_function, true)?;
     let linear = Linear::new(
         &format!("op{}", cx.index),
-        &wt,
+        wt,
         Some(&bias(cx, nout)?),
-        k,
-        nout,
+        [k, nout],
         Precision::F32,
+        Rows::of(rows),
     )
     .map_err(|e| cx.bad(e))?;
     Ok(Lowered {

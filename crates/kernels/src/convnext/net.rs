@@ -10,7 +10,7 @@ use super::weights::{BlockWeights, ConvNeXtWeights, ConvWeights, NormWeights};
 use crate::conv::Conv2d;
 use crate::depthwise::DepthwiseConv2d;
 use crate::error::{KernelError, check_weights};
-use crate::linear::{Epilogue, Linear, LinearWeights};
+use crate::linear::{Epilogue, Linear, LinearWeights, Rows};
 use crate::norm::LayerNorm;
 use crate::precision::Precision;
 use std::cell::Cell;
@@ -148,7 +148,7 @@ fn patchify(
     let hwio = torch_to_hwio(what, &w.weight, [cout, cin, side, side])?;
     Conv2d::new(
         what,
-        &hwio,
+        hwio,
         Some(&w.bias),
         cin,
         cout,
@@ -197,7 +197,7 @@ impl Block {
     /// `pwconv2`.
     fn new(
         what: &str,
-        w: &BlockWeights,
+        w: BlockWeights,
         c: usize,
         precision: Precision,
     ) -> Result<Self, KernelError> {
@@ -217,47 +217,54 @@ impl Block {
             [pad; 4],
         )?;
         let norm = layer_norm(&format!("{what}.norm"), &w.norm, c)?;
-        let p1 = &w.pwconv1;
-        check_linear(&format!("{what}.pwconv1"), p1, c, None)?;
+        let BlockWeights {
+            pwconv1: p1,
+            pwconv2: p2,
+            layer_scale,
+            ..
+        } = w;
+        check_linear(&format!("{what}.pwconv1"), &p1, c, None)?;
+        let hidden = p1.outputs;
+        // One row per token: the weights are kept as given.
         let pwconv1 = Linear::new(
             &format!("{what}.pwconv1"),
-            &p1.weight,
+            p1.weight,
             p1.bias.as_deref(),
-            c,
-            p1.outputs,
+            [c, hidden],
             precision,
+            Rows::Many,
         )?;
-        let p2 = &w.pwconv2;
-        check_linear(&format!("{what}.pwconv2"), p2, p1.outputs, Some(c))?;
+        check_linear(&format!("{what}.pwconv2"), &p2, hidden, Some(c))?;
         check_weights(
             &format!("{what}.layer_scale"),
-            &w.layer_scale,
+            &layer_scale,
             c,
             &format!("[{c}, 1, 1]"),
         )?;
         check_weights(
             &format!("{what}.pwconv2.weight"),
             &p2.weight,
-            p1.outputs * c,
-            &format!("[{}, {c}]", p1.outputs),
+            hidden * c,
+            &format!("[{hidden}, {c}]"),
         )?;
-        // W'[:, j] = W[:, j] s_j and b'_j = b_j s_j: the branch times the layer scale.
-        let weight: Vec<f32> = p2
-            .weight
-            .chunks_exact(c)
-            .flat_map(|row| row.iter().zip(&w.layer_scale).map(|(v, s)| v * s))
-            .collect();
-        let bias: Option<Vec<f32>> = p2
-            .bias
-            .as_ref()
-            .map(|b| b.iter().zip(&w.layer_scale).map(|(v, s)| v * s).collect());
+        // W'[:, j] = W[:, j] s_j and b'_j = b_j s_j: the branch times the layer scale, in place.
+        let scale = |values: &mut [f32]| {
+            for row in values.chunks_exact_mut(c) {
+                row.iter_mut().zip(&layer_scale).for_each(|(v, s)| *v *= s);
+            }
+        };
+        let (mut weight, mut bias) = (p2.weight, p2.bias);
+        scale(&mut weight);
+        if let Some(b) = bias.as_mut() {
+            scale(b);
+        }
         let pwconv2 = Linear::new(
             &format!("{what}.pwconv2"),
-            &weight,
+            weight,
             bias.as_deref(),
-            p1.outputs,
-            c,
+            [hidden, c],
             precision,
+            Rows::Many,
         )?;
         Ok(Self {
             dwconv,
@@ -293,7 +300,8 @@ impl Block {
 impl ConvNeXt {
     /// Checks every buffer of `weights` and packs them; `precision` applies to every Linear and
     /// convolution product (depthwise convolutions and LayerNorms always run in f32).
-    pub fn new(weights: &ConvNeXtWeights, precision: Precision) -> Result<Self, KernelError> {
+    /// The weights are moved in: the pointwise layers keep their buffers without a copy.
+    pub fn new(weights: ConvNeXtWeights, precision: Precision) -> Result<Self, KernelError> {
         let dims = weights.dims;
         if dims.contains(&0) || weights.stages.len() != 4 || weights.downsamples.len() != 3 {
             return Err(KernelError::Geometry {
@@ -305,17 +313,25 @@ impl ConvNeXt {
                 ),
             });
         }
-        let stem = patchify("stem.conv", &weights.stem_conv, 3, dims[0], 4, precision)?;
-        let stem_norm = layer_norm("stem.norm", &weights.stem_norm, dims[0])?;
-        let stages = weights
-            .stages
-            .iter()
+        let ConvNeXtWeights {
+            stem_conv,
+            stem_norm,
+            stages,
+            downsamples,
+            norm,
+            head: h,
+            ..
+        } = weights;
+        let stem = patchify("stem.conv", &stem_conv, 3, dims[0], 4, precision)?;
+        let stem_norm = layer_norm("stem.norm", &stem_norm, dims[0])?;
+        let stages = stages
+            .into_iter()
             .enumerate()
             .map(|(i, blocks)| {
                 let downsample = match i {
                     0 => None,
                     _ => {
-                        let d = &weights.downsamples[i - 1];
+                        let d = &downsamples[i - 1];
                         let what = format!("downsamples.{}", i - 1);
                         Some((
                             layer_norm(&format!("{what}.norm"), &d.norm, dims[i - 1])?,
@@ -331,23 +347,23 @@ impl ConvNeXt {
                     }
                 };
                 let blocks = blocks
-                    .iter()
+                    .into_iter()
                     .enumerate()
                     .map(|(j, b)| Block::new(&format!("stages.{i}.{j}"), b, dims[i], precision))
                     .collect::<Result<_, _>>()?;
                 Ok(Stage { downsample, blocks })
             })
             .collect::<Result<_, KernelError>>()?;
-        let norm = layer_norm("norm", &weights.norm, dims[3])?;
-        let h = &weights.head;
-        check_linear("head", h, dims[3], None)?;
+        let norm = layer_norm("norm", &norm, dims[3])?;
+        check_linear("head", &h, dims[3], None)?;
+        // One row per image.
         let head = Linear::new(
             "head",
-            &h.weight,
+            h.weight,
             h.bias.as_deref(),
-            dims[3],
-            h.outputs,
+            [dims[3], h.outputs],
             precision,
+            Rows::Few,
         )?;
         Ok(Self {
             stem,

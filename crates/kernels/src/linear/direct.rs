@@ -70,7 +70,7 @@ pub(super) fn forward(
 ) {
     let run = |first: usize, x: &[f32], out: &mut [f32]| {
         let rows = out.len() / n;
-        let input = Rows {
+        let input = InputRows {
             base: x.as_ptr(),
             step: k,
             offsets: None,
@@ -99,7 +99,7 @@ pub(super) fn forward(
 /// `base + r * step + offsets[kk]`, or `base + r * step + kk` without a table (rows of K
 /// contiguous values). A table gathers a convolution window from a padded image.
 #[derive(Clone, Copy)]
-pub(crate) struct Rows<'a> {
+pub(crate) struct InputRows<'a> {
     /// Row 0, value 0.
     pub(crate) base: *const f32,
     /// Offset between rows.
@@ -119,7 +119,7 @@ pub(crate) unsafe fn rows_on_panels(
     p: &Panels,
     k: usize,
     n: usize,
-    input: Rows,
+    input: InputRows,
     out: &mut [f32],
     epilogue: Epilogue,
     fused: Fused,
@@ -147,7 +147,7 @@ pub(crate) unsafe fn rows_on_panels(
                 _ => std::ptr::null(),
             },
         };
-        let x = Rows {
+        let x = InputRows {
             base: input.base.wrapping_add(r0 * input.step),
             ..input
         };
@@ -184,7 +184,7 @@ pub(crate) unsafe fn rows_on_panels(
 mod avx512 {
     //! The 8 x 32 (and 16 x 16) microkernels.
 
-    use super::{Epilogue, PANEL, Panels, Rows};
+    use super::{Epilogue, InputRows, PANEL, Panels};
     use core::arch::x86_64::*;
 
     /// The fused work of one tile: its residual rows (`R x n`, from column 0) and the PReLU
@@ -201,7 +201,7 @@ mod avx512 {
         pub(super) p: &'a Panels,
         pub(super) k: usize,
         pub(super) n: usize,
-        pub(super) x: Rows<'a>,
+        pub(super) x: InputRows<'a>,
         pub(super) epilogue: Epilogue,
         pub(super) post: Post,
     }

@@ -252,7 +252,7 @@ fn matches_the_naive_reference_in_f32_and_bf16() {
         .chunks_exact(plane)
         .flat_map(|img| reference(&weights, img, h, w))
         .collect();
-    let f32_net = ConvNeXt::new(&weights, Precision::F32).expect("valid weights");
+    let f32_net = ConvNeXt::new(weights.clone(), Precision::F32).expect("valid weights");
     assert_eq!(f32_net.outputs(), OUTPUTS);
     let got = f32_net.forward(&input, batch, h, w).expect("valid input");
     let error = relative_error(&got, &want);
@@ -269,7 +269,7 @@ fn matches_the_naive_reference_in_f32_and_bf16() {
     let error = relative_error(&single, &want[OUTPUTS..]);
     assert!(error <= 1e-4, "f32 single-image relative error {error}");
 
-    let bf16_net = ConvNeXt::new(&weights, Precision::Bf16).expect("valid weights");
+    let bf16_net = ConvNeXt::new(weights.clone(), Precision::Bf16).expect("valid weights");
     let got = bf16_net.forward(&input, batch, h, w).expect("valid input");
     let error = relative_error(&got, &want);
     assert!(error <= 2e-2, "bf16 relative error {error}");
@@ -277,7 +277,7 @@ fn matches_the_naive_reference_in_f32_and_bf16() {
 
 #[test]
 fn rejects_bad_input() {
-    let net = ConvNeXt::new(&random_weights(3), Precision::F32).expect("valid weights");
+    let net = ConvNeXt::new(random_weights(3), Precision::F32).expect("valid weights");
     let good = images(1, 32, 64, 4);
     assert!(matches!(
         net.forward(&good[1..], 1, 32, 64),
@@ -308,38 +308,38 @@ fn rejects_bad_input() {
 fn rejects_bad_weights() {
     let mut w = random_weights(5);
     w.stages[1][0].dwconv.weight.pop();
-    match ConvNeXt::new(&w, Precision::F32) {
+    match ConvNeXt::new(w.clone(), Precision::F32) {
         Err(KernelError::WeightSize { what, .. }) => assert_eq!(what, "stages.1.0.dwconv.weight"),
         other => panic!("expected WeightSize, got {other:?}"),
     }
     let mut w = random_weights(5);
     w.stages[2][1].pwconv2.inputs = 63;
     assert!(matches!(
-        ConvNeXt::new(&w, Precision::F32),
+        ConvNeXt::new(w.clone(), Precision::F32),
         Err(KernelError::Geometry { .. })
     ));
     let mut w = random_weights(5);
     w.stages[3][0].layer_scale.push(1.0);
     assert!(matches!(
-        ConvNeXt::new(&w, Precision::F32),
+        ConvNeXt::new(w.clone(), Precision::F32),
         Err(KernelError::WeightSize { .. })
     ));
     let mut w = random_weights(5);
     w.downsamples.pop();
     assert!(matches!(
-        ConvNeXt::new(&w, Precision::F32),
+        ConvNeXt::new(w.clone(), Precision::F32),
         Err(KernelError::Geometry { .. })
     ));
     let mut w = random_weights(5);
     w.stem_conv.weight[3] = f32::INFINITY;
     assert!(matches!(
-        ConvNeXt::new(&w, Precision::F32),
+        ConvNeXt::new(w.clone(), Precision::F32),
         Err(KernelError::NonFinite { .. })
     ));
     let mut w = random_weights(5);
     w.head.inputs = 31;
     assert!(matches!(
-        ConvNeXt::new(&w, Precision::F32),
+        ConvNeXt::new(w.clone(), Precision::F32),
         Err(KernelError::Geometry { .. })
     ));
 }

@@ -2,10 +2,9 @@
 //! `forward_with`), every epilogue and shapes that are not multiples of any block or tile size.
 
 use egopat3d_kernels::linear::{
-    BF16_AMX_MIN_ROWS, DENSE_COPY_MAX_VALUES, DIRECT_MAX_K, DIRECT_MAX_MACS, F32_GEMV_MAX_ROWS,
-    Kernel,
+    BF16_AMX_MIN_ROWS, DIRECT_MAX_K, DIRECT_MAX_MACS, F32_GEMV_MAX_ROWS, Kernel,
 };
-use egopat3d_kernels::{Epilogue, Fused, KernelError, Linear, Precision};
+use egopat3d_kernels::{Epilogue, Fused, KernelError, Linear, Precision, Rows};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -180,13 +179,19 @@ fn every_kernel_matches_the_f64_reference() {
         let (xr, wr) = (bf16(&x), bf16(&w));
         // F32, Bf16 as this CPU runs it (VNNI blocks with bf16 units, else the f32 kernels on
         // rounded weights), and Bf16 in VNNI blocks whatever the CPU.
+        // Each precision in both layouts (W^T for few rows, W for many).
+        let layer = |precision, rows| layer(&w, Some(&b), k, n, precision, rows);
         let layers = [
-            ("", Linear::new("test", &w, Some(&b), k, n, Precision::F32)),
-            ("", Linear::new("test", &w, Some(&b), k, n, Precision::Bf16)),
-            (" packed", Linear::bf16_packed("test", &w, Some(&b), k, n)),
+            ("", layer(Precision::F32, Rows::Few)),
+            ("", layer(Precision::F32, Rows::Many)),
+            ("", layer(Precision::Bf16, Rows::Few)),
+            ("", layer(Precision::Bf16, Rows::Many)),
+            (
+                " packed",
+                Linear::bf16_packed("test", &w, Some(&b), k, n).expect("valid"),
+            ),
         ];
         for (packed, linear) in layers {
-            let linear = linear.expect("valid");
             let precision = linear.precision();
             for kernel in KERNELS.into_iter().filter(|&kn| linear.supports(kn)) {
                 ran.insert(format!("{precision:?}{packed}/{kernel:?}"));
@@ -244,29 +249,60 @@ fn every_kernel_matches_the_f64_reference() {
     }
 }
 
+/// `Linear::new` on a copy of `w`, expected valid.
+fn layer(
+    w: &[f32],
+    b: Option<&[f32]>,
+    k: usize,
+    n: usize,
+    precision: Precision,
+    rows: Rows,
+) -> Linear {
+    Linear::new("test", w.to_vec(), b, [k, n], precision, rows).expect("valid")
+}
+
 #[test]
-fn gemm_reads_large_layers_transposed() {
-    // Above DENSE_COPY_MAX_VALUES f32 layers keep W^T only; gemm then reads it column-major.
-    let (m, k, n) = (3, 2048, DENSE_COPY_MAX_VALUES / 2048 + 1);
+fn a_few_row_layer_run_at_many_rows_reads_w_transposed() {
+    // A Rows::Few layer keeps W^T only: past the GEMV's rows gemm reads it column-major.
+    let (m, k, n) = (40, 300, 70);
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let x = random(&mut rng, m * k);
     let w = random(&mut rng, k * n);
     let b = random(&mut rng, n);
     let out0 = random(&mut rng, m * n);
-    let linear = Linear::new("big", &w, Some(&b), k, n, Precision::F32).expect("valid");
+    let linear = layer(&w, Some(&b), k, n, Precision::F32, Rows::Few);
+    assert_eq!(linear.kernel_for(m), Kernel::Gemm);
+    assert!(!linear.supports(Kernel::Direct));
     for epilogue in [Epilogue::Relu, Epilogue::Accumulate] {
         let mut out = out0.clone();
-        linear.forward_with(Kernel::Gemm, &x, m, &mut out, epilogue);
+        linear.forward(&x, m, &mut out, epilogue);
         let (want, scale) = reference(&x, &w, &b, &out0, m, k, n, epilogue);
-        assert_close(&out, &want, &scale, 2e-6, &format!("big gemm {epilogue:?}"));
+        assert_close(&out, &want, &scale, 2e-6, &format!("W^T gemm {epilogue:?}"));
     }
+}
+
+#[test]
+fn a_many_row_layer_keeps_w_as_given_and_runs_few_rows_through_gemm() {
+    let w = vec![0.5f32; 64 * 48];
+    let many = layer(&w, None, 64, 48, Precision::F32, Rows::Many);
+    for kernel in [Kernel::GemvAvx512, Kernel::GemvAvx2, Kernel::GemvPortable] {
+        assert!(!many.supports(kernel), "{kernel:?} on W [K, N]");
+    }
+    assert_eq!(many.kernel_for(1), Kernel::Gemm);
+    let mut out = vec![0.0; 48];
+    many.forward(&[1.0; 64], 1, &mut out, Epilogue::None);
+    assert!(out.iter().all(|&v| v == 32.0), "{out:?}");
+    assert_eq!(Rows::of(F32_GEMV_MAX_ROWS), Rows::Few);
+    assert_eq!(Rows::of(F32_GEMV_MAX_ROWS + 1), Rows::Many);
 }
 
 #[test]
 fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
     let w = vec![0.5f32; 64 * 48];
-    let f32_layer = Linear::new("f", &w, None, 64, 48, Precision::F32).expect("valid");
-    let bf16_layer = Linear::new("b", &w, None, 64, 48, Precision::Bf16).expect("valid");
+    let f32_layer = layer(&w, None, 64, 48, Precision::F32, Rows::Many);
+    let bf16_layer = layer(&w, None, 64, 48, Precision::Bf16, Rows::Many);
+    let f32_few = layer(&w, None, 64, 48, Precision::F32, Rows::Few);
+    let bf16_few = layer(&w, None, 64, 48, Precision::Bf16, Rows::Few);
     let many = F32_GEMV_MAX_ROWS + 1;
     let direct = if cpu_flag("avx512f") {
         Kernel::Direct
@@ -279,15 +315,22 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
     assert_eq!(f32_layer.kernel_for(huge), Kernel::Gemm);
     // Past DIRECT_MAX_K, gemm too.
     let wide_k = DIRECT_MAX_K + 1;
-    let deep = Linear::new("d", &vec![0.5; wide_k * 8], None, wide_k, 8, Precision::F32);
-    assert_eq!(deep.expect("valid").kernel_for(many), Kernel::Gemm);
+    let deep = layer(
+        &vec![0.5; wide_k * 8],
+        None,
+        wide_k,
+        8,
+        Precision::F32,
+        Rows::Many,
+    );
+    assert_eq!(deep.kernel_for(many), Kernel::Gemm);
     if cpu_flag("avx512f") {
-        assert_eq!(f32_layer.kernel_for(1), Kernel::GemvAvx512);
-        assert_eq!(bf16_layer.kernel_for(1), Kernel::GemvAvx512);
+        assert_eq!(f32_few.kernel_for(1), Kernel::GemvAvx512);
+        assert_eq!(bf16_few.kernel_for(1), Kernel::GemvAvx512);
     } else if cpu_flag("avx2") && cpu_flag("fma") {
         // f32 weights (and bf16-rounded ones: no bf16 units without AVX-512) on AVX2.
-        assert_eq!(f32_layer.kernel_for(F32_GEMV_MAX_ROWS), Kernel::GemvAvx2);
-        assert_eq!(bf16_layer.kernel_for(1), Kernel::GemvAvx2);
+        assert_eq!(f32_few.kernel_for(F32_GEMV_MAX_ROWS), Kernel::GemvAvx2);
+        assert_eq!(bf16_few.kernel_for(1), Kernel::GemvAvx2);
         assert!(!packed_supports_avx2(&w));
     }
     let amx = cpu_flag("amx_tile") && cpu_flag("amx_bf16") && cpu_flag("avx512f");
@@ -330,7 +373,10 @@ fn packed_supports_avx2(w: &[f32]) -> bool {
 #[test]
 fn bad_weights_are_errors() {
     let w = vec![0.1f32; 6];
-    match Linear::new("fc", &w[..5], None, 2, 3, Precision::F32) {
+    let new = |w: &[f32], b: Option<&[f32]>, precision| {
+        Linear::new("fc", w.to_vec(), b, [2, 3], precision, Rows::Few)
+    };
+    match new(&w[..5], None, Precision::F32) {
         Err(KernelError::WeightSize {
             what,
             got: 5,
@@ -339,24 +385,17 @@ fn bad_weights_are_errors() {
         }) => assert_eq!(what, "fc.weight"),
         other => panic!("wrong weight length accepted: {other:?}"),
     }
-    match Linear::new("fc", &w, Some(&[0.0; 2]), 2, 3, Precision::Bf16) {
+    match new(&w, Some(&[0.0; 2]), Precision::Bf16) {
         Err(KernelError::WeightSize { what, .. }) => assert_eq!(what, "fc.bias"),
         other => panic!("wrong bias length accepted: {other:?}"),
     }
     let mut nan = w.clone();
     nan[4] = f32::NAN;
-    match Linear::new("fc", &nan, None, 2, 3, Precision::Bf16) {
+    match new(&nan, None, Precision::Bf16) {
         Err(KernelError::NonFinite { what, index: 4 }) => assert_eq!(what, "fc.weight"),
         other => panic!("NaN weight accepted: {other:?}"),
     }
-    match Linear::new(
-        "fc",
-        &w,
-        Some(&[0.0, f32::INFINITY, 0.0]),
-        2,
-        3,
-        Precision::F32,
-    ) {
+    match new(&w, Some(&[0.0, f32::INFINITY, 0.0]), Precision::F32) {
         Err(KernelError::NonFinite { what, index: 1 }) => assert_eq!(what, "fc.bias"),
         other => panic!("infinite bias accepted: {other:?}"),
     }

@@ -21,16 +21,16 @@ pub(crate) enum FastBackbone {
 }
 
 impl FastBackbone {
-    /// The fast form of `backbone`.
-    pub(crate) fn new(backbone: &Backbone, precision: Precision) -> Result<Self, ModelError> {
+    /// The fast form of `backbone` (moved in: a ConvNeXt's weights are read without a copy).
+    pub(crate) fn new(backbone: Backbone, precision: Precision) -> Result<Self, ModelError> {
         match backbone {
             Backbone::ConvNeXt(net) => {
                 let weights = convnext_weights(net)?;
-                egopat3d_kernels::convnext::ConvNeXt::new(&weights, precision)
+                egopat3d_kernels::convnext::ConvNeXt::new(weights, precision)
                     .map(|net| Self::Kernels(Box::new(net)))
                     .map_err(|e| extract::kernel_error("rgb_backbone", e))
             }
-            Backbone::ResNet(_) => Ok(Self::Burn(Box::new(backbone.clone()))),
+            resnet @ Backbone::ResNet(_) => Ok(Self::Burn(Box::new(resnet))),
         }
     }
 
@@ -48,8 +48,9 @@ impl FastBackbone {
     }
 }
 
-/// A Burn ConvNeXt's weights as the kernels' plain buffers (Burn's = torchvision's layouts).
-pub fn convnext_weights(net: &ConvNeXt) -> Result<ConvNeXtWeights, ModelError> {
+/// A Burn ConvNeXt's weights as the kernels' plain buffers (Burn's = torchvision's layouts),
+/// moved out of the module (the pointwise layers' without a copy).
+pub fn convnext_weights(net: ConvNeXt) -> Result<ConvNeXtWeights, ModelError> {
     let out_channels = |conv: &Conv2d| conv.weight.val().dims()[0];
     let mut dims = vec![out_channels(&net.stem.conv)];
     dims.extend(net.downsamples.iter().map(|d| out_channels(&d.conv)));
@@ -59,20 +60,25 @@ pub fn convnext_weights(net: &ConvNeXt) -> Result<ConvNeXtWeights, ModelError> {
             format!("expected 4 stages, found {}", d.len()),
         )
     })?;
-    let stages = net
-        .stages
-        .iter()
+    let ConvNeXt {
+        stem,
+        stages,
+        downsamples,
+        norm,
+        head,
+    } = net;
+    let stages = stages
+        .into_iter()
         .enumerate()
         .map(|(s, stage)| {
             stage
-                .iter()
+                .into_iter()
                 .enumerate()
                 .map(|(b, block)| block_weights(&format!("rgb_backbone.stages.{s}.{b}"), block))
                 .collect()
         })
         .collect::<Result<_, _>>()?;
-    let downsamples = net
-        .downsamples
+    let downsamples = downsamples
         .iter()
         .enumerate()
         .map(|(i, down)| {
@@ -85,22 +91,22 @@ pub fn convnext_weights(net: &ConvNeXt) -> Result<ConvNeXtWeights, ModelError> {
         .collect::<Result<_, ModelError>>()?;
     Ok(ConvNeXtWeights {
         dims,
-        stem_conv: conv("rgb_backbone.stem.conv", &net.stem.conv)?,
-        stem_norm: extract::layer_norm("rgb_backbone.stem.norm", &net.stem.norm)?,
+        stem_conv: conv("rgb_backbone.stem.conv", &stem.conv)?,
+        stem_norm: extract::layer_norm("rgb_backbone.stem.norm", &stem.norm)?,
         stages,
         downsamples,
-        norm: extract::layer_norm("rgb_backbone.norm", &net.norm)?,
-        head: extract::linear("rgb_backbone.head", &net.head)?,
+        norm: extract::layer_norm("rgb_backbone.norm", &norm)?,
+        head: extract::linear("rgb_backbone.head", head)?,
     })
 }
 
 /// One block: depthwise conv, LayerNorm, the two pointwise Linears and the layer scale.
-fn block_weights(what: &str, block: &CnBlock) -> Result<BlockWeights, ModelError> {
+fn block_weights(what: &str, block: CnBlock) -> Result<BlockWeights, ModelError> {
     Ok(BlockWeights {
         dwconv: conv(&format!("{what}.dwconv"), &block.dwconv)?,
         norm: extract::layer_norm(&format!("{what}.norm"), &block.norm)?,
-        pwconv1: extract::linear(&format!("{what}.pwconv1"), &block.pwconv1)?,
-        pwconv2: extract::linear(&format!("{what}.pwconv2"), &block.pwconv2)?,
+        pwconv1: extract::linear(&format!("{what}.pwconv1"), block.pwconv1)?,
+        pwconv2: extract::linear(&format!("{what}.pwconv2"), block.pwconv2)?,
         layer_scale: values(&format!("{what}.layer_scale"), &block.layer_scale.val())?,
     })
 }

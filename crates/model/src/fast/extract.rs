@@ -4,7 +4,7 @@
 use burn::nn::{BatchNorm, LayerNorm, Linear};
 use burn::prelude::*;
 use egopat3d_kernels::convnext::NormWeights;
-use egopat3d_kernels::{KernelError, LinearWeights, Precision};
+use egopat3d_kernels::{KernelError, LinearWeights, Precision, Rows};
 
 use crate::error::ModelError;
 
@@ -15,6 +15,19 @@ pub(crate) fn values<const R: usize>(
 ) -> Result<Vec<f32>, ModelError> {
     tensor
         .try_to_vec_as::<f32>()
+        .map_err(|e| weights_error(what, e.to_string()))
+}
+
+/// The values of `tensor` as f32, row-major, taking its buffer without a copy where it is the
+/// only owner (a parameter moved out of its module).
+pub(crate) fn owned_values<const R: usize>(
+    what: &str,
+    tensor: Tensor<R>,
+) -> Result<Vec<f32>, ModelError> {
+    tensor
+        .try_into_data_as::<f32>()
+        .map_err(|e| weights_error(what, e.to_string()))?
+        .try_into_vec::<f32>()
         .map_err(|e| weights_error(what, e.to_string()))
 }
 
@@ -46,16 +59,16 @@ pub(crate) fn kernel_error(what: &str, error: KernelError) -> ModelError {
     weights_error(what, error.to_string())
 }
 
-/// A Linear's weight `[inputs, outputs]` and bias.
-pub(crate) fn linear(what: &str, linear: &Linear) -> Result<LinearWeights, ModelError> {
-    let weight = linear.weight.val();
+/// A Linear's weight `[inputs, outputs]` and bias, moved out of the module (without a copy).
+pub(crate) fn linear(what: &str, linear: Linear) -> Result<LinearWeights, ModelError> {
+    let weight = linear.weight.into_value();
     let [inputs, outputs] = weight.dims();
-    let bias = match &linear.bias {
-        Some(b) => Some(values(&format!("{what}.bias"), &b.val())?),
+    let bias = match linear.bias {
+        Some(b) => Some(owned_values(&format!("{what}.bias"), b.into_value())?),
         None => None,
     };
     Ok(LinearWeights {
-        weight: values(&format!("{what}.weight"), &weight)?,
+        weight: owned_values(&format!("{what}.weight"), weight)?,
         bias,
         inputs,
         outputs,
@@ -73,7 +86,7 @@ pub(crate) fn layer_norm(what: &str, norm: &LayerNorm) -> Result<NormWeights, Mo
 }
 
 /// `linear` followed by eval-mode `norm` as one Linear: with s = gamma / sqrt(var + eps),
-/// W' = W s (per output column) and b' = (b - mean) s + beta. Computed in f64.
+/// W' = W s (per output column, in place) and b' = (b - mean) s + beta. Computed in f64.
 pub(crate) fn fold_batch_norm(
     what: &str,
     linear: LinearWeights,
@@ -96,15 +109,12 @@ pub(crate) fn fold_batch_norm(
         .zip(&var)
         .map(|(&g, &v)| f64::from(g) / (f64::from(v) + norm.epsilon).sqrt())
         .collect();
-    let weight = linear
-        .weight
-        .chunks_exact(n)
-        .flat_map(|row| {
-            row.iter()
-                .zip(&scale)
-                .map(|(&w, s)| (f64::from(w) * s) as f32)
-        })
-        .collect();
+    let mut weight = linear.weight;
+    for row in weight.chunks_exact_mut(n) {
+        row.iter_mut()
+            .zip(&scale)
+            .for_each(|(w, s)| *w = (f64::from(*w) * s) as f32);
+    }
     let bias = (0..n)
         .map(|j| {
             let b = linear.bias.as_ref().map_or(0.0, |b| f64::from(b[j]));
@@ -118,19 +128,19 @@ pub(crate) fn fold_batch_norm(
     })
 }
 
-/// Packs host weights into a kernel Linear.
+/// Packs host weights into a kernel Linear run at one row per stream.
 pub(crate) fn pack(
     what: &str,
-    weights: &LinearWeights,
+    weights: LinearWeights,
     precision: Precision,
 ) -> Result<egopat3d_kernels::Linear, ModelError> {
     egopat3d_kernels::Linear::new(
         what,
-        &weights.weight,
+        weights.weight,
         weights.bias.as_deref(),
-        weights.inputs,
-        weights.outputs,
+        [weights.inputs, weights.outputs],
         precision,
+        Rows::Few,
     )
     .map_err(|e| kernel_error(what, e))
 }

@@ -88,7 +88,9 @@ impl FastLstm {
         let side = |pick: fn(&GateController) -> &BurnLinear, name: &str| {
             gates
                 .iter()
-                .map(|g| extract::linear(&format!("{what}.{name}"), pick(g)))
+                // A clone shares the buffers: reading it copies them, once (the gates are put
+                // side by side anyway).
+                .map(|g| extract::linear(&format!("{what}.{name}"), pick(g).clone()))
                 .collect::<Result<Vec<_>, _>>()
                 .map(|parts| concat_outputs(&parts))
         };
@@ -96,8 +98,8 @@ impl FastLstm {
         let mut hidden = side(|g| &g.hidden_transform, "hidden_transform")?;
         let input = with_summed_bias(input, hidden.bias.take());
         Ok(Self {
-            input: extract::pack(&format!("{what}.input"), &input, precision)?,
-            hidden: extract::pack(&format!("{what}.hidden"), &hidden, precision)?,
+            input: extract::pack(&format!("{what}.input"), input, precision)?,
+            hidden: extract::pack(&format!("{what}.hidden"), hidden, precision)?,
         })
     }
 

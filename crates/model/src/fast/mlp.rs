@@ -15,13 +15,17 @@ pub(crate) struct FastMlp {
 
 impl FastMlp {
     /// From the Burn block (`what` names it in errors); BatchNorm uses its running statistics.
-    pub(crate) fn new(what: &str, mlp: &Mlp, precision: Precision) -> Result<Self, ModelError> {
-        let fc1 = extract::linear(&format!("{what}.fc1"), &mlp.fc1)?;
-        let fc1 = extract::fold_batch_norm(what, fc1, &mlp.norm)?;
-        let fc2 = extract::linear(&format!("{what}.fc2"), &mlp.fc2)?;
+    /// The block is moved in: each Linear's weights are read without a copy and dropped once
+    /// packed.
+    pub(crate) fn new(what: &str, mlp: Mlp, precision: Precision) -> Result<Self, ModelError> {
+        let Mlp { fc1, norm, fc2, .. } = mlp;
+        let fc1 = extract::linear(&format!("{what}.fc1"), fc1)?;
+        let fc1 = extract::fold_batch_norm(what, fc1, &norm)?;
+        let fc1 = extract::pack(&format!("{what}.fc1"), fc1, precision)?;
+        let fc2 = extract::linear(&format!("{what}.fc2"), fc2)?;
         Ok(Self {
-            fc1: extract::pack(&format!("{what}.fc1"), &fc1, precision)?,
-            fc2: extract::pack(&format!("{what}.fc2"), &fc2, precision)?,
+            fc1,
+            fc2: extract::pack(&format!("{what}.fc2"), fc2, precision)?,
         })
     }
 

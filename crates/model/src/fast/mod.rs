@@ -81,8 +81,13 @@ impl FastNet {
             positional_encoding,
             width,
             pointcloud,
+            handx,
+            handy,
+            time,
             ..
         } = model;
+        // The auxiliary heads are not kept: freed before anything is packed.
+        drop((handx, handy, time));
         if pointcloud.is_some() {
             return Err(ModelError::Unsupported {
                 what: "EgoPAT3Dv2_Full's point-cloud encoder",
@@ -104,7 +109,7 @@ impl FastNet {
             });
         }
         // Each Burn block is moved in and dropped once its kernel copy exists.
-        let mlp = |what: &str, m: Mlp| FastMlp::new(what, &m, precision);
+        let mlp = |what: &str, m: Mlp| FastMlp::new(what, m, precision);
         let heads = [mlp("x", x)?, mlp("y", y)?, mlp("z", z)?];
         let lstm = stack
             .layers
@@ -122,7 +127,7 @@ impl FastNet {
             _ => None,
         };
         Ok(Self {
-            backbone: FastBackbone::new(&rgb_backbone, precision)?,
+            backbone: FastBackbone::new(rgb_backbone, precision)?,
             fusion,
             lstm,
             cells,

@@ -277,7 +277,7 @@ fn batch_norm_folds_into_the_linear_before_it() {
     norm.beta = Param::from_tensor(Tensor::from_data([1.0, -1.0], &device));
     norm.running_mean = RunningState::new(Tensor::from_data([1.5, 1.0], &device));
     norm.running_var = RunningState::new(Tensor::from_data([3.75, 0.75], &device));
-    let weights = extract::linear("fc1", &linear).unwrap();
+    let weights = extract::linear("fc1", linear).unwrap();
     let folded = extract::fold_batch_norm("mlp", weights, &norm).unwrap();
     // sqrt(var + eps) = [2, 1]: scales [1, 3]; b' = (b - mean) * s + beta = [0, -7].
     assert_eq!(folded.weight, vec![1.0, 6.0, 3.0, 12.0]);
