@@ -24,6 +24,7 @@ use egopat3d_model::temporal::TemporalNet;
 use egopat3d_online::predictor::inference_model;
 use egopat3d_online::{Frame, HandsSetup, InferenceNet, Predictor, PredictorOptions, StreamId};
 use egopat3d_runtime::bench::{BenchLine, measure_limits, median};
+use egopat3d_runtime::checkpoint::{self, TrainState};
 use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
 use egopat3d_runtime::model_config::model_config;
 use image::{DynamicImage, RgbImage};
@@ -36,6 +37,9 @@ const ENGINES: [(&str, &str); 3] = [("burn", "f32"), ("kernels", "f32"), ("kerne
 /// Env var that makes this binary one engine's child run over a folder of frames.
 const CHILD: &str = "EGOPAT3D_BENCH_CHILD";
 
+/// Env var naming the checkpoint folder the child loads, as `predict --checkpoint` does.
+const CHECKPOINT: &str = "EGOPAT3D_BENCH_CHECKPOINT";
+
 fn main() {
     if let Ok(spec) = std::env::var(CHILD) {
         return child(&spec);
@@ -47,6 +51,9 @@ fn main() {
     let root = tempfile::tempdir().expect("temp dir");
     let frames = frames(root.path(), n);
     let frames_dir = root.path().join("frames");
+    // A randomly initialised model saved as a checkpoint, which every engine loads as a user's
+    // `predict --checkpoint` does (its peak RSS is that of loading a real one).
+    let checkpoint = save_random_checkpoint(root.path());
     println!(
         "{} frames of {SIZE}x{SIZE} (synth tiny, resized as the frame cache does); each engine in \
          its own process (for its peak RSS), one stream",
@@ -59,6 +66,7 @@ fn main() {
                 CHILD,
                 format!("{engine}:{precision}:{}", frames_dir.display()),
             )
+            .env(CHECKPOINT, &checkpoint)
             .output()
             .expect("child bench");
         let text = String::from_utf8_lossy(&out.stdout);
@@ -95,6 +103,32 @@ fn main() {
             line.print();
         }
     }
+}
+
+/// The default preset's model, randomly initialised, saved as the best checkpoint of a run under
+/// `root`; returns the checkpoint folder.
+fn save_random_checkpoint(root: &Path) -> PathBuf {
+    let config = bench_config("kernels", "f32");
+    let model = inference_model(&config, &Device::flex()).expect("model");
+    let state = TrainState {
+        epochs_done: 0,
+        steps: 0,
+        seed: config.train.seed,
+        metrics: Vec::new(),
+    };
+    checkpoint::save_best(&root.join("run"), &model, &state, &config).expect("checkpoint")
+}
+
+/// The default preset run by `engine` at `precision`.
+fn bench_config(engine: &str, precision: &str) -> ExperimentConfig {
+    resolve(&ConfigSources {
+        sets: vec![
+            format!("inference.engine={engine}"),
+            format!("inference.precision={precision}"),
+        ],
+        ..Default::default()
+    })
+    .expect("default preset")
 }
 
 /// One engine's figures, read from its process's output.
@@ -140,14 +174,7 @@ fn child(spec: &str) {
         .map(|f| image::open(f).expect("frame").to_rgb8())
         .collect();
     let device = Device::flex();
-    let config = resolve(&ConfigSources {
-        sets: vec![
-            format!("inference.engine={engine}"),
-            format!("inference.precision={precision}"),
-        ],
-        ..Default::default()
-    })
-    .expect("default preset");
+    let config = bench_config(engine, precision);
     let models = std::env::var_os("EGOPAT3D_MEDIAPIPE_MODELS").map_or_else(
         || workspace().join(".cache/mediapipe-models"),
         PathBuf::from,
@@ -157,12 +184,15 @@ fn child(spec: &str) {
         hands: hands.clone(),
         ..Default::default()
     };
+    // What `Predictor::from_checkpoint` does, with the model kept for its FLOP count first.
+    let saved = PathBuf::from(std::env::var_os(CHECKPOINT).expect("checkpoint folder"));
     let model = inference_model(&config, &device).expect("model");
+    let model = checkpoint::load_model(&saved, model).expect("checkpoint");
     let flops = flops(&model, &config);
     let burn_parts = (engine == "burn").then(|| network_parts(&model, &frames, &device));
     let mut predictor = Predictor::new(&config, model, options, &device).expect("predictor");
     println!(
-        "\n== egopat3d, engine {} on flex ({} threads): {} D={} G={} (random init, x/y/z heads) ==",
+        "\n== egopat3d, engine {} on flex ({} threads): {} D={} G={} (random init loaded from a checkpoint, x/y/z heads) ==",
         predictor.network().describe(),
         rayon_threads(),
         config.model.backbone,
