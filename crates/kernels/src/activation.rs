@@ -190,15 +190,67 @@ fn gelu(x: f32) -> f32 {
 }
 
 #[cfg(target_arch = "x86_64")]
-mod avx2 {
-    //! The branch-free f32 GELU compiled for AVX2 and FMA (LLVM vectorizes it 8 lanes wide).
+pub(crate) mod avx2 {
+    //! GELU on AVX2 and FMA: 8 lanes in intrinsics (the AVX-512 steps), and the branch-free
+    //! GELU-with-derivative, which LLVM vectorizes 8 lanes wide.
 
-    use super::{gelu_parts, parts_into};
+    use super::{ERF_CLAMP, ERF_DENOMINATOR, ERF_NUMERATOR, ERF_ONE, parts_into};
+    use core::arch::x86_64::*;
+    use std::f32::consts::FRAC_1_SQRT_2;
+
+    /// GELU of 8 lanes (the same steps as the portable `gelu`).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) fn gelu8(x: __m256) -> __m256 {
+        let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), x);
+        let a = _mm256_mul_ps(abs, _mm256_set1_ps(FRAC_1_SQRT_2));
+        let z = _mm256_min_ps(a, _mm256_set1_ps(ERF_CLAMP));
+        let z2 = _mm256_mul_ps(z, z);
+        let (p, q) = (horner(&ERF_NUMERATOR, z2), horner(&ERF_DENOMINATOR, z2));
+        let erf = _mm256_div_ps(_mm256_mul_ps(z, p), q);
+        let half = _mm256_set1_ps(0.5);
+        let tail = _mm256_fnmadd_ps(half, erf, half);
+        let xt = _mm256_mul_ps(x, tail);
+        let positive = _mm256_cmp_ps::<_CMP_GE_OQ>(x, _mm256_setzero_ps());
+        let y = _mm256_blendv_ps(xt, _mm256_sub_ps(x, xt), positive);
+        let far = _mm256_cmp_ps::<_CMP_GE_OQ>(a, _mm256_set1_ps(ERF_ONE));
+        let relu = _mm256_and_ps(positive, x);
+        _mm256_blendv_ps(y, relu, far)
+    }
+
+    /// The polynomial of `coefficients` (highest power first) at `z2`, by Horner's rule.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn horner(coefficients: &[f32], z2: __m256) -> __m256 {
+        let mut acc = _mm256_set1_ps(coefficients[0]);
+        for &c in &coefficients[1..] {
+            acc = _mm256_fmadd_ps(acc, z2, _mm256_set1_ps(c));
+        }
+        acc
+    }
 
     /// GELU in place.
     #[target_feature(enable = "avx2,fma")]
     pub(crate) fn gelu(values: &mut [f32]) {
-        values.iter_mut().for_each(|v| *v = gelu_parts(*v).0);
+        let mut chunks = values.chunks_exact_mut(8);
+        for chunk in &mut chunks {
+            // SAFETY: `chunk` holds exactly 8 f32s.
+            unsafe {
+                let x = _mm256_loadu_ps(chunk.as_ptr());
+                _mm256_storeu_ps(chunk.as_mut_ptr(), gelu8(x));
+            }
+        }
+        let tail = chunks.into_remainder();
+        if !tail.is_empty() {
+            let mut lanes = [0.0f32; 8];
+            lanes[..tail.len()].copy_from_slice(tail);
+            // SAFETY: an 8-value array.
+            unsafe {
+                let x = _mm256_loadu_ps(lanes.as_ptr());
+                _mm256_storeu_ps(lanes.as_mut_ptr(), gelu8(x));
+            }
+            tail.copy_from_slice(&lanes[..tail.len()]);
+        }
     }
 
     /// GELU and its derivative.

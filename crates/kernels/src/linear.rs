@@ -17,6 +17,7 @@ pub(crate) mod direct;
 mod finish;
 mod gemv;
 mod pack;
+mod tiles;
 mod weights;
 
 pub use weights::LinearWeights;
@@ -45,10 +46,22 @@ pub enum Rows {
     /// Up to [`F32_GEMV_MAX_ROWS`] (one row per stream: the MLPs, the LSTM, the heads): `W^T`,
     /// which the GEMV kernels stream and `gemm` reads as a column-major right-hand side.
     Few,
-    /// More (pixels or tokens: convolutions, ConvNeXt's pointwise layers): `W [K, N]` as given,
-    /// for `gemm` (up to twice as fast on it as on `W^T` for large K), and for small layers the
-    /// panels of [`Kernel::Direct`].
+    /// More (pixels or tokens: convolutions, ConvNeXt's pointwise layers): on CPUs with AVX2
+    /// but not AVX-512, N a multiple of 16 and K at least 24, the 16-column panels of
+    /// [`Kernel::TilesAvx2`];
+    /// otherwise `W [K, N]` as given, for `gemm` (up to twice as fast on it as on `W^T` for
+    /// large K), and for small layers the panels of [`Kernel::Direct`].
     Many,
+}
+
+/// The fewest inputs [`Kernel::TilesAvx2`] is used for: a 12544 x 16 x 64 product ran at 56
+/// GFLOP/s on the tiles against `gemm`'s 74 (24 inputs: 83 against 68).
+const TILES_MIN_K: usize = 24;
+
+/// Whether [`Kernel::TilesAvx2`] is this CPU's kernel for many rows (AVX2 + FMA without
+/// AVX-512, where `gemm`'s AVX-512 path is the faster).
+fn tiles_cpu() -> bool {
+    cpu::has_avx2_fma() && !cpu::has_avx512()
 }
 
 impl Rows {
@@ -148,6 +161,10 @@ pub enum Kernel {
     Direct,
     /// bf16 inputs and weights on AMX tiles with f32 accumulation (bf16 layers only).
     Amx,
+    /// Register-blocked AVX2 + FMA tiles of 6 rows x 16 columns over 16-column weight panels
+    /// (f32 layers of [`Rows::Many`] whose outputs are a multiple of 16, on CPUs with AVX2 but
+    /// not AVX-512).
+    TilesAvx2,
 }
 
 /// The packed weights, per precision.
@@ -164,6 +181,8 @@ enum Weights {
         /// The panels.
         panels: Option<direct::Panels>,
     },
+    /// f32 `W` in 16-column panels with the bias, for [`Kernel::TilesAvx2`] ([`Rows::Many`]).
+    Tiles(tiles::Panels),
     /// bf16 VNNI blocks of 16 columns, padded to 32 K values and 32 columns (AMX tiles).
     Bf16(Vnni),
 }
@@ -173,6 +192,9 @@ impl Weights {
     fn f32(weight: Vec<f32>, bias: Option<&[f32]>, k: usize, n: usize, rows: Rows) -> Self {
         match rows {
             Rows::Few => Weights::Transposed(Transposed::new(&weight, k, n)),
+            Rows::Many if tiles_cpu() && n.is_multiple_of(tiles::WIDTH) && k >= TILES_MIN_K => {
+                Weights::Tiles(tiles::Panels::new(&weight, bias, k, n))
+            }
             Rows::Many => Weights::Dense {
                 panels: (weight.len() <= DIRECT_MAX_VALUES)
                     .then(|| direct::Panels::new(&weight, bias, k, n)),
@@ -269,7 +291,8 @@ impl Linear {
     /// Whether [`Linear::forward_with`] can run `kernel` for this layer on this CPU.
     pub fn supports(&self, kernel: Kernel) -> bool {
         match kernel {
-            Kernel::Gemm => self.f32_weights(),
+            Kernel::Gemm => matches!(self.weights, Weights::Transposed(_) | Weights::Dense { .. }),
+            Kernel::TilesAvx2 => matches!(self.weights, Weights::Tiles(_)) && cpu::has_avx2_fma(),
             // The GEMV kernels stream W^T or the VNNI blocks.
             Kernel::GemvAvx512 => self.gemv_weights() && cpu::has_avx512(),
             Kernel::GemvAvx2 => {
@@ -283,7 +306,7 @@ impl Linear {
 
     /// Whether the weights are in a layout the GEMV kernels stream (`W^T` or VNNI blocks).
     fn gemv_weights(&self) -> bool {
-        !matches!(self.weights, Weights::Dense { .. })
+        matches!(self.weights, Weights::Transposed(_) | Weights::Bf16(_))
     }
 
     /// The 32-column panels of [`Kernel::Direct`] when this layer keeps them and the CPU has
@@ -308,6 +331,9 @@ impl Linear {
             } else {
                 Kernel::GemvPortable
             };
+        }
+        if matches!(self.weights, Weights::Tiles(_)) {
+            return Kernel::TilesAvx2;
         }
         let few = m <= F32_GEMV_MAX_ROWS && self.gemv_weights();
         if few && avx512 {
@@ -398,6 +424,10 @@ impl Linear {
                 },
                 Kernel::Direct,
             ) => direct::forward(p, k, n, x, m, out, epilogue, fused),
+            #[cfg(target_arch = "x86_64")]
+            (Weights::Tiles(p), Kernel::TilesAvx2) => {
+                tiles::forward(p, [k, n], x, m, out, epilogue, fused)
+            }
             _ => {
                 self.forward_unfused(kernel, x, m, out, epilogue);
                 finish::rows(out, n, 0, None, Epilogue::None, fused);
@@ -456,7 +486,9 @@ impl Linear {
                     },
                 )
             }
-            (Weights::Dense { .. }, _) => unreachable!("forward_fused_with checks the kernel"),
+            (Weights::Dense { .. } | Weights::Tiles(_), _) => {
+                unreachable!("forward_fused_with checks the kernel")
+            }
         }
     }
 
@@ -553,6 +585,17 @@ impl<'a> OutRows<'a> {
             n,
             _out: PhantomData,
         }
+    }
+
+    /// The first value of the block of rows `r .. r + rows`, columns `j0 .. j0 + len` (rows at
+    /// stride `n`), for a kernel that writes it through raw pointers.
+    ///
+    /// # Safety
+    /// No other live access may overlap the block.
+    unsafe fn block(&self, r: usize, rows: usize, j0: usize, len: usize) -> *mut f32 {
+        assert!(r + rows <= self.rows && j0 + len <= self.n, "output block");
+        // SAFETY: in bounds (asserted).
+        unsafe { self.ptr.add(r * self.n + j0) }
     }
 
     /// Row `r`, columns `j0 .. j0 + len`.

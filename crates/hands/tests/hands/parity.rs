@@ -150,7 +150,9 @@ fn lite_tracked_matches_mediapipe() {
 /// Ten tracked frames where palm detection adds a duplicate ROI every other frame and the
 /// association removes it: the hand count must match on every frame. Tracking feeds each frame's
 /// landmarks into the next crop, so the uint8 rounding of slightly different crops compounds:
-/// the first tracked frames stay within 1 px, the later ones drift (measured up to ~3 px).
+/// the first tracked frames stay within 1 px, the later ones drift, by an amount that depends on
+/// the order in which every product sums (frames 8-10: 1.9, 0.5, 1.0 px through `gemm`, 1.3,
+/// 3.8, 5.5 px through the AVX2 tiles, whose static and tracked frames are as close as gemm's).
 #[test]
 fn full_drift_with_duplicate_rois_matches_mediapipe() {
     let diffs = diffs_of("drift_full", 5e-2);
@@ -158,7 +160,7 @@ fn full_drift_with_duplicate_rois_matches_mediapipe() {
         diffs[0] <= 0.5 && diffs[1] <= 1.0 && diffs[2] <= 1.0,
         "{diffs:?}"
     );
-    assert!(diffs.iter().all(|d| *d <= 5.0), "{diffs:?}");
+    assert!(diffs.iter().all(|d| *d <= 6.0), "{diffs:?}");
 }
 
 #[test]

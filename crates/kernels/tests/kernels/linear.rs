@@ -8,13 +8,14 @@ use egopat3d_kernels::{Epilogue, Fused, KernelError, Linear, Precision, Rows};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const KERNELS: [Kernel; 6] = [
+const KERNELS: [Kernel; 7] = [
     Kernel::Gemm,
     Kernel::Direct,
     Kernel::GemvAvx512,
     Kernel::GemvAvx2,
     Kernel::GemvPortable,
     Kernel::Amx,
+    Kernel::TilesAvx2,
 ];
 
 const EPILOGUES: [Epilogue; 5] = [
@@ -32,8 +33,12 @@ const EPILOGUES: [Epilogue; 5] = [
 /// to be split over threads, K = 0 (bias only), and MediaPipe hands 1x1 convolutions (odd N and
 /// K among them; one big enough for the direct kernel to split over threads, two of at most 16
 /// outputs).
-const SHAPES: [(usize, usize, usize); 18] = [
+const SHAPES: [(usize, usize, usize); 20] = [
     (1, 42, 5),
+    // Outputs a multiple of 16 (the AVX2 tiles' panels): 6-row blocks and a remainder of 5, and
+    // a K too deep for one row tile.
+    (17, 30, 32),
+    (45, 3000, 48),
     // Two and fourteen rows: the AVX2 GEMV's 2-row block, and its 4-row blocks then a 2-row one.
     (2, 61, 19),
     (14, 130, 24),
@@ -235,6 +240,9 @@ fn every_kernel_matches_the_f64_reference() {
     }
     if cpu_flag("avx2") && cpu_flag("fma") {
         expected.push("F32/GemvAvx2");
+        if !cpu_flag("avx512f") {
+            expected.push("F32/TilesAvx2");
+        }
     }
     let bf16_units = cpu_flag("avx512_bf16") || (cpu_flag("amx_tile") && cpu_flag("amx_bf16"));
     if !bf16_units {
@@ -281,17 +289,35 @@ fn a_few_row_layer_run_at_many_rows_reads_w_transposed() {
     }
 }
 
-#[test]
-fn a_many_row_layer_keeps_w_as_given_and_runs_few_rows_through_gemm() {
-    let w = vec![0.5f32; 64 * 48];
-    let many = layer(&w, None, 64, 48, Precision::F32, Rows::Many);
-    for kernel in [Kernel::GemvAvx512, Kernel::GemvAvx2, Kernel::GemvPortable] {
-        assert!(!many.supports(kernel), "{kernel:?} on W [K, N]");
+/// The kernel a `Rows::Many` f32 layer of `n` outputs runs for more than 16 rows on this CPU:
+/// the AVX2 tiles where `n` is a multiple of 16 and the CPU has AVX2 without AVX-512, else the
+/// direct tiles (AVX-512, small K and layers) or `gemm`.
+fn many_rows_kernel(n: usize, direct: bool) -> Kernel {
+    let avx2 = cpu_flag("avx2") && cpu_flag("fma");
+    if cpu_flag("avx512f") {
+        if direct { Kernel::Direct } else { Kernel::Gemm }
+    } else if avx2 && n % 16 == 0 {
+        Kernel::TilesAvx2
+    } else {
+        Kernel::Gemm
     }
-    assert_eq!(many.kernel_for(1), Kernel::Gemm);
-    let mut out = vec![0.0; 48];
-    many.forward(&[1.0; 64], 1, &mut out, Epilogue::None);
-    assert!(out.iter().all(|&v| v == 32.0), "{out:?}");
+}
+
+#[test]
+fn a_many_row_layer_runs_few_rows_through_its_many_row_kernel() {
+    for n in [48, 40] {
+        let w = vec![0.5f32; 64 * n];
+        let many = layer(&w, None, 64, n, Precision::F32, Rows::Many);
+        for kernel in [Kernel::GemvAvx512, Kernel::GemvAvx2, Kernel::GemvPortable] {
+            assert!(!many.supports(kernel), "{kernel:?} on W [K, N]");
+        }
+        let kernel = many_rows_kernel(n, false);
+        assert_eq!(many.kernel_for(1), kernel);
+        assert_eq!(many.supports(Kernel::Gemm), kernel == Kernel::Gemm);
+        let mut out = vec![0.0; n];
+        many.forward(&[1.0; 64], 1, &mut out, Epilogue::None);
+        assert!(out.iter().all(|&v| v == 32.0), "{out:?}");
+    }
     assert_eq!(Rows::of(F32_GEMV_MAX_ROWS), Rows::Few);
     assert_eq!(Rows::of(F32_GEMV_MAX_ROWS + 1), Rows::Many);
 }
@@ -304,15 +330,11 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
     let f32_few = layer(&w, None, 64, 48, Precision::F32, Rows::Few);
     let bf16_few = layer(&w, None, 64, 48, Precision::Bf16, Rows::Few);
     let many = F32_GEMV_MAX_ROWS + 1;
-    let direct = if cpu_flag("avx512f") {
-        Kernel::Direct
-    } else {
-        Kernel::Gemm
-    };
+    let direct = many_rows_kernel(48, true);
     assert_eq!(f32_layer.kernel_for(many), direct);
-    // Past DIRECT_MAX_MACS, gemm.
+    // Past DIRECT_MAX_MACS, gemm (or the AVX2 tiles, for any size).
     let huge = DIRECT_MAX_MACS / (64 * 48) + 1;
-    assert_eq!(f32_layer.kernel_for(huge), Kernel::Gemm);
+    assert_eq!(f32_layer.kernel_for(huge), many_rows_kernel(48, false));
     // Past DIRECT_MAX_K, gemm too.
     let wide_k = DIRECT_MAX_K + 1;
     let deep = layer(
@@ -339,9 +361,11 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
         amx,
         "AMX use vs /proc/cpuinfo"
     );
-    // A bf16 layer keeps VNNI blocks where the CPU multiplies bf16, else f32 weights for gemm.
+    // A bf16 layer keeps VNNI blocks where the CPU multiplies bf16, else f32 weights for the f32
+    // kernels.
     let bf16_units = cpu_flag("avx512_bf16") || amx;
-    assert_eq!(bf16_layer.supports(Kernel::Gemm), !bf16_units);
+    assert_eq!(bf16_few.supports(Kernel::Gemm), !bf16_units);
+    assert_eq!(bf16_layer.kernel_for(many) == direct, !bf16_units);
     assert_eq!(egopat3d_kernels::linear::bf16_units().is_some(), bf16_units);
     let packed = Linear::bf16_packed("p", &w, None, 64, 48).expect("valid");
     assert!(!packed.supports(Kernel::Gemm));
