@@ -296,7 +296,7 @@ fn many_rows_kernel(n: usize, direct: bool) -> Kernel {
     let avx2 = cpu_flag("avx2") && cpu_flag("fma");
     if cpu_flag("avx512f") {
         if direct { Kernel::Direct } else { Kernel::Gemm }
-    } else if avx2 && n % 16 == 0 {
+    } else if avx2 && n.is_multiple_of(16) {
         Kernel::TilesAvx2
     } else {
         Kernel::Gemm
