@@ -30,7 +30,7 @@ use crate::activation;
 use crate::error::{KernelError, check_weights};
 use crate::matmul::matmul;
 use crate::precision::Precision;
-use pack::{Transposed, Vnni, pad_rows};
+use pack::{Panels, Transposed, Vnni, pad_rows};
 
 /// f32 layers use the GEMV kernel up to this many rows, `gemm` above (measured on Sapphire
 /// Rapids: `cargo bench -p egopat3d-kernels --bench kernels`).
@@ -179,10 +179,10 @@ enum Weights {
         /// `W [K, N]`.
         weight: Vec<f32>,
         /// The panels.
-        panels: Option<direct::Panels>,
+        panels: Option<Panels>,
     },
     /// f32 `W` in 16-column panels with the bias, for [`Kernel::TilesAvx2`] ([`Rows::Many`]).
-    Tiles(tiles::Panels),
+    Tiles(Panels),
     /// bf16 VNNI blocks of 16 columns, padded to 32 K values and 32 columns (AMX tiles).
     Bf16(Vnni),
 }
@@ -193,11 +193,11 @@ impl Weights {
         match rows {
             Rows::Few => Weights::Transposed(Transposed::new(&weight, k, n)),
             Rows::Many if tiles_cpu() && n.is_multiple_of(tiles::WIDTH) && k >= TILES_MIN_K => {
-                Weights::Tiles(tiles::Panels::new(&weight, bias, k, n))
+                Weights::Tiles(Panels::new(&weight, bias, k, n, tiles::WIDTH))
             }
             Rows::Many => Weights::Dense {
                 panels: (weight.len() <= DIRECT_MAX_VALUES)
-                    .then(|| direct::Panels::new(&weight, bias, k, n)),
+                    .then(|| Panels::new(&weight, bias, k, n, direct::PANEL)),
                 weight,
             },
         }
@@ -311,7 +311,7 @@ impl Linear {
 
     /// The 32-column panels of [`Kernel::Direct`] when this layer keeps them and the CPU has
     /// AVX-512 (for products whose rows are gathered, as `Conv2d` does).
-    pub(crate) fn direct_panels(&self) -> Option<&direct::Panels> {
+    pub(crate) fn direct_panels(&self) -> Option<&Panels> {
         match &self.weights {
             Weights::Dense {
                 panels: Some(p), ..

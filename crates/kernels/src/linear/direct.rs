@@ -7,8 +7,8 @@
 
 use rayon::prelude::*;
 
+pub(crate) use super::pack::Panels;
 use super::{Epilogue, Fused};
-use crate::buffer::AlignedBuf;
 
 /// Columns per packed panel (two AVX-512 vectors).
 pub(super) const PANEL: usize = 32;
@@ -28,31 +28,6 @@ const NARROW_ROWS: usize = 16;
 /// Multiply-adds below which a call runs on the calling thread only (as every call does on a
 /// one-thread pool).
 const PARALLEL_MIN_MACS: usize = 1 << 22;
-
-/// `W [K, N]` as `[ceil(N / 32), K, 32]`, zero-padded, with the bias padded the same way.
-#[derive(Debug, Clone)]
-pub(crate) struct Panels {
-    data: AlignedBuf,
-    bias: Vec<f32>,
-}
-
-impl Panels {
-    /// Packs `w` (`[k, n]` row-major) and `bias` (`[n]`, zeros if absent).
-    pub(super) fn new(w: &[f32], bias: Option<&[f32]>, k: usize, n: usize) -> Self {
-        let panels = n.div_ceil(PANEL);
-        let mut data = AlignedBuf::zeroed(panels * k * PANEL);
-        for (kk, row) in w.chunks_exact(n.max(1)).take(k).enumerate() {
-            for (j, &v) in row.iter().enumerate() {
-                data[((j / PANEL) * k + kk) * PANEL + j % PANEL] = v;
-            }
-        }
-        let mut padded = vec![0.0; panels * PANEL];
-        if let Some(b) = bias {
-            padded[..n].copy_from_slice(b);
-        }
-        Self { data, bias: padded }
-    }
-}
 
 /// `out[m, n] (=|+=) epilogue(x[m, k] W + b)`, then `fused`, on AVX-512 (the caller checked it
 /// is present and the lengths).

@@ -37,6 +37,35 @@ impl Transposed {
     }
 }
 
+/// f32 `W [K, N]` in panels of `width` columns, `[ceil(N / width), K, width]`, zero-padded, with
+/// the bias padded the same way (the register-tiled kernels' B operand: one panel row is `width`
+/// contiguous values).
+#[derive(Debug, Clone)]
+pub(crate) struct Panels {
+    /// Panel `p` starts at `p * k * width`.
+    pub data: AlignedBuf,
+    /// `[ceil(N / width) * width]`.
+    pub bias: Vec<f32>,
+}
+
+impl Panels {
+    /// Packs `w` (`[k, n]` row-major) and `bias` (`[n]`, zeros if absent) in panels of `width`.
+    pub fn new(w: &[f32], bias: Option<&[f32]>, k: usize, n: usize, width: usize) -> Self {
+        let panels = n.div_ceil(width);
+        let mut data = AlignedBuf::zeroed(panels * k * width);
+        for (kk, row) in w.chunks_exact(n.max(1)).take(k).enumerate() {
+            for (p, cols) in row.chunks(width).enumerate() {
+                data[(p * k + kk) * width..][..cols.len()].copy_from_slice(cols);
+            }
+        }
+        let mut padded = vec![0.0; panels * width];
+        if let Some(b) = bias {
+            padded[..n].copy_from_slice(b);
+        }
+        Self { data, bias: padded }
+    }
+}
+
 /// Output columns per VNNI block (one AMX B tile's width, one zmm of f32).
 pub(super) const VNNI_COLUMNS: usize = 16;
 

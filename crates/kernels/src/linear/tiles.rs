@@ -8,8 +8,8 @@
 
 use rayon::prelude::*;
 
+use super::pack::Panels;
 use super::{Epilogue, Fused, OutRows};
-use crate::buffer::AlignedBuf;
 
 /// Columns per packed panel (two AVX vectors).
 pub(crate) const WIDTH: usize = 16;
@@ -25,29 +25,6 @@ const TILE_MAX_ROWS: usize = 192;
 
 /// Multiply-adds below which a call runs on the calling thread only.
 const PARALLEL_MIN_MACS: usize = 1 << 20;
-
-/// `W [K, N]` as `[N / 16, K, 16]` (N a multiple of 16), with the bias.
-#[derive(Debug, Clone)]
-pub(crate) struct Panels {
-    data: AlignedBuf,
-    bias: Vec<f32>,
-}
-
-impl Panels {
-    /// Packs `w` (`[k, n]` row-major, `n` a multiple of [`WIDTH`]) and `bias` (`[n]`, zeros if
-    /// absent).
-    pub(super) fn new(w: &[f32], bias: Option<&[f32]>, k: usize, n: usize) -> Self {
-        debug_assert!(n.is_multiple_of(WIDTH) && w.len() == k * n);
-        let mut data = AlignedBuf::zeroed(k * n);
-        for (kk, row) in w.chunks_exact(n.max(1)).take(k).enumerate() {
-            for (p, cols) in row.chunks_exact(WIDTH).enumerate() {
-                data[(p * k + kk) * WIDTH..][..WIDTH].copy_from_slice(cols);
-            }
-        }
-        let bias = bias.map_or_else(|| vec![0.0; n], <[f32]>::to_vec);
-        Self { data, bias }
-    }
-}
 
 /// `out[m, n] (=|+=) epilogue(x[m, k] W + b)`, then `fused`, on AVX2 + FMA (the caller checked
 /// the CPU and every length; `n` is a multiple of 16).
