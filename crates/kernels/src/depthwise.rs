@@ -9,8 +9,11 @@
 //! to whole blocks) in registers, and ReLU / clamps are applied before the store. Inputs at most
 //! 16 wide (mostly border) run on a zero-padded copy, one task per 64 channels walking every row;
 //! [`DepthwiseConv2d::forward_band`] computes output rows from a band of input rows (an input
-//! produced band by band). Without AVX-512 the same walk runs plain loops.
+//! produced band by band). Without AVX-512 the same walk runs the AVX2 + FMA kernels (8-channel
+//! blocks) where the CPU has them, else plain loops.
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
 #[cfg(test)]
@@ -24,8 +27,32 @@ use crate::window::{check_window, tap_range, window_output};
 #[cfg(target_arch = "x86_64")]
 use crate::window::{pad_image, padded_size};
 
-/// Channels per vector and per block.
+/// Channels per vector and per block (AVX-512; the padding of the weights' taps).
 const LANES: usize = 16;
+
+/// The vector kernels a call runs on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Simd {
+    /// Plain loops.
+    None,
+    /// AVX2 + FMA.
+    Avx2,
+    /// AVX-512 F.
+    Avx512,
+}
+
+impl Simd {
+    /// The best this CPU has.
+    fn detect() -> Self {
+        if crate::linear::has_avx512() {
+            Simd::Avx512
+        } else if crate::linear::has_avx2_fma() {
+            Simd::Avx2
+        } else {
+            Simd::None
+        }
+    }
+}
 
 /// Interior output pixels computed together (one accumulator each, sharing weight loads).
 const GROUP: usize = 8;
@@ -86,7 +113,7 @@ struct Taps {
     channels: usize,
     /// The channels computed: `[first, end)`.
     lanes: [usize; 2],
-    /// Clamp applied in registers by the AVX-512 kernel: (min, max), or None.
+    /// Clamp applied in registers by the vector kernels: (min, max), or None.
     clamp: Option<(f32, f32)>,
 }
 
@@ -221,8 +248,9 @@ impl DepthwiseConv2d {
             activate_inplace(out, epilogue);
             return [oh, ow];
         }
+        let simd = Simd::detect();
         #[cfg(target_arch = "x86_64")]
-        if crate::linear::has_avx512() {
+        if simd != Simd::None {
             let narrow = width <= NARROW_MAX_WIDTH;
             if narrow && self.padding != [0; 4] {
                 // Narrow rows are mostly border: in a zero-padded copy every pixel is interior.
@@ -231,7 +259,7 @@ impl DepthwiseConv2d {
                 let padded = buf.slice_mut(batch * ph * pw * c);
                 let [top, left, _, _] = self.padding;
                 pad_image(x, [batch, height, width, c], [ph, pw], [top, left], padded);
-                self.rows(padded, [ph, pw], [0; 4], out, (true, narrow), epilogue);
+                self.rows(padded, [ph, pw], [0; 4], out, (simd, narrow), epilogue);
                 PADDED.set(buf);
             } else {
                 self.rows(
@@ -239,7 +267,7 @@ impl DepthwiseConv2d {
                     [height, width],
                     self.padding,
                     out,
-                    (true, narrow),
+                    (simd, narrow),
                     epilogue,
                 );
             }
@@ -250,7 +278,7 @@ impl DepthwiseConv2d {
             [height, width],
             self.padding,
             out,
-            (false, false),
+            (simd, false),
             epilogue,
         );
         [oh, ow]
@@ -307,11 +335,16 @@ impl DepthwiseConv2d {
             "DepthwiseConv2d band rows {first}..{end} for output rows {oy0}..{}",
             oy0 + rows
         );
-        let simd = crate::linear::has_avx512();
-        let (pass, rest) = self.pass(simd, epilogue, [height, width], self.padding, first);
+        let (pass, rest) = self.pass(
+            Simd::detect(),
+            epilogue,
+            [height, width],
+            self.padding,
+            first,
+        );
         for (i, dst) in out.chunks_exact_mut(row_out).enumerate() {
             // SAFETY: `dst` is this output row, written by this call alone; `band` holds every
-            // row it reads (asserted); AVX-512F is present when `simd`.
+            // row it reads (asserted); the CPU has the kernels `Simd::detect` chose.
             unsafe { self.row(&pass, band, oy0 + i, [0, c], dst.as_mut_ptr()) };
             activate_inplace(dst, rest);
         }

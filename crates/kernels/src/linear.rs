@@ -12,7 +12,7 @@ mod amx;
 mod cpu;
 
 pub use cpu::bf16_units;
-pub(crate) use cpu::has_avx512;
+pub(crate) use cpu::{has_avx2_fma, has_avx512};
 pub(crate) mod direct;
 mod finish;
 mod gemv;

@@ -151,8 +151,10 @@ fn lite_tracked_matches_mediapipe() {
 /// association removes it: the hand count must match on every frame. Tracking feeds each frame's
 /// landmarks into the next crop, so the uint8 rounding of slightly different crops compounds:
 /// the first tracked frames stay within 1 px, the later ones drift, by an amount that depends on
-/// the order in which every product sums (frames 8-10: 1.9, 0.5, 1.0 px through `gemm`, 1.3,
-/// 3.8, 5.5 px through the AVX2 tiles, whose static and tracked frames are as close as gemm's).
+/// the order in which every product sums (on the AVX2 machine: frames 8-10 at 1.9, 0.5, 1.0 px
+/// with `gemm` and a plain-loop depthwise convolution; 1.3, 3.8, 5.5 px with the AVX2 GEMM tiles;
+/// 1.2, 2.6, 0.3 px with the AVX2 depthwise kernels too, whose FMAs brought the static frame from
+/// 0.010 to 0.002 px).
 #[test]
 fn full_drift_with_duplicate_rois_matches_mediapipe() {
     let diffs = diffs_of("drift_full", 5e-2);
@@ -160,7 +162,7 @@ fn full_drift_with_duplicate_rois_matches_mediapipe() {
         diffs[0] <= 0.5 && diffs[1] <= 1.0 && diffs[2] <= 1.0,
         "{diffs:?}"
     );
-    assert!(diffs.iter().all(|d| *d <= 6.0), "{diffs:?}");
+    assert!(diffs.iter().all(|d| *d <= 5.0), "{diffs:?}");
 }
 
 #[test]

@@ -100,7 +100,7 @@ fn matches_naive_loops() {
             [h, w],
             pad,
             &mut portable,
-            (false, false),
+            (Simd::None, false),
             Epilogue::None,
         );
         // The clamp epilogue, on both paths, against the clamped reference.
@@ -116,7 +116,7 @@ fn matches_naive_loops() {
             [h, w],
             pad,
             &mut clamped_portable,
-            (false, false),
+            (Simd::None, false),
             clamp,
         );
         let (want, want_shape) =

@@ -1,17 +1,17 @@
 //! The walk over output rows: rows or channel ranges as rayon tasks, each row in pixel groups
 //! handed to the AVX-512 kernels or to plain loops.
 
+use super::{CHANNEL_CHUNK, DepthwiseConv2d, GROUP, Simd, Taps};
 #[cfg(target_arch = "x86_64")]
-use super::avx512;
-use super::{CHANNEL_CHUNK, DepthwiseConv2d, GROUP, Taps};
+use super::{avx2, avx512};
 use crate::linear::{Epilogue, activate_inplace};
 use crate::window::{tap_range, window_output};
 use rayon::prelude::*;
 
 impl DepthwiseConv2d {
     /// Every output row of `out` (already `[batch, oh, ow, C]`) from NHWC `x` of `[height,
-    /// width]` under `padding` (the layer's, or none for a padded copy), on the AVX-512 kernels
-    /// when `simd` (the caller checked for AVX-512F) or in plain loops; then `epilogue`. A
+    /// width]` under `padding` (the layer's, or none for a padded copy), on the vector kernels
+    /// of `simd` (the caller checked the CPU has them) or in plain loops; then `epilogue`. A
     /// `narrow` image runs one task per image and 64 channels instead of one per row.
     pub(super) fn rows(
         &self,
@@ -19,7 +19,7 @@ impl DepthwiseConv2d {
         [height, width]: [usize; 2],
         padding: [usize; 4],
         out: &mut [f32],
-        (simd, narrow): (bool, bool),
+        (simd, narrow): (Simd, bool),
         epilogue: Epilogue,
     ) {
         let c = self.channels;
@@ -65,22 +65,23 @@ impl DepthwiseConv2d {
     /// What every output row of one call shares, for [`DepthwiseConv2d::row`]: the path, the
     /// weights for it, the input's size and padding, the image row the input slice starts at (a
     /// band of rows; 0 for whole images), and the part of `epilogue` applied in registers (ReLU
-    /// and clamps on the AVX-512 path); with the part left for a pass over each output row.
+    /// and clamps on the vector paths); with the part left for a pass over each output row.
     pub(super) fn pass(
         &self,
-        simd: bool,
+        simd: Simd,
         epilogue: Epilogue,
         size: [usize; 2],
         padding: [usize; 4],
         first: usize,
     ) -> (Pass<'_>, Epilogue) {
+        let vector = simd != Simd::None;
         let (clamp, rest) = match epilogue {
-            Epilogue::Relu if simd => (Some((0.0, f32::INFINITY)), Epilogue::None),
-            Epilogue::Clamp { min, max } if simd => (Some((min, max)), Epilogue::None),
+            Epilogue::Relu if vector => (Some((0.0, f32::INFINITY)), Epilogue::None),
+            Epilogue::Clamp { min, max } if vector => (Some((min, max)), Epilogue::None),
             other => (None, other),
         };
         let [kh, kw] = self.kernel;
-        let weight: &[f32] = if simd { &self.padded } else { &self.weight };
+        let weight: &[f32] = if vector { &self.padded } else { &self.weight };
         let pass = Pass {
             simd,
             clamp,
@@ -98,8 +99,8 @@ impl DepthwiseConv2d {
     ///
     /// # Safety
     /// `dst` must be writable for the row's `ow * C` values, its channels `lanes` by this call
-    /// alone; `image` must hold every row the output row reads; AVX-512F must be present when
-    /// `pass.simd`.
+    /// alone; `image` must hold every row the output row reads; the CPU must have the kernels
+    /// of `pass.simd`.
     pub(super) unsafe fn row(
         &self,
         pass: &Pass,
@@ -117,13 +118,14 @@ impl DepthwiseConv2d {
         unsafe {
             self.walk_row(image, pass, oy, lanes, dst, |t, group| {
                 let t = Taps { bias, clamp, ..t };
+                // SAFETY (both): the CPU has the kernels (`simd`); they read and write only
+                // what `Taps` describes (see `walk_row`): the padded weights hold whole 16-lane
+                // taps, and the input and output are read and written masked.
                 #[cfg(target_arch = "x86_64")]
-                if pass.simd {
-                    // SAFETY: AVX-512F is present (`simd`); the kernel reads and writes only
-                    // what `Taps` describes (see `walk_row`): the padded weights hold whole
-                    // 16-lane taps, and the input and output are read and written masked.
-                    avx512::dispatch(&t, group, self.stride[1]);
-                    return;
+                match pass.simd {
+                    Simd::Avx512 => return avx512::dispatch(&t, group, self.stride[1]),
+                    Simd::Avx2 => return avx2::dispatch(&t, group, self.stride[1]),
+                    Simd::None => {}
                 }
                 // SAFETY: as above, for the plain loops over `weight` `[kh, kw, C]`.
                 portable_pixel(&t)
@@ -132,7 +134,7 @@ impl DepthwiseConv2d {
     }
 
     /// Walks output row `oy` of one image (`[H, W, C]`, its slice starting at row
-    /// `pass.first`) in pixel groups (of up to eight on the AVX-512 path), calling `kernel` with
+    /// `pass.first`) in pixel groups (of up to eight on the vector paths), calling `kernel` with
     /// each group's taps (bias and clamp unset) and size. The taps handed over are clipped to
     /// the image (`tap_range`), a group of more than one pixel has all its windows inside the
     /// image, and each group's outputs lie inside the row.
@@ -154,7 +156,7 @@ impl DepthwiseConv2d {
         let [top, left, _, _] = pass.padding;
         let [kh, kw] = self.kernel;
         let [sh, sw] = self.stride;
-        let max_group = if pass.simd { GROUP } else { 1 };
+        let max_group = if pass.simd == Simd::None { 1 } else { GROUP };
         let [ky_lo, ky_hi] = tap_range(oy * sh, top, kh, height);
         let full = |ox: usize| tap_range(ox * sw, left, kw, width) == [0, kw];
         let mut ox = 0;
@@ -198,8 +200,8 @@ impl DepthwiseConv2d {
 
 /// What every output row of a call shares (see [`DepthwiseConv2d::pass`]).
 pub(super) struct Pass<'a> {
-    /// The AVX-512 kernels (else plain loops).
-    simd: bool,
+    /// The vector kernels (or plain loops).
+    simd: Simd,
     /// ReLU / clamp applied in registers.
     clamp: Option<(f32, f32)>,
     /// `[kh, kw, w_col]`.
