@@ -49,19 +49,22 @@ impl LayerNorm {
     pub fn forward_inplace(&self, x: &mut [f32]) {
         let c = self.channels();
         assert_eq!(x.len() % c, 0, "LayerNorm input length");
-        #[cfg(target_arch = "x86_64")]
-        let simd = is_x86_feature_detected!("avx512f");
-        #[cfg(not(target_arch = "x86_64"))]
-        let simd = false;
+        let (avx512, avx2) = (crate::linear::has_avx512(), crate::linear::has_avx2_fma());
         x.par_chunks_mut(c * TOKENS_PER_TASK).for_each(|tokens| {
             for token in tokens.chunks_exact_mut(c) {
+                let (gamma, beta, eps) = (&self.gamma[..], &self.beta[..], self.eps);
                 #[cfg(target_arch = "x86_64")]
-                if simd {
-                    // SAFETY: AVX-512F is present (`simd`).
-                    unsafe { avx512::normalize(token, &self.gamma, &self.beta, self.eps) };
+                if avx512 {
+                    // SAFETY: AVX-512F is present.
+                    unsafe { avx512::normalize(token, gamma, beta, eps) };
+                    continue;
+                } else if avx2 {
+                    // SAFETY: AVX2 and FMA are present.
+                    unsafe { avx2::normalize(token, gamma, beta, eps) };
                     continue;
                 }
-                normalize(token, &self.gamma, &self.beta, self.eps);
+                let _ = (avx512, avx2);
+                normalize(token, gamma, beta, eps);
             }
         });
     }
@@ -80,6 +83,68 @@ fn normalize(x: &mut [f32], gamma: &[f32], beta: &[f32], eps: f32) {
     let mean = mean as f32;
     for ((v, g), b) in x.iter_mut().zip(gamma).zip(beta) {
         *v = (*v - mean) * inv * g + b;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    //! The token normalization on 8-lane vectors (the AVX-512 steps).
+
+    use crate::lanes::sum8;
+    use core::arch::x86_64::*;
+
+    /// One token: `x`, `gamma` and `beta` are `[C]` each.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn normalize(x: &mut [f32], gamma: &[f32], beta: &[f32], eps: f32) {
+        let c = x.len();
+        assert!(gamma.len() == c && beta.len() == c, "LayerNorm widths");
+        let p = x.as_mut_ptr();
+        let body = c / 8 * 8;
+        // The tail's lanes: `body + l < c` (none when C is a multiple of 8).
+        let tail = _mm256_cmpgt_epi32(
+            _mm256_set1_epi32((c - body) as i32),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        );
+        // SAFETY (all loads and stores): whole vectors lie below `body`, the tail's lanes below
+        // `c`; `x`, `gamma` and `beta` all hold `c` values.
+        unsafe {
+            // `v` of 8 values from `cb`, for each vector of the token (the tail masked, its
+            // other lanes zero).
+            let load = |q: *const f32, cb: usize| {
+                if cb < body {
+                    _mm256_loadu_ps(q.add(cb))
+                } else {
+                    _mm256_maskload_ps(q.add(cb), tail)
+                }
+            };
+            let mut sum = _mm256_setzero_ps();
+            for cb in (0..c).step_by(8) {
+                sum = _mm256_add_ps(sum, load(p, cb));
+            }
+            let mean = sum8(sum) / c as f32;
+            let mean_v = _mm256_set1_ps(mean);
+            let mut squares = _mm256_setzero_ps();
+            for cb in (0..c).step_by(8) {
+                let mut d = _mm256_sub_ps(load(p, cb), mean_v);
+                if cb >= body {
+                    // The masked-off lanes hold -mean: zero them.
+                    d = _mm256_and_ps(d, _mm256_castsi256_ps(tail));
+                }
+                squares = _mm256_fmadd_ps(d, d, squares);
+            }
+            let var = sum8(squares) / c as f32;
+            let inv = _mm256_set1_ps(1.0 / (var + eps).sqrt());
+            for cb in (0..c).step_by(8) {
+                let d = _mm256_sub_ps(load(p, cb), mean_v);
+                let (g, b) = (load(gamma.as_ptr(), cb), load(beta.as_ptr(), cb));
+                let y = _mm256_fmadd_ps(_mm256_mul_ps(d, inv), g, b);
+                if cb < body {
+                    _mm256_storeu_ps(p.add(cb), y);
+                } else {
+                    _mm256_maskstore_ps(p.add(cb), tail, y);
+                }
+            }
+        }
     }
 }
 

@@ -173,6 +173,7 @@ mod avx2 {
 
     use super::super::pack::Transposed;
     use super::ROW_BLOCK;
+    use crate::lanes::sum8;
 
     /// AVX2 version of `super::f32_columns` (same contract, lengths checked there).
     ///
@@ -283,15 +284,6 @@ mod avx2 {
                 row[c] = _mm256_fmadd_ps(xr, wv, row[c]);
             }
         }
-    }
-
-    /// The sum of a vector's 8 lanes.
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
-    fn sum8(v: __m256) -> f32 {
-        let four = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-        let two = _mm_add_ps(four, _mm_movehl_ps(four, four));
-        _mm_cvtss_f32(_mm_add_ss(two, _mm_movehdup_ps(two)))
     }
 }
 
