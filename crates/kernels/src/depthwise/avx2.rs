@@ -3,44 +3,24 @@
 //! weights.
 
 use super::Taps;
+use super::walk::PixelKernels;
 use core::arch::x86_64::*;
 
 /// Channels per vector.
 const LANES: usize = 8;
 
-/// Runs the kernel for a group of `group` pixels at horizontal stride `stride`: the interior
-/// kernels for 3 / 5 / 7 tap columns (7 at stride 1 only), else [`pixels`].
-///
-/// # Safety
-/// As [`pixels`] for `N = group`; a group of more than one pixel has whole windows.
-pub(super) unsafe fn dispatch(t: &Taps, group: usize, stride: usize) {
-    // SAFETY: the caller's guarantees; `interior` needs `t.cols == KW` and the pixel step of
-    // `S` pixels, which the match checks.
-    unsafe {
-        match (group, t.cols, stride) {
-            (8, 3, 1) => interior::<8, 1, 3, 1>(t),
-            (8, 3, 2) => interior::<8, 1, 3, 2>(t),
-            (8, 5, 1) => interior::<8, 1, 5, 1>(t),
-            (8, 5, 2) => interior::<8, 1, 5, 2>(t),
-            (8, 7, 1) => interior::<8, 1, 7, 1>(t),
-            (4, 3, 1) => interior::<4, 2, 3, 1>(t),
-            (4, 3, 2) => interior::<4, 2, 3, 2>(t),
-            (4, 5, 1) => interior::<4, 2, 5, 1>(t),
-            (4, 5, 2) => interior::<4, 2, 5, 2>(t),
-            (4, 7, 1) => interior::<4, 2, 7, 1>(t),
-            (2, 3, 1) => interior::<2, 4, 3, 1>(t),
-            (2, 3, 2) => interior::<2, 4, 3, 2>(t),
-            (2, 5, 1) => interior::<2, 4, 5, 1>(t),
-            (2, 5, 2) => interior::<2, 4, 5, 2>(t),
-            (2, 7, 1) => interior::<2, 4, 7, 1>(t),
-            (1, 3, _) => interior::<1, 4, 3, 1>(t),
-            (1, 5, _) => interior::<1, 4, 5, 1>(t),
-            (1, 7, _) => interior::<1, 4, 7, 1>(t),
-            (8, _, _) => pixels::<8, 1>(t),
-            (4, _, _) => pixels::<4, 2>(t),
-            (2, _, _) => pixels::<2, 2>(t),
-            _ => pixels::<1, 4>(t),
-        }
+/// The AVX2 + FMA kernels.
+pub(super) struct Avx2;
+
+impl PixelKernels for Avx2 {
+    unsafe fn interior<const N: usize, const B: usize, const KW: usize, const S: usize>(t: &Taps) {
+        // SAFETY: the caller's guarantees.
+        unsafe { interior::<N, B, KW, S>(t) }
+    }
+
+    unsafe fn pixels<const N: usize, const R: usize>(t: &Taps) {
+        // SAFETY: the caller's guarantees.
+        unsafe { pixels::<N, R>(t) }
     }
 }
 

@@ -1,11 +1,12 @@
 //! The AVX-512 pixel kernel over NHWC inputs and block-padded weights.
 
+use super::walk::{self, PixelKernels};
 use super::{LANES, Taps};
 use crate::lanes::mask;
 use core::arch::x86_64::*;
 
-/// Runs the kernel for a group of `group` pixels at horizontal stride `stride`: the interior
-/// kernels for 3 / 5 / 7 tap columns (7 at stride 1 only), else [`pixels`].
+/// Runs the kernel for a group of `group` pixels at horizontal stride `stride`: at stride 2 over
+/// four or more blocks the four-block interior kernels, else the shared table (`walk::dispatch`).
 ///
 /// # Safety
 /// As [`pixels`] for `N = group`; a group of more than one pixel has whole windows.
@@ -29,31 +30,25 @@ pub(super) unsafe fn dispatch(t: &Taps, group: usize, stride: usize) {
         match (group, t.cols, stride) {
             (8, 3, 2) if deep => halves(interior::<4, 4, 3, 2>),
             (8, 5, 2) if deep => halves(interior::<4, 4, 5, 2>),
-            (8, 3, 1) => interior::<8, 1, 3, 1>(t),
-            (8, 3, 2) => interior::<8, 1, 3, 2>(t),
-            (8, 5, 1) => interior::<8, 1, 5, 1>(t),
-            (8, 5, 2) => interior::<8, 1, 5, 2>(t),
-            (8, 7, 1) => interior::<8, 1, 7, 1>(t),
             (4, 3, 2) if deep => interior::<4, 4, 3, 2>(t),
             (4, 5, 2) if deep => interior::<4, 4, 5, 2>(t),
-            (4, 3, 1) => interior::<4, 2, 3, 1>(t),
-            (4, 3, 2) => interior::<4, 2, 3, 2>(t),
-            (4, 5, 1) => interior::<4, 2, 5, 1>(t),
-            (4, 5, 2) => interior::<4, 2, 5, 2>(t),
-            (4, 7, 1) => interior::<4, 2, 7, 1>(t),
-            (2, 3, 1) => interior::<2, 4, 3, 1>(t),
-            (2, 3, 2) => interior::<2, 4, 3, 2>(t),
-            (2, 5, 1) => interior::<2, 4, 5, 1>(t),
-            (2, 5, 2) => interior::<2, 4, 5, 2>(t),
-            (2, 7, 1) => interior::<2, 4, 7, 1>(t),
-            (1, 3, _) => interior::<1, 4, 3, 1>(t),
-            (1, 5, _) => interior::<1, 4, 5, 1>(t),
-            (1, 7, _) => interior::<1, 4, 7, 1>(t),
-            (8, _, _) => pixels::<8, 1>(t),
-            (4, _, _) => pixels::<4, 2>(t),
-            (2, _, _) => pixels::<2, 2>(t),
-            _ => pixels::<1, 4>(t),
+            _ => walk::dispatch::<Avx512>(t, group, stride),
         }
+    }
+}
+
+/// The AVX-512 kernels.
+struct Avx512;
+
+impl PixelKernels for Avx512 {
+    unsafe fn interior<const N: usize, const B: usize, const KW: usize, const S: usize>(t: &Taps) {
+        // SAFETY: the caller's guarantees.
+        unsafe { interior::<N, B, KW, S>(t) }
+    }
+
+    unsafe fn pixels<const N: usize, const R: usize>(t: &Taps) {
+        // SAFETY: the caller's guarantees.
+        unsafe { pixels::<N, R>(t) }
     }
 }
 

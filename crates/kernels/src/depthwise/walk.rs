@@ -124,7 +124,7 @@ impl DepthwiseConv2d {
                 #[cfg(target_arch = "x86_64")]
                 match pass.simd {
                     Simd::Avx512 => return avx512::dispatch(&t, group, self.stride[1]),
-                    Simd::Avx2 => return avx2::dispatch(&t, group, self.stride[1]),
+                    Simd::Avx2 => return dispatch::<avx2::Avx2>(&t, group, self.stride[1]),
                     Simd::None => {}
                 }
                 // SAFETY: as above, for the plain loops over `weight` `[kh, kw, C]`.
@@ -232,6 +232,61 @@ impl OutPtr {
 unsafe impl Send for OutPtr {}
 // SAFETY: as above.
 unsafe impl Sync for OutPtr {}
+
+/// One instruction set's pixel kernels (see `avx2` and `avx512`), for [`dispatch`].
+#[cfg(target_arch = "x86_64")]
+pub(super) trait PixelKernels {
+    /// `N` adjacent pixels over `KW` tap columns at stride `S`, `B` channel blocks at a time
+    /// (whole windows when `N > 1`).
+    ///
+    /// # Safety
+    /// The CPU has the instruction set; as the module's `interior`.
+    unsafe fn interior<const N: usize, const B: usize, const KW: usize, const S: usize>(t: &Taps);
+
+    /// `N` adjacent pixels, `R` accumulators per pixel and block, any window.
+    ///
+    /// # Safety
+    /// The CPU has the instruction set; as the module's `pixels`.
+    unsafe fn pixels<const N: usize, const R: usize>(t: &Taps);
+}
+
+/// Runs `K`'s kernel for a group of `group` pixels at horizontal stride `stride`: the interior
+/// kernels for 3 / 5 / 7 tap columns (7 at stride 1 only), else the general pixel kernel.
+///
+/// # Safety
+/// The CPU has `K`'s instruction set; `t` describes the group's taps as `walk_row` hands them
+/// over (a group of more than one pixel has whole windows).
+#[cfg(target_arch = "x86_64")]
+pub(super) unsafe fn dispatch<K: PixelKernels>(t: &Taps, group: usize, stride: usize) {
+    // SAFETY: the caller's guarantees; `interior` needs `t.cols == KW` and the pixel step of
+    // `S` pixels, which the match checks.
+    unsafe {
+        match (group, t.cols, stride) {
+            (8, 3, 1) => K::interior::<8, 1, 3, 1>(t),
+            (8, 3, 2) => K::interior::<8, 1, 3, 2>(t),
+            (8, 5, 1) => K::interior::<8, 1, 5, 1>(t),
+            (8, 5, 2) => K::interior::<8, 1, 5, 2>(t),
+            (8, 7, 1) => K::interior::<8, 1, 7, 1>(t),
+            (4, 3, 1) => K::interior::<4, 2, 3, 1>(t),
+            (4, 3, 2) => K::interior::<4, 2, 3, 2>(t),
+            (4, 5, 1) => K::interior::<4, 2, 5, 1>(t),
+            (4, 5, 2) => K::interior::<4, 2, 5, 2>(t),
+            (4, 7, 1) => K::interior::<4, 2, 7, 1>(t),
+            (2, 3, 1) => K::interior::<2, 4, 3, 1>(t),
+            (2, 3, 2) => K::interior::<2, 4, 3, 2>(t),
+            (2, 5, 1) => K::interior::<2, 4, 5, 1>(t),
+            (2, 5, 2) => K::interior::<2, 4, 5, 2>(t),
+            (2, 7, 1) => K::interior::<2, 4, 7, 1>(t),
+            (1, 3, _) => K::interior::<1, 4, 3, 1>(t),
+            (1, 5, _) => K::interior::<1, 4, 5, 1>(t),
+            (1, 7, _) => K::interior::<1, 4, 7, 1>(t),
+            (8, _, _) => K::pixels::<8, 1>(t),
+            (4, _, _) => K::pixels::<4, 2>(t),
+            (2, _, _) => K::pixels::<2, 2>(t),
+            _ => K::pixels::<1, 4>(t),
+        }
+    }
+}
 
 /// One output pixel in plain loops.
 ///
