@@ -30,7 +30,7 @@ use crate::activation;
 use crate::error::{KernelError, check_weights};
 use crate::matmul::matmul;
 use crate::precision::Precision;
-use pack::{Panels, Transposed, Vnni, pad_rows};
+use pack::{Panels, Transposed, Transposed16, Vnni, pad_rows};
 
 /// f32 layers use the GEMV kernel up to this many rows, `gemm` above (measured on Sapphire
 /// Rapids: `cargo bench -p egopat3d-kernels --bench kernels`).
@@ -185,6 +185,9 @@ enum Weights {
     Tiles(Panels),
     /// bf16 VNNI blocks of 16 columns, padded to 32 K values and 32 columns (AMX tiles).
     Bf16(Vnni),
+    /// bf16 `W^T` for the AVX2 GEMV: a bf16 layer of [`Rows::Few`] on a CPU with AVX2 but
+    /// neither AVX-512 nor bf16 units (half the weight bytes of the f32 kernels).
+    Bf16Transposed(Transposed16),
 }
 
 impl Weights {
@@ -231,7 +234,11 @@ impl Linear {
             Precision::Bf16 if cpu::bf16_units().is_some() => {
                 Weights::Bf16(Vnni::new(&weight, k, n))
             }
-            // No bf16 units: the f32 kernels on the bf16-rounded weights.
+            // Few rows on AVX2 alone: bf16 W^T, widened in the GEMV's registers.
+            Precision::Bf16 if rows == Rows::Few && tiles_cpu() => {
+                Weights::Bf16Transposed(Transposed16::new(&weight, k, n))
+            }
+            // Otherwise, without bf16 units: the f32 kernels on the bf16-rounded weights.
             Precision::Bf16 => {
                 let mut rounded = weight;
                 rounded
@@ -268,9 +275,10 @@ impl Linear {
         })
     }
 
-    /// Whether the weights are kept in f32 (f32 layers, and bf16 ones on CPUs without bf16 units).
+    /// Whether the weights are kept in f32 (f32 layers, and bf16 ones on CPUs without bf16 units
+    /// but for the AVX2 GEMV's bf16 W^T).
     fn f32_weights(&self) -> bool {
-        !matches!(self.weights, Weights::Bf16(_))
+        !matches!(self.weights, Weights::Bf16(_) | Weights::Bf16Transposed(_))
     }
 
     /// Input features K.
@@ -296,7 +304,10 @@ impl Linear {
             // The GEMV kernels stream W^T or the VNNI blocks.
             Kernel::GemvAvx512 => self.gemv_weights() && cpu::has_avx512(),
             Kernel::GemvAvx2 => {
-                matches!(self.weights, Weights::Transposed(_)) && cpu::has_avx2_fma()
+                matches!(
+                    self.weights,
+                    Weights::Transposed(_) | Weights::Bf16Transposed(_)
+                ) && cpu::has_avx2_fma()
             }
             Kernel::GemvPortable => self.gemv_weights(),
             Kernel::Direct => self.direct_panels().is_some(),
@@ -323,6 +334,12 @@ impl Linear {
     /// The kernel [`Linear::forward`] runs for `m` rows.
     pub fn kernel_for(&self, m: usize) -> Kernel {
         let avx512 = cpu::has_avx512();
+        match self.weights {
+            Weights::Tiles(_) => return Kernel::TilesAvx2,
+            // Any row count: no other kernel reads bf16 W^T.
+            Weights::Bf16Transposed(_) => return Kernel::GemvAvx2,
+            _ => {}
+        }
         if !self.f32_weights() {
             return if m >= BF16_AMX_MIN_ROWS && cpu::has_amx() {
                 Kernel::Amx
@@ -331,9 +348,6 @@ impl Linear {
             } else {
                 Kernel::GemvPortable
             };
-        }
-        if matches!(self.weights, Weights::Tiles(_)) {
-            return Kernel::TilesAvx2;
         }
         let few = m <= F32_GEMV_MAX_ROWS && self.gemv_weights();
         if few && avx512 {
@@ -461,6 +475,16 @@ impl Linear {
                 bias,
                 epilogue,
                 |j0, width, acc| gemv::f32_columns(w, k, x, m, (j0, width), acc, simd),
+            ),
+            (Weights::Bf16Transposed(w), _) => gemv::forward(
+                n,
+                m,
+                macs,
+                gemv::F32_COLUMNS,
+                out,
+                bias,
+                epilogue,
+                |j0, width, acc| gemv::bf16_transposed_columns(w, k, x, m, (j0, width), acc),
             ),
             #[cfg(target_arch = "x86_64")]
             (Weights::Bf16(w), Kernel::Amx) => amx::forward(w, k, n, x, m, out, bias, epilogue),

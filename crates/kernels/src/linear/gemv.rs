@@ -5,7 +5,7 @@
 
 use rayon::prelude::*;
 
-use super::pack::{Transposed, VNNI_COLUMNS, Vnni, bf16_value};
+use super::pack::{Transposed, Transposed16, VNNI_COLUMNS, Vnni, bf16_value};
 use super::{Epilogue, OutRows, store};
 
 /// Columns per unit of f32 work (the AVX-512 kernel's column block; `W^T` rows are padded to a
@@ -99,7 +99,9 @@ pub(super) fn f32_columns(
         // SAFETY: the caller checked AVX-512 F; lengths are asserted above.
         Simd::Avx512 => return unsafe { avx512::f32_columns(w, k, x, m, j0, width, acc) },
         // SAFETY: the caller checked AVX2 and FMA; lengths are asserted above.
-        Simd::Avx2 => return unsafe { avx2::f32_columns(w, k, x, m, j0, width, acc) },
+        Simd::Avx2 => {
+            return unsafe { avx2::columns(w.data.as_ptr(), w.stride, k, x, m, j0, width, acc) };
+        }
         Simd::None => {}
     }
     for c in 0..width {
@@ -108,6 +110,26 @@ pub(super) fn f32_columns(
             acc[r * width + c] = dot(x_row, w_row);
         }
     }
+}
+
+/// [`f32_columns`] over bf16 `W^T` on AVX2 + FMA (which the caller checked), the weights
+/// widened to f32 in registers.
+pub(super) fn bf16_transposed_columns(
+    w: &Transposed16,
+    k: usize,
+    x: &[f32],
+    m: usize,
+    (j0, width): (usize, usize),
+    acc: &mut [f32],
+) {
+    assert!(j0 + width <= w.rows && x.len() == m * k && acc.len() == m * width);
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: the caller checked AVX2 and FMA; lengths are asserted above.
+    unsafe {
+        avx2::columns(w.data.as_ptr(), w.stride, k, x, m, j0, width, acc)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    unreachable!("bf16 W^T is only packed on x86-64 with AVX2");
 }
 
 /// `x . w` in plain Rust, 16 independent lanes so it vectorizes without reassociation flags.
@@ -171,18 +193,48 @@ mod avx2 {
 
     use std::arch::x86_64::*;
 
-    use super::super::pack::Transposed;
     use super::ROW_BLOCK;
     use crate::lanes::sum8;
 
-    /// AVX2 version of `super::f32_columns` (same contract, lengths checked there).
+    /// A weight element the kernel streams: f32, or bf16 bits widened to f32.
+    pub(super) trait Weight: Copy {
+        /// 8 values from `p` as f32.
+        ///
+        /// # Safety
+        /// AVX2; `p` readable for 8 values.
+        unsafe fn load8(p: *const Self) -> __m256;
+    }
+
+    impl Weight for f32 {
+        #[inline(always)]
+        unsafe fn load8(p: *const f32) -> __m256 {
+            // SAFETY: the caller's guarantee.
+            unsafe { _mm256_loadu_ps(p) }
+        }
+    }
+
+    impl Weight for u16 {
+        #[inline(always)]
+        unsafe fn load8(p: *const u16) -> __m256 {
+            // SAFETY: the caller's guarantees (AVX2; 8 values, 16 bytes, readable).
+            unsafe {
+                let bits = _mm256_cvtepu16_epi32(_mm_loadu_si128(p.cast()));
+                _mm256_castsi256_ps(_mm256_slli_epi32::<16>(bits))
+            }
+        }
+    }
+
+    /// AVX2 version of `super::f32_columns` over `W^T` rows of `ld` elements from `wp` (f32 or
+    /// bf16; same contract, lengths checked there).
     ///
     /// # Safety
-    /// AVX2 and FMA; `x.len() == m * k`, `acc.len() == m * width`, `j0 + width <= w.rows`,
-    /// `width` a multiple of 8.
+    /// AVX2 and FMA; `x.len() == m * k`, `acc.len() == m * width`, rows `j0 .. j0 + width` of
+    /// `W^T` readable (`ld >= k` rounded up to 16, zero padded), `width` a multiple of 8.
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn f32_columns(
-        w: &Transposed,
+    pub(super) unsafe fn columns<T: Weight>(
+        wp: *const T,
+        ld: usize,
         k: usize,
         x: &[f32],
         m: usize,
@@ -190,8 +242,6 @@ mod avx2 {
         width: usize,
         acc: &mut [f32],
     ) {
-        let wp = w.data.as_ptr();
-        let ld = w.stride;
         for c0 in (0..width).step_by(8) {
             for r0 in (0..m).step_by(ROW_BLOCK) {
                 // SAFETY: rows r0 .. r0 + rows of x, W^T rows j0 + c0 .. j0 + c0 + 8 and the acc
@@ -201,18 +251,18 @@ mod avx2 {
                     let w0 = wp.add((j0 + c0) * ld);
                     let ap = acc.as_mut_ptr().add(r0 * width + c0);
                     match (m - r0).min(ROW_BLOCK) {
-                        1 => dots::<1, 8>(xp, k, w0, ld, ap, width),
+                        1 => dots::<T, 1, 8>(xp, k, w0, ld, ap, width),
                         2 => {
-                            dots::<2, 4>(xp, k, w0, ld, ap, width);
-                            dots::<2, 4>(xp, k, w0.add(4 * ld), ld, ap.add(4), width);
+                            dots::<T, 2, 4>(xp, k, w0, ld, ap, width);
+                            dots::<T, 2, 4>(xp, k, w0.add(4 * ld), ld, ap.add(4), width);
                         }
                         rows => {
                             for c in (0..8).step_by(2) {
                                 let (wc, ac) = (w0.add(c * ld), ap.add(c));
                                 if rows == 3 {
-                                    dots::<3, 2>(xp, k, wc, ld, ac, width);
+                                    dots::<T, 3, 2>(xp, k, wc, ld, ac, width);
                                 } else {
-                                    dots::<4, 2>(xp, k, wc, ld, ac, width);
+                                    dots::<T, 4, 2>(xp, k, wc, ld, ac, width);
                                 }
                             }
                         }
@@ -229,10 +279,10 @@ mod avx2 {
     /// zero padded), `acc` writable at the `R x C` positions.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn dots<const R: usize, const C: usize>(
+    unsafe fn dots<T: Weight, const R: usize, const C: usize>(
         x: *const f32,
         k: usize,
-        w: *const f32,
+        w: *const T,
         ld_w: usize,
         acc: *mut f32,
         ld_acc: usize,
@@ -270,16 +320,16 @@ mod avx2 {
     /// AVX2 and FMA; `w` readable for 8 values from `c * ld_w + kk` for every `c < C`.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn step<const R: usize, const C: usize>(
+    unsafe fn step<T: Weight, const R: usize, const C: usize>(
         sums: &mut [[__m256; C]; R],
         xv: [__m256; R],
-        w: *const f32,
+        w: *const T,
         ld_w: usize,
         kk: usize,
     ) {
         for c in 0..C {
             // SAFETY: the caller's guarantee.
-            let wv = unsafe { _mm256_loadu_ps(w.add(c * ld_w + kk)) };
+            let wv = unsafe { T::load8(w.add(c * ld_w + kk)) };
             for (row, &xr) in sums.iter_mut().zip(&xv) {
                 row[c] = _mm256_fmadd_ps(xr, wv, row[c]);
             }

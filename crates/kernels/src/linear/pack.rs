@@ -19,21 +19,60 @@ pub(super) struct Transposed {
 }
 
 impl Transposed {
-    /// Transposes row-major `weight [k, n]` (16 columns at a time, so reads stay contiguous).
+    /// Transposes row-major `weight [k, n]`.
     pub fn new(weight: &[f32], k: usize, n: usize) -> Self {
-        let stride = round_up(k, 16);
-        let rows = round_up(n, super::gemv::F32_COLUMNS);
+        let (stride, rows) = transposed_shape(k, n);
         let mut data = AlignedBuf::zeroed(stride * rows);
-        for j0 in (0..n).step_by(16) {
-            let cols = (n - j0).min(16);
-            for kk in 0..k {
-                let src = &weight[kk * n + j0..][..cols];
-                for (c, &w) in src.iter().enumerate() {
-                    data[(j0 + c) * stride + kk] = w;
-                }
+        transpose(weight, k, n, stride, &mut data, |w| w);
+        Self { data, stride, rows }
+    }
+}
+
+/// bf16 `W^T` (bit patterns) in [`Transposed`]'s layout: what the AVX2 GEMV streams for a bf16
+/// layer on a CPU without bf16 units (half the bytes of f32 weights, widened in registers).
+#[derive(Debug, Clone)]
+pub(super) struct Transposed16 {
+    /// Row `j` (output column `j`) starts at `j * stride`.
+    pub data: Vec<u16>,
+    /// Values per row (K rounded up to 16).
+    pub stride: usize,
+    /// Rows (N rounded up to [`super::gemv::F32_COLUMNS`]).
+    pub rows: usize,
+}
+
+impl Transposed16 {
+    /// Transposes row-major `weight [k, n]`, rounding to bf16.
+    pub fn new(weight: &[f32], k: usize, n: usize) -> Self {
+        let (stride, rows) = transposed_shape(k, n);
+        let mut data = vec![0u16; stride * rows];
+        transpose(weight, k, n, stride, &mut data, bf16_bits);
+        Self { data, stride, rows }
+    }
+}
+
+/// The row length and row count of a transposed `[k, n]` weight.
+fn transposed_shape(k: usize, n: usize) -> (usize, usize) {
+    (round_up(k, 16), round_up(n, super::gemv::F32_COLUMNS))
+}
+
+/// `W^T[j * stride + kk] = convert(weight[kk * n + j])` into zero-padded `data`, 16 columns at
+/// a time (so reads stay contiguous).
+fn transpose<T: Copy>(
+    weight: &[f32],
+    k: usize,
+    n: usize,
+    stride: usize,
+    data: &mut [T],
+    convert: impl Fn(f32) -> T,
+) {
+    for j0 in (0..n).step_by(16) {
+        let cols = (n - j0).min(16);
+        for kk in 0..k {
+            let src = &weight[kk * n + j0..][..cols];
+            for (c, &w) in src.iter().enumerate() {
+                data[(j0 + c) * stride + kk] = convert(w);
             }
         }
-        Self { data, stride, rows }
     }
 }
 

@@ -231,7 +231,6 @@ fn every_kernel_matches_the_f64_reference() {
     }
     let mut expected = vec![
         "Bf16 packed/GemvPortable",
-        "Bf16/GemvPortable",
         "F32/Gemm",
         "F32/GemvPortable",
     ];
@@ -241,8 +240,12 @@ fn every_kernel_matches_the_f64_reference() {
     if cpu_flag("avx2") && cpu_flag("fma") {
         expected.push("F32/GemvAvx2");
         if !cpu_flag("avx512f") {
-            expected.push("F32/TilesAvx2");
+            // And a bf16 layer of few rows streams bf16 W^T through the AVX2 GEMV only.
+            expected.extend(["F32/TilesAvx2", "Bf16/GemvAvx2"]);
         }
+    }
+    if cpu_flag("avx512f") || !(cpu_flag("avx2") && cpu_flag("fma")) {
+        expected.push("Bf16/GemvPortable");
     }
     let bf16_units = cpu_flag("avx512_bf16") || (cpu_flag("amx_tile") && cpu_flag("amx_bf16"));
     if !bf16_units {
@@ -364,7 +367,13 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
     // A bf16 layer keeps VNNI blocks where the CPU multiplies bf16, else f32 weights for the f32
     // kernels.
     let bf16_units = cpu_flag("avx512_bf16") || amx;
-    assert_eq!(bf16_few.supports(Kernel::Gemm), !bf16_units);
+    let avx2_only = cpu_flag("avx2") && cpu_flag("fma") && !cpu_flag("avx512f");
+    // (Few rows on AVX2 alone: bf16 W^T, which only the AVX2 GEMV reads, at any row count.)
+    assert_eq!(bf16_few.supports(Kernel::Gemm), !bf16_units && !avx2_only);
+    if avx2_only {
+        assert_eq!(bf16_few.kernel_for(F32_GEMV_MAX_ROWS + 1), Kernel::GemvAvx2);
+        assert!(!bf16_few.supports(Kernel::GemvPortable));
+    }
     assert_eq!(bf16_layer.kernel_for(many) == direct, !bf16_units);
     assert_eq!(egopat3d_kernels::linear::bf16_units().is_some(), bf16_units);
     let packed = Linear::bf16_packed("p", &w, None, 64, 48).expect("valid");
