@@ -229,11 +229,7 @@ fn every_kernel_matches_the_f64_reference() {
             }
         }
     }
-    let mut expected = vec![
-        "Bf16 packed/GemvPortable",
-        "F32/Gemm",
-        "F32/GemvPortable",
-    ];
+    let mut expected = vec!["Bf16 packed/GemvPortable", "F32/Gemm", "F32/GemvPortable"];
     if cpu_flag("avx512f") {
         expected.extend(["Bf16 packed/GemvAvx512", "F32/GemvAvx512", "F32/Direct"]);
     }
