@@ -25,9 +25,7 @@ The model follows the authors' model/baseline.py (Baseline_RGB) and loss.py (rgb
 post-processing of test_DDP.py as METHOD.md writes them, at reduced width.
 """
 
-import json
 import os
-import struct
 import sys
 from pathlib import Path
 
@@ -35,6 +33,8 @@ import torch
 import torch.nn as nn
 import torchvision
 from torchvision.models.convnext import CNBlockConfig, ConvNeXt
+
+from safetensors_io import write_safetensors
 
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "crates/model/tests/fixtures"
@@ -167,28 +167,6 @@ def post(points, hands, integer_pixels):
             u, v = min(max(u, 0.0), W), min(max(v, 0.0), H)
         out.append([(u - CX) * z / FX, (v - CY) * z / FY, z])
     return out
-
-
-def write_safetensors(path, tensors, metadata=None):
-    """The safetensors layout: u64 header length, JSON header, raw little-endian data."""
-    header, blobs, offset = {}, [], 0
-    for name, t in tensors.items():
-        t = t.detach().contiguous()
-        dtype = {torch.float32: "F32", torch.float64: "F64", torch.int64: "I64"}[t.dtype]
-        data = t.numpy().tobytes()
-        header[name] = {"dtype": dtype, "shape": list(t.shape),
-                        "data_offsets": [offset, offset + len(data)]}
-        blobs.append(data)
-        offset += len(data)
-    if metadata:
-        header["__metadata__"] = metadata
-    text = json.dumps(header).encode()
-    text += b" " * ((8 - len(text) % 8) % 8)
-    with open(path, "wb") as f:
-        f.write(struct.pack("<Q", len(text)))
-        f.write(text)
-        for blob in blobs:
-            f.write(blob)
 
 
 def margin(scores):

@@ -32,8 +32,6 @@ geometry cannot flip between implementations.
 
 import copy
 import importlib.machinery
-import json
-import struct
 import sys
 import types
 from pathlib import Path
@@ -41,6 +39,8 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn as nn
+
+from safetensors_io import write_safetensors
 
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "crates/model/tests/fixtures"
@@ -178,27 +178,6 @@ def oriloss(pred, gt, length):
         for t in range(length[i]):
             loss.append(((decode(pred[t][i]) - gt[i][t]) ** 2).sum() * (2 - t / length[i]))
     return sum(loss) / len(length)
-
-
-def write_safetensors(path, tensors, metadata=None):
-    header, blobs, offset = {}, [], 0
-    for name, t in tensors.items():
-        t = t.detach().contiguous()
-        dtype = {torch.float32: "F32", torch.float64: "F64", torch.int64: "I64"}[t.dtype]
-        data = t.numpy().tobytes()
-        header[name] = {"dtype": dtype, "shape": list(t.shape),
-                        "data_offsets": [offset, offset + len(data)]}
-        blobs.append(data)
-        offset += len(data)
-    if metadata:
-        header["__metadata__"] = metadata
-    text = json.dumps(header).encode()
-    text += b" " * ((8 - len(text) % 8) % 8)
-    with open(path, "wb") as f:
-        f.write(struct.pack("<Q", len(text)))
-        f.write(text)
-        for blob in blobs:
-            f.write(blob)
 
 
 def score_margin(scores):

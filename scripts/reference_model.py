@@ -52,7 +52,7 @@ class Baseline(nn.Module):
         return [self.x(o), self.y(o), self.z(o), self.handx(v), self.handy(v), self.time(o)], state
 
 
-def decode(s, grid):
+def decode(s, grid, threshold=0.5):
     s = s / s.max(1, keepdim=True).values
-    s = s * (s >= 0.5)
+    s = s * (s >= threshold)
     return (s * grid).sum(1) / s.sum(1)

@@ -73,6 +73,22 @@ pub enum TrainError {
         /// Frames of the clip.
         expected: usize,
     },
+    /// Another system's positions for a clip (`test_positions`) do not cover its frames.
+    #[error(
+        "clip {scene}/{recording} from frame {start}: {got} position values for {expected} (x y z per frame)"
+    )]
+    PositionCount {
+        /// Scene.
+        scene: String,
+        /// Recording.
+        recording: String,
+        /// First frame of the clip.
+        start: usize,
+        /// Values received.
+        got: usize,
+        /// 3 x the clip's frames.
+        expected: usize,
+    },
     /// A split has no usable clips.
     #[error("split `{split}` has no usable clips ({skipped} skipped)")]
     EmptySplit {

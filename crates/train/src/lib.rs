@@ -8,7 +8,7 @@ pub mod tester;
 pub mod trainer;
 
 pub use error::{Result, TrainError};
-pub use tester::{TestOptions, TestRun, test};
+pub use tester::{TestOptions, TestRun, test, test_positions};
 pub use trainer::{TrainOptions, TrainRun, train};
 
 #[cfg(all(test, feature = "wgpu"))]

@@ -1,13 +1,16 @@
 //! Tests of training on the synth tiny set: resume is bit-identical, checkpoints are complete,
 //! and a test run writes a result folder that the evaluator scores.
 
+use std::collections::HashMap;
 use std::path::Path;
 
 use burn::prelude::*;
-use egopat3d_data::{Cache, Dataset};
+use egopat3d_data::{Cache, Clip, Dataset};
+use egopat3d_eval::{evaluate_dir, list_clips, read_clip};
 
 use crate::test_support::{assert_close, tensors, tiny, tiny_config};
-use crate::trainer;
+use crate::tester::{TestOptions, test, test_positions};
+use crate::{TrainError, trainer};
 use egopat3d_runtime::checkpoint;
 use egopat3d_runtime::config::ExperimentConfig;
 
@@ -173,6 +176,81 @@ fn two_epochs_equal_one_plus_resume_plus_one_weight_for_weight() {
         results
             .join(egopat3d_runtime::config::SAVED_CONFIG)
             .is_file()
+    );
+    given_positions_are_tested_as_the_network_s(&split, &results);
+}
+
+/// Another system's positions (`test_positions`) go through `test`'s post-processing and result
+/// folder: the checkpoint's own positions (a run without post-processing) given back reproduce
+/// `tested`, the folder of `test` with post-processing; a clip's positions must cover its frames.
+fn given_positions_are_tested_as_the_network_s(checkpoint: &Path, tested: &Path) {
+    let (dir, set) = tiny();
+    let dataset = Dataset::open(&set.source).unwrap();
+    let cache = Cache::new(dir.path().join("cache"));
+    let scratch = tempfile::tempdir().unwrap();
+    let options = |out: &Path, no_post: bool| TestOptions {
+        checkpoint: checkpoint.to_path_buf(),
+        split: "annotest".into(),
+        out: out.to_path_buf(),
+        no_post,
+        ..Default::default()
+    };
+    let network = scratch.path().join("network");
+    test(
+        &config(2),
+        &dataset,
+        &cache,
+        &options(&network, true),
+        &Device::flex(),
+    )
+    .unwrap();
+    let positions: HashMap<_, Vec<f32>> = list_clips(&network)
+        .unwrap()
+        .iter()
+        .map(|c| {
+            let points = read_clip(c).unwrap().0;
+            let key = (c.scene.clone(), c.recording.clone(), c.start);
+            (key, points.iter().flatten().map(|&v| v as f32).collect())
+        })
+        .collect();
+    let given = scratch.path().join("given");
+    let mut asked = 0;
+    test_positions(
+        &config(2),
+        (&dataset, &cache),
+        &options(&given, false),
+        |_, clip: &Clip| {
+            asked += 1;
+            Ok(positions[&(clip.scene.clone(), clip.recording.clone(), clip.start)].clone())
+        },
+        &Device::flex(),
+    )
+    .unwrap();
+    assert_eq!(asked, positions.len());
+    let (ours, theirs) = (evaluate_dir(tested).unwrap(), evaluate_dir(&given).unwrap());
+    assert_eq!(ours.clips, theirs.clips);
+    // (post-processing moved the points: the comparison sees whether it ran)
+    assert_ne!(ours.stages, evaluate_dir(&network).unwrap().stages);
+    for (a, b) in ours.stages.iter().zip(&theirs.stages) {
+        // the result files' rounding, through post-processing
+        assert!(
+            (a - b).abs() <= 1e-3,
+            "{:?} vs {:?}",
+            ours.stages,
+            theirs.stages
+        );
+    }
+    let short = test_positions(
+        &config(2),
+        (&dataset, &cache),
+        &options(&scratch.path().join("short"), true),
+        |_, _: &Clip| Ok(vec![0.0; 3]),
+        &Device::flex(),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(short, TrainError::PositionCount { got: 3, .. }),
+        "{short}"
     );
 }
 

@@ -60,10 +60,36 @@ pub fn test(
     options: &TestOptions,
     device: &Device,
 ) -> Result<TestRun> {
+    let engine = TestEngine::new(config, (dataset, cache), &options.checkpoint, device)?;
+    run(config, dataset, options, engine, device)
+}
+
+/// `test` with another system's network: `positions` gives clip `index`'s decoded points (x y z
+/// per frame) for the frames and landmarks `ClipLoader` feeds it; post-processing and the result
+/// folder are `test`'s (`options.checkpoint` is not read).
+pub fn test_positions<'a>(
+    config: &ExperimentConfig,
+    (dataset, cache): (&'a Dataset, &'a Cache),
+    options: &TestOptions,
+    positions: impl FnMut(usize, &Clip) -> Result<Vec<f32>> + 'a,
+    device: &Device,
+) -> Result<TestRun> {
+    let engine = TestEngine::Given(Box::new(positions), ClipLoader::new(dataset, cache, config));
+    run(config, dataset, options, engine, device)
+}
+
+/// The shared loop of `test` and `test_positions`: this rank's recordings, post-processed and
+/// written as the authors' result folder.
+fn run(
+    config: &ExperimentConfig,
+    dataset: &Dataset,
+    options: &TestOptions,
+    mut engine: TestEngine,
+    device: &Device,
+) -> Result<TestRun> {
     let world = &options.world;
     let started_as = format!("{}\n{options:?}", config.to_toml());
     world.check_same("config and flags", fingerprint(started_as.as_bytes()))?;
-    let mut engine = TestEngine::new(config, (dataset, cache), &options.checkpoint, device)?;
     let clips = dataset.clips(&options.split)?.clips;
     if clips.is_empty() {
         return Err(TrainError::EmptySplit {
@@ -140,7 +166,12 @@ enum TestEngine<'a> {
     PointCloud(Box<Network>, Inputs<'a>),
     /// EgoPAT3Dv2_Full (Burn), fed frames and drawn points.
     Full(Box<Egopat3dNet>, ClipLoader<'a>, PointLoader<'a>),
+    /// Another system's positions for each clip (`test_positions`), beside the loaded inputs.
+    Given(PositionsOf<'a>, ClipLoader<'a>),
 }
+
+/// Clip `index`'s decoded points, x y z per frame, from another system.
+type PositionsOf<'a> = Box<dyn FnMut(usize, &Clip) -> Result<Vec<f32>> + 'a>;
 
 /// One clip's predicted points, hand positions (for post-processing) and ground truth.
 struct Predicted {
@@ -190,6 +221,21 @@ impl<'a> TestEngine<'a> {
                 let sample = loader.load(clip)?;
                 let input = collate(&[&sample], 1, config.input.size, device);
                 let values = net.clip_positions(input.frames, input.landmarks, decoder)?;
+                let hands = sample.hand.iter().map(|h| h.map(f64::from)).collect();
+                (values, hands, sample.hand_depth, sample.target)
+            }
+            TestEngine::Given(positions, loader) => {
+                let sample = loader.load(clip)?;
+                let values = positions(index, clip)?;
+                if values.len() != 3 * sample.len {
+                    return Err(TrainError::PositionCount {
+                        scene: clip.scene.clone(),
+                        recording: clip.recording.clone(),
+                        start: clip.start,
+                        got: values.len(),
+                        expected: 3 * sample.len,
+                    });
+                }
                 let hands = sample.hand.iter().map(|h| h.map(f64::from)).collect();
                 (values, hands, sample.hand_depth, sample.target)
             }
