@@ -30,7 +30,7 @@ use crate::activation;
 use crate::error::{KernelError, check_weights};
 use crate::matmul::matmul;
 use crate::precision::Precision;
-use pack::{Panels, Transposed, Transposed16, Vnni, pad_rows};
+use pack::{Panels, Transposed, Vnni, pad_rows};
 
 /// f32 layers use the GEMV kernel up to this many rows, `gemm` above (measured on Sapphire
 /// Rapids: `cargo bench -p egopat3d-kernels --bench kernels`).
@@ -187,7 +187,7 @@ enum Weights {
     Bf16(Vnni),
     /// bf16 `W^T` for the AVX2 GEMV: a bf16 layer of [`Rows::Few`] on a CPU with AVX2 but
     /// neither AVX-512 nor bf16 units (half the weight bytes of the f32 kernels).
-    Bf16Transposed(Transposed16),
+    Bf16Transposed(Transposed<Vec<u16>>),
 }
 
 impl Weights {
@@ -236,7 +236,7 @@ impl Linear {
             }
             // Few rows on AVX2 alone: bf16 W^T, widened in the GEMV's registers.
             Precision::Bf16 if rows == Rows::Few && tiles_cpu() => {
-                Weights::Bf16Transposed(Transposed16::new(&weight, k, n))
+                Weights::Bf16Transposed(Transposed::bf16(&weight, k, n))
             }
             // Otherwise, without bf16 units: the f32 kernels on the bf16-rounded weights.
             Precision::Bf16 => {
@@ -466,26 +466,12 @@ impl Linear {
         };
         let macs = m * k * n;
         match (&self.weights, kernel) {
-            (Weights::Transposed(w), _) => gemv::forward(
-                n,
-                m,
-                macs,
-                gemv::F32_COLUMNS,
-                out,
-                bias,
-                epilogue,
-                |j0, width, acc| gemv::f32_columns(w, k, x, m, (j0, width), acc, simd),
-            ),
-            (Weights::Bf16Transposed(w), _) => gemv::forward(
-                n,
-                m,
-                macs,
-                gemv::F32_COLUMNS,
-                out,
-                bias,
-                epilogue,
-                |j0, width, acc| gemv::bf16_transposed_columns(w, k, x, m, (j0, width), acc),
-            ),
+            (Weights::Transposed(w), _) => {
+                gemv::transposed(w, [k, n], x, m, out, bias, epilogue, simd)
+            }
+            (Weights::Bf16Transposed(w), _) => {
+                gemv::transposed(w, [k, n], x, m, out, bias, epilogue, simd)
+            }
             #[cfg(target_arch = "x86_64")]
             (Weights::Bf16(w), Kernel::Amx) => amx::forward(w, k, n, x, m, out, bias, epilogue),
             (Weights::Bf16(w), _) => {

@@ -5,7 +5,7 @@
 
 use rayon::prelude::*;
 
-use super::pack::{Transposed, Transposed16, VNNI_COLUMNS, Vnni, bf16_value};
+use super::pack::{Transposed, VNNI_COLUMNS, Vnni, bf16_value};
 use super::{Epilogue, OutRows, store};
 
 /// Columns per unit of f32 work (the AVX-512 kernel's column block; `W^T` rows are padded to a
@@ -82,10 +82,91 @@ pub(super) enum Simd {
     Avx512,
 }
 
-/// f32: `acc[r, c] = x[r] . W^T[j0 + c]` for `m` rows of `x [m, k]` and `width` columns (a
-/// multiple of [`F32_COLUMNS`] within `w.rows`), on `simd`, which the caller checked.
-pub(super) fn f32_columns(
-    w: &Transposed,
+/// A `W^T` element the GEMV streams: f32, or bf16 bits widened to f32.
+pub(super) trait Element: Copy + Sync {
+    /// The value as f32.
+    fn value(self) -> f32;
+
+    /// The weights as f32, when they are (what the AVX-512 kernel reads).
+    fn as_f32(data: &[Self]) -> Option<&[f32]>;
+
+    /// 8 values from `p` as f32.
+    ///
+    /// # Safety
+    /// AVX2; `p` readable for 8 values.
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn load8(p: *const Self) -> std::arch::x86_64::__m256;
+}
+
+impl Element for f32 {
+    #[inline(always)]
+    fn value(self) -> f32 {
+        self
+    }
+
+    fn as_f32(data: &[f32]) -> Option<&[f32]> {
+        Some(data)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn load8(p: *const f32) -> std::arch::x86_64::__m256 {
+        // SAFETY: the caller's guarantee.
+        unsafe { std::arch::x86_64::_mm256_loadu_ps(p) }
+    }
+}
+
+impl Element for u16 {
+    #[inline(always)]
+    fn value(self) -> f32 {
+        bf16_value(self)
+    }
+
+    fn as_f32(_: &[u16]) -> Option<&[f32]> {
+        None
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn load8(p: *const u16) -> std::arch::x86_64::__m256 {
+        use std::arch::x86_64::*;
+        // SAFETY: the caller's guarantees (AVX2; 8 values, 16 bytes, readable).
+        unsafe {
+            let bits = _mm256_cvtepu16_epi32(_mm_loadu_si128(p.cast()));
+            _mm256_castsi256_ps(_mm256_slli_epi32::<16>(bits))
+        }
+    }
+}
+
+/// `out = epilogue(x W + b)` for `m` rows of `x [m, k]` over `W^T` (f32 or bf16), on `simd`,
+/// which the caller checked (bf16 `W^T` has no AVX-512 kernel: it runs in plain Rust there).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn transposed<T: Element, D: std::ops::Deref<Target = [T]> + Sync>(
+    w: &Transposed<D>,
+    [k, n]: [usize; 2],
+    x: &[f32],
+    m: usize,
+    out: &mut [f32],
+    bias: Option<&[f32]>,
+    epilogue: Epilogue,
+    simd: Simd,
+) {
+    forward(
+        n,
+        m,
+        m * k * n,
+        F32_COLUMNS,
+        out,
+        bias,
+        epilogue,
+        |j0, width, acc| columns(w, k, x, m, (j0, width), acc, simd),
+    )
+}
+
+/// `acc[r, c] = x[r] . W^T[j0 + c]` for `m` rows of `x [m, k]` and `width` columns (a multiple
+/// of [`F32_COLUMNS`] within `w.rows`).
+fn columns<T: Element>(
+    w: &Transposed<impl std::ops::Deref<Target = [T]>>,
     k: usize,
     x: &[f32],
     m: usize,
@@ -93,17 +174,27 @@ pub(super) fn f32_columns(
     acc: &mut [f32],
     simd: Simd,
 ) {
-    assert!(j0 + width <= w.rows && x.len() == m * k && acc.len() == m * width);
+    assert!(
+        j0 + width <= w.rows
+            && w.data.len() >= w.rows * w.stride
+            && x.len() == m * k
+            && acc.len() == m * width
+    );
     #[cfg(target_arch = "x86_64")]
-    match simd {
+    match (simd, T::as_f32(&w.data)) {
         // SAFETY: the caller checked AVX-512 F; lengths are asserted above.
-        Simd::Avx512 => return unsafe { avx512::f32_columns(w, k, x, m, j0, width, acc) },
+        (Simd::Avx512, Some(data)) => {
+            return unsafe {
+                avx512::f32_columns(data.as_ptr(), w.stride, k, x, m, j0, width, acc)
+            };
+        }
         // SAFETY: the caller checked AVX2 and FMA; lengths are asserted above.
-        Simd::Avx2 => {
+        (Simd::Avx2, _) => {
             return unsafe { avx2::columns(w.data.as_ptr(), w.stride, k, x, m, j0, width, acc) };
         }
-        Simd::None => {}
+        _ => {}
     }
+    let _ = simd;
     for c in 0..width {
         let w_row = &w.data[(j0 + c) * w.stride..][..k];
         for (r, x_row) in x.chunks_exact(k.max(1)).take(m).enumerate() {
@@ -112,39 +203,19 @@ pub(super) fn f32_columns(
     }
 }
 
-/// [`f32_columns`] over bf16 `W^T` on AVX2 + FMA (which the caller checked), the weights
-/// widened to f32 in registers.
-pub(super) fn bf16_transposed_columns(
-    w: &Transposed16,
-    k: usize,
-    x: &[f32],
-    m: usize,
-    (j0, width): (usize, usize),
-    acc: &mut [f32],
-) {
-    assert!(j0 + width <= w.rows && x.len() == m * k && acc.len() == m * width);
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: the caller checked AVX2 and FMA; lengths are asserted above.
-    unsafe {
-        avx2::columns(w.data.as_ptr(), w.stride, k, x, m, j0, width, acc)
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    unreachable!("bf16 W^T is only packed on x86-64 with AVX2");
-}
-
 /// `x . w` in plain Rust, 16 independent lanes so it vectorizes without reassociation flags.
-fn dot(x: &[f32], w: &[f32]) -> f32 {
+fn dot<T: Element>(x: &[f32], w: &[T]) -> f32 {
     const LANES: usize = 16;
     let mut lanes = [0.0f32; LANES];
     let (x_body, x_tail) = x.split_at(x.len() / LANES * LANES);
     let (w_body, w_tail) = w.split_at(x_body.len());
     for (xc, wc) in x_body.chunks_exact(LANES).zip(w_body.chunks_exact(LANES)) {
         for l in 0..LANES {
-            lanes[l] += xc[l] * wc[l];
+            lanes[l] += xc[l] * wc[l].value();
         }
     }
     for (l, (xv, wv)) in x_tail.iter().zip(w_tail).enumerate() {
-        lanes[l] += xv * wv;
+        lanes[l] += xv * wv.value();
     }
     lanes.iter().sum()
 }
@@ -193,38 +264,10 @@ mod avx2 {
 
     use std::arch::x86_64::*;
 
-    use super::ROW_BLOCK;
+    use super::{Element, ROW_BLOCK};
     use crate::lanes::sum8;
 
-    /// A weight element the kernel streams: f32, or bf16 bits widened to f32.
-    pub(super) trait Weight: Copy {
-        /// 8 values from `p` as f32.
-        ///
-        /// # Safety
-        /// AVX2; `p` readable for 8 values.
-        unsafe fn load8(p: *const Self) -> __m256;
-    }
-
-    impl Weight for f32 {
-        #[inline(always)]
-        unsafe fn load8(p: *const f32) -> __m256 {
-            // SAFETY: the caller's guarantee.
-            unsafe { _mm256_loadu_ps(p) }
-        }
-    }
-
-    impl Weight for u16 {
-        #[inline(always)]
-        unsafe fn load8(p: *const u16) -> __m256 {
-            // SAFETY: the caller's guarantees (AVX2; 8 values, 16 bytes, readable).
-            unsafe {
-                let bits = _mm256_cvtepu16_epi32(_mm_loadu_si128(p.cast()));
-                _mm256_castsi256_ps(_mm256_slli_epi32::<16>(bits))
-            }
-        }
-    }
-
-    /// AVX2 version of `super::f32_columns` over `W^T` rows of `ld` elements from `wp` (f32 or
+    /// AVX2 version of `super::columns` over `W^T` rows of `ld` elements from `wp` (f32 or
     /// bf16; same contract, lengths checked there).
     ///
     /// # Safety
@@ -232,7 +275,7 @@ mod avx2 {
     /// `W^T` readable (`ld >= k` rounded up to 16, zero padded), `width` a multiple of 8.
     #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn columns<T: Weight>(
+    pub(super) unsafe fn columns<T: Element>(
         wp: *const T,
         ld: usize,
         k: usize,
@@ -279,7 +322,7 @@ mod avx2 {
     /// zero padded), `acc` writable at the `R x C` positions.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn dots<T: Weight, const R: usize, const C: usize>(
+    unsafe fn dots<T: Element, const R: usize, const C: usize>(
         x: *const f32,
         k: usize,
         w: *const T,
@@ -320,7 +363,7 @@ mod avx2 {
     /// AVX2 and FMA; `w` readable for 8 values from `c * ld_w + kk` for every `c < C`.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn step<T: Weight, const R: usize, const C: usize>(
+    unsafe fn step<T: Element, const R: usize, const C: usize>(
         sums: &mut [[__m256; C]; R],
         xv: [__m256; R],
         w: *const T,
@@ -341,17 +384,20 @@ mod avx2 {
 mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::super::pack::{Transposed, VNNI_COLUMNS};
+    use super::super::pack::VNNI_COLUMNS;
     use super::{BF16_COLUMNS, ROW_BLOCK};
 
-    /// AVX-512 version of `super::f32_columns` (same contract, lengths checked there).
+    /// AVX-512 version of `super::columns` over f32 `W^T` rows of `ld` values from `wp` (same
+    /// contract, lengths checked there).
     ///
     /// # Safety
-    /// AVX-512 F; `x.len() == m * k`, `acc.len() == m * width`, `j0 + width <= w.rows`, `width`
-    /// a multiple of 8.
+    /// AVX-512 F; `x.len() == m * k`, `acc.len() == m * width`, rows `j0 .. j0 + width` of `W^T`
+    /// readable (`ld >= k` rounded up to 16, zero padded), `width` a multiple of 8.
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn f32_columns(
-        w: &Transposed,
+        wp: *const f32,
+        ld: usize,
         k: usize,
         x: &[f32],
         m: usize,
@@ -359,26 +405,25 @@ mod avx512 {
         width: usize,
         acc: &mut [f32],
     ) {
-        let wp = w.data.as_ptr();
         for c0 in (0..width).step_by(8) {
             for r0 in (0..m).step_by(ROW_BLOCK) {
                 // SAFETY: rows r0 .. r0 + rows of x, W^T rows j0 + c0 .. j0 + c0 + 8 and the acc
                 // block they write are in bounds by the function's contract.
                 unsafe {
                     let xp = x.as_ptr().add(r0 * k);
-                    let w0 = wp.add((j0 + c0) * w.stride);
-                    let w4 = w0.add(4 * w.stride);
+                    let w0 = wp.add((j0 + c0) * ld);
+                    let w4 = w0.add(4 * ld);
                     let ap = acc.as_mut_ptr().add(r0 * width + c0);
                     match (m - r0).min(ROW_BLOCK) {
-                        1 => dots::<1, 8>(xp, k, w0, w.stride, ap, width),
-                        2 => dots::<2, 8>(xp, k, w0, w.stride, ap, width),
+                        1 => dots::<1, 8>(xp, k, w0, ld, ap, width),
+                        2 => dots::<2, 8>(xp, k, w0, ld, ap, width),
                         3 => {
-                            dots::<3, 4>(xp, k, w0, w.stride, ap, width);
-                            dots::<3, 4>(xp, k, w4, w.stride, ap.add(4), width);
+                            dots::<3, 4>(xp, k, w0, ld, ap, width);
+                            dots::<3, 4>(xp, k, w4, ld, ap.add(4), width);
                         }
                         _ => {
-                            dots::<4, 4>(xp, k, w0, w.stride, ap, width);
-                            dots::<4, 4>(xp, k, w4, w.stride, ap.add(4), width);
+                            dots::<4, 4>(xp, k, w0, ld, ap, width);
+                            dots::<4, 4>(xp, k, w4, ld, ap.add(4), width);
                         }
                     }
                 }

@@ -7,11 +7,14 @@
 use crate::buffer::AlignedBuf;
 use rayon::prelude::*;
 
-/// f32 `W^T`: each of `rows >= n` rows is `stride >= k` values long; padding is zero.
+/// `W^T` in `D`: f32 (an [`AlignedBuf`]: what the dot-product GEMV streams and `gemm` reads as
+/// a column-major right-hand side) or bf16 bit patterns (a `Vec<u16>`: what the AVX2 GEMV widens
+/// in registers for a bf16 layer on a CPU without bf16 units, half the bytes). Each of `rows >=
+/// n` rows is `stride >= k` values long; padding is zero.
 #[derive(Debug, Clone)]
-pub(super) struct Transposed {
+pub(super) struct Transposed<D = AlignedBuf> {
     /// Row `j` (output column `j`) starts at `j * stride`.
-    pub data: AlignedBuf,
+    pub data: D,
     /// Values per row (K rounded up to 16).
     pub stride: usize,
     /// Rows (N rounded up to [`super::gemv::F32_COLUMNS`]).
@@ -21,38 +24,31 @@ pub(super) struct Transposed {
 impl Transposed {
     /// Transposes row-major `weight [k, n]`.
     pub fn new(weight: &[f32], k: usize, n: usize) -> Self {
-        let (stride, rows) = transposed_shape(k, n);
-        let mut data = AlignedBuf::zeroed(stride * rows);
-        transpose(weight, k, n, stride, &mut data, |w| w);
-        Self { data, stride, rows }
+        Self::packed(weight, k, n, AlignedBuf::zeroed, |w| w)
     }
 }
 
-/// bf16 `W^T` (bit patterns) in [`Transposed`]'s layout: what the AVX2 GEMV streams for a bf16
-/// layer on a CPU without bf16 units (half the bytes of f32 weights, widened in registers).
-#[derive(Debug, Clone)]
-pub(super) struct Transposed16 {
-    /// Row `j` (output column `j`) starts at `j * stride`.
-    pub data: Vec<u16>,
-    /// Values per row (K rounded up to 16).
-    pub stride: usize,
-    /// Rows (N rounded up to [`super::gemv::F32_COLUMNS`]).
-    pub rows: usize,
-}
-
-impl Transposed16 {
+impl Transposed<Vec<u16>> {
     /// Transposes row-major `weight [k, n]`, rounding to bf16.
-    pub fn new(weight: &[f32], k: usize, n: usize) -> Self {
-        let (stride, rows) = transposed_shape(k, n);
-        let mut data = vec![0u16; stride * rows];
-        transpose(weight, k, n, stride, &mut data, bf16_bits);
-        Self { data, stride, rows }
+    pub fn bf16(weight: &[f32], k: usize, n: usize) -> Self {
+        Self::packed(weight, k, n, |len| vec![0; len], bf16_bits)
     }
 }
 
-/// The row length and row count of a transposed `[k, n]` weight.
-fn transposed_shape(k: usize, n: usize) -> (usize, usize) {
-    (round_up(k, 16), round_up(n, super::gemv::F32_COLUMNS))
+impl<T: Copy, D: std::ops::DerefMut<Target = [T]>> Transposed<D> {
+    /// `weight [k, n]` transposed into `zeroed(len)`, each value through `convert`.
+    fn packed(
+        weight: &[f32],
+        k: usize,
+        n: usize,
+        zeroed: impl FnOnce(usize) -> D,
+        convert: impl Fn(f32) -> T,
+    ) -> Self {
+        let (stride, rows) = (round_up(k, 16), round_up(n, super::gemv::F32_COLUMNS));
+        let mut data = zeroed(stride * rows);
+        transpose(weight, k, n, stride, &mut data, convert);
+        Self { data, stride, rows }
+    }
 }
 
 /// `W^T[j * stride + kk] = convert(weight[kk * n + j])` into zero-padded `data`, 16 columns at
