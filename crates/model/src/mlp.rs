@@ -42,10 +42,7 @@ impl MlpConfig {
 impl Mlp {
     /// One frame: [B, d_input] -> [B, d_output]; BatchNorm statistics over the batch.
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        let x = self.fc1.forward(x);
-        let x = self.norm.forward(x);
-        let x = self.activation.forward(x);
-        self.fc2.forward(x)
+        self.forward_frames(x.unsqueeze_dim(1)).squeeze_dim(1)
     }
 
     /// Whether BatchNorm uses batch statistics (autodiff device and not frozen), as in `BatchNorm`.
@@ -78,7 +75,10 @@ impl Mlp {
 
     /// Training-mode BatchNorm over [B, T, C] with each frame its own batch: one
     /// `batch_norm_train` over B samples of T x C channels (gamma and beta repeated per frame),
-    /// then the running statistics moved frame after frame as T calls of `BatchNorm` move them.
+    /// then the running statistics moved frame after frame as T calls of torch's `BatchNorm1d`
+    /// move them: the running variance takes the unbiased batch variance (x B / (B - 1); Burn's
+    /// `BatchNorm` takes the biased one), the normalization the biased one, as torch does. A
+    /// batch of one (which torch refuses in training) moves it by its biased variance, 0.
     fn norm_per_frame(&self, x: Tensor<3>) -> Tensor<3> {
         let [batch, frames, hidden] = x.dims();
         let norm = &self.norm;
@@ -105,7 +105,15 @@ impl Mlp {
             })
         };
         let mean = run(norm.running_mean.value_sync(), result.mean);
-        let var = run(norm.running_var.value_sync(), result.variance);
+        let unbiased = if batch > 1 {
+            batch as f64 / (batch - 1) as f64
+        } else {
+            1.0
+        };
+        let var = run(
+            norm.running_var.value_sync(),
+            result.variance.mul_scalar(unbiased),
+        );
         norm.running_mean.update(mean.detach());
         norm.running_var.update(var.detach());
         result.output.reshape([batch, frames, hidden])
@@ -207,5 +215,36 @@ mod tests {
                 .iter()
                 .any(|v| v.abs() > 1e-2)
         );
+    }
+
+    /// Training mode moves the running statistics as torch's `BatchNorm1d` does (momentum 0.1,
+    /// the unbiased variance of the batch), computed here from the formula in f64.
+    #[test]
+    fn running_statistics_follow_torch_batch_norm() {
+        let device = Device::flex().autodiff();
+        let mlp = MlpConfig::new(3, 4, 2).init(&device);
+        let (b, t) = (5, 2);
+        let x = Tensor::<3>::random([b, t, 3], Distribution::Normal(0.5, 2.0), &device);
+        let hidden = values(mlp.fc1.forward(x.clone().reshape([b * t, 3])));
+        mlp.forward_frames(x);
+        let (mut mean, mut var) = (vec![0.0f64; 4], vec![1.0f64; 4]);
+        for frame in 0..t {
+            for c in 0..4 {
+                let h: Vec<f64> = (0..b)
+                    .map(|i| f64::from(hidden[(i * t + frame) * 4 + c]))
+                    .collect();
+                let mu = h.iter().sum::<f64>() / b as f64;
+                let unbiased = h.iter().map(|v| (v - mu).powi(2)).sum::<f64>() / (b - 1) as f64;
+                mean[c] = 0.9 * mean[c] + 0.1 * mu;
+                var[c] = 0.9 * var[c] + 0.1 * unbiased;
+            }
+        }
+        for (name, state, expected) in [
+            ("running_mean", &mlp.norm.running_mean, mean),
+            ("running_var", &mlp.norm.running_var, var),
+        ] {
+            let expected = expected.into_iter().map(|v| v as f32).collect();
+            assert_close(name, values(state.value_sync()), expected, 1e-5);
+        }
     }
 }
