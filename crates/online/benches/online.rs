@@ -4,7 +4,8 @@
 //! Prints, per inference engine (Burn; the kernels in f32 and bf16), each run in its own process:
 //! FPS, the profile (hands, preprocess, network, post; backbone vs the rest; Burn's LSTM vs
 //! heads; ms per frame), FLOP/s against the CPU's measured FMA peak and GEMM rate, the weight
-//! bytes per frame after the backbone against the measured read bandwidth, peak RSS (VmHWM) of
+//! bytes per frame after the backbone against the measured read bandwidth (the limits measured
+//! once, by the parent, before any engine runs), peak RSS (VmHWM) of
 //! the single-stream predictor; then, when the Python venvs exist, the reference's FPS and the ratio
 //! to the fastest engine.
 //!
@@ -23,7 +24,7 @@ use egopat3d_data::{Dataset, Layout, SynthConfig, SynthPreset};
 use egopat3d_model::temporal::TemporalNet;
 use egopat3d_online::predictor::inference_model;
 use egopat3d_online::{Frame, HandsSetup, InferenceNet, Predictor, PredictorOptions, StreamId};
-use egopat3d_runtime::bench::{BenchLine, measure_limits, median};
+use egopat3d_runtime::bench::{BenchLine, Limits, measure_limits, median};
 use egopat3d_runtime::checkpoint::{self, TrainState};
 use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
 use egopat3d_runtime::model_config::model_config;
@@ -39,6 +40,11 @@ const CHILD: &str = "EGOPAT3D_BENCH_CHILD";
 
 /// Env var naming the checkpoint folder the child loads, as `predict --checkpoint` does.
 const CHECKPOINT: &str = "EGOPAT3D_BENCH_CHECKPOINT";
+
+/// Env var carrying the parent's measured limits to every child (FMA FLOP/s, GEMM FLOP/s, read
+/// bytes/s), so every engine is set against the same figures, measured once with no engine
+/// running.
+const LIMITS: &str = "EGOPAT3D_BENCH_LIMITS";
 
 fn main() {
     if let Ok(spec) = std::env::var(CHILD) {
@@ -59,6 +65,9 @@ fn main() {
          its own process (for its peak RSS), one stream",
         frames.len()
     );
+    let limits = measure_limits();
+    println!("{}", limits.describe());
+    let limits_env = Peaks::of(&limits).to_env();
     let mut by_engine = Vec::new();
     for (engine, precision) in ENGINES {
         let out = Command::new(std::env::current_exe().expect("bench binary"))
@@ -67,6 +76,7 @@ fn main() {
                 format!("{engine}:{precision}:{}", frames_dir.display()),
             )
             .env(CHECKPOINT, &checkpoint)
+            .env(LIMITS, &limits_env)
             .output()
             .expect("child bench");
         let text = String::from_utf8_lossy(&out.stdout);
@@ -253,11 +263,10 @@ fn child(spec: &str) {
         );
     }
     let network_s = (split.0 + split.1) / 1e3;
-    let limits = measure_limits();
+    let limits = Peaks::for_child();
     // The part after the backbone reads each weight once per frame (2 FLOP a weight): memory-bound.
     let weight_bytes = if precision == "bf16" { 2.0 } else { 4.0 };
     let rest_bytes = (flops.total - flops.backbone) / 2.0 * weight_bytes;
-    println!("{}", limits.describe());
     println!(
         "FLOP per frame {:.2} G (backbone {:.2} G from torchvision's MACs, linear layers 2 x params); \
          the network alone reached {:.1} GFLOP/s = {:.1}% of the measured f32 FMA peak \
@@ -277,6 +286,51 @@ fn child(spec: &str) {
     println!("FPS {fps:.3}");
     println!("RSS {hwm:.1}");
     println!("PEAK {:.4}", flops.total / network_s / limits.fma_flops);
+}
+
+/// The machine's figures a child sets its own against: f32 FMA and GEMM FLOP/s, read bytes/s.
+struct Peaks {
+    fma_flops: f64,
+    gemm_flops: f64,
+    read_bandwidth: f64,
+}
+
+impl Peaks {
+    fn of(limits: &Limits) -> Self {
+        Self {
+            fma_flops: limits.fma_flops,
+            gemm_flops: limits.gemm_flops,
+            read_bandwidth: limits.read_bandwidth,
+        }
+    }
+
+    /// As [`LIMITS`] carries them.
+    fn to_env(&self) -> String {
+        format!(
+            "{} {} {}",
+            self.fma_flops, self.gemm_flops, self.read_bandwidth
+        )
+    }
+
+    /// The parent's ([`LIMITS`]) when it started this child, else measured here.
+    fn for_child() -> Self {
+        let parent = std::env::var(LIMITS).ok().and_then(|text| {
+            let values: Vec<f64> = text.split(' ').filter_map(|v| v.parse().ok()).collect();
+            match values[..] {
+                [fma_flops, gemm_flops, read_bandwidth] => Some(Self {
+                    fma_flops,
+                    gemm_flops,
+                    read_bandwidth,
+                }),
+                _ => None,
+            }
+        });
+        parent.unwrap_or_else(|| {
+            let limits = measure_limits();
+            println!("{}", limits.describe());
+            Self::of(&limits)
+        })
+    }
 }
 
 /// Backbone alone and the rest of the step alone, median ms per frame over the frames.
