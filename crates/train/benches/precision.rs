@@ -22,6 +22,7 @@ use egopat3d_eval::{
     EvalResult, evaluate_dir, list_clips, markdown_table, read_clip, write_reports,
 };
 use egopat3d_model::backbone::BackboneName;
+use egopat3d_model::hand::LANDMARK_FEATURES;
 use egopat3d_model::weights::{export::write_safetensors, export_safetensors, read_state_dict};
 use egopat3d_runtime::bench::cpu_description;
 use egopat3d_runtime::config::{ExperimentConfig, InferencePrecision};
@@ -188,7 +189,8 @@ fn reference(demo: &Demo, device: &Device) -> BenchResult<Option<BTreeMap<String
     let Ok(python) = std::env::var("EGOPAT3D_TORCH_PYTHON") else {
         return Ok(None);
     };
-    let scale = match model_config::model_config(&demo.config)?.backbone {
+    let backbone = model_config::model_config(&demo.config)?.backbone;
+    let scale = match backbone {
         BackboneName::ConvnextTiny => "full",
         BackboneName::ConvnextMini => "cpu",
         other => return Err(format!(
@@ -200,11 +202,7 @@ fn reference(demo: &Demo, device: &Device) -> BenchResult<Option<BTreeMap<String
     std::fs::create_dir_all(&folder)?;
     let weights = folder.join("weights.safetensors");
     let net = checkpoint::load_network(&demo.run, &demo.config, device)?;
-    export_safetensors(
-        &net,
-        model_config::model_config(&demo.config)?.backbone,
-        &weights,
-    )?;
+    export_safetensors(&net, backbone, &weights)?;
     let inputs = folder.join("inputs.safetensors");
     write_safetensors(&clip_inputs(demo)?, &inputs)?;
     let outputs = folder.join("positions.safetensors");
@@ -243,10 +241,9 @@ fn clip_inputs(demo: &Demo) -> BenchResult<BTreeMap<String, PackTensor>> {
     for (i, clip) in demo.dataset.clips(&demo.split)?.clips.iter().enumerate() {
         let sample = loader.load(clip)?;
         let landmarks: Vec<f32> = sample.landmarks.iter().flatten().copied().collect();
-        let width = landmarks.len() / sample.len.max(1);
         for (name, values, shape) in [
             ("frames", sample.pixels, vec![sample.len, 3, size, size]),
-            ("landmarks", landmarks, vec![sample.len, width]),
+            ("landmarks", landmarks, vec![sample.len, LANDMARK_FEATURES]),
         ] {
             let key = format!("{name}.{i}");
             let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
