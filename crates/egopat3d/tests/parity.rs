@@ -119,16 +119,26 @@ fn streamed_predictions_match_the_tester_to_1e_6_with_each_engine() {
             .map(|(p, q)| distance(*p, *q))
             .fold(0.0, f64::max)
     };
-    // f32 kernels: Burn's numbers to rounding; bf16: ~3 significant digits of the head scores.
+    // f32 kernels: Burn's numbers to rounding.
     assert!(
         most(&burn, &kernels) < 1e-4,
         "kernels f32 vs burn: {}",
         most(&burn, &kernels)
     );
+    // bf16: ~3 significant digits of the head scores. The decode keeps the bins above half the
+    // best score, a step: a bin that bf16's rounding carries across it moves that frame's point
+    // by centimetres on this untrained model (one frame of 46 here, 4.1 cm; the others under
+    // 0.8 mm). So: nearly every frame within a millimetre, none beyond 5 cm.
+    let mut moved: Vec<f64> = burn
+        .iter()
+        .zip(&bf16)
+        .map(|(p, q)| distance(*p, *q))
+        .collect();
+    moved.sort_by(f64::total_cmp);
+    let (p95, largest) = (moved[moved.len() * 95 / 100], moved[moved.len() - 1]);
     assert!(
-        most(&burn, &bf16) < 2e-2,
-        "kernels bf16 vs burn: {}",
-        most(&burn, &bf16)
+        p95 < 1e-3 && largest < 5e-2,
+        "kernels bf16 vs burn: 95th percentile {p95} m, largest {largest} m"
     );
 }
 
@@ -168,15 +178,17 @@ fn rows(path: &std::path::Path) -> Vec<Vec<f64>> {
 }
 
 #[test]
-fn test_writes_the_result_folder_it_wrote_before_the_runtime_crate() {
-    // `tests/fixtures/result-folder-2ebe124`: what `egopat3d test` wrote for this fixture (synth
-    // tiny seed 5, the tiny-width default preset, a random-init checkpoint, the kernels engine
-    // in f32) at commit 2ebe124, before the configs, checkpoints and engines moved to the
-    // runtime crate. The same files, the same rows, the same points to 1e-6 m.
+fn test_writes_the_result_folder_committed_for_its_fixture() {
+    // `tests/fixtures/result-folder`: what `egopat3d test` wrote for this fixture (synth tiny
+    // seed 5, the tiny-width default preset, a random-init checkpoint, the kernels engine in
+    // f32). First written at 2ebe124, before the configs, checkpoints and engines moved to the
+    // runtime crate, and matched to 1e-6 m by every commit since; written again when the
+    // generator's hand speed was capped (MAX_HAND_SPEED), which changes the synthetic set. The
+    // same files, the same rows, the same points to 1e-6 m.
     let fx = common::fixture(&[]);
     let out = test_annotest(&fx, "results");
-    let before = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures/result-folder-2ebe124");
+    let before =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/result-folder");
     let files = result_files(&before);
     assert_eq!(files.len(), 22, "the committed folder");
     assert_eq!(result_files(&out), files, "the same clip files");

@@ -2,7 +2,7 @@
 
 use rand::Rng;
 
-use super::camera::HeadMotion;
+use super::camera::{FPS, HeadMotion};
 use super::geometry::{Pose, Vec3, v3};
 use super::hand::HandModel;
 use super::scene::{Scene, SceneStyle};
@@ -11,6 +11,11 @@ use super::scene::{Scene, SceneStyle};
 pub const MIN_CLIP: usize = 8;
 /// Longest clip, frames.
 pub const MAX_CLIP: usize = 115;
+
+/// Fastest fingertip speed between two frames, m/s: the human approach speed that ISO/TS 15066's
+/// speed-and-separation monitoring assumes (and `robot`'s avoid radius with it). Human reaches
+/// peak near 1-1.5 m/s; a shorter clip than its distance allows is lengthened, not sped up.
+pub const MAX_HAND_SPEED: f64 = 1.6;
 
 /// What a recording must contain.
 #[derive(Debug, Clone)]
@@ -81,19 +86,35 @@ fn arc(from: HandState, to: HandState, lift: f64, p: f64) -> HandState {
     }
 }
 
-/// Appends frames moving from `from` to `to` over `move_frames`, then holding until `total` frames.
+/// The fewest frames, `move_frames` or more, over which the motion from `from` to `to` keeps every
+/// frame-to-frame fingertip step within MAX_HAND_SPEED.
+fn human_move_frames(from: HandState, to: HandState, lift: f64, move_frames: usize) -> usize {
+    let max_step = MAX_HAND_SPEED / FPS;
+    let at = |i: usize, n: usize| arc(from, to, lift, reach_progress(i as f64 / n as f64)).tip;
+    let mut n = move_frames.max(1);
+    while (1..=n).any(|i| (at(i, n) - at(i - 1, n)).norm() > max_step) {
+        n += 1;
+    }
+    n
+}
+
+/// Appends frames moving from `from` to `to` over at least `move_frames` (more when the hand would
+/// move faster than a human's), then holding for `hold` frames at least and until `total` frames;
+/// returns the frames appended.
 fn push_motion(
     states: &mut Vec<HandState>,
     from: HandState,
     to: HandState,
-    move_frames: usize,
-    total: usize,
+    (move_frames, hold, total): (usize, usize, usize),
     lift: f64,
-) {
+) -> usize {
+    let move_frames = human_move_frames(from, to, lift, move_frames);
+    let total = total.max(move_frames + hold);
     for i in 1..=total {
         let p = reach_progress(i as f64 / move_frames as f64);
         states.push(arc(from, to, lift, p));
     }
+    total
 }
 
 impl RecordingPlan {
@@ -130,7 +151,7 @@ impl RecordingPlan {
                 let move_frames = ((len as f64 * rng.random_range(0.55..0.85)).round() as usize)
                     .clamp(4, len - 2);
                 let lift = if from.tip.z < top { 0.1 } else { 0.05 };
-                push_motion(&mut states, from, to, move_frames, len, lift);
+                let len = push_motion(&mut states, from, to, (move_frames, 2, len), lift);
                 clips.push(ClipPlan {
                     start,
                     end: start + len,
@@ -142,7 +163,7 @@ impl RecordingPlan {
             }
             let gap = rng.random_range(5..11);
             let next_rest = rest_at(rng, front, top);
-            push_motion(&mut states, from, next_rest, gap - 2, gap, 0.04);
+            push_motion(&mut states, from, next_rest, (gap - 2, 2, gap), 0.04);
             rest = next_rest;
             let b = clips.pop();
             let a = clips.pop();
@@ -253,5 +274,46 @@ mod tests {
         assert!(lens.iter().all(|&n| (MIN_CLIP..=MAX_CLIP).contains(&n)));
         let mean = lens.iter().sum::<usize>() as f64 / lens.len() as f64;
         assert!((21.0..27.0).contains(&mean), "mean {mean}");
+    }
+
+    #[test]
+    fn the_hand_never_moves_faster_than_a_human() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let spec = RecordingSpec {
+            lines: 3,
+            objects: 4,
+            force_long_first: false,
+            force_zero_last: false,
+        };
+        let (mut lens, mut peaks) = (Vec::new(), Vec::new());
+        for _ in 0..200 {
+            let style = SceneStyle::random(&mut rng);
+            let plan = RecordingPlan::random(&style, &spec, &mut rng);
+            let step = |f: usize| (plan.hand_states[f].tip - plan.hand_states[f - 1].tip).norm();
+            for f in 1..plan.hand_states.len() {
+                assert!(
+                    step(f) * FPS <= MAX_HAND_SPEED + 1e-12,
+                    "{} m/s",
+                    step(f) * FPS
+                );
+            }
+            for (a, b) in &plan.lines {
+                for c in [a, b] {
+                    lens.push(c.end - c.start);
+                    peaks.push((c.start + 1..=c.end).map(step).fold(0.0, f64::max) * FPS);
+                }
+            }
+        }
+        // The cap lengthens some clips, not the distribution the released test sets have...
+        assert!(lens.iter().all(|&n| (MIN_CLIP..=MAX_CLIP).contains(&n)));
+        let mean = lens.iter().sum::<usize>() as f64 / lens.len() as f64;
+        assert!((21.0..27.0).contains(&mean), "mean {mean}");
+        // ... and many reaches still come near it.
+        let near = peaks.iter().filter(|&&v| v > 0.8 * MAX_HAND_SPEED).count();
+        assert!(
+            near * 4 > peaks.len(),
+            "{near} of {} near the cap",
+            peaks.len()
+        );
     }
 }
