@@ -315,9 +315,13 @@ impl Linear {
         }
     }
 
-    /// Whether the weights are in a layout the GEMV kernels stream (`W^T` or VNNI blocks).
+    /// Whether the weights are in a layout the GEMV kernels stream (`W^T`, f32 or bf16, or VNNI
+    /// blocks).
     fn gemv_weights(&self) -> bool {
-        matches!(self.weights, Weights::Transposed(_) | Weights::Bf16(_))
+        matches!(
+            self.weights,
+            Weights::Transposed(_) | Weights::Bf16Transposed(_) | Weights::Bf16(_)
+        )
     }
 
     /// The 32-column panels of [`Kernel::Direct`] when this layer keeps them and the CPU has
@@ -336,7 +340,7 @@ impl Linear {
         let avx512 = cpu::has_avx512();
         match self.weights {
             Weights::Tiles(_) => return Kernel::TilesAvx2,
-            // Any row count: no other kernel reads bf16 W^T.
+            // Made only on AVX2 + FMA (`new`), whose GEMV is its fastest kernel at any row count.
             Weights::Bf16Transposed(_) => return Kernel::GemvAvx2,
             _ => {}
         }

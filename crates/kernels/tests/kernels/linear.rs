@@ -364,11 +364,12 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
     // kernels.
     let bf16_units = cpu_flag("avx512_bf16") || amx;
     let avx2_only = cpu_flag("avx2") && cpu_flag("fma") && !cpu_flag("avx512f");
-    // (Few rows on AVX2 alone: bf16 W^T, which only the AVX2 GEMV reads, at any row count.)
+    // (Few rows on AVX2 alone: bf16 W^T, which the GEMVs read, the AVX2 one chosen at any row
+    // count.)
     assert_eq!(bf16_few.supports(Kernel::Gemm), !bf16_units && !avx2_only);
     if avx2_only {
         assert_eq!(bf16_few.kernel_for(F32_GEMV_MAX_ROWS + 1), Kernel::GemvAvx2);
-        assert!(!bf16_few.supports(Kernel::GemvPortable));
+        assert!(bf16_few.supports(Kernel::GemvPortable));
     }
     assert_eq!(bf16_layer.kernel_for(many) == direct, !bf16_units);
     assert_eq!(egopat3d_kernels::linear::bf16_units().is_some(), bf16_units);
