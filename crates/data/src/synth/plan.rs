@@ -17,6 +17,9 @@ pub const MAX_CLIP: usize = 115;
 /// peak near 1-1.5 m/s; a shorter clip than its distance allows is lengthened, not sped up.
 pub const MAX_HAND_SPEED: f64 = 1.6;
 
+/// Frames the hand holds still at the end of each motion, at least.
+const HOLD_FRAMES: usize = 2;
+
 /// What a recording must contain.
 #[derive(Debug, Clone)]
 pub struct RecordingSpec {
@@ -99,17 +102,18 @@ fn human_move_frames(from: HandState, to: HandState, lift: f64, move_frames: usi
 }
 
 /// Appends frames moving from `from` to `to` over at least `move_frames` (more when the hand would
-/// move faster than a human's), then holding for `hold` frames at least and until `total` frames;
+/// move faster than a human's), then holding for HOLD_FRAMES at least and until `total` frames;
 /// returns the frames appended.
 fn push_motion(
     states: &mut Vec<HandState>,
     from: HandState,
     to: HandState,
-    (move_frames, hold, total): (usize, usize, usize),
+    move_frames: usize,
+    total: usize,
     lift: f64,
 ) -> usize {
     let move_frames = human_move_frames(from, to, lift, move_frames);
-    let total = total.max(move_frames + hold);
+    let total = total.max(move_frames + HOLD_FRAMES);
     for i in 1..=total {
         let p = reach_progress(i as f64 / move_frames as f64);
         states.push(arc(from, to, lift, p));
@@ -149,9 +153,9 @@ impl RecordingPlan {
                     pitch: rng.random_range(0.55..0.95),
                 };
                 let move_frames = ((len as f64 * rng.random_range(0.55..0.85)).round() as usize)
-                    .clamp(4, len - 2);
+                    .clamp(4, len - HOLD_FRAMES);
                 let lift = if from.tip.z < top { 0.1 } else { 0.05 };
-                let len = push_motion(&mut states, from, to, (move_frames, 2, len), lift);
+                let len = push_motion(&mut states, from, to, move_frames, len, lift);
                 clips.push(ClipPlan {
                     start,
                     end: start + len,
@@ -163,7 +167,7 @@ impl RecordingPlan {
             }
             let gap = rng.random_range(5..11);
             let next_rest = rest_at(rng, front, top);
-            push_motion(&mut states, from, next_rest, (gap - 2, 2, gap), 0.04);
+            push_motion(&mut states, from, next_rest, gap - HOLD_FRAMES, gap, 0.04);
             rest = next_rest;
             let b = clips.pop();
             let a = clips.pop();
