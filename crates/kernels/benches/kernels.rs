@@ -21,8 +21,9 @@ fn main() {
         .skip(1)
         .filter(|a| !a.starts_with('-'))
         .collect();
-    let sections: [(&str, fn()); 3] = [
+    let sections: [(&str, fn()); 4] = [
         ("linear", linear_section),
+        ("heads", heads_section),
         ("depthwise", depthwise_section),
         ("convnext", convnext_section),
     ];
@@ -287,33 +288,48 @@ fn linear_section() {
     for shape in &OTHERS {
         LinearCase::new(shape, &mut rng).run();
     }
-    heads(&mut rng);
 }
 
-/// Three heads of 1024 -> 5120 -> 5120 (ReLU between), one row, f32 vs bf16 weights.
-fn heads(rng: &mut ChaCha8Rng) {
-    for precision in [Precision::F32, Precision::Bf16] {
+/// Three heads of 1024 -> 5120 -> 5120 (ReLU between), one row, f32 and bf16 weights: the second
+/// layers streamed whole (`Rows::Few`) and reading only the rows of nonzero inputs
+/// (`Rows::FewSparse`, what the predictor runs).
+fn heads_section() {
+    println!("== Heads ==");
+    let rng = &mut ChaCha8Rng::seed_from_u64(3);
+    let cases = [
+        (Precision::F32, Rows::Few),
+        (Precision::F32, Rows::FewSparse),
+        (Precision::Bf16, Rows::Few),
+        (Precision::Bf16, Rows::FewSparse),
+    ];
+    for (precision, second_rows) in cases {
         let layers: Vec<[Linear; 2]> = (0..3)
             .map(|_| {
-                [(1024, 5120), (5120, 5120)].map(|(k, n)| {
+                [(1024, 5120, Rows::Few), (5120, 5120, second_rows)].map(|(k, n, rows)| {
                     let w = random(rng, k * n);
                     let b = random(rng, n);
-                    Linear::new("head", w, Some(&b), [k, n], precision, Rows::Few)
+                    Linear::new("head", w, Some(&b), [k, n], precision, rows)
                         .expect("finite weights")
                 })
             })
             .collect();
         let x = random(rng, 1024);
         let (mut hidden, mut out) = (vec![0.0f32; 5120], vec![0.0f32; 5120]);
+        let mut zeros = 0;
         let seconds = seconds_per_call(|| {
+            zeros = 0;
             for [first, second] in &layers {
                 first.forward(&x, 1, &mut hidden, Epilogue::Relu);
+                zeros += hidden.iter().filter(|&&v| v == 0.0).count();
                 second.forward(&hidden, 1, &mut out, Epilogue::None);
             }
         });
         let bytes = 3 * (1024 + 5120) * 5120 * if precision == Precision::F32 { 4 } else { 2 };
         println!(
-            "3 heads 1024->5120->5120, m = 1, {precision:?}: {:.2} ms ({:.0} MB of weights, {:.1} GB/s)",
+            "3 heads 1024->5120->5120, m = 1, {precision:?}, second layers {second_rows:?} \
+             ({:.0}% of their inputs zero, {:?}): {:.2} ms ({:.0} MB of weights, {:.1} GB/s as if all read)",
+            100.0 * zeros as f64 / (3.0 * 5120.0),
+            layers[0][1].kernel_for(1),
             seconds * 1e3,
             bytes as f64 / 1e6,
             bytes as f64 / seconds / 1e9

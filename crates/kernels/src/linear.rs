@@ -17,6 +17,7 @@ pub(crate) mod direct;
 mod finish;
 mod gemv;
 mod pack;
+mod skip_zeros;
 mod tiles;
 mod weights;
 
@@ -52,6 +53,12 @@ pub enum Rows {
     /// otherwise `W [K, N]` as given, for `gemm` (up to twice as fast on it as on `W^T` for
     /// large K), and for small layers the panels of [`Kernel::Direct`].
     Many,
+    /// Few rows whose inputs are mostly zero (the layer after a ReLU: the second Linear of the
+    /// MLPs and heads): f32 `W [K, N]` as given, with no copy, which [`Kernel::SkipZerosAvx2`]
+    /// reads only at the rows of nonzero inputs (and `gemm` past [`F32_GEMV_MAX_ROWS`]); bf16
+    /// the same in bf16 on CPUs with AVX2 but neither AVX-512 nor bf16 units, elsewhere the
+    /// layout of [`Rows::Few`].
+    FewSparse,
 }
 
 /// The fewest inputs [`Kernel::TilesAvx2`] is used for: a 12544 x 16 x 64 product ran at 56
@@ -165,6 +172,11 @@ pub enum Kernel {
     /// (f32 layers of [`Rows::Many`] whose outputs are a multiple of 16, on CPUs with AVX2 but
     /// not AVX-512).
     TilesAvx2,
+    /// The GEMV that reads only the weight rows of nonzero inputs, AVX2 + FMA (layers of
+    /// [`Rows::FewSparse`]: f32 weights, or bf16 ones widened in registers).
+    SkipZerosAvx2,
+    /// The same in plain Rust (any CPU).
+    SkipZerosPortable,
 }
 
 /// The packed weights, per precision.
@@ -181,6 +193,11 @@ enum Weights {
         /// The panels.
         panels: Option<Panels>,
     },
+    /// f32 `W [K, N]` row-major for the zero-skipping GEMV and `gemm` ([`Rows::FewSparse`]).
+    ByInput(Vec<f32>),
+    /// bf16 `W [K, N]` row-major for the zero-skipping GEMV: a bf16 layer of
+    /// [`Rows::FewSparse`] on a CPU with AVX2 but neither AVX-512 nor bf16 units.
+    Bf16ByInput(Vec<u16>),
     /// f32 `W` in 16-column panels with the bias, for [`Kernel::TilesAvx2`] ([`Rows::Many`]).
     Tiles(Panels),
     /// bf16 VNNI blocks of 16 columns, padded to 32 K values and 32 columns (AMX tiles).
@@ -195,6 +212,7 @@ impl Weights {
     fn f32(weight: Vec<f32>, bias: Option<&[f32]>, k: usize, n: usize, rows: Rows) -> Self {
         match rows {
             Rows::Few => Weights::Transposed(Transposed::new(&weight, k, n)),
+            Rows::FewSparse => Weights::ByInput(weight),
             Rows::Many if tiles_cpu() && n.is_multiple_of(tiles::WIDTH) && k >= TILES_MIN_K => {
                 Weights::Tiles(Panels::new(&weight, bias, k, n, tiles::WIDTH))
             }
@@ -238,12 +256,20 @@ impl Linear {
             Precision::Bf16 if rows == Rows::Few && tiles_cpu() => {
                 Weights::Bf16Transposed(Transposed::bf16(&weight, k, n))
             }
+            Precision::Bf16 if rows == Rows::FewSparse && tiles_cpu() => {
+                Weights::Bf16ByInput(weight.iter().map(|&w| pack::bf16_bits(w)).collect())
+            }
             // Otherwise, without bf16 units: the f32 kernels on the bf16-rounded weights.
             Precision::Bf16 => {
                 let mut rounded = weight;
                 rounded
                     .iter_mut()
                     .for_each(|w| *w = pack::bf16_value(pack::bf16_bits(*w)));
+                let rows = if rows == Rows::FewSparse {
+                    Rows::Few
+                } else {
+                    rows
+                };
                 Weights::f32(rounded, bias, k, n, rows)
             }
         };
@@ -278,7 +304,10 @@ impl Linear {
     /// Whether the weights are kept in f32 (f32 layers, and bf16 ones on CPUs without bf16 units
     /// but for the AVX2 GEMV's bf16 W^T).
     fn f32_weights(&self) -> bool {
-        !matches!(self.weights, Weights::Bf16(_) | Weights::Bf16Transposed(_))
+        !matches!(
+            self.weights,
+            Weights::Bf16(_) | Weights::Bf16Transposed(_) | Weights::Bf16ByInput(_)
+        )
     }
 
     /// Input features K.
@@ -299,7 +328,12 @@ impl Linear {
     /// Whether [`Linear::forward_with`] can run `kernel` for this layer on this CPU.
     pub fn supports(&self, kernel: Kernel) -> bool {
         match kernel {
-            Kernel::Gemm => matches!(self.weights, Weights::Transposed(_) | Weights::Dense { .. }),
+            Kernel::Gemm => matches!(
+                self.weights,
+                Weights::Transposed(_) | Weights::Dense { .. } | Weights::ByInput(_)
+            ),
+            Kernel::SkipZerosAvx2 => self.by_input() && cpu::has_avx2_fma(),
+            Kernel::SkipZerosPortable => self.by_input(),
             Kernel::TilesAvx2 => matches!(self.weights, Weights::Tiles(_)) && cpu::has_avx2_fma(),
             // The GEMV kernels stream W^T or the VNNI blocks.
             Kernel::GemvAvx512 => self.gemv_weights() && cpu::has_avx512(),
@@ -313,6 +347,11 @@ impl Linear {
             Kernel::Direct => self.direct_panels().is_some(),
             Kernel::Amx => !self.f32_weights() && cpu::has_amx(),
         }
+    }
+
+    /// Whether the weights are `W [K, N]` for the zero-skipping GEMV (f32 or bf16).
+    fn by_input(&self) -> bool {
+        matches!(self.weights, Weights::ByInput(_) | Weights::Bf16ByInput(_))
     }
 
     /// Whether the weights are in a layout the GEMV kernels stream (`W^T`, f32 or bf16, or VNNI
@@ -342,6 +381,11 @@ impl Linear {
             Weights::Tiles(_) => return Kernel::TilesAvx2,
             // Made only on AVX2 + FMA (`new`), whose GEMV is its fastest kernel at any row count.
             Weights::Bf16Transposed(_) => return Kernel::GemvAvx2,
+            // The same for bf16 W [K, N], which only the zero-skipping GEMV reads.
+            Weights::Bf16ByInput(_) => return Kernel::SkipZerosAvx2,
+            Weights::ByInput(_) if m > F32_GEMV_MAX_ROWS => return Kernel::Gemm,
+            Weights::ByInput(_) if cpu::has_avx2_fma() => return Kernel::SkipZerosAvx2,
+            Weights::ByInput(_) => return Kernel::SkipZerosPortable,
             _ => {}
         }
         if !self.f32_weights() {
@@ -435,6 +479,9 @@ impl Linear {
             (Weights::Transposed(w), Kernel::Gemm) => {
                 self.gemm((&w.data, 1, w.stride), x, m, out, epilogue, fused)
             }
+            (Weights::ByInput(weight), Kernel::Gemm) => {
+                self.gemm((weight, n, 1), x, m, out, epilogue, fused)
+            }
             #[cfg(target_arch = "x86_64")]
             (
                 Weights::Dense {
@@ -453,7 +500,7 @@ impl Linear {
         }
     }
 
-    /// The kernels that leave [`Fused`] work to one more pass: GEMV and the bf16 ones.
+    /// The kernels that leave [`Fused`] work to one more pass: the GEMVs and the bf16 ones.
     fn forward_unfused(
         &self,
         kernel: Kernel,
@@ -469,12 +516,19 @@ impl Linear {
             _ => gemv::Simd::None,
         };
         let macs = m * k * n;
+        let skip_avx2 = kernel == Kernel::SkipZerosAvx2;
         match (&self.weights, kernel) {
             (Weights::Transposed(w), _) => {
                 gemv::transposed(w, [k, n], x, m, out, bias, epilogue, simd)
             }
             (Weights::Bf16Transposed(w), _) => {
                 gemv::transposed(w, [k, n], x, m, out, bias, epilogue, simd)
+            }
+            (Weights::ByInput(weight), _) => {
+                skip_zeros::forward(weight, [k, n], x, m, out, bias, epilogue, skip_avx2)
+            }
+            (Weights::Bf16ByInput(weight), _) => {
+                skip_zeros::forward(weight, [k, n], x, m, out, bias, epilogue, skip_avx2)
             }
             #[cfg(target_arch = "x86_64")]
             (Weights::Bf16(w), Kernel::Amx) => amx::forward(w, k, n, x, m, out, bias, epilogue),

@@ -264,14 +264,17 @@ fn child(spec: &str) {
     }
     let network_s = (split.0 + split.1) / 1e3;
     let limits = Peaks::for_child();
-    // The part after the backbone reads each weight once per frame (2 FLOP a weight): memory-bound.
+    // The part after the backbone reads each weight at most once per frame (2 FLOP a weight):
+    // memory-bound. The layers after a ReLU skip the weight rows of zero inputs (about half), so
+    // their bytes and FLOP are counted as if every row were read.
     let weight_bytes = if precision == "bf16" { 2.0 } else { 4.0 };
     let rest_bytes = (flops.total - flops.backbone) / 2.0 * weight_bytes;
     println!(
-        "FLOP per frame {:.2} G (backbone {:.2} G from torchvision's MACs, linear layers 2 x params); \
-         the network alone reached {:.1} GFLOP/s = {:.1}% of the measured f32 FMA peak \
-         ({:.1}% of the measured GEMM); backbone {:.1} GFLOP/s; MLPs + LSTM + heads read \
-         {:.0} MB of weights per frame at {:.1} GB/s = {:.1}% of the measured read bandwidth",
+        "FLOP per frame {:.2} G (backbone {:.2} G from torchvision's MACs, linear layers 2 x params, \
+         skipped zero inputs included); the network alone reached {:.1} GFLOP/s = {:.1}% of the \
+         measured f32 FMA peak ({:.1}% of the measured GEMM); backbone {:.1} GFLOP/s; MLPs + LSTM + \
+         heads hold {:.0} MB of weights, {:.1} GB/s per frame if every one were read = {:.1}% of the \
+         measured read bandwidth (the layers after a ReLU read only the rows of nonzero inputs)",
         flops.total / 1e9,
         flops.backbone / 1e9,
         flops.total / network_s / 1e9,

@@ -8,7 +8,7 @@ use egopat3d_kernels::{Epilogue, Fused, KernelError, Linear, Precision, Rows};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const KERNELS: [Kernel; 7] = [
+const KERNELS: [Kernel; 9] = [
     Kernel::Gemm,
     Kernel::Direct,
     Kernel::GemvAvx512,
@@ -16,6 +16,8 @@ const KERNELS: [Kernel; 7] = [
     Kernel::GemvPortable,
     Kernel::Amx,
     Kernel::TilesAvx2,
+    Kernel::SkipZerosAvx2,
+    Kernel::SkipZerosPortable,
 ];
 
 const EPILOGUES: [Epilogue; 5] = [
@@ -174,8 +176,12 @@ fn cpu_flag(flag: &str) -> bool {
 fn every_kernel_matches_the_f64_reference() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut ran = std::collections::BTreeSet::new();
-    for &(m, k, n) in &SHAPES {
-        let x = random(&mut rng, m * k);
+    for (s, &(m, k, n)) in SHAPES.iter().enumerate() {
+        let mut x = random(&mut rng, m * k);
+        if s % 2 == 1 {
+            // ReLU outputs, about half of them zero (what the zero-skipping GEMV skips).
+            x.iter_mut().for_each(|v| *v = v.max(0.0));
+        }
         let w = random(&mut rng, k * n);
         let b = random(&mut rng, n);
         let out0 = random(&mut rng, m * n);
@@ -184,13 +190,16 @@ fn every_kernel_matches_the_f64_reference() {
         let (xr, wr) = (bf16(&x), bf16(&w));
         // F32, Bf16 as this CPU runs it (VNNI blocks with bf16 units, else the f32 kernels on
         // rounded weights), and Bf16 in VNNI blocks whatever the CPU.
-        // Each precision in both layouts (W^T for few rows, W for many).
+        // Each precision in every layout (W^T for few rows, W for many and for few rows of
+        // mostly zero inputs).
         let layer = |precision, rows| layer(&w, Some(&b), k, n, precision, rows);
         let layers = [
             ("", layer(Precision::F32, Rows::Few)),
             ("", layer(Precision::F32, Rows::Many)),
+            ("", layer(Precision::F32, Rows::FewSparse)),
             ("", layer(Precision::Bf16, Rows::Few)),
             ("", layer(Precision::Bf16, Rows::Many)),
+            ("", layer(Precision::Bf16, Rows::FewSparse)),
             (
                 " packed",
                 Linear::bf16_packed("test", &w, Some(&b), k, n).expect("valid"),
@@ -229,15 +238,26 @@ fn every_kernel_matches_the_f64_reference() {
             }
         }
     }
-    let mut expected = vec!["Bf16 packed/GemvPortable", "F32/Gemm", "F32/GemvPortable"];
+    let mut expected = vec![
+        "Bf16 packed/GemvPortable",
+        "F32/Gemm",
+        "F32/GemvPortable",
+        "F32/SkipZerosPortable",
+    ];
     if cpu_flag("avx512f") {
         expected.extend(["Bf16 packed/GemvAvx512", "F32/GemvAvx512", "F32/Direct"]);
     }
     if cpu_flag("avx2") && cpu_flag("fma") {
-        expected.push("F32/GemvAvx2");
+        expected.extend(["F32/GemvAvx2", "F32/SkipZerosAvx2"]);
         if !cpu_flag("avx512f") {
-            // And a bf16 layer of few rows streams bf16 W^T through the AVX2 GEMV only.
-            expected.extend(["F32/TilesAvx2", "Bf16/GemvAvx2"]);
+            // And a bf16 layer of few rows streams bf16 W^T through the AVX2 GEMV only, or bf16
+            // W [K, N] through the zero-skipping GEMVs.
+            expected.extend([
+                "F32/TilesAvx2",
+                "Bf16/GemvAvx2",
+                "Bf16/SkipZerosAvx2",
+                "Bf16/SkipZerosPortable",
+            ]);
         }
     }
     if cpu_flag("avx512f") || !(cpu_flag("avx2") && cpu_flag("fma")) {
@@ -319,6 +339,62 @@ fn a_many_row_layer_runs_few_rows_through_its_many_row_kernel() {
     }
     assert_eq!(Rows::of(F32_GEMV_MAX_ROWS), Rows::Few);
     assert_eq!(Rows::of(F32_GEMV_MAX_ROWS + 1), Rows::Many);
+}
+
+#[test]
+fn a_layer_of_mostly_zero_inputs_skips_them_up_to_the_gemv_rows() {
+    let (k, n) = (200, 37);
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let w = random(&mut rng, k * n);
+    let b = random(&mut rng, n);
+    let sparse = layer(&w, Some(&b), k, n, Precision::F32, Rows::FewSparse);
+    let avx2 = cpu_flag("avx2") && cpu_flag("fma");
+    let skip = if avx2 {
+        Kernel::SkipZerosAvx2
+    } else {
+        Kernel::SkipZerosPortable
+    };
+    assert_eq!(sparse.kernel_for(1), skip);
+    assert_eq!(sparse.kernel_for(F32_GEMV_MAX_ROWS), skip);
+    assert_eq!(sparse.kernel_for(F32_GEMV_MAX_ROWS + 1), Kernel::Gemm);
+    for kernel in [Kernel::GemvAvx512, Kernel::GemvAvx2, Kernel::GemvPortable] {
+        assert!(!sparse.supports(kernel), "{kernel:?} on W [K, N]");
+    }
+    // Rows of every density: all zero (bias alone), one nonzero input, ReLU outputs, none zero;
+    // at every row count the kernel handles, and past it (gemm).
+    for m in [1, 4, 7, F32_GEMV_MAX_ROWS, F32_GEMV_MAX_ROWS + 3] {
+        let mut x = random(&mut rng, m * k);
+        for (r, row) in x.chunks_exact_mut(k).enumerate() {
+            match r % 4 {
+                0 => row.fill(0.0),
+                1 => row.iter_mut().skip(1).for_each(|v| *v = 0.0),
+                2 => row.iter_mut().for_each(|v| *v = v.max(0.0)),
+                _ => {}
+            }
+        }
+        let out0 = random(&mut rng, m * n);
+        for epilogue in [Epilogue::Relu, Epilogue::Accumulate] {
+            let mut out = out0.clone();
+            sparse.forward(&x, m, &mut out, epilogue);
+            let (want, scale) = reference(&x, &w, &b, &out0, m, k, n, epilogue);
+            assert_close(&out, &want, &scale, 2e-6, &format!("m{m} {epilogue:?}"));
+        }
+    }
+    // bf16 layers skip zeros in bf16 W [K, N] on AVX2 alone (at any row count: there is no
+    // other kernel for it), elsewhere keep the few-row layout.
+    let bf16 = layer(&w, Some(&b), k, n, Precision::Bf16, Rows::FewSparse);
+    let bf16_few = layer(&w, Some(&b), k, n, Precision::Bf16, Rows::Few);
+    if avx2 && !cpu_flag("avx512f") {
+        assert_eq!(bf16.kernel_for(1), Kernel::SkipZerosAvx2);
+        assert_eq!(
+            bf16.kernel_for(F32_GEMV_MAX_ROWS + 1),
+            Kernel::SkipZerosAvx2
+        );
+        assert!(!bf16.supports(Kernel::Gemm));
+    } else {
+        assert_eq!(bf16.kernel_for(1), bf16_few.kernel_for(1));
+        assert!(!bf16.supports(skip));
+    }
 }
 
 #[test]

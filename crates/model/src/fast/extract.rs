@@ -128,11 +128,13 @@ pub(crate) fn fold_batch_norm(
     })
 }
 
-/// Packs host weights into a kernel Linear run at one row per stream.
+/// Packs host weights into a kernel Linear run at one row per stream (`Rows::Few`, or
+/// `Rows::FewSparse` for a layer whose inputs come out of a ReLU).
 pub(crate) fn pack(
     what: &str,
     weights: LinearWeights,
     precision: Precision,
+    rows: Rows,
 ) -> Result<egopat3d_kernels::Linear, ModelError> {
     egopat3d_kernels::Linear::new(
         what,
@@ -140,7 +142,7 @@ pub(crate) fn pack(
         weights.bias.as_deref(),
         [weights.inputs, weights.outputs],
         precision,
-        Rows::Few,
+        rows,
     )
     .map_err(|e| kernel_error(what, e))
 }

@@ -4,7 +4,7 @@
 use burn::nn::Lstm;
 use burn::nn::activation::Activation;
 use burn::nn::{GateController, Linear as BurnLinear};
-use egopat3d_kernels::{Epilogue, Linear, LinearWeights, Precision};
+use egopat3d_kernels::{Epilogue, Linear, LinearWeights, Precision, Rows};
 
 use super::extract;
 use super::state::HostState;
@@ -98,8 +98,8 @@ impl FastLstm {
         let mut hidden = side(|g| &g.hidden_transform, "hidden_transform")?;
         let input = with_summed_bias(input, hidden.bias.take());
         Ok(Self {
-            input: extract::pack(&format!("{what}.input"), input, precision)?,
-            hidden: extract::pack(&format!("{what}.hidden"), hidden, precision)?,
+            input: extract::pack(&format!("{what}.input"), input, precision, Rows::Few)?,
+            hidden: extract::pack(&format!("{what}.hidden"), hidden, precision, Rows::Few)?,
         })
     }
 

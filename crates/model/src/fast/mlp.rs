@@ -1,6 +1,7 @@
-//! [`Mlp`] (Linear, BatchNorm, ReLU, Linear) in eval mode as two kernel Linears.
+//! [`Mlp`] (Linear, BatchNorm, ReLU, Linear) in eval mode as two kernel Linears, the second
+//! skipping the zeros the ReLU leaves.
 
-use egopat3d_kernels::{Epilogue, Linear, Precision};
+use egopat3d_kernels::{Epilogue, Linear, Precision, Rows};
 
 use super::extract;
 use crate::error::ModelError;
@@ -21,11 +22,12 @@ impl FastMlp {
         let Mlp { fc1, norm, fc2, .. } = mlp;
         let fc1 = extract::linear(&format!("{what}.fc1"), fc1)?;
         let fc1 = extract::fold_batch_norm(what, fc1, &norm)?;
-        let fc1 = extract::pack(&format!("{what}.fc1"), fc1, precision)?;
+        let fc1 = extract::pack(&format!("{what}.fc1"), fc1, precision, Rows::Few)?;
         let fc2 = extract::linear(&format!("{what}.fc2"), fc2)?;
         Ok(Self {
             fc1,
-            fc2: extract::pack(&format!("{what}.fc2"), fc2, precision)?,
+            // Its inputs are fc1's ReLU outputs: about half of them zero, whose rows it skips.
+            fc2: extract::pack(&format!("{what}.fc2"), fc2, precision, Rows::FewSparse)?,
         })
     }
 
