@@ -290,9 +290,9 @@ fn linear_section() {
     }
 }
 
-/// Three heads of 1024 -> 5120 -> 5120 (ReLU between), one row, f32 and bf16 weights: the second
-/// layers streamed whole (`Rows::Few`) and reading only the rows of nonzero inputs
-/// (`Rows::FewSparse`, what the predictor runs).
+/// Three heads of 1024 -> 5120 -> 5120 (ReLU between), at 1, 4 and 16 rows (streams), f32 and
+/// bf16 weights: the second layers streamed whole (`Rows::Few`) and reading only the rows of
+/// nonzero inputs (`Rows::FewSparse`, what the predictor runs).
 fn heads_section() {
     println!("== Heads ==");
     let rng = &mut ChaCha8Rng::seed_from_u64(3);
@@ -313,27 +313,30 @@ fn heads_section() {
                 })
             })
             .collect();
-        let x = random(rng, 1024);
-        let (mut hidden, mut out) = (vec![0.0f32; 5120], vec![0.0f32; 5120]);
-        let mut zeros = 0;
-        let seconds = seconds_per_call(|| {
-            zeros = 0;
-            for [first, second] in &layers {
-                first.forward(&x, 1, &mut hidden, Epilogue::Relu);
-                zeros += hidden.iter().filter(|&&v| v == 0.0).count();
-                second.forward(&hidden, 1, &mut out, Epilogue::None);
-            }
-        });
-        let bytes = 3 * (1024 + 5120) * 5120 * if precision == Precision::F32 { 4 } else { 2 };
-        println!(
-            "3 heads 1024->5120->5120, m = 1, {precision:?}, second layers {second_rows:?} \
-             ({:.0}% of their inputs zero, {:?}): {:.2} ms ({:.0} MB of weights, {:.1} GB/s as if all read)",
-            100.0 * zeros as f64 / (3.0 * 5120.0),
-            layers[0][1].kernel_for(1),
-            seconds * 1e3,
-            bytes as f64 / 1e6,
-            bytes as f64 / seconds / 1e9
-        );
+        for m in [1, 4, 16] {
+            let x = random(rng, m * 1024);
+            let (mut hidden, mut out) = (vec![0.0f32; m * 5120], vec![0.0f32; m * 5120]);
+            let mut zeros = 0;
+            let seconds = seconds_per_call(|| {
+                zeros = 0;
+                for [first, second] in &layers {
+                    first.forward(&x, m, &mut hidden, Epilogue::Relu);
+                    zeros += hidden.iter().filter(|&&v| v == 0.0).count();
+                    second.forward(&hidden, m, &mut out, Epilogue::None);
+                }
+            });
+            let bytes = 3 * (1024 + 5120) * 5120 * if precision == Precision::F32 { 4 } else { 2 };
+            println!(
+                "3 heads 1024->5120->5120, m = {m:2}, {precision:?}, second layers {second_rows:?} \
+                 ({:.0}% of their inputs zero, {:?}): {:.2} ms ({:.0} MB of weights, {:.1} GB/s \
+                 as if all read once)",
+                100.0 * zeros as f64 / (3.0 * 5120.0 * m as f64),
+                layers[0][1].kernel_for(m),
+                seconds * 1e3,
+                bytes as f64 / 1e6,
+                bytes as f64 / seconds / 1e9
+            );
+        }
     }
 }
 

@@ -1,8 +1,13 @@
 //! The GEMV for inputs that are mostly zero (the layer after a ReLU): over `W [K, N]` as given,
 //! each nonzero input value scales its weight row into the sums, so the weight rows of zero
 //! inputs are never read. Each weight row read is read whole, a contiguous stream. The result is
-//! the same f32 product (a skipped term is `0 * w = 0`), summed in another order; at few rows
-//! the layer is memory-bound, so the bytes it skips are the time it saves.
+//! the same f32 product (a skipped term is `0 * w = 0`), summed in another order. At one row the
+//! layer is memory-bound, so the bytes it skips are the time it saves (the three heads' second
+//! layers read about half their weights). Several rows (streams batched) share each weight row
+//! read, in blocks of six rows, but skip only the inputs zero in every row of a block: by four
+//! rows that is almost none, and the dense GEMV over `W^T` is as fast at 4 rows and faster at 16
+//! (`cargo bench -p egopat3d-kernels --bench kernels -- heads`), where the backbone's time grows
+//! with the rows and dwarfs the difference.
 
 use rayon::prelude::*;
 
@@ -59,8 +64,9 @@ pub(super) fn forward<T: Element>(
     }
 }
 
-/// `acc [m, n] += x[.., inputs] W[inputs, ..]` over the nonzero inputs of each row, up to
-/// [`GROUP`] weight rows at a time; with several rows, block by block of [`K_BLOCK`] inputs.
+/// `acc [m, n] += x[.., inputs] W[inputs, ..]`: block by block of inputs ([`K_BLOCK`], or the
+/// whole range for one row), for each block of up to [`ROW_BLOCK`] rows, the inputs nonzero in
+/// any of its rows, up to [`GROUP`] weight rows at a time, each read once for all the rows.
 fn sums<T: Element>(
     w: &[T],
     [k, n]: [usize; 2],
@@ -71,24 +77,39 @@ fn sums<T: Element>(
     simd: bool,
 ) {
     let block_len = if m == 1 { inputs.len() } else { K_BLOCK };
-    let mut rows = Vec::with_capacity(block_len);
+    let mut used = Vec::with_capacity(block_len);
     for block in inputs.clone().step_by(block_len.max(1)) {
         let block = block..(block + block_len).min(inputs.end);
-        for (r, sums) in acc.chunks_exact_mut(n.max(1)).enumerate() {
-            let x_row = &x[r * k..][..k];
-            rows.clear();
-            rows.extend(block.clone().filter(|&kk| x_row[kk] != 0.0));
-            for group in rows.chunks(GROUP) {
+        for (b, sums) in acc.chunks_mut(ROW_BLOCK * n.max(1)).enumerate() {
+            let rows: Vec<&[f32]> = (b * ROW_BLOCK..(b * ROW_BLOCK + ROW_BLOCK).min(m))
+                .map(|r| &x[r * k..][..k])
+                .collect();
+            used.clear();
+            used.extend(
+                block
+                    .clone()
+                    .filter(|&kk| rows.iter().any(|row| row[kk] != 0.0)),
+            );
+            for group in used.chunks(GROUP) {
                 let weights: Vec<&[T]> = group.iter().map(|&kk| &w[kk * n..][..n]).collect();
-                let scale: Vec<f32> = group.iter().map(|&kk| x_row[kk]).collect();
+                // scale[g * rows + r]: row r's input for the group's weight row g.
+                let scale: Vec<f32> = group
+                    .iter()
+                    .flat_map(|&kk| rows.iter().map(move |row| row[kk]))
+                    .collect();
                 #[cfg(target_arch = "x86_64")]
                 if simd {
-                    // SAFETY: the caller checked AVX2 and FMA; every row is `n` long.
-                    unsafe { avx2::axpy_rows(sums, &weights, &scale) };
+                    // SAFETY: the caller checked AVX2 and FMA; every weight row is `n` long,
+                    // `sums` holds `rows.len()` rows of `n`.
+                    unsafe { avx2::axpy_block(sums, n, &weights, &scale) };
                     continue;
                 }
                 let _ = simd;
-                axpy_rows(sums, &weights, &scale);
+                for (r, sums_row) in sums.chunks_exact_mut(n.max(1)).enumerate() {
+                    let row_scale: Vec<f32> =
+                        scale.iter().skip(r).step_by(rows.len()).copied().collect();
+                    axpy_rows(sums_row, &weights, &row_scale);
+                }
             }
         }
     }
@@ -96,6 +117,9 @@ fn sums<T: Element>(
 
 /// Weight rows added per pass over the sums.
 const GROUP: usize = 8;
+
+/// Rows of `x` whose sums one pass keeps in registers (each weight row read once for them all).
+const ROW_BLOCK: usize = 6;
 
 /// `sums += scale[0] w[0] + scale[1] w[1] + ..` (in that order), in plain Rust.
 fn axpy_rows<T: Element>(sums: &mut [f32], w: &[&[T]], scale: &[f32]) {
@@ -110,51 +134,105 @@ fn axpy_rows<T: Element>(sums: &mut [f32], w: &[&[T]], scale: &[f32]) {
 mod avx2 {
     use std::arch::x86_64::*;
 
-    use super::Element;
+    use super::{Element, GROUP, ROW_BLOCK};
 
-    /// Columns per register tile: 8 vectors of sums, kept in registers while up to
-    /// [`super::GROUP`] weight rows are added.
-    const TILE: usize = 64;
-
-    /// `super::axpy_rows` on 8-lane vectors, each multiply-add fused (the last `n % 8` columns
-    /// in plain Rust).
+    /// `sums [rows, n] += scale W_group` for up to [`GROUP`] weight rows (`scale[g * rows + r]`
+    /// multiplies weight row `g` into sums row `r`), on 8-lane vectors: register tiles of `R`
+    /// rows x `V` vectors (8 x 8 for one row, down to 6 x 2), each multiply-add fused, the last
+    /// `n % 8` columns in plain Rust.
     ///
     /// # Safety
-    /// AVX2 and FMA; at most [`super::GROUP`] rows, each at least `sums.len()` long.
+    /// AVX2 and FMA; `sums.len()` a multiple of `n`, at most [`ROW_BLOCK`] rows; every weight
+    /// row at least `n` long.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn axpy_rows<T: Element>(sums: &mut [f32], w: &[&[T]], scale: &[f32]) {
-        let len = sums.len();
-        assert!(w.len() == scale.len() && w.len() <= super::GROUP);
-        assert!(w.iter().all(|row| row.len() >= len));
-        let s: Vec<__m256> = scale.iter().map(|&v| _mm256_set1_ps(v)).collect();
+    pub(super) unsafe fn axpy_block<T: Element>(
+        sums: &mut [f32],
+        n: usize,
+        w: &[&[T]],
+        scale: &[f32],
+    ) {
+        let rows = sums.len() / n.max(1);
+        assert!(rows <= ROW_BLOCK && w.len() <= GROUP && scale.len() == w.len() * rows);
+        assert!(w.iter().all(|row| row.len() >= n));
+        // SAFETY: the checks above, for each register tile shape.
+        unsafe {
+            match rows {
+                0 => {}
+                1 => tiles::<T, 1, 8>(sums, n, w, scale),
+                2 => tiles::<T, 2, 4>(sums, n, w, scale),
+                3 => tiles::<T, 3, 4>(sums, n, w, scale),
+                4 => tiles::<T, 4, 2>(sums, n, w, scale),
+                5 => tiles::<T, 5, 2>(sums, n, w, scale),
+                _ => tiles::<T, 6, 2>(sums, n, w, scale),
+            }
+        }
+    }
+
+    /// [`axpy_block`] for `R` rows in tiles of `8 V` columns, then 8 columns at a time.
+    ///
+    /// # Safety
+    /// As [`axpy_block`], with `sums.len() == R * n`.
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn tiles<T: Element, const R: usize, const V: usize>(
+        sums: &mut [f32],
+        n: usize,
+        w: &[&[T]],
+        scale: &[f32],
+    ) {
+        let s: Vec<[__m256; R]> = scale
+            .chunks_exact(R)
+            .map(|g| std::array::from_fn(|r| _mm256_set1_ps(g[r])))
+            .collect();
         let p = sums.as_mut_ptr();
-        let (tiles, body) = (len / TILE * TILE, len / 8 * 8);
-        for c in (0..tiles).step_by(TILE) {
-            // SAFETY: c + TILE <= len, within `sums` and every weight row (asserted).
-            unsafe {
-                let mut a: [__m256; 8] = std::array::from_fn(|i| _mm256_loadu_ps(p.add(c + 8 * i)));
-                for (row, sv) in w.iter().zip(&s) {
-                    let rp = row.as_ptr().add(c);
-                    for (i, ai) in a.iter_mut().enumerate() {
-                        *ai = _mm256_fmadd_ps(*sv, T::load8(rp.add(8 * i)), *ai);
+        let (wide, body) = (n / (8 * V) * (8 * V), n / 8 * 8);
+        // SAFETY (both loops): columns c .. c + 8 V (or + 8) lie within `n`, so within every
+        // sums row (`R` rows of `n` from `p`) and every weight row (the caller's guarantee).
+        for c in (0..wide).step_by(8 * V) {
+            unsafe { step::<T, R, V>(p, n, c, w, &s) };
+        }
+        for c in (wide..body).step_by(8) {
+            unsafe { step::<T, R, 1>(p, n, c, w, &s) };
+        }
+        for (r, row) in sums.chunks_exact_mut(n.max(1)).enumerate() {
+            let tail: Vec<&[T]> = w.iter().map(|wr| &wr[body..n]).collect();
+            let row_scale: Vec<f32> = scale.iter().skip(r).step_by(R).copied().collect();
+            super::axpy_rows(&mut row[body..], &tail, &row_scale);
+        }
+    }
+
+    /// The `R x V` tile at column `c`: sums loaded, every weight row of the group added, stored.
+    ///
+    /// # Safety
+    /// AVX2 and FMA; columns `c .. c + 8 V` inside the `R` sums rows (stride `n`) and every
+    /// weight row.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn step<T: Element, const R: usize, const V: usize>(
+        p: *mut f32,
+        n: usize,
+        c: usize,
+        w: &[&[T]],
+        s: &[[__m256; R]],
+    ) {
+        // SAFETY: the caller's guarantees.
+        unsafe {
+            let mut a: [[__m256; V]; R] = std::array::from_fn(|r| {
+                std::array::from_fn(|v| _mm256_loadu_ps(p.add(r * n + c + 8 * v)))
+            });
+            for (row, sr) in w.iter().zip(s) {
+                let rp = row.as_ptr().add(c);
+                let wv: [__m256; V] = std::array::from_fn(|v| T::load8(rp.add(8 * v)));
+                for (ar, sv) in a.iter_mut().zip(sr) {
+                    for (av, wvv) in ar.iter_mut().zip(&wv) {
+                        *av = _mm256_fmadd_ps(*sv, *wvv, *av);
                     }
                 }
-                for (i, ai) in a.iter().enumerate() {
-                    _mm256_storeu_ps(p.add(c + 8 * i), *ai);
+            }
+            for (r, ar) in a.iter().enumerate() {
+                for (v, av) in ar.iter().enumerate() {
+                    _mm256_storeu_ps(p.add(r * n + c + 8 * v), *av);
                 }
             }
         }
-        for c in (tiles..body).step_by(8) {
-            // SAFETY: c + 8 <= body <= len (asserted above).
-            unsafe {
-                let mut a = _mm256_loadu_ps(p.add(c));
-                for (row, sv) in w.iter().zip(&s) {
-                    a = _mm256_fmadd_ps(*sv, T::load8(row.as_ptr().add(c)), a);
-                }
-                _mm256_storeu_ps(p.add(c), a);
-            }
-        }
-        let tail: Vec<&[T]> = w.iter().map(|row| &row[body..]).collect();
-        super::axpy_rows(&mut sums[body..], &tail, scale);
     }
 }
