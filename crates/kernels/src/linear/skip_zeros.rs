@@ -15,7 +15,9 @@ use super::gemv::Element;
 use super::{Epilogue, store};
 
 /// Weights per task: a call reads its inputs in ranges of about this many weights, one task each
-/// (each with its own sums, added in range order, so the result does not depend on the threads).
+/// (each with its own sums, added in range order). Within a range every row's sums take its
+/// inputs in order, one fused multiply-add each (the zeros another row brings in add nothing), so
+/// a row's result depends neither on the threads nor on the other rows of the call.
 const TASK_VALUES: usize = 1 << 19;
 
 /// Inputs per block that every row of a call works through before the next, so the weight rows

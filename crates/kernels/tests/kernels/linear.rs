@@ -343,7 +343,14 @@ fn a_many_row_layer_runs_few_rows_through_its_many_row_kernel() {
 
 #[test]
 fn a_layer_of_mostly_zero_inputs_skips_them_up_to_the_gemv_rows() {
-    let (k, n) = (200, 37);
+    // One range of inputs, and (600 x 1000, over 2^19 weights) two, run as parallel tasks.
+    for (k, n) in [(200, 37), (600, 1000)] {
+        zero_skipping_layer(k, n);
+    }
+}
+
+/// The zero-skipping layer of `k` inputs and `n` outputs against the reference.
+fn zero_skipping_layer(k: usize, n: usize) {
     let mut rng = ChaCha8Rng::seed_from_u64(13);
     let w = random(&mut rng, k * n);
     let b = random(&mut rng, n);
@@ -378,6 +385,15 @@ fn a_layer_of_mostly_zero_inputs_skips_them_up_to_the_gemv_rows() {
             sparse.forward(&x, m, &mut out, epilogue);
             let (want, scale) = reference(&x, &w, &b, &out0, m, k, n, epilogue);
             assert_close(&out, &want, &scale, 2e-6, &format!("m{m} {epilogue:?}"));
+            if m <= F32_GEMV_MAX_ROWS {
+                // A row's result is the same bits alone as beside the others (a stream's
+                // prediction does not depend on which streams share its batch).
+                for (r, row) in x.chunks_exact(k).enumerate() {
+                    let mut alone = out0[r * n..][..n].to_vec();
+                    sparse.forward(row, 1, &mut alone, epilogue);
+                    assert_eq!(alone, out[r * n..][..n], "m{m} row {r} {epilogue:?}");
+                }
+            }
         }
     }
     // bf16 layers skip zeros in bf16 W [K, N] on AVX2 alone (at any row count: there is no
