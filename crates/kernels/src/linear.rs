@@ -56,8 +56,8 @@ pub enum Rows {
     /// Few rows whose inputs are mostly zero (the layer after a ReLU: the second Linear of the
     /// MLPs and heads): f32 `W [K, N]` as given, with no copy, which [`Kernel::SkipZerosAvx2`]
     /// reads only at the rows of nonzero inputs (and `gemm` past [`F32_GEMV_MAX_ROWS`]); bf16
-    /// the same in bf16 on CPUs with AVX2 but neither AVX-512 nor bf16 units, elsewhere the
-    /// layout of [`Rows::Few`].
+    /// the same in bf16 bits on CPUs with AVX2 but neither AVX-512 nor bf16 units, as rounded
+    /// f32 on other CPUs without bf16 units, and the layout of [`Rows::Few`] on CPUs with them.
     FewSparse,
 }
 
@@ -259,17 +259,13 @@ impl Linear {
             Precision::Bf16 if rows == Rows::FewSparse && tiles_cpu() => {
                 Weights::Bf16ByInput(weight.iter().map(|&w| pack::bf16_bits(w)).collect())
             }
-            // Otherwise, without bf16 units: the f32 kernels on the bf16-rounded weights.
+            // Otherwise, without bf16 units: the f32 kernels on the bf16-rounded weights (the
+            // zero-skipping one too, so that bf16 never reads more than f32).
             Precision::Bf16 => {
                 let mut rounded = weight;
                 rounded
                     .iter_mut()
                     .for_each(|w| *w = pack::bf16_value(pack::bf16_bits(*w)));
-                let rows = if rows == Rows::FewSparse {
-                    Rows::Few
-                } else {
-                    rows
-                };
                 Weights::f32(rounded, bias, k, n, rows)
             }
         };

@@ -396,20 +396,25 @@ fn zero_skipping_layer(k: usize, n: usize) {
             }
         }
     }
-    // bf16 layers skip zeros in bf16 W [K, N] on AVX2 alone (at any row count: there is no
-    // other kernel for it), elsewhere keep the few-row layout.
+    // bf16 layers skip zeros too wherever the CPU has no bf16 units: in bf16 W [K, N] on AVX2
+    // alone (at any row count: there is no other kernel for it), else in rounded f32 W [K, N];
+    // with bf16 units they keep the few-row layout.
     let bf16 = layer(&w, Some(&b), k, n, Precision::Bf16, Rows::FewSparse);
     let bf16_few = layer(&w, Some(&b), k, n, Precision::Bf16, Rows::Few);
-    if avx2 && !cpu_flag("avx512f") {
-        assert_eq!(bf16.kernel_for(1), Kernel::SkipZerosAvx2);
-        assert_eq!(
-            bf16.kernel_for(F32_GEMV_MAX_ROWS + 1),
-            Kernel::SkipZerosAvx2
-        );
-        assert!(!bf16.supports(Kernel::Gemm));
-    } else {
+    let bf16_units = cpu_flag("avx512_bf16") || (cpu_flag("amx_tile") && cpu_flag("amx_bf16"));
+    if bf16_units {
         assert_eq!(bf16.kernel_for(1), bf16_few.kernel_for(1));
         assert!(!bf16.supports(skip));
+    } else {
+        assert_eq!(bf16.kernel_for(1), skip);
+        let avx2_only = avx2 && !cpu_flag("avx512f");
+        assert_eq!(bf16.supports(Kernel::Gemm), !avx2_only);
+        if avx2_only {
+            assert_eq!(
+                bf16.kernel_for(F32_GEMV_MAX_ROWS + 1),
+                Kernel::SkipZerosAvx2
+            );
+        }
     }
 }
 
