@@ -83,9 +83,14 @@ fn sums<T: Element>(
     for block in inputs.clone().step_by(block_len.max(1)) {
         let block = block..(block + block_len).min(inputs.end);
         for (b, sums) in acc.chunks_mut(ROW_BLOCK * n.max(1)).enumerate() {
-            let rows: Vec<&[f32]> = (b * ROW_BLOCK..(b * ROW_BLOCK + ROW_BLOCK).min(m))
-                .map(|r| &x[r * k..][..k])
-                .collect();
+            // The block's rows of x, on the stack: this runs once per block and call.
+            let mut rows: [&[f32]; ROW_BLOCK] = [&[]; ROW_BLOCK];
+            let first = b * ROW_BLOCK;
+            let count = (m - first).min(ROW_BLOCK);
+            for (r, row) in rows.iter_mut().take(count).enumerate() {
+                *row = &x[(first + r) * k..][..k];
+            }
+            let rows = &rows[..count];
             used.clear();
             used.extend(
                 block
@@ -93,24 +98,26 @@ fn sums<T: Element>(
                     .filter(|&kk| rows.iter().any(|row| row[kk] != 0.0)),
             );
             for group in used.chunks(GROUP) {
-                let weights: Vec<&[T]> = group.iter().map(|&kk| &w[kk * n..][..n]).collect();
+                let mut weights: [&[T]; GROUP] = [&[]; GROUP];
                 // scale[g * rows + r]: row r's input for the group's weight row g.
-                let scale: Vec<f32> = group
-                    .iter()
-                    .flat_map(|&kk| rows.iter().map(move |row| row[kk]))
-                    .collect();
+                let mut scale = [0.0f32; GROUP * ROW_BLOCK];
+                for (g, &kk) in group.iter().enumerate() {
+                    weights[g] = &w[kk * n..][..n];
+                    for (r, row) in rows.iter().enumerate() {
+                        scale[g * count + r] = row[kk];
+                    }
+                }
+                let (weights, scale) = (&weights[..group.len()], &scale[..group.len() * count]);
                 #[cfg(target_arch = "x86_64")]
                 if simd {
                     // SAFETY: the caller checked AVX2 and FMA; every weight row is `n` long,
-                    // `sums` holds `rows.len()` rows of `n`.
-                    unsafe { avx2::axpy_block(sums, n, &weights, &scale) };
+                    // `sums` holds `count` rows of `n`.
+                    unsafe { avx2::axpy_block(sums, n, weights, scale) };
                     continue;
                 }
                 let _ = simd;
                 for (r, sums_row) in sums.chunks_exact_mut(n.max(1)).enumerate() {
-                    let row_scale: Vec<f32> =
-                        scale.iter().skip(r).step_by(rows.len()).copied().collect();
-                    axpy_rows(sums_row, &weights, &row_scale);
+                    axpy_rows(sums_row, weights, (&scale[r..], count), 0);
                 }
             }
         }
@@ -123,11 +130,17 @@ const GROUP: usize = 8;
 /// Rows of `x` whose sums one pass keeps in registers (each weight row read once for them all).
 const ROW_BLOCK: usize = 6;
 
-/// `sums += scale[0] w[0] + scale[1] w[1] + ..` (in that order), in plain Rust.
-fn axpy_rows<T: Element>(sums: &mut [f32], w: &[&[T]], scale: &[f32]) {
+/// `sums[c] += scale[0] w[0][from + c] + scale[stride] w[1][from + c] + ..` (in that order), in
+/// plain Rust.
+fn axpy_rows<T: Element>(
+    sums: &mut [f32],
+    w: &[&[T]],
+    (scale, stride): (&[f32], usize),
+    from: usize,
+) {
     for (c, s) in sums.iter_mut().enumerate() {
-        for (row, v) in w.iter().zip(scale) {
-            *s += v * row[c].value();
+        for (g, row) in w.iter().enumerate() {
+            *s += scale[g * stride] * row[from + c].value();
         }
     }
 }
@@ -181,24 +194,25 @@ mod avx2 {
         w: &[&[T]],
         scale: &[f32],
     ) {
-        let s: Vec<[__m256; R]> = scale
-            .chunks_exact(R)
-            .map(|g| std::array::from_fn(|r| _mm256_set1_ps(g[r])))
-            .collect();
+        let mut s = [[_mm256_setzero_ps(); R]; GROUP];
+        for (sg, g) in s.iter_mut().zip(scale.chunks_exact(R)) {
+            *sg = std::array::from_fn(|r| _mm256_set1_ps(g[r]));
+        }
+        let s = &s[..w.len()];
         let p = sums.as_mut_ptr();
         let (wide, body) = (n / (8 * V) * (8 * V), n / 8 * 8);
         // SAFETY (both loops): columns c .. c + 8 V (or + 8) lie within `n`, so within every
         // sums row (`R` rows of `n` from `p`) and every weight row (the caller's guarantee).
         for c in (0..wide).step_by(8 * V) {
-            unsafe { step::<T, R, V>(p, n, c, w, &s) };
+            unsafe { step::<T, R, V>(p, n, c, w, s) };
         }
         for c in (wide..body).step_by(8) {
-            unsafe { step::<T, R, 1>(p, n, c, w, &s) };
+            unsafe { step::<T, R, 1>(p, n, c, w, s) };
         }
-        for (r, row) in sums.chunks_exact_mut(n.max(1)).enumerate() {
-            let tail: Vec<&[T]> = w.iter().map(|wr| &wr[body..n]).collect();
-            let row_scale: Vec<f32> = scale.iter().skip(r).step_by(R).copied().collect();
-            super::axpy_rows(&mut row[body..], &tail, &row_scale);
+        if body < n {
+            for (r, row) in sums.chunks_exact_mut(n).enumerate() {
+                super::axpy_rows(&mut row[body..], w, (&scale[r..], R), body);
+            }
         }
     }
 
