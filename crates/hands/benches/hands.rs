@@ -105,6 +105,15 @@ fn time_graph(
     };
     let files = model_files(models, complexity).expect("models");
     let mut hands = Hands::with_engine(&files, options, engine).expect("load");
+    // Warm up for 0.3 s, as `time_model` does: the graph runs right after the Python processes,
+    // and the first frames of a fresh graph also touch its buffers for the first time.
+    let start = Instant::now();
+    for f in frames.iter().cycle() {
+        if start.elapsed().as_secs_f64() >= 0.3 {
+            break;
+        }
+        hands.process(f).expect("warm-up");
+    }
     let mut times = Vec::new();
     let mut found = 0;
     for _ in 0..ROUNDS {

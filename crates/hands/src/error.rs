@@ -43,6 +43,9 @@ pub enum HandsError {
         value: String,
         expected: &'static str,
     },
+    /// The native engine's worker threads could not be started.
+    #[error("cannot start {threads} threads for the MediaPipe models: {reason}")]
+    Threads { threads: usize, reason: String },
     /// Running the model failed (wrong input size, or a tract error).
     #[error("running {path} failed: {reason}")]
     Inference { path: PathBuf, reason: String },

@@ -5,7 +5,7 @@ use std::path::Path;
 use image::RgbImage;
 
 use crate::detected_hand::{Hand, Handedness};
-use crate::engine::{EngineOptions, Network};
+use crate::engine::{EngineOptions, Network, Workers};
 use crate::error::HandsError;
 use crate::rect::NormRect;
 use crate::warp::{Border, crop_to_tensor, pad_to_square};
@@ -21,10 +21,21 @@ pub struct LandmarkModel {
 
 impl LandmarkModel {
     /// Loads `hand_landmark_{lite,full}.tflite` for `engine`.
-    pub fn load(path: &Path, engine: EngineOptions) -> Result<LandmarkModel, HandsError> {
+    pub fn load(
+        path: &Path,
+        engine: EngineOptions,
+        workers: Workers,
+    ) -> Result<LandmarkModel, HandsError> {
         let input = [1, LANDMARK_INPUT, LANDMARK_INPUT, 3];
         Ok(LandmarkModel {
-            net: Network::load_with(path, "hand landmark", input, &[63, 1, 1, 63], engine)?,
+            net: Network::load_on(
+                path,
+                "hand landmark",
+                input,
+                &[63, 1, 1, 63],
+                engine,
+                workers,
+            )?,
         })
     }
 

@@ -19,7 +19,7 @@ pub mod tracking;
 pub mod warp;
 
 pub use detected_hand::{Hand, Handedness, HandsJson};
-pub use engine::{Engine, EngineOptions, Network};
+pub use engine::{Engine, EngineOptions, Network, Workers};
 pub use error::HandsError;
 pub use image_input::{load_rgb, to_rgb};
 pub use models::{Complexity, ModelFiles, model_files, models_dir};

@@ -6,7 +6,7 @@ use image::RgbImage;
 
 use crate::anchors::{PALM_INPUT, palm_anchors};
 use crate::detection::{Detection, decode, remove_letterbox, weighted_nms};
-use crate::engine::{EngineOptions, Network};
+use crate::engine::{EngineOptions, Network, Workers};
 use crate::error::HandsError;
 use crate::warp::{Border, RotatedRect, crop_to_tensor, pad_to_square};
 
@@ -18,15 +18,20 @@ pub struct PalmDetector {
 
 impl PalmDetector {
     /// Loads `palm_detection_{lite,full}.tflite` for `engine`.
-    pub fn load(path: &Path, engine: EngineOptions) -> Result<PalmDetector, HandsError> {
+    pub fn load(
+        path: &Path,
+        engine: EngineOptions,
+        workers: Workers,
+    ) -> Result<PalmDetector, HandsError> {
         let anchors = palm_anchors();
         let input = [1, PALM_INPUT, PALM_INPUT, 3];
-        let net = Network::load_with(
+        let net = Network::load_on(
             path,
             "palm detection",
             input,
             &[anchors.len() * 18, anchors.len()],
             engine,
+            workers,
         )?;
         Ok(PalmDetector { net, anchors })
     }

@@ -3,7 +3,7 @@
 use image::RgbImage;
 
 use crate::detected_hand::Hand;
-use crate::engine::EngineOptions;
+use crate::engine::{EngineOptions, Workers};
 use crate::error::HandsError;
 use crate::landmark::LandmarkModel;
 use crate::models::{Complexity, ModelFiles};
@@ -85,10 +85,12 @@ impl Hands {
         options: HandsOptions,
         engine: EngineOptions,
     ) -> Result<Hands, HandsError> {
+        // One set of workers for both models (see `Workers`).
+        let workers = Workers::new(engine)?;
         Ok(Hands {
             options,
-            palm: PalmDetector::load(&files.palm, engine)?,
-            landmark: LandmarkModel::load(&files.landmark, engine)?,
+            palm: PalmDetector::load(&files.palm, engine, workers.clone())?,
+            landmark: LandmarkModel::load(&files.landmark, engine, workers)?,
             previous: Vec::new(),
         })
     }

@@ -4,17 +4,17 @@
 //! rayon task); a 1x1, stride-1, unpadded convolution skips it and multiplies the input directly.
 
 use crate::error::{KernelError, check_weights};
-#[cfg(target_arch = "x86_64")]
-use crate::linear::direct::{InputRows, Panels, rows_on_panels};
 use crate::linear::{Epilogue, Fused, Linear, Rows};
+#[cfg(target_arch = "x86_64")]
+use crate::linear::{GatherPanels, direct::InputRows};
 use crate::precision::Precision;
 use crate::window::{check_window, tap_range, window_output};
 #[cfg(target_arch = "x86_64")]
 use crate::window::{pad_image, padded_size};
 use rayon::prelude::*;
 
-/// The largest window (kh kw Cin) gathered straight into the direct kernel; larger ones (ConvNeXt's
-/// downsampling layers) go through im2col rows and `gemm`.
+/// The largest window (kh kw Cin) gathered straight into the direct kernel (AVX-512) or the AVX2
+/// tiles; larger ones (ConvNeXt's downsampling layers) go through im2col rows.
 const GATHER_MAX_K: usize = 128;
 
 /// A convolution with zero padding, weights `[kh, kw, Cin, Cout]` (HWIO).
@@ -144,7 +144,7 @@ impl Conv2d {
         #[cfg(target_arch = "x86_64")]
         if let Some(panels) = self
             .linear
-            .direct_panels()
+            .gather_panels()
             .filter(|_| k <= GATHER_MAX_K && m > 0)
         {
             self.gathered(
@@ -174,13 +174,14 @@ impl Conv2d {
         [oh, ow]
     }
 
-    /// The product on the direct kernel's panels with each window gathered from a zero-padded
-    /// copy of the input (kept in `padded`) through a table of offsets: no im2col rows.
+    /// The product on the direct kernel's or the AVX2 tiles' panels with each window gathered
+    /// from a zero-padded copy of the input (kept in `padded`) through a table of offsets: no
+    /// im2col rows.
     #[cfg(target_arch = "x86_64")]
     #[allow(clippy::too_many_arguments)]
     fn gathered(
         &self,
-        panels: &Panels,
+        panels: GatherPanels,
         x: &[f32],
         [batch, height, width]: [usize; 3],
         out: &mut [f32],
@@ -218,12 +219,10 @@ impl Conv2d {
                     residual: fused.residual.map(|r| &r[row * ow * n..(row + 1) * ow * n]),
                     prelu: fused.prelu,
                 };
-                // SAFETY: AVX-512F is present (`direct_panels`); pixel `ox < ow`, value `kk`
-                // reads padded row `oy sh + kk / (kw c)` < ph and column `ox sw + tap % kw` < pw
-                // of image `b`, inside `padded` `[batch, ph, pw, c]`.
-                unsafe {
-                    rows_on_panels(panels, self.linear.inputs(), n, input, dst, epilogue, fused)
-                };
+                // SAFETY: the panels' CPU is present (`gather_panels`); pixel `ox < ow`, value
+                // `kk` reads padded row `oy sh + kk / (kw c)` < ph and column `ox sw + tap % kw`
+                // < pw of image `b`, inside `padded` `[batch, ph, pw, c]`.
+                unsafe { panels.rows(self.linear.inputs(), n, input, dst, epilogue, fused) };
             });
     }
 

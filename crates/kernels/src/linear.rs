@@ -48,7 +48,7 @@ pub enum Rows {
     /// which the GEMV kernels stream and `gemm` reads as a column-major right-hand side.
     Few,
     /// More (pixels or tokens: convolutions, ConvNeXt's pointwise layers): on CPUs with AVX2
-    /// but not AVX-512, N a multiple of 16 and K at least 24, the 16-column panels of
+    /// but not AVX-512, N a multiple of 8 and K at least 16, the 16-column panels of
     /// [`Kernel::TilesAvx2`];
     /// otherwise `W [K, N]` as given, for `gemm` (up to twice as fast on it as on `W^T` for
     /// large K), and for small layers the panels of [`Kernel::Direct`].
@@ -61,9 +61,10 @@ pub enum Rows {
     FewSparse,
 }
 
-/// The fewest inputs [`Kernel::TilesAvx2`] is used for: a 12544 x 16 x 64 product ran at 56
-/// GFLOP/s on the tiles against `gemm`'s 74 (24 inputs: 83 against 68).
-const TILES_MIN_K: usize = 24;
+/// The fewest inputs [`Kernel::TilesAvx2`] is used for: a 12544 x 16 x 64 product (MediaPipe's
+/// landmark model) runs at 59 GFLOP/s on the tiles and on `gemm` on one thread, 104 against 79 on
+/// two (`cargo bench -p egopat3d-kernels --bench kernels -- linear`, a 2-core Zen 3).
+const TILES_MIN_K: usize = 16;
 
 /// Whether [`Kernel::TilesAvx2`] is this CPU's kernel for many rows (AVX2 + FMA without
 /// AVX-512, where `gemm`'s AVX-512 path is the faster).
@@ -169,8 +170,8 @@ pub enum Kernel {
     /// bf16 inputs and weights on AMX tiles with f32 accumulation (bf16 layers only).
     Amx,
     /// Register-blocked AVX2 + FMA tiles of 6 rows x 16 columns over 16-column weight panels
-    /// (f32 layers of [`Rows::Many`] whose outputs are a multiple of 16, on CPUs with AVX2 but
-    /// not AVX-512).
+    /// (6 x 8 in a last panel of 8; f32 layers of [`Rows::Many`] of at least 16 inputs whose
+    /// outputs are a multiple of 8, on CPUs with AVX2 but not AVX-512).
     TilesAvx2,
     /// The GEMV that reads only the weight rows of nonzero inputs, AVX2 + FMA (layers of
     /// [`Rows::FewSparse`]: f32 weights, or bf16 ones widened in registers).
@@ -213,7 +214,7 @@ impl Weights {
         match rows {
             Rows::Few => Weights::Transposed(Transposed::new(&weight, k, n)),
             Rows::FewSparse => Weights::ByInput(weight),
-            Rows::Many if tiles_cpu() && n.is_multiple_of(tiles::WIDTH) && k >= TILES_MIN_K => {
+            Rows::Many if tiles_cpu() && n.is_multiple_of(tiles::LANES) && k >= TILES_MIN_K => {
                 Weights::Tiles(Panels::new(&weight, bias, k, n, tiles::WIDTH))
             }
             Rows::Many => Weights::Dense {
@@ -360,13 +361,24 @@ impl Linear {
     }
 
     /// The 32-column panels of [`Kernel::Direct`] when this layer keeps them and the CPU has
-    /// AVX-512 (for products whose rows are gathered, as `Conv2d` does).
-    pub(crate) fn direct_panels(&self) -> Option<&Panels> {
+    /// AVX-512.
+    fn direct_panels(&self) -> Option<&Panels> {
         match &self.weights {
             Weights::Dense {
                 panels: Some(p), ..
             } if cpu::has_avx512() => Some(p),
             _ => None,
+        }
+    }
+
+    /// The panels a product whose rows are gathered (as `Conv2d` does) runs on, with their
+    /// kernel: [`Kernel::Direct`]'s or [`Kernel::TilesAvx2`]'s, when this layer keeps them and
+    /// the CPU runs that kernel.
+    #[cfg(target_arch = "x86_64")]
+    pub(crate) fn gather_panels(&self) -> Option<GatherPanels<'_>> {
+        match &self.weights {
+            Weights::Tiles(p) if cpu::has_avx2_fma() => Some(GatherPanels::Tiles(p)),
+            _ => self.direct_panels().map(GatherPanels::Direct),
         }
     }
 
@@ -624,6 +636,46 @@ fn store(out: &mut [f32], acc: &mut [f32], bias: Option<&[f32]>, epilogue: Epilo
     } else {
         activate_inplace(acc, epilogue);
         out.copy_from_slice(acc);
+    }
+}
+
+/// A layer's panels for rows gathered through a table (see [`Linear::gather_panels`]).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub(crate) enum GatherPanels<'a> {
+    /// [`Kernel::Direct`]'s 32-column panels (AVX-512).
+    Direct(&'a Panels),
+    /// [`Kernel::TilesAvx2`]'s 16-column panels (AVX2 + FMA).
+    Tiles(&'a Panels),
+}
+
+#[cfg(target_arch = "x86_64")]
+impl GatherPanels<'_> {
+    /// `out [rows, n] (=|+=) epilogue(input W + b)`, then `fused`, on the calling thread.
+    ///
+    /// # Safety
+    /// As `direct::rows_on_panels` and `tiles::rows_on_panels`: the value `input` places at row
+    /// `r < out.len() / n`, `kk < k` readable, a table of `k` offsets; `k` and `n` the layer's.
+    pub(crate) unsafe fn rows(
+        self,
+        k: usize,
+        n: usize,
+        input: direct::InputRows,
+        out: &mut [f32],
+        epilogue: Epilogue,
+        fused: Fused,
+    ) {
+        // SAFETY: the caller's guarantees; each variant exists only where its CPU check held.
+        unsafe {
+            match self {
+                GatherPanels::Direct(p) => {
+                    direct::rows_on_panels(p, k, n, input, out, epilogue, fused)
+                }
+                GatherPanels::Tiles(p) => {
+                    tiles::rows_on_panels(p, k, n, input, out, epilogue, fused)
+                }
+            }
+        }
     }
 }
 

@@ -4,6 +4,7 @@ mod options;
 mod tract;
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use tract_tflite::tflite::TensorType;
 
@@ -13,10 +14,42 @@ use crate::error::HandsError;
 use crate::exec::{Executor, PlanError};
 use crate::tflite::{self, Graph};
 
+/// The native engine's worker threads: a pool of its own (`EngineOptions::threads` >= 1), or
+/// rayon's global pool (0, and tract). The networks of one [`crate::Hands`] share one pool, so
+/// its models run on the same threads, one after the other, and no idle worker of one model
+/// spins beside the other.
+#[derive(Clone, Default)]
+pub struct Workers(Option<Arc<rayon::ThreadPool>>);
+
+impl Workers {
+    /// The workers `options` asks for.
+    pub fn new(options: EngineOptions) -> Result<Workers, HandsError> {
+        match (options.engine, options.threads) {
+            (Engine::Native, threads) if threads > 0 => rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map(|pool| Workers(Some(Arc::new(pool))))
+                .map_err(|e| HandsError::Threads {
+                    threads,
+                    reason: e.to_string(),
+                }),
+            _ => Ok(Workers(None)),
+        }
+    }
+
+    /// `f` on these workers.
+    fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        match &self.0 {
+            Some(pool) => pool.install(f),
+            None => f(),
+        }
+    }
+}
+
 enum Backend {
     Native {
         exec: Box<Executor>,
-        pool: Option<rayon::ThreadPool>,
+        workers: Workers,
     },
     Tract(Box<tract::TractModel>),
 }
@@ -70,13 +103,27 @@ impl Network {
     }
 
     /// Loads `path`, checks it takes `input_shape` and gives outputs of `output_lens` elements
-    /// (else [`HandsError::WrongModel`] naming `kind`), and prepares it for `options`' engine.
+    /// (else [`HandsError::WrongModel`] naming `kind`), and prepares it for `options`' engine,
+    /// on workers of its own.
     pub fn load_with(
         path: &Path,
         kind: &'static str,
         input_shape: [usize; 4],
         output_lens: &[usize],
         options: EngineOptions,
+    ) -> Result<Network, HandsError> {
+        let workers = Workers::new(options)?;
+        Network::load_on(path, kind, input_shape, output_lens, options, workers)
+    }
+
+    /// [`Network::load_with`] on `workers` (shared with other networks).
+    pub fn load_on(
+        path: &Path,
+        kind: &'static str,
+        input_shape: [usize; 4],
+        output_lens: &[usize],
+        options: EngineOptions,
+        workers: Workers,
     ) -> Result<Network, HandsError> {
         let bytes = std::fs::read(path).map_err(|error| HandsError::Io {
             path: path.to_path_buf(),
@@ -102,18 +149,9 @@ impl Network {
                     },
                     PlanError::Bad(reason) => bad(reason),
                 })?;
-                let pool = match options.threads {
-                    0 => None,
-                    n => Some(
-                        rayon::ThreadPoolBuilder::new()
-                            .num_threads(n)
-                            .build()
-                            .map_err(|e| bad(format!("cannot start {n} threads: {e}")))?,
-                    ),
-                };
                 Backend::Native {
                     exec: Box::new(exec),
-                    pool,
+                    workers,
                 }
             }
             Engine::Tract => Backend::Tract(Box::new(
@@ -134,11 +172,9 @@ impl Network {
             return None;
         }
         match &mut self.backend {
-            Backend::Native { exec, pool: None } => Some(exec.profile(input, rounds)),
-            Backend::Native {
-                exec,
-                pool: Some(pool),
-            } => Some(pool.install(|| exec.profile(input, rounds))),
+            Backend::Native { exec, workers } => {
+                Some(workers.install(|| exec.profile(input, rounds)))
+            }
             Backend::Tract(_) => None,
         }
     }
@@ -157,11 +193,7 @@ impl Network {
             )));
         }
         let outputs = match &mut self.backend {
-            Backend::Native { exec, pool: None } => exec.run(&input),
-            Backend::Native {
-                exec,
-                pool: Some(pool),
-            } => pool.install(|| exec.run(&input)),
+            Backend::Native { exec, workers } => workers.install(|| exec.run(&input)),
             Backend::Tract(model) => model.run(&input).map_err(fail)?,
         };
         if let Some(output) = outputs

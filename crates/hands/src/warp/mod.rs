@@ -5,6 +5,8 @@
 use image::RgbImage;
 
 #[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
 mod avx512;
 
 /// A rotated rectangle in pixels, as `cv::RotatedRect` (rotation in radians, counter-clockwise in image axes).
@@ -205,6 +207,84 @@ fn sample(src: &RgbImage, sx: i32, sy: i32, fx: i32, fy: i32, border: Border) ->
     })
 }
 
+/// The vector sampler of a group of output pixels whose taps all lie inside the image.
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Sampler {
+    /// 16 pixels at a time.
+    Avx512,
+    /// 8 pixels at a time.
+    Avx2,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Sampler {
+    /// Every sampler this CPU runs, fastest first.
+    fn available() -> Vec<Sampler> {
+        [
+            (Sampler::Avx512, avx512::available()),
+            (Sampler::Avx2, avx2::available()),
+        ]
+        .into_iter()
+        .filter_map(|(s, ok)| ok.then_some(s))
+        .collect()
+    }
+
+    /// Pixels per group.
+    fn lanes(self) -> usize {
+        match self {
+            Sampler::Avx512 => avx512::LANES,
+            Sampler::Avx2 => avx2::LANES,
+        }
+    }
+
+    /// Samples one group (`lanes` coordinates, `3 * lanes` bytes) as [`avx512::sample16`] and
+    /// [`avx2::sample8`] do; false, with nothing written, unless every tap lies inside.
+    ///
+    /// # Safety
+    /// The CPU has the sampler's instruction set ([`Sampler::available`]); `raw` holds the
+    /// `size[0] * size[1] * 3` bytes, fewer than 2^31.
+    unsafe fn group(
+        self,
+        raw: &[u8],
+        size: [i32; 2],
+        fx: &[i32],
+        fy: &[i32],
+        dst: &mut [u8],
+    ) -> bool {
+        // SAFETY: the caller's guarantees; the lengths are checked by the conversions.
+        unsafe {
+            match self {
+                Sampler::Avx512 => {
+                    avx512::sample16(raw, size, as_lanes(fx), as_lanes(fy), as_lanes_mut(dst))
+                }
+                Sampler::Avx2 => {
+                    avx2::sample8(raw, size, as_lanes(fx), as_lanes(fy), as_lanes_mut(dst))
+                }
+            }
+        }
+    }
+}
+
+/// `v` as an array of the sampler's length (a caller bug otherwise).
+#[cfg(target_arch = "x86_64")]
+fn as_lanes<const N: usize>(v: &[i32]) -> &[i32; N] {
+    v.try_into().expect("one group of coordinates")
+}
+
+/// `v` as an array of the sampler's length in bytes (a caller bug otherwise).
+#[cfg(target_arch = "x86_64")]
+fn as_lanes_mut<const N: usize>(v: &mut [u8]) -> &mut [u8; N] {
+    v.try_into().expect("one group of pixels")
+}
+
+/// The sampler [`warp_perspective`] runs on this CPU.
+#[cfg(target_arch = "x86_64")]
+fn best_sampler() -> Option<Sampler> {
+    static BEST: std::sync::OnceLock<Option<Sampler>> = std::sync::OnceLock::new();
+    *BEST.get_or_init(|| Sampler::available().first().copied())
+}
+
 /// `cv::warpPerspective(src, dst, M, (out_w, out_h), INTER_LINEAR, border)` with the forward map M
 /// (OpenCV inverts it); None when M is singular.
 pub fn warp_perspective(
@@ -214,23 +294,27 @@ pub fn warp_perspective(
     out_h: usize,
     border: Border,
 ) -> Option<Vec<u8>> {
-    warp(src, m, [out_w, out_h], border, true)
+    #[cfg(target_arch = "x86_64")]
+    let sampler = best_sampler();
+    #[cfg(not(target_arch = "x86_64"))]
+    let sampler = None;
+    warp(src, m, [out_w, out_h], border, sampler)
 }
 
-/// [`warp_perspective`], sampling 16 pixels at a time on AVX-512 where the CPU has it and `simd`.
+/// [`warp_perspective`], sampling groups of pixels with `sampler` (when the image is under 2^31
+/// bytes), the others one by one.
 fn warp(
     src: &RgbImage,
     m: &[f64; 9],
     [out_w, out_h]: [usize; 2],
     border: Border,
-    simd: bool,
+    #[cfg(target_arch = "x86_64")] sampler: Option<Sampler>,
+    #[cfg(not(target_arch = "x86_64"))] _sampler: Option<()>,
 ) -> Option<Vec<u8>> {
     let inv = invert3(m)?;
     let mut out = vec![0u8; out_w * out_h * 3];
     #[cfg(target_arch = "x86_64")]
-    let simd = simd && avx512::available() && src.as_raw().len() < i32::MAX as usize;
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = simd;
+    let sampler = sampler.filter(|_| src.as_raw().len() < i32::MAX as usize);
     // Fixed-point source coordinates of a block's pixels.
     let (mut fxs, mut fys) = ([0i32; BLOCK_W], [0i32; BLOCK_W]);
     for y in 0..out_h {
@@ -272,22 +356,20 @@ fn warp(
                 }
             };
             #[cfg(target_arch = "x86_64")]
-            if simd {
-                // Groups of 16 pixels inside the image on AVX-512, the others one by one.
+            if let Some(sampler) = sampler {
+                // Whole groups inside the image on the vector sampler, the others one by one.
+                let lanes = sampler.lanes();
                 let size = [src.width() as i32, src.height() as i32];
-                let whole = n / avx512::LANES * avx512::LANES;
+                let whole = n / lanes * lanes;
                 let (groups, tail) = row.split_at_mut(whole * 3);
-                for (g, dst) in groups.chunks_exact_mut(3 * avx512::LANES).enumerate() {
-                    let at = g * avx512::LANES..(g + 1) * avx512::LANES;
-                    let (Ok(fx), Ok(fy), Ok(dst)) = (
-                        fxs[at.clone()].try_into(),
-                        fys[at.clone()].try_into(),
-                        <&mut [u8; 48]>::try_from(&mut *dst),
-                    ) else {
-                        unreachable!("16-pixel groups")
+                for (g, dst) in groups.chunks_exact_mut(3 * lanes).enumerate() {
+                    let at = g * lanes..(g + 1) * lanes;
+                    // SAFETY: the sampler's CPU is present (`available`) and the image under
+                    // 2^31 bytes (checked above).
+                    let sampled = unsafe {
+                        sampler.group(src.as_raw(), size, &fxs[at.clone()], &fys[at.clone()], dst)
                     };
-                    // SAFETY: AVX-512F is present and the image under 2^31 bytes (`simd`).
-                    if !unsafe { avx512::sample16(src.as_raw(), size, fx, fy, dst) } {
+                    if !sampled {
                         scalar(at.start, dst);
                     }
                 }
@@ -445,12 +527,42 @@ mod tests {
             })
             .collect();
         maps.push([1.1, 0.05, -3.0, -0.02, 0.9, 2.0, 0.0007, -0.0004, 1.0]);
+        #[cfg(target_arch = "x86_64")]
+        let samplers = Sampler::available();
+        #[cfg(not(target_arch = "x86_64"))]
+        let samplers: Vec<()> = Vec::new();
         for m in &maps {
             for border in [Border::Zero, Border::Replicate] {
-                let vector = warp(&img, m, [64, 64], border, true).expect("regular");
-                let scalar = warp(&img, m, [64, 64], border, false).expect("regular");
-                assert_eq!(vector, scalar, "{m:?} {border:?}");
+                let scalar = warp(&img, m, [64, 64], border, None).expect("regular");
+                for &sampler in &samplers {
+                    let vector = warp(&img, m, [64, 64], border, Some(sampler)).expect("regular");
+                    assert_eq!(vector, scalar, "{sampler:?} {m:?} {border:?}");
+                }
             }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn a_group_inside_the_image_is_sampled_by_every_vector_sampler() {
+        let img = gradient(40, 30);
+        for sampler in Sampler::available() {
+            let lanes = sampler.lanes();
+            // Pixel i at (3 + i + 5/32, 7 + 17/32): all four taps inside.
+            let fx: Vec<i32> = (0..lanes as i32).map(|i| (3 + i) * 32 + 5).collect();
+            let fy = vec![7 * 32 + 17; lanes];
+            let mut got = vec![0u8; 3 * lanes];
+            // SAFETY: `available` checked the CPU; the image is 3600 bytes.
+            assert!(unsafe { sampler.group(img.as_raw(), [40, 30], &fx, &fy, &mut got) });
+            for (i, px) in got.chunks_exact(3).enumerate() {
+                let want = sample(&img, 3 + i as i32, 7, 5, 17, Border::Zero);
+                assert_eq!(px, want, "{sampler:?} pixel {i}");
+            }
+            // A pixel whose right taps leave the image: the group is left to the scalar path.
+            let mut fx = fx;
+            fx[lanes - 1] = 39 * 32;
+            // SAFETY: as above.
+            assert!(!unsafe { sampler.group(img.as_raw(), [40, 30], &fx, &fy, &mut got) });
         }
     }
 

@@ -35,7 +35,7 @@ const EPILOGUES: [Epilogue; 5] = [
 /// to be split over threads, K = 0 (bias only), and MediaPipe hands 1x1 convolutions (odd N and
 /// K among them; one big enough for the direct kernel to split over threads, two of at most 16
 /// outputs).
-const SHAPES: [(usize, usize, usize); 20] = [
+const SHAPES: [(usize, usize, usize); 21] = [
     (1, 42, 5),
     // Outputs a multiple of 16 (the AVX2 tiles' panels): 6-row blocks and a remainder of 5, and
     // a K too deep for one row tile.
@@ -60,6 +60,9 @@ const SHAPES: [(usize, usize, usize); 20] = [
     // At most 16 outputs: the direct kernel's 16-row, one-vector tiles and their remainder.
     (37, 20, 16),
     (50, 24, 9),
+    // Outputs 8 past a multiple of 16 (the AVX2 tiles' 8-column last panel), alone and after a
+    // whole panel, and the fewest inputs the tiles take.
+    (29, 16, 8),
 ];
 
 fn random(rng: &mut ChaCha8Rng, len: usize) -> Vec<f32> {
@@ -308,14 +311,14 @@ fn a_few_row_layer_run_at_many_rows_reads_w_transposed() {
     }
 }
 
-/// The kernel a `Rows::Many` f32 layer of `n` outputs runs for more than 16 rows on this CPU:
-/// the AVX2 tiles where `n` is a multiple of 16 and the CPU has AVX2 without AVX-512, else the
-/// direct tiles (AVX-512, small K and layers) or `gemm`.
+/// The kernel a `Rows::Many` f32 layer of `n` outputs (and at least 16 inputs) runs for more
+/// than 16 rows on this CPU: the AVX2 tiles where `n` is a multiple of 8 and the CPU has AVX2
+/// without AVX-512, else the direct tiles (AVX-512, small K and layers) or `gemm`.
 fn many_rows_kernel(n: usize, direct: bool) -> Kernel {
     let avx2 = cpu_flag("avx2") && cpu_flag("fma");
     if cpu_flag("avx512f") {
         if direct { Kernel::Direct } else { Kernel::Gemm }
-    } else if avx2 && n.is_multiple_of(16) {
+    } else if avx2 && n.is_multiple_of(8) {
         Kernel::TilesAvx2
     } else {
         Kernel::Gemm
@@ -324,7 +327,7 @@ fn many_rows_kernel(n: usize, direct: bool) -> Kernel {
 
 #[test]
 fn a_many_row_layer_runs_few_rows_through_its_many_row_kernel() {
-    for n in [48, 40] {
+    for n in [48, 40, 36] {
         let w = vec![0.5f32; 64 * n];
         let many = layer(&w, None, 64, n, Precision::F32, Rows::Many);
         for kernel in [Kernel::GemvAvx512, Kernel::GemvAvx2, Kernel::GemvPortable] {
@@ -431,7 +434,7 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
     // Past DIRECT_MAX_MACS, gemm (or the AVX2 tiles, for any size).
     let huge = DIRECT_MAX_MACS / (64 * 48) + 1;
     assert_eq!(f32_layer.kernel_for(huge), many_rows_kernel(48, false));
-    // Past DIRECT_MAX_K, gemm too.
+    // Past DIRECT_MAX_K, gemm too (or the AVX2 tiles).
     let wide_k = DIRECT_MAX_K + 1;
     let deep = layer(
         &vec![0.5; wide_k * 8],
@@ -441,7 +444,7 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
         Precision::F32,
         Rows::Many,
     );
-    assert_eq!(deep.kernel_for(many), Kernel::Gemm);
+    assert_eq!(deep.kernel_for(many), many_rows_kernel(8, false));
     if cpu_flag("avx512f") {
         assert_eq!(f32_few.kernel_for(1), Kernel::GemvAvx512);
         assert_eq!(bf16_few.kernel_for(1), Kernel::GemvAvx512);
