@@ -92,7 +92,7 @@ unsafe fn interior_blocks<const N: usize, const B: usize, const KW: usize, const
     let mask = |b: usize| if b + 1 == B { last } else { u16::MAX };
     let (lo, hi) = t.clamp.unwrap_or((f32::NEG_INFINITY, f32::INFINITY));
     let (lo, hi) = (_mm512_set1_ps(lo), _mm512_set1_ps(hi));
-    // SAFETY (all loads and stores below): input column `i` of tap row `r` is tap
+    // SAFETY (all loads and stores below): input column `i` (`j S + q`) of tap row `r` is tap
     // `i - S * j` of pixel `j` for some pixel, inside the taps the caller guarantees; input,
     // bias and output accesses are masked to the channels; weights hold whole blocks.
     unsafe {
@@ -108,11 +108,23 @@ unsafe fn interior_blocks<const N: usize, const B: usize, const KW: usize, const
                 let w_row = t.w.add(r * t.w_row + ch + b * LANES);
                 let w: [__m512; KW] =
                     std::array::from_fn(|q| _mm512_loadu_ps(w_row.add(q * t.w_col)));
-                for i in 0..(N - 1) * S + KW {
-                    let xv = _mm512_maskz_loadu_ps(mask(b), x_row.add(i * t.x_col));
-                    for (q, wq) in w.iter().enumerate() {
-                        if i >= q && (i - q) % S == 0 && (i - q) / S < N {
-                            let j = (i - q) / S;
+                if S == 1 {
+                    for i in 0..N - 1 + KW {
+                        let xv = _mm512_maskz_loadu_ps(mask(b), x_row.add(i * t.x_col));
+                        for (q, wq) in w.iter().enumerate() {
+                            if i >= q && i - q < N {
+                                acc[i - q][b] = _mm512_fmadd_ps(xv, *wq, acc[i - q][b]);
+                            }
+                        }
+                    }
+                } else {
+                    // Each pixel's taps in turn (the same sums in the same order): at a stride
+                    // the shared-column loop above stays rolled, its sums on the stack (seen on
+                    // the AVX2 kernels, 2-3x slower).
+                    for j in 0..N {
+                        for (q, wq) in w.iter().enumerate() {
+                            let at = x_row.add((j * S + q) * t.x_col);
+                            let xv = _mm512_maskz_loadu_ps(mask(b), at);
                             acc[j][b] = _mm512_fmadd_ps(xv, *wq, acc[j][b]);
                         }
                     }
