@@ -172,16 +172,15 @@ unsafe fn blocks(
             // overlaps them (the caller's guarantee); the bias holds 16 values from `j0` (padded
             // panels), the slopes `width`.
             unsafe {
-                avx2::block(
-                    r,
-                    width,
+                avx2::Block {
                     x,
                     k,
-                    panel_data.as_ptr(),
-                    out.block(row, r, j0, width),
-                    n,
-                    &post,
-                )
+                    w: panel_data.as_ptr(),
+                    out: out.block(row, r, j0, width),
+                    ld: n,
+                    post,
+                }
+                .run(r, width)
             };
         }
     }
@@ -205,76 +204,73 @@ mod avx2 {
         pub(super) alpha: *const f32,
     }
 
-    /// `r` (1 to 6) rows of one panel's first `width` (8 or 16) columns: [`run`] for that
-    /// many, its input rows read in place or through `x`'s table.
-    ///
-    /// # Safety
-    /// As [`run`] with `R = r`, `V = width / 8`.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) unsafe fn block(
-        r: usize,
-        width: usize,
-        x: InputRows,
-        k: usize,
-        w: *const f32,
-        out: *mut f32,
-        ld: usize,
-        post: &Post,
-    ) {
-        /// The row count's instance for `V` vectors and the table or not.
+    /// One microkernel call's operands: value `kk` of row `r` where `x` places it
+    /// (`x.base + r * x.step`, plus `kk` or its offset in the table), the panel `[k, 16]` at
+    /// `w`, output row `r` at `out + r * ld`, and what its store applies.
+    pub(super) struct Block<'a> {
+        pub(super) x: InputRows<'a>,
+        pub(super) k: usize,
+        pub(super) w: *const f32,
+        pub(super) out: *mut f32,
+        pub(super) ld: usize,
+        pub(super) post: Post,
+    }
+
+    impl Block<'_> {
+        /// `r` (1 to 6) rows of the panel's first `width` (8 or 16) columns: [`run`] for that
+        /// many, its input rows read in place or through `x`'s table.
         ///
         /// # Safety
-        /// As [`run`].
-        unsafe fn rows<const V: usize, const TABLE: bool>(
-            r: usize,
-            x: InputRows,
-            k: usize,
-            w: *const f32,
-            out: *mut f32,
-            ld: usize,
-            post: &Post,
-        ) {
-            // SAFETY: the caller's guarantees, for `R = r`.
+        /// As [`run`] with `R = r`, `V = width / 8`.
+        pub(super) unsafe fn run(&self, r: usize, width: usize) {
+            // SAFETY: the caller's guarantees.
             unsafe {
-                match r {
-                    MR => run::<MR, V, TABLE>(x, k, w, out, ld, post),
-                    5 => run::<5, V, TABLE>(x, k, w, out, ld, post),
-                    4 => run::<4, V, TABLE>(x, k, w, out, ld, post),
-                    3 => run::<3, V, TABLE>(x, k, w, out, ld, post),
-                    2 => run::<2, V, TABLE>(x, k, w, out, ld, post),
-                    _ => run::<1, V, TABLE>(x, k, w, out, ld, post),
+                match (width == WIDTH, self.x.offsets.is_some()) {
+                    (true, false) => self.rows::<2, false>(r),
+                    (true, true) => self.rows::<2, true>(r),
+                    (false, false) => self.rows::<1, false>(r),
+                    (false, true) => self.rows::<1, true>(r),
                 }
             }
         }
-        // SAFETY: the caller's guarantees.
-        unsafe {
-            match (width == WIDTH, x.offsets.is_some()) {
-                (true, false) => rows::<2, false>(r, x, k, w, out, ld, post),
-                (true, true) => rows::<2, true>(r, x, k, w, out, ld, post),
-                (false, false) => rows::<1, false>(r, x, k, w, out, ld, post),
-                (false, true) => rows::<1, true>(r, x, k, w, out, ld, post),
+
+        /// [`run`] for `r` rows of `V` vectors, the table or not.
+        ///
+        /// # Safety
+        /// As [`run`] with `R = r`.
+        unsafe fn rows<const V: usize, const TABLE: bool>(&self, r: usize) {
+            // SAFETY: the caller's guarantees, for `R = r`.
+            unsafe {
+                match r {
+                    MR => run::<MR, V, TABLE>(self),
+                    5 => run::<5, V, TABLE>(self),
+                    4 => run::<4, V, TABLE>(self),
+                    3 => run::<3, V, TABLE>(self),
+                    2 => run::<2, V, TABLE>(self),
+                    _ => run::<1, V, TABLE>(self),
+                }
             }
         }
     }
 
-    /// `out[r][0..8 V] (=|+=) post(x[r] W_panel)` for `R` rows: value `kk` of row `r` where
-    /// `x` places it (`x.base + r * x.step`, plus `kk` or, when `TABLE`, its offset), the panel
-    /// `[k, 16]` at `w` (its first `8 V` columns read), output row `r` at `out + r * ld`.
+    /// `out[r][0..8 V] (=|+=) post(x[r] W_panel)` for the `R` rows of `b` (its table of offsets
+    /// when `TABLE`; the panel's first `8 V` columns read).
     ///
     /// # Safety
-    /// AVX2 and FMA; `x` readable for `R` rows of `k` (its table holding `k` offsets when
-    /// `TABLE`), `w` for `16 k` values, `out` (and the residual, when not null) for `8 V` values
-    /// of each of `R` rows at stride `ld`; the bias for 16 values and the slopes (when not null)
-    /// for `8 V`.
+    /// AVX2 and FMA; `b.x` readable for `R` rows of `k` (its table holding `k` offsets when
+    /// `TABLE`), `b.w` for `16 k` values, `b.out` (and the residual, when not null) for `8 V`
+    /// values of each of `R` rows at stride `ld`; the bias for 16 values and the slopes (when
+    /// not null) for `8 V`.
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn run<const R: usize, const V: usize, const TABLE: bool>(
-        x: InputRows,
-        k: usize,
-        w: *const f32,
-        out: *mut f32,
-        ld: usize,
-        post: &Post,
-    ) {
+    unsafe fn run<const R: usize, const V: usize, const TABLE: bool>(b: &Block) {
+        let Block {
+            x,
+            k,
+            w,
+            out,
+            ld,
+            ref post,
+        } = *b;
         let table = x.offsets.unwrap_or(&[]);
         let mut acc = [[_mm256_setzero_ps(); V]; R];
         for kk in 0..k {
