@@ -68,6 +68,8 @@ pub struct Hands {
     options: HandsOptions,
     palm: PalmDetector,
     landmark: LandmarkModel,
+    /// The workers both models run on; a frame's crops run there too.
+    workers: Workers,
     /// ROIs from the previous frame's landmarks (PreviousLoopbackCalculator).
     previous: Vec<NormRect>,
 }
@@ -90,7 +92,8 @@ impl Hands {
         Ok(Hands {
             options,
             palm: PalmDetector::load(&files.palm, engine, workers.clone())?,
-            landmark: LandmarkModel::load(&files.landmark, engine, workers)?,
+            landmark: LandmarkModel::load(&files.landmark, engine, workers.clone())?,
+            workers,
             previous: Vec::new(),
         })
     }
@@ -107,6 +110,14 @@ impl Hands {
 
     /// Processes the next frame; returns the hands found, in MediaPipe's order.
     pub fn process(&mut self, image: &RgbImage) -> Result<Vec<Hand>, HandsError> {
+        // The whole frame on the models' workers: one hand-over per frame, not one per model
+        // run, and the crops in the cache of the thread that reads them.
+        let workers = self.workers.clone();
+        workers.install(|| self.process_here(image))
+    }
+
+    /// [`Hands::process`] on the calling thread.
+    fn process_here(&mut self, image: &RgbImage) -> Result<Vec<Hand>, HandsError> {
         if image.width() == 0 || image.height() == 0 {
             return Err(HandsError::EmptyImage {
                 width: image.width(),

@@ -37,8 +37,8 @@ impl Workers {
         }
     }
 
-    /// `f` on these workers.
-    fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+    /// `f` on these workers (directly when called from one of them).
+    pub(crate) fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
         match &self.0 {
             Some(pool) => pool.install(f),
             None => f(),
