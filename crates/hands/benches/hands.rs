@@ -64,6 +64,15 @@ const ENGINES: [(&str, EngineOptions); 3] = [
     ),
 ];
 
+/// Runs `step` for 0.3 s before timing: right after a Python run the VM can run this core slow
+/// for ~0.2 s (a fresh graph's first frames then ran up to 8 ms slower).
+fn warm_up(mut step: impl FnMut()) {
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < 0.3 {
+        step();
+    }
+}
+
 fn time_model(
     path: &Path,
     kind: &'static str,
@@ -75,11 +84,9 @@ fn time_model(
     let input: Vec<f32> = (0..shape.iter().product::<usize>())
         .map(|i| (i % 255) as f32 / 255.0)
         .collect();
-    // Warm up for 0.3 s: right after a Python run the VM can run this core slow for ~0.2 s.
-    let start = Instant::now();
-    while start.elapsed().as_secs_f64() < 0.3 {
+    warm_up(|| {
         net.run(input.clone()).expect("warm-up");
-    }
+    });
     median_ms(
         (0..20)
             .map(|_| {
@@ -105,15 +112,12 @@ fn time_graph(
     };
     let files = model_files(models, complexity).expect("models");
     let mut hands = Hands::with_engine(&files, options, engine).expect("load");
-    // Warm up for 0.3 s, as `time_model` does: the graph runs right after the Python processes,
-    // and the first frames of a fresh graph also touch its buffers for the first time.
-    let start = Instant::now();
-    for f in frames.iter().cycle() {
-        if start.elapsed().as_secs_f64() >= 0.3 {
-            break;
-        }
-        hands.process(f).expect("warm-up");
-    }
+    // The first frames of a fresh graph also touch its buffers for the first time.
+    let mut warm = frames.iter().cycle();
+    warm_up(|| {
+        let frame = warm.next().expect("frames");
+        hands.process(frame).expect("warm-up");
+    });
     let mut times = Vec::new();
     let mut found = 0;
     for _ in 0..ROUNDS {

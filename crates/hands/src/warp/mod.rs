@@ -278,13 +278,6 @@ fn as_lanes_mut<const N: usize>(v: &mut [u8]) -> &mut [u8; N] {
     v.try_into().expect("one group of pixels")
 }
 
-/// The sampler [`warp_perspective`] runs on this CPU.
-#[cfg(target_arch = "x86_64")]
-fn best_sampler() -> Option<Sampler> {
-    static BEST: std::sync::OnceLock<Option<Sampler>> = std::sync::OnceLock::new();
-    *BEST.get_or_init(|| Sampler::available().first().copied())
-}
-
 /// `cv::warpPerspective(src, dst, M, (out_w, out_h), INTER_LINEAR, border)` with the forward map M
 /// (OpenCV inverts it); None when M is singular.
 pub fn warp_perspective(
@@ -294,8 +287,9 @@ pub fn warp_perspective(
     out_h: usize,
     border: Border,
 ) -> Option<Vec<u8>> {
+    // The fastest this CPU runs (std caches the feature checks).
     #[cfg(target_arch = "x86_64")]
-    let sampler = best_sampler();
+    let sampler = Sampler::available().first().copied();
     #[cfg(not(target_arch = "x86_64"))]
     let sampler = None;
     warp(src, m, [out_w, out_h], border, sampler)
