@@ -60,8 +60,8 @@ const SHAPES: [(usize, usize, usize); 21] = [
     // At most 16 outputs: the direct kernel's 16-row, one-vector tiles and their remainder.
     (37, 20, 16),
     (50, 24, 9),
-    // Outputs 8 past a multiple of 16 (the AVX2 tiles' 8-column last panel), alone and after a
-    // whole panel, and the fewest inputs the tiles take.
+    // Outputs 8 past a multiple of 16 (the AVX2 tiles' 8-column last panel) with no whole panel
+    // before it ((33, 64, 40) has two), and the fewest inputs the tiles take.
     (29, 16, 8),
 ];
 
