@@ -168,12 +168,14 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
     for file in ["eval.csv", "eval.json", "eval.png"] {
         assert!(table.join(file).is_file(), "{file}");
     }
-    // as a Markdown table (the runs reused), with the paper's rows of the same names below it
+    // as a Markdown table (the runs reused), with the paper's rows of the same names below it;
+    // Hand+L^Hand+L^Time differs from EgoPAT3Dv2 only in post-processing, so it tests that run
     let printed = egopat3d(
         &cache,
         &[
             &["table"][..],
             &config,
+            &["--preset", "hand+lhand+ltime"],
             &data,
             &["--seeds", "1", "--out", &s(&table)],
         ]
@@ -181,8 +183,17 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
     );
     let (ours, paper) = printed.split_once("The paper's Table I").expect(&printed);
     assert_eq!(ours.matches("| egopat3dv2 |").count(), 1, "{printed}");
+    assert_eq!(ours.matches("| hand+lhand+ltime |").count(), 1, "{printed}");
+    let shared = table.join("hand+lhand+ltime").join("seed-1");
     assert!(
-        paper.contains("| egopat3dv2 | 20.36 | 19.07 |"),
+        shared.join("test-annotest").is_dir(),
+        "{}",
+        shared.display()
+    );
+    assert!(!shared.join("checkpoints").exists(), "{}", shared.display());
+    assert!(
+        paper.contains("| egopat3dv2 | 20.36 | 19.07 |")
+            && paper.contains("| hand+lhand+ltime | 20.38 |"),
         "{printed}"
     );
     assert!(paper.contains("| random | 50.83 |"), "{printed}");

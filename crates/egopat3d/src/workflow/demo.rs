@@ -137,6 +137,7 @@ pub fn run_demo(options: &DemoOptions, device: &Device) -> Result<DemoOutcome> {
             run: &run,
             split: DEMO_SPLIT,
             progress: options.progress,
+            shares: None,
         };
         rows.push(train_and_score(&config, target, &dataset, &cache, device)?);
         runs.push(DemoRun {

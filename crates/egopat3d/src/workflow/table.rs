@@ -52,9 +52,12 @@ pub struct ScoredRun<'a> {
     pub split: &'a str,
     /// Draw progress bars.
     pub progress: bool,
+    /// A finished run of a config that trains alike, tested instead of training this one.
+    pub shares: Option<&'a Path>,
 }
 
-/// Trains unless a finished checkpoint exists (an unfinished one is resumed), tests, scores.
+/// Trains unless a finished checkpoint exists (an unfinished one is resumed) or the run
+/// shares another's weights, tests into `{run}/test-{split}`, scores.
 pub fn train_and_score(
     config: &ExperimentConfig,
     target: ScoredRun,
@@ -67,28 +70,25 @@ pub fn train_and_score(
         run,
         split,
         progress,
+        shares,
     } = target;
-    let finished = match checkpoint::latest(run)? {
-        Some(dir) => {
-            let (_, state) = checkpoint::load_training(&dir, optimizer(config))?;
-            state.epochs_done >= config.train.epochs
+    let weights = match shares {
+        Some(twin) => {
+            tracing::info!(
+                "{name}: trains as the run in {} (it differs only in post-processing or \
+                 inference); testing that run",
+                twin.display()
+            );
+            twin
         }
-        None => false,
+        None => {
+            train_unless_finished(config, name, run, dataset, cache, progress, device)?;
+            run
+        }
     };
-    if finished {
-        tracing::info!("{name}: reusing the finished run in {}", run.display());
-    } else {
-        let options = TrainOptions {
-            out: run.to_path_buf(),
-            resume: true,
-            progress,
-            ..Default::default()
-        };
-        train(config, dataset, cache, &options, device)?;
-    }
     let out = run.join(format!("test-{split}"));
     let options = TestOptions {
-        checkpoint: run.to_path_buf(),
+        checkpoint: weights.to_path_buf(),
         split: split.to_string(),
         out: out.clone(),
         no_post: false,
@@ -107,8 +107,42 @@ pub fn train_and_score(
     Ok(result)
 }
 
+/// Trains `config` into `run` unless a finished checkpoint is there (an unfinished one is
+/// resumed).
+fn train_unless_finished(
+    config: &ExperimentConfig,
+    name: &str,
+    run: &Path,
+    dataset: &Dataset,
+    cache: &Cache,
+    progress: bool,
+    device: &Device,
+) -> Result<()> {
+    let finished = match checkpoint::latest(run)? {
+        Some(dir) => {
+            let (_, state) = checkpoint::load_training(&dir, optimizer(config))?;
+            state.epochs_done >= config.train.epochs
+        }
+        None => false,
+    };
+    if finished {
+        tracing::info!("{name}: reusing the finished run in {}", run.display());
+    } else {
+        let options = TrainOptions {
+            out: run.to_path_buf(),
+            resume: true,
+            progress,
+            ..Default::default()
+        };
+        train(config, dataset, cache, &options, device)?;
+    }
+    Ok(())
+}
+
 /// Every entry for every seed; one averaged row per entry, then the Random baseline's
-/// ("random", over the same seeds), as Table I lists it.
+/// ("random", over the same seeds), as Table I lists it. A row that trains as an earlier one
+/// (it differs only in post-processing or inference, as Hand+L^Hand+L^Time from EgoPAT3Dv2)
+/// and has no run of its own tests that row's run instead of training the same weights again.
 pub fn run_table(
     entries: &[TableEntry],
     options: &TableOptions,
@@ -117,19 +151,31 @@ pub fn run_table(
     device: &Device,
 ) -> Result<Vec<EvalResult>> {
     let mut rows = Vec::new();
+    let mut trained: Vec<(ExperimentConfig, PathBuf)> = Vec::new();
     for entry in entries {
         let mut per_seed = Vec::new();
         for &seed in &options.seeds {
             let mut config = entry.config.clone();
             config.train.seed = seed;
             let run = run_dir(&options.root, &entry.name, seed);
+            let shares = match checkpoint::latest(&run)? {
+                Some(_) => None,
+                None => trained
+                    .iter()
+                    .find(|(other, _)| other.trains_like(&config))
+                    .map(|(_, twin)| twin.clone()),
+            };
             let target = ScoredRun {
                 name: &entry.name,
                 run: &run,
                 split: &options.split,
                 progress: options.progress,
+                shares: shares.as_deref(),
             };
             per_seed.push(train_and_score(&config, target, dataset, cache, device)?);
+            if shares.is_none() {
+                trained.push((config, run));
+            }
         }
         rows.push(average(&entry.name, &per_seed));
     }

@@ -112,6 +112,15 @@ impl ExperimentConfig {
         toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialize config: {e}\n"))
     }
 
+    /// Whether `other` trains the same weights as this config: they differ at most in
+    /// post-processing and in how the trained network is run (`[post]`, `[inference]`).
+    pub fn trains_like(&self, other: &Self) -> bool {
+        let mut other = other.clone();
+        other.post = self.post.clone();
+        other.inference = self.inference;
+        *self == other
+    }
+
     /// Reads a saved resolved config (no layering), checked like any other.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         resolve(&ConfigSources {
@@ -142,6 +151,25 @@ mod tests {
             sets: sets.iter().map(|s| s.to_string()).collect(),
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn only_post_processing_and_inference_keep_the_training_the_same() {
+        let base = resolve(&sources("egopat3dv2", &[])).unwrap();
+        let like = |preset: &str, sets: &[&str]| {
+            base.trains_like(&resolve(&sources(preset, sets)).unwrap())
+        };
+        assert!(like("hand+lhand+ltime", &[]));
+        assert!(like(
+            "egopat3dv2",
+            &["post.depth=hand", "inference.precision=bf16"]
+        ));
+        // the hand point is also the target of L^Hand
+        assert!(!like("egopat3dv2_hand_depth", &[]));
+        assert!(!like("egopat3dv2", &["hand.position_landmark=8"]));
+        assert!(!like("post+hand", &[]));
+        assert!(!like("egopat3dv2", &["train.seed=2"]));
+        assert!(!like("egopat3dv2", &["train.select=last"]));
     }
 
     #[test]
