@@ -181,9 +181,29 @@ fn synth_landmarks_train_test_eval_predict_as_the_readme_writes_them() {
         ]
         .concat(),
     );
-    let (ours, paper) = printed.split_once("The paper's Table I").expect(&printed);
+    let (ours, rest) = printed.split_once("Overall by seed").expect(&printed);
+    let (by_seed, paper) = rest.split_once("The paper's Table I").expect(&printed);
     assert_eq!(ours.matches("| egopat3dv2 |").count(), 1, "{printed}");
     assert_eq!(ours.matches("| hand+lhand+ltime |").count(), 1, "{printed}");
+    // each row's Overall on seed 1 again, its spread over one seed, and its ratio to Random's
+    assert!(
+        by_seed.contains("| Method | seed 1 | mean | spread | / Random |"),
+        "{printed}"
+    );
+    let cells = |row: &str| -> Vec<String> {
+        let line = by_seed
+            .lines()
+            .find(|l| l.starts_with(&format!("| {row} |")))
+            .expect(&printed);
+        line.split('|').map(|c| c.trim().to_string()).collect()
+    };
+    let (v2, random) = (cells("egopat3dv2"), cells("random"));
+    assert_eq!((&v2[2], &v2[4]), (&v2[3], &"0.00".to_string()), "{v2:?}");
+    let number = |c: &str| c.trim_end_matches('x').parse::<f64>().expect(c);
+    let ratio = number(&v2[3]) / number(&random[3]);
+    assert!((number(&v2[5]) - ratio).abs() < 0.002, "{v2:?} {random:?}");
+    assert_eq!(random[5], "", "{random:?}");
+    assert!(table.join("eval-seeds.csv").is_file());
     let shared = table.join("hand+lhand+ltime").join("seed-1");
     assert!(
         shared.join("test-annotest").is_dir(),

@@ -87,7 +87,7 @@ pub fn write_reports(results: &[EvalResult], out: &Path) -> Result<ReportFiles> 
     Ok(files)
 }
 
-fn csv_field(s: &str) -> String {
+pub(crate) fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {

@@ -1,8 +1,10 @@
-//! `egopat3d table`: train (or reuse) and test configs over seeds, print the averaged Table I.
+//! `egopat3d table`: train (or reuse) and test configs over seeds, print the averaged Table I and
+//! each row's Overall by seed.
 
 use std::path::PathBuf;
 
 use crate::workflow::table::{TableEntry, TableOptions, run_table};
+use egopat3d_eval::SeededRow;
 use egopat3d_runtime::config::{ConfigSources, resolve};
 
 use super::common::{DatasetArgs, DeviceArgs};
@@ -80,11 +82,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         progress: !args.json,
     };
     let rows = run_table(&entries, &options, &dataset, &cache, &args.device.choose()?)?;
+    let means: Vec<_> = rows.iter().map(SeededRow::mean).collect();
     if args.json {
-        print!("{}", egopat3d_eval::json_lines(&rows));
+        print!("{}", egopat3d_eval::json_lines(&means));
     } else {
-        print!("{}", egopat3d_eval::markdown_table(&rows));
-        let paper = egopat3d_eval::paper_rows(&rows);
+        print!("{}", egopat3d_eval::markdown_table(&means));
+        print!(
+            "\nOverall by seed (cm), its spread (largest - smallest) and the mean against Random's:\n\n{}",
+            egopat3d_eval::seed_table(&rows)
+        );
+        let paper = egopat3d_eval::paper_rows(&means);
         if !paper.is_empty() {
             print!(
                 "\nThe paper's Table I (released EgoPAT3Dv2 data, seen test set), the same rows:\n\n{}",
@@ -92,11 +99,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
     }
-    let files = egopat3d_eval::write_reports(&rows, &args.out)?;
+    let files = egopat3d_eval::write_reports(&means, &args.out)?;
+    let seeds = egopat3d_eval::write_seed_csv(&rows, &args.out)?;
     eprintln!(
-        "table: {}, {}\nplot:  {}",
+        "table: {}, {}, by seed {}\nplot:  {}",
         files.csv.display(),
         files.json.display(),
+        seeds.display(),
         files.png.display()
     );
     Ok(())

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset};
-use egopat3d_eval::{EvalResult, evaluate_dir, overall, run_random_baseline};
+use egopat3d_eval::{EvalResult, RANDOM_ROW, SeededRow, evaluate_dir, run_random_baseline};
 
 use anyhow::{Context, Result};
 use egopat3d_runtime::checkpoint;
@@ -139,8 +139,8 @@ fn train_unless_finished(
     Ok(())
 }
 
-/// Every entry for every seed; one averaged row per entry, then the Random baseline's
-/// ("random", over the same seeds), as Table I lists it. A row that trains as an earlier one
+/// Every entry for every seed; one row per entry, then the Random baseline's (`random`, over the
+/// same seeds), as Table I lists it. A row that trains as an earlier one
 /// (it differs only in post-processing or inference, as Hand+L^Hand+L^Time from EgoPAT3Dv2)
 /// and has no run of its own tests that row's run instead of training the same weights again.
 pub fn run_table(
@@ -149,7 +149,7 @@ pub fn run_table(
     dataset: &Dataset,
     cache: &Cache,
     device: &Device,
-) -> Result<Vec<EvalResult>> {
+) -> Result<Vec<SeededRow>> {
     let mut rows = Vec::new();
     let mut trained: Vec<(ExperimentConfig, PathBuf)> = Vec::new();
     for entry in entries {
@@ -172,59 +172,28 @@ pub fn run_table(
                 progress: options.progress,
                 shares: shares.as_deref(),
             };
-            per_seed.push(train_and_score(&config, target, dataset, cache, device)?);
+            let scored = train_and_score(&config, target, dataset, cache, device)?;
+            per_seed.push((seed, scored));
             if shares.is_none() {
                 trained.push((config, run));
             }
         }
-        rows.push(average(&entry.name, &per_seed));
+        rows.push(SeededRow {
+            name: entry.name.clone(),
+            seeds: per_seed,
+        });
     }
     let mut random = Vec::new();
     for &seed in &options.seeds {
-        let dir = run_dir(&options.root, "random", seed);
+        let dir = run_dir(&options.root, RANDOM_ROW, seed);
         run_random_baseline(dataset, &options.split, seed, &dir, true)
             .with_context(|| format!("the Random baseline in {}", dir.display()))?;
-        random.push(evaluate_dir(&dir).with_context(|| format!("scoring {}", dir.display()))?);
+        let scored = evaluate_dir(&dir).with_context(|| format!("scoring {}", dir.display()))?;
+        random.push((seed, scored));
     }
-    rows.push(average("random", &random));
+    rows.push(SeededRow {
+        name: RANDOM_ROW.to_string(),
+        seeds: random,
+    });
     Ok(rows)
-}
-
-/// The mean of rows (stage by stage; Overall recomputed from the mean stages).
-pub fn average(name: &str, rows: &[EvalResult]) -> EvalResult {
-    let n = rows.len().max(1) as f64;
-    let mut stages = [0.0; egopat3d_eval::STAGES];
-    for r in rows {
-        for (s, v) in stages.iter_mut().zip(r.stages) {
-            *s += v / n;
-        }
-    }
-    EvalResult {
-        name: name.to_string(),
-        overall: overall(&stages),
-        stages,
-        recordings: rows.first().map_or(0, |r| r.recordings),
-        clips: rows.first().map_or(0, |r| r.clips),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn average_recomputes_overall_from_mean_stages() {
-        let row = |v: f64| EvalResult {
-            name: "x".into(),
-            stages: [v; 10],
-            overall: v,
-            recordings: 2,
-            clips: 3,
-        };
-        let mean = average("m", &[row(10.0), row(20.0)]);
-        assert_eq!(mean.stages, [15.0; 10]);
-        // Weights linspace(2, 1, 10) on a constant row give that constant.
-        assert!((mean.overall - 15.0).abs() < 1e-12);
-        assert_eq!(mean.name, "m");
-    }
 }
