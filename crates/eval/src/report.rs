@@ -22,7 +22,7 @@ pub fn markdown_table(results: &[EvalResult]) -> String {
         let cells: Vec<String> = r.stages.iter().map(|v| format!("{v:.2}")).collect();
         out += &format!(
             "| {} | {} | {:.2} |\n",
-            r.name.replace('|', "\\|"),
+            markdown_name(&r.name),
             cells.join(" | "),
             r.overall
         );
@@ -45,11 +45,10 @@ pub fn csv_table(results: &[EvalResult]) -> String {
         stage_labels().join(",")
     );
     for r in results {
-        let stages: Vec<String> = r.stages.iter().map(f64::to_string).collect();
         out += &format!(
             "{},{},{},{},{}\n",
             csv_field(&r.name),
-            stages.join(","),
+            csv_stages(r),
             r.overall,
             r.recordings,
             r.clips
@@ -87,6 +86,18 @@ pub fn write_reports(results: &[EvalResult], out: &Path) -> Result<ReportFiles> 
     Ok(files)
 }
 
+/// A row name as a Markdown cell: `|` escaped.
+pub(crate) fn markdown_name(name: &str) -> String {
+    name.replace('|', "\\|")
+}
+
+/// A result's stage values as CSV cells, comma-joined, full precision.
+pub(crate) fn csv_stages(r: &EvalResult) -> String {
+    let stages: Vec<String> = r.stages.iter().map(f64::to_string).collect();
+    stages.join(",")
+}
+
+/// A CSV field, quoted when it holds a comma, a quote or a newline.
 pub(crate) fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
         format!("\"{}\"", s.replace('"', "\"\""))

@@ -7,7 +7,7 @@ use crate::atomic::write_atomic;
 use crate::error::{Result, io};
 use crate::evaluate::EvalResult;
 use crate::protocol::{STAGES, overall};
-use crate::report::stage_labels;
+use crate::report::{csv_field, csv_stages, markdown_name, stage_labels};
 
 /// The name of the Random baseline's row, which `/ Random` divides by.
 pub const RANDOM_ROW: &str = "random";
@@ -98,7 +98,7 @@ pub fn seed_table(rows: &[SeededRow]) -> String {
         };
         out += &format!(
             "| {} | {} | {mean:.2} | {:.2} | {ratio} |\n",
-            row.name.replace('|', "\\|"),
+            markdown_name(&row.name),
             cells.join(" | "),
             row.spread()
         );
@@ -111,11 +111,10 @@ pub fn seed_csv(rows: &[SeededRow]) -> String {
     let mut out = format!("name,seed,{},overall\n", stage_labels().join(","));
     for row in rows {
         for (seed, r) in &row.seeds {
-            let stages: Vec<String> = r.stages.iter().map(f64::to_string).collect();
             out += &format!(
                 "{},{seed},{},{}\n",
-                crate::report::csv_field(&row.name),
-                stages.join(","),
+                csv_field(&row.name),
+                csv_stages(r),
                 r.overall
             );
         }
