@@ -10,10 +10,10 @@ use burn::prelude::*;
 use egopat3d_data::{Cache, Dataset, Layout, SynthOutput};
 use egopat3d_model::network::Network;
 
-use crate::test_support::{assert_close, tiny_set};
+use crate::test_support::{assert_close, cpu_config, tiny_set};
 use crate::{tester, trainer};
 use egopat3d_runtime::checkpoint;
-use egopat3d_runtime::config::{ConfigSources, ExperimentConfig, resolve};
+use egopat3d_runtime::config::ExperimentConfig;
 use egopat3d_runtime::model_config::init_network;
 
 /// The tiny set in the v1 layout (point clouds, IMU), generated once per test process.
@@ -29,23 +29,17 @@ fn config(preset: &str, epochs: usize) -> ExperimentConfig {
 
 /// [`config`] with more `--set`s.
 fn config_with(preset: &str, epochs: usize, extra: &[&str]) -> ExperimentConfig {
-    resolve(&ConfigSources {
-        preset: Some(preset.into()),
-        overlays: vec!["cpu".into()],
-        sets: [
+    cpu_config(
+        Some(preset),
+        &[
             "model.width=8",
             "head.bins=16",
             "train.batch_size=4",
             "pointcloud.points=64",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([format!("train.epochs={epochs}")])
-        .chain(extra.iter().map(|s| s.to_string()))
-        .collect(),
-        ..Default::default()
-    })
-    .unwrap()
+        ],
+        epochs,
+        extra,
+    )
 }
 
 fn train(

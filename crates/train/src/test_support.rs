@@ -37,20 +37,36 @@ pub fn tiny() -> &'static (tempfile::TempDir, SynthOutput) {
 /// The default preset at tiny width (batch 4, synthetic landmarks), `epochs` epochs, then `extra`
 /// `--set`s.
 pub fn tiny_config(epochs: usize, extra: &[&str]) -> ExperimentConfig {
-    resolve(&ConfigSources {
-        overlays: vec!["cpu".into()],
-        sets: [
+    cpu_config(
+        None,
+        &[
             "input.size=32",
             "model.width=8",
             "head.bins=16",
             "train.batch_size=4",
             "hand.source=synthetic",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([format!("train.epochs={epochs}")])
-        .chain(extra.iter().map(|s| s.to_string()))
-        .collect(),
+        ],
+        epochs,
+        extra,
+    )
+}
+
+/// `preset` (else the default) at CPU scale with the `--set`s `base`, `epochs` epochs, then `extra`.
+pub fn cpu_config(
+    preset: Option<&str>,
+    base: &[&str],
+    epochs: usize,
+    extra: &[&str],
+) -> ExperimentConfig {
+    resolve(&ConfigSources {
+        preset: preset.map(str::to_string),
+        overlays: vec!["cpu".into()],
+        sets: base
+            .iter()
+            .map(|s| s.to_string())
+            .chain([format!("train.epochs={epochs}")])
+            .chain(extra.iter().map(|s| s.to_string()))
+            .collect(),
         ..Default::default()
     })
     .unwrap()
