@@ -245,8 +245,8 @@ impl LinearCase {
         let bf16_auto = self.time(&self.bf16_layer, None);
         let bf16_kernel = self.bf16_layer.kernel_for(self.shape.m);
         self.report(&format!("bf16 auto ({bf16_kernel:?})"), bf16_auto, 2);
-        for kernel in [Kernel::GemvAvx512, Kernel::Amx] {
-            let worth = if kernel == Kernel::Amx {
+        for kernel in [Kernel::GemvAvx512, Kernel::Amx, Kernel::Bf16Avx512] {
+            let worth = if matches!(kernel, Kernel::Amx | Kernel::Bf16Avx512) {
                 self.shape.m >= 4
             } else {
                 few

@@ -3,17 +3,20 @@
 //! The weights are packed once (see `pack`): f32 transposed to `[N, K]` rows, bf16 in AMX's VNNI
 //! blocks.
 //! Few rows (`m` up to [`F32_GEMV_MAX_ROWS`], or bf16 below [`BF16_AMX_MIN_ROWS`]) run GEMV
-//! kernels that stream the weights once (AVX-512, else AVX2 + FMA for f32 weights); many rows run `gemm` (f32) or AMX tiles (bf16), except
+//! kernels that stream the weights once (AVX-512, else AVX2 + FMA for f32 weights); many rows run
+//! `gemm` (f32) or AMX tiles, else AVX512-BF16's `vdpbf16ps` (bf16), except
 //! f32 layers of small K (up to [`DIRECT_MAX_K`]: mobile 1x1 convolutions), which run the
 //! register-blocked AVX-512 tiles of `direct`.
 //! Every kernel applies bias and epilogue per output block it owns.
 
 mod amx;
+mod bf16_blocks;
 mod cpu;
 
 pub use cpu::bf16_units;
 pub(crate) use cpu::{has_avx2_fma, has_avx512};
 pub(crate) mod direct;
+mod dpbf16;
 mod finish;
 mod gemv;
 mod pack;
@@ -37,7 +40,8 @@ use pack::{Panels, Transposed, Vnni, pad_rows};
 /// Rapids: `cargo bench -p egopat3d-kernels --bench kernels`).
 pub const F32_GEMV_MAX_ROWS: usize = 16;
 
-/// bf16 layers use AMX tiles from this many rows on (where the CPU has AMX), GEMV below.
+/// bf16 layers use AMX tiles (where the CPU has AMX), else `vdpbf16ps` (where it has
+/// AVX512-BF16), from this many rows on, GEMV below.
 pub const BF16_AMX_MIN_ROWS: usize = 8;
 
 /// The rows a layer's calls have, which decides the one layout its f32 weights are kept in (a
@@ -169,6 +173,9 @@ pub enum Kernel {
     Direct,
     /// bf16 inputs and weights on AMX tiles with f32 accumulation (bf16 layers only).
     Amx,
+    /// bf16 inputs and weights on AVX512-BF16's `vdpbf16ps`, f32 accumulation, 12 rows x 32
+    /// columns per micro-kernel (bf16 layers in VNNI blocks only).
+    Bf16Avx512,
     /// Register-blocked AVX2 + FMA tiles of 6 rows x 16 columns over 16-column weight panels
     /// (6 x 8 in a last panel of 8; f32 layers of [`Rows::Many`] of at least 16 inputs whose
     /// outputs are a multiple of 8, on CPUs with AVX2 but not AVX-512).
@@ -343,6 +350,9 @@ impl Linear {
             Kernel::GemvPortable => self.gemv_weights(),
             Kernel::Direct => self.direct_panels().is_some(),
             Kernel::Amx => !self.f32_weights() && cpu::has_amx(),
+            Kernel::Bf16Avx512 => {
+                matches!(self.weights, Weights::Bf16(_)) && cpu::has_avx512_bf16()
+            }
         }
     }
 
@@ -399,6 +409,8 @@ impl Linear {
         if !self.f32_weights() {
             return if m >= BF16_AMX_MIN_ROWS && cpu::has_amx() {
                 Kernel::Amx
+            } else if m >= BF16_AMX_MIN_ROWS && self.supports(Kernel::Bf16Avx512) {
+                Kernel::Bf16Avx512
             } else if avx512 {
                 Kernel::GemvAvx512
             } else {
@@ -540,6 +552,10 @@ impl Linear {
             }
             #[cfg(target_arch = "x86_64")]
             (Weights::Bf16(w), Kernel::Amx) => amx::forward(w, k, n, x, m, out, bias, epilogue),
+            #[cfg(target_arch = "x86_64")]
+            (Weights::Bf16(w), Kernel::Bf16Avx512) => {
+                dpbf16::forward(w, k, n, x, m, out, bias, epilogue)
+            }
             (Weights::Bf16(w), _) => {
                 let x_pad = pad_rows(x, m, k, w.k_pad, m, |v| v);
                 gemv::forward(

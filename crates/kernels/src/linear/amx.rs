@@ -5,17 +5,13 @@
 //! One micro-kernel call accumulates a 32 x 32 block of C in four tiles over all of K.
 
 #[cfg(target_arch = "x86_64")]
-use {
-    super::pack::{Vnni, bf16_bits, pad_rows},
-    super::{Epilogue, OutRows, store},
-    rayon::prelude::*,
-};
+use super::{Epilogue, bf16_blocks, pack::Vnni};
 
 /// K values per tile step (one tile row of bf16 holds 32).
 pub(super) const K_STEP: usize = 32;
 
 /// Output columns and input rows per micro-kernel call (two tiles of 16 each way).
-pub(super) const BLOCK: usize = 32;
+pub(super) const BLOCK: usize = super::bf16_blocks::COLUMNS;
 
 /// Rows (of A) and columns (of B) per tile.
 #[cfg(target_arch = "x86_64")]
@@ -36,59 +32,23 @@ pub(super) fn forward(
     epilogue: Epilogue,
 ) {
     let kp = w.k_pad;
-    let m_blocks = m.div_ceil(BLOCK);
-    let n_blocks = n.div_ceil(BLOCK);
-    let a = pad_rows(x, m, k, kp, m_blocks * BLOCK, bf16_bits);
-
-    // Rectangles of up to 4 x 8 micro-blocks (128 rows x 256 columns), split until every thread
-    // has several.
-    let (mut mc, mut nc) = (m_blocks.min(4), n_blocks.min(8));
-    let want = rayon::current_num_threads() * 4;
-    while m_blocks.div_ceil(mc) * n_blocks.div_ceil(nc) < want && (mc > 1 || nc > 1) {
-        if nc >= mc {
-            nc = nc.div_ceil(2)
-        } else {
-            mc = mc.div_ceil(2)
+    let blocks = |a: &[u16], b: &[u16], c: &mut [f32]| {
+        // Tiles are configured, used and released with no other code in between (so a rayon
+        // task stolen by this thread elsewhere can never see or release them).
+        // SAFETY: AMX is usable (caller); the config is a valid palette-1 configuration.
+        unsafe { TileConfig::new().load() };
+        for (a_block, c_block) in a
+            .chunks_exact(BLOCK * kp)
+            .zip(c.chunks_exact_mut(BLOCK * BLOCK))
+        {
+            // SAFETY: tiles are configured on this thread; the operands' lengths are what
+            // `micro` asserts.
+            unsafe { micro(a_block, b, kp, c_block) };
         }
-    }
-    let (m_tasks, n_tasks) = (m_blocks.div_ceil(mc), n_blocks.div_ceil(nc));
-    let out = OutRows::new(out, m, n);
-    let run = |task: usize| {
-        let (mt, nt) = (task / n_tasks, task % n_tasks);
-        let mbs = mt * mc..((mt + 1) * mc).min(m_blocks);
-        let mut c = vec![0.0f32; mbs.len() * BLOCK * BLOCK];
-        for nb in nt * nc..((nt + 1) * nc).min(n_blocks) {
-            let j0 = nb * BLOCK;
-            let cols = (n - j0).min(BLOCK);
-            let b = w.blocks(nb * BLOCK / TILE, BLOCK / TILE);
-            // Tiles are configured, used and released with no other code in between (so a
-            // rayon task stolen by this thread elsewhere can never see or release them).
-            // SAFETY: AMX is usable (caller); the config is a valid palette-1 configuration.
-            unsafe { TileConfig::new().load() };
-            for (mb, c_block) in mbs.clone().zip(c.chunks_exact_mut(BLOCK * BLOCK)) {
-                let a_block = &a[mb * BLOCK * kp..(mb + 1) * BLOCK * kp];
-                // SAFETY: tiles are configured on this thread; the operands' lengths are what
-                // `micro` asserts.
-                unsafe { micro(a_block, b, kp, c_block) };
-            }
-            // SAFETY: releases this thread's tile state, configured just above.
-            unsafe { std::arch::asm!("tilerelease", options(nostack, nomem)) };
-            for (mb, c_block) in mbs.clone().zip(c.chunks_exact_mut(BLOCK * BLOCK)) {
-                let i0 = mb * BLOCK;
-                for (i, c_row) in c_block.chunks_exact_mut(BLOCK).take(m - i0).enumerate() {
-                    // SAFETY: tasks own disjoint rectangles of (row, column) blocks.
-                    let out_row = unsafe { out.segment(i0 + i, j0, cols) };
-                    store(
-                        out_row,
-                        &mut c_row[..cols],
-                        bias.map(|b| &b[j0..j0 + cols]),
-                        epilogue,
-                    );
-                }
-            }
-        }
+        // SAFETY: releases this thread's tile state, configured just above.
+        unsafe { std::arch::asm!("tilerelease", options(nostack, nomem)) };
     };
-    (0..m_tasks * n_tasks).into_par_iter().for_each(run);
+    bf16_blocks::forward(w, n, [k, m], x, out, bias, epilogue, BLOCK, blocks);
 }
 
 /// An AMX tile configuration (palette 1): all eight tiles 16 rows x 64 bytes.

@@ -33,11 +33,22 @@ pub fn bf16_units() -> Option<&'static str> {
     if has_amx() {
         return Some("AMX");
     }
-    #[cfg(target_arch = "x86_64")]
-    if is_x86_feature_detected!("avx512bf16") {
+    if has_avx512_bf16() {
         return Some("AVX512-BF16");
     }
     None
+}
+
+/// AVX-512 F and AVX512-BF16 (`vdpbf16ps`, the many-row bf16 kernel on CPUs without AMX).
+pub(crate) fn has_avx512_bf16() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512bf16")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
 /// AMX-TILE and AMX-BF16 are present and Linux granted this process the tile data state.

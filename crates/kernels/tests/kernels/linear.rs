@@ -8,13 +8,14 @@ use egopat3d_kernels::{Epilogue, Fused, KernelError, Linear, Precision, Rows};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const KERNELS: [Kernel; 9] = [
+const KERNELS: [Kernel; 10] = [
     Kernel::Gemm,
     Kernel::Direct,
     Kernel::GemvAvx512,
     Kernel::GemvAvx2,
     Kernel::GemvPortable,
     Kernel::Amx,
+    Kernel::Bf16Avx512,
     Kernel::TilesAvx2,
     Kernel::SkipZerosAvx2,
     Kernel::SkipZerosPortable,
@@ -216,10 +217,11 @@ fn every_kernel_matches_the_f64_reference() {
                     let what = format!("{precision:?} {kernel:?} {epilogue:?} m{m} k{k} n{n}");
                     let mut out = out0.clone();
                     linear.forward_with(kernel, &x, m, &mut out, epilogue);
-                    // What the kernel multiplies: bf16 weights, and bf16 inputs on AMX tiles.
+                    // What the kernel multiplies: bf16 weights, and bf16 inputs on AMX tiles
+                    // and `vdpbf16ps`.
                     let (xk, wk): (&[f32], &[f32]) = match (precision, kernel) {
                         (Precision::F32, _) => (&x, &w),
-                        (Precision::Bf16, Kernel::Amx) => (&xr, &wr),
+                        (Precision::Bf16, Kernel::Amx | Kernel::Bf16Avx512) => (&xr, &wr),
                         (Precision::Bf16, _) => (&x, &wr),
                     };
                     let (want, scale) = reference(xk, wk, &b, &out0, m, k, n, epilogue);
@@ -273,6 +275,9 @@ fn every_kernel_matches_the_f64_reference() {
     }
     if cpu_flag("avx512f") && cpu_flag("amx_tile") && cpu_flag("amx_bf16") {
         expected.extend(["Bf16/Amx", "Bf16 packed/Amx"]);
+    }
+    if cpu_flag("avx512f") && cpu_flag("avx512_bf16") {
+        expected.extend(["Bf16/Bf16Avx512", "Bf16 packed/Bf16Avx512"]);
     }
     for path in expected {
         assert!(ran.contains(path), "{path} did not run (ran {ran:?})");
@@ -333,9 +338,10 @@ fn a_many_row_layer_runs_few_rows_through_its_many_row_kernel() {
         for kernel in [Kernel::GemvAvx512, Kernel::GemvAvx2, Kernel::GemvPortable] {
             assert!(!many.supports(kernel), "{kernel:?} on W [K, N]");
         }
-        let kernel = many_rows_kernel(n, false);
+        // A 64 x n layer is small enough for the direct tiles where the CPU has AVX-512.
+        let kernel = many_rows_kernel(n, true);
         assert_eq!(many.kernel_for(1), kernel);
-        assert_eq!(many.supports(Kernel::Gemm), kernel == Kernel::Gemm);
+        assert_eq!(many.supports(Kernel::Gemm), kernel != Kernel::TilesAvx2);
         let mut out = vec![0.0; n];
         many.forward(&[1.0; 64], 1, &mut out, Epilogue::None);
         assert!(out.iter().all(|&v| v == 32.0), "{out:?}");
@@ -460,6 +466,20 @@ fn forward_picks_gemv_for_few_rows_and_tiles_for_many() {
         amx,
         "AMX use vs /proc/cpuinfo"
     );
+    // Without AMX, AVX512-BF16's `vdpbf16ps` from the same row count on, the GEMV below it.
+    let dpbf16 = !amx && cpu_flag("avx512f") && cpu_flag("avx512_bf16");
+    assert_eq!(
+        bf16_layer.kernel_for(BF16_AMX_MIN_ROWS) == Kernel::Bf16Avx512,
+        dpbf16,
+        "AVX512-BF16 use vs /proc/cpuinfo"
+    );
+    if dpbf16 {
+        assert_eq!(
+            bf16_layer.kernel_for(BF16_AMX_MIN_ROWS - 1),
+            Kernel::GemvAvx512
+        );
+    }
+    assert!(!f32_layer.supports(Kernel::Bf16Avx512));
     // A bf16 layer keeps VNNI blocks where the CPU multiplies bf16, else f32 weights for the f32
     // kernels.
     let bf16_units = cpu_flag("avx512_bf16") || amx;
