@@ -1,5 +1,6 @@
 //! This machine's limits, measured rather than assumed: the f32 FMA peak (independent FMA chains
-//! in registers on every thread), the rate of one large f32 GEMM (the `gemm` crate the kernels
+//! in registers on every thread), the bf16 dot-product peak where the CPU has AVX512-BF16 (the
+//! same chains of `vdpbf16ps`), the rate of one large f32 GEMM (the `gemm` crate the kernels
 //! use) and the memory bandwidth (a parallel read and a STREAM triad over arrays far larger than
 //! the caches; lengths a multiple of 16). The benches divide their figures by these.
 
@@ -22,6 +23,9 @@ pub struct Limits {
     pub isa: &'static str,
     /// f32 FLOP/s of register-resident FMAs on every thread.
     pub fma_flops: f64,
+    /// FLOP/s of register-resident AVX512-BF16 `vdpbf16ps` (bf16 pairs into f32) on every
+    /// thread, where the CPU has it.
+    pub bf16_flops: Option<f64>,
     /// f32 FLOP/s of a `gemm_size`-cubed GEMM on every thread.
     pub gemm_flops: f64,
     /// M = N = K of that GEMM.
@@ -35,9 +39,12 @@ pub struct Limits {
 impl Limits {
     /// One line for the benches' output.
     pub fn describe(&self) -> String {
+        let bf16 = self.bf16_flops.map_or(String::new(), |f| {
+            format!(", bf16 dot peak {:.1} GFLOP/s (AVX512-BF16)", f / 1e9)
+        });
         format!(
-            "measured on {} threads: f32 FMA peak {:.1} GFLOP/s ({}), f32 GEMM {n}^3 {:.1} GFLOP/s, \
-             memory read {:.1} GB/s, triad {:.1} GB/s",
+            "measured on {} threads: f32 FMA peak {:.1} GFLOP/s ({}){bf16}, f32 GEMM {n}^3 {:.1} \
+             GFLOP/s, memory read {:.1} GB/s, triad {:.1} GB/s",
             self.threads,
             self.fma_flops / 1e9,
             self.isa,
@@ -57,11 +64,13 @@ pub fn measure() -> Limits {
 /// [`measure`] with `iterations` FMA rounds, an `n`-cubed GEMM and `values`-value arrays.
 fn measure_with(iterations: usize, gemm_size: usize, values: usize) -> Limits {
     let (isa, fma_flops) = fma_peak(iterations);
+    let bf16_flops = bf16_isa().then(|| bf16_peak(iterations));
     let (read_bandwidth, triad_bandwidth) = bandwidth(values);
     Limits {
         threads: rayon::current_num_threads(),
         isa,
         fma_flops,
+        bf16_flops,
         gemm_flops: gemm_rate(gemm_size),
         gemm_size,
         read_bandwidth,
@@ -83,17 +92,49 @@ fn best_of(tries: usize, mut run: impl FnMut()) -> f64 {
 /// FMAs on every thread at once: (isa, FLOP/s).
 fn fma_peak(iterations: usize) -> (&'static str, f64) {
     let (isa, lanes) = fma_isa();
-    let threads = rayon::current_num_threads();
+    let seconds = chains_seconds(|start| fma_chains(iterations, 0.999_9 + start));
+    let flops = (rayon::current_num_threads() * iterations * CHAINS * lanes * 2) as f64;
+    (isa, flops / seconds)
+}
+
+/// `vdpbf16ps` on every thread at once, FLOP/s (32 products and 32 sums an instruction).
+fn bf16_peak(iterations: usize) -> f64 {
+    let seconds = chains_seconds(|start| bf16_chains(iterations, 1.0 + start));
+    (rayon::current_num_threads() * iterations * CHAINS * 64) as f64 / seconds
+}
+
+/// Best of three timings of `chains` run on every thread at once (each from its own start
+/// value); their sums are used, so the chains cannot be optimised away.
+fn chains_seconds(chains: impl Fn(f32) -> f32 + Sync) -> f64 {
     let mut sink = 0f32;
     let seconds = best_of(3, || {
-        sink += rayon::broadcast(|ctx| fma_chains(iterations, 0.999_9 + ctx.index() as f32 * 1e-9))
+        sink += rayon::broadcast(|ctx| chains(ctx.index() as f32 * 1e-9))
             .iter()
             .sum::<f32>();
     });
-    // The sums are used, so the chains cannot be optimised away.
-    assert!(sink.is_finite(), "the FMA chains diverged");
-    let flops = (threads * iterations * CHAINS * lanes * 2) as f64;
-    (isa, flops / seconds)
+    assert!(sink.is_finite(), "the peak chains diverged");
+    seconds
+}
+
+/// Whether the CPU runs [`bf16_chains`] (AVX-512 F and AVX512-BF16).
+fn bf16_isa() -> bool {
+    crate::linear::has_avx512_bf16()
+}
+
+/// `iterations` rounds of [`CHAINS`] independent `r += 0.5 * 2^-10 + 0.5 * 2^-10` in bf16 pairs
+/// on 16 f32 lanes each, from `start`; returns their sum (`CHAINS * 16 * (start + iterations /
+/// 1024)`, exact while it stays below 2^13). The caller checked [`bf16_isa`].
+fn bf16_chains(iterations: usize, start: f32) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: the caller checked AVX-512 F and AVX512-BF16.
+        unsafe { x86::chains_bf16(iterations, start) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = iterations;
+        start
+    }
 }
 
 /// The instruction set [`fma_chains`] runs and its f32 lanes.
@@ -156,6 +197,24 @@ mod x86 {
         // SAFETY: `lanes` holds the 8 values stored.
         unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), sum) };
         lanes.iter().sum()
+    }
+
+    /// [`super::bf16_chains`] on `vdpbf16ps`.
+    #[target_feature(enable = "avx512f,avx512bf16")]
+    pub(super) fn chains_bf16(iterations: usize, start: f32) -> f32 {
+        let x = _mm512_cvtne2ps_pbh(_mm512_set1_ps(0.5), _mm512_set1_ps(0.5));
+        let y = _mm512_cvtne2ps_pbh(_mm512_set1_ps(1.0 / 1024.0), _mm512_set1_ps(1.0 / 1024.0));
+        let mut acc = [_mm512_set1_ps(start); CHAINS];
+        for _ in 0..iterations {
+            for r in &mut acc {
+                *r = _mm512_dpbf16_ps(*r, x, y);
+            }
+        }
+        let mut sum = _mm512_setzero_ps();
+        for r in acc {
+            sum = _mm512_add_ps(sum, r);
+        }
+        _mm512_reduce_add_ps(sum)
     }
 
     /// [`super::fma_chains`] on 16-lane AVX-512 FMAs.
@@ -262,5 +321,15 @@ mod tests {
             assert!(v.is_finite() && v > 0.0, "{name}: {v}");
         }
         assert!(limits.describe().contains(limits.isa));
+        // The bf16 chains add 2 x 0.5 x 2^-10 per round to every lane, where the CPU has them.
+        assert_eq!(limits.bf16_flops.is_some(), bf16_isa());
+        if let Some(flops) = limits.bf16_flops {
+            assert!(flops.is_finite() && flops > 0.0, "bf16: {flops}");
+            assert_eq!(
+                bf16_chains(n, 1.0),
+                (CHAINS * 16) as f32 * (1.0 + n as f32 / 1024.0)
+            );
+            assert!(limits.describe().contains("bf16 dot peak"));
+        }
     }
 }

@@ -14,7 +14,7 @@ mod bf16_blocks;
 mod cpu;
 
 pub use cpu::bf16_units;
-pub(crate) use cpu::{has_avx2_fma, has_avx512};
+pub(crate) use cpu::{has_avx2_fma, has_avx512, has_avx512_bf16};
 pub(crate) mod direct;
 mod dpbf16;
 mod finish;

@@ -264,6 +264,11 @@ fn child(spec: &str) {
     }
     let network_s = (split.0 + split.1) / 1e3;
     let limits = Peaks::for_child();
+    // bf16 runs on the CPU's bf16 units where it has them: set against their peak.
+    let (peak, peak_name) = match (precision, limits.bf16_flops) {
+        ("bf16", Some(flops)) => (flops, "bf16 dot"),
+        _ => (limits.fma_flops, "f32 FMA"),
+    };
     // The part after the backbone reads each weight at most once per frame (2 FLOP a weight):
     // memory-bound. The layers after a ReLU skip the weight rows of zero inputs (about half), so
     // their bytes and FLOP are counted as if every row were read.
@@ -272,13 +277,13 @@ fn child(spec: &str) {
     println!(
         "FLOP per frame {:.2} G (backbone {:.2} G from torchvision's MACs, linear layers 2 x params, \
          skipped zero inputs included); the network alone reached {:.1} GFLOP/s = {:.1}% of the \
-         measured f32 FMA peak ({:.1}% of the measured GEMM); backbone {:.1} GFLOP/s; MLPs + LSTM + \
+         measured {peak_name} peak ({:.1}% of the measured f32 GEMM); backbone {:.1} GFLOP/s; MLPs + LSTM + \
          heads hold {:.0} MB of weights, {:.1} GB/s per frame if every one were read = {:.1}% of the \
          measured read bandwidth (the layers after a ReLU read only the rows of nonzero inputs)",
         flops.total / 1e9,
         flops.backbone / 1e9,
         flops.total / network_s / 1e9,
-        100.0 * flops.total / network_s / limits.fma_flops,
+        100.0 * flops.total / network_s / peak,
         100.0 * flops.total / network_s / limits.gemm_flops,
         flops.backbone / (split.0 / 1e3) / 1e9,
         rest_bytes / 1e6,
@@ -288,14 +293,16 @@ fn child(spec: &str) {
     println!("peak RSS (VmHWM) of this single-stream process: {hwm:.0} MiB");
     println!("FPS {fps:.3}");
     println!("RSS {hwm:.1}");
-    println!("PEAK {:.4}", flops.total / network_s / limits.fma_flops);
+    println!("PEAK {:.4}", flops.total / network_s / peak);
 }
 
-/// The machine's figures a child sets its own against: f32 FMA and GEMM FLOP/s, read bytes/s.
+/// The machine's figures a child sets its own against: f32 FMA and GEMM FLOP/s, read bytes/s,
+/// the bf16 dot-product FLOP/s where measured.
 struct Peaks {
     fma_flops: f64,
     gemm_flops: f64,
     read_bandwidth: f64,
+    bf16_flops: Option<f64>,
 }
 
 impl Peaks {
@@ -304,14 +311,18 @@ impl Peaks {
             fma_flops: limits.fma_flops,
             gemm_flops: limits.gemm_flops,
             read_bandwidth: limits.read_bandwidth,
+            bf16_flops: limits.bf16_flops,
         }
     }
 
-    /// As [`LIMITS`] carries them.
+    /// As [`LIMITS`] carries them (a bf16 peak of 0: none measured).
     fn to_env(&self) -> String {
         format!(
-            "{} {} {}",
-            self.fma_flops, self.gemm_flops, self.read_bandwidth
+            "{} {} {} {}",
+            self.fma_flops,
+            self.gemm_flops,
+            self.read_bandwidth,
+            self.bf16_flops.unwrap_or(0.0)
         )
     }
 
@@ -320,10 +331,11 @@ impl Peaks {
         let parent = std::env::var(LIMITS).ok().and_then(|text| {
             let values: Vec<f64> = text.split(' ').filter_map(|v| v.parse().ok()).collect();
             match values[..] {
-                [fma_flops, gemm_flops, read_bandwidth] => Some(Self {
+                [fma_flops, gemm_flops, read_bandwidth, bf16] => Some(Self {
                     fma_flops,
                     gemm_flops,
                     read_bandwidth,
+                    bf16_flops: (bf16 > 0.0).then_some(bf16),
                 }),
                 _ => None,
             }
