@@ -204,27 +204,27 @@ mod x86 {
     pub(super) fn chains_bf16(iterations: usize, start: f32) -> f32 {
         let x = _mm512_cvtne2ps_pbh(_mm512_set1_ps(0.5), _mm512_set1_ps(0.5));
         let y = _mm512_cvtne2ps_pbh(_mm512_set1_ps(1.0 / 1024.0), _mm512_set1_ps(1.0 / 1024.0));
-        let mut acc = [_mm512_set1_ps(start); CHAINS];
-        for _ in 0..iterations {
-            for r in &mut acc {
-                *r = _mm512_dpbf16_ps(*r, x, y);
-            }
-        }
-        let mut sum = _mm512_setzero_ps();
-        for r in acc {
-            sum = _mm512_add_ps(sum, r);
-        }
-        _mm512_reduce_add_ps(sum)
+        chains_512(_mm512_set1_ps(start), iterations, |r| {
+            _mm512_dpbf16_ps(r, x, y)
+        })
     }
 
     /// [`super::fma_chains`] on 16-lane AVX-512 FMAs.
     #[target_feature(enable = "avx512f")]
     pub(super) fn chains_avx512(iterations: usize, a: f32) -> f32 {
         let (va, vb) = (_mm512_set1_ps(a), _mm512_set1_ps(1e-6));
-        let mut acc = [va; CHAINS];
+        chains_512(va, iterations, |r| _mm512_fmadd_ps(r, va, vb))
+    }
+
+    /// `iterations` rounds of `step` on [`CHAINS`] independent registers from `start`; the sum of
+    /// all their lanes.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn chains_512(start: __m512, iterations: usize, step: impl Fn(__m512) -> __m512) -> f32 {
+        let mut acc = [start; CHAINS];
         for _ in 0..iterations {
             for r in &mut acc {
-                *r = _mm512_fmadd_ps(*r, va, vb);
+                *r = step(*r);
             }
         }
         let mut sum = _mm512_setzero_ps();
