@@ -551,10 +551,12 @@ impl Linear {
                 skip_zeros::forward(weight, [k, n], x, m, out, bias, epilogue, skip_avx2)
             }
             #[cfg(target_arch = "x86_64")]
-            (Weights::Bf16(w), Kernel::Amx) => amx::forward(w, k, n, x, m, out, bias, epilogue),
+            (Weights::Bf16(w), Kernel::Amx) => {
+                bf16_blocks::forward(&amx::Tiles, w, [k, n], x, m, out, bias, epilogue)
+            }
             #[cfg(target_arch = "x86_64")]
             (Weights::Bf16(w), Kernel::Bf16Avx512) => {
-                dpbf16::forward(w, k, n, x, m, out, bias, epilogue)
+                bf16_blocks::forward(&dpbf16::Dots, w, [k, n], x, m, out, bias, epilogue)
             }
             (Weights::Bf16(w), _) => {
                 let x_pad = pad_rows(x, m, k, w.k_pad, m, |v| v);

@@ -5,7 +5,7 @@
 //! One micro-kernel call accumulates a 32 x 32 block of C in four tiles over all of K.
 
 #[cfg(target_arch = "x86_64")]
-use super::{Epilogue, bf16_blocks, pack::Vnni};
+use super::bf16_blocks;
 
 /// K values per tile step (one tile row of bf16 holds 32).
 pub(super) const K_STEP: usize = 32;
@@ -17,22 +17,16 @@ pub(super) const BLOCK: usize = super::bf16_blocks::COLUMNS;
 #[cfg(target_arch = "x86_64")]
 const TILE: usize = 16;
 
-/// `out = epilogue(x W + b)` with bf16 `x` and `W` on AMX tiles. The caller checked AMX is usable
-/// (`cpu::has_amx`).
+/// The AMX micro-kernel: 32 rows x 32 columns in four tiles. Used only where the caller checked
+/// AMX is usable (`cpu::has_amx`).
 #[cfg(target_arch = "x86_64")]
-#[allow(clippy::too_many_arguments)]
-pub(super) fn forward(
-    w: &Vnni,
-    k: usize,
-    n: usize,
-    x: &[f32],
-    m: usize,
-    out: &mut [f32],
-    bias: Option<&[f32]>,
-    epilogue: Epilogue,
-) {
-    let kp = w.k_pad;
-    let blocks = |a: &[u16], b: &[u16], c: &mut [f32]| {
+pub(super) struct Tiles;
+
+#[cfg(target_arch = "x86_64")]
+impl bf16_blocks::Blocks for Tiles {
+    const ROWS: usize = BLOCK;
+
+    fn blocks(&self, a: &[u16], b: &[u16], kp: usize, c: &mut [f32]) {
         // Tiles are configured, used and released with no other code in between (so a rayon
         // task stolen by this thread elsewhere can never see or release them).
         // SAFETY: AMX is usable (caller); the config is a valid palette-1 configuration.
@@ -47,8 +41,7 @@ pub(super) fn forward(
         }
         // SAFETY: releases this thread's tile state, configured just above.
         unsafe { std::arch::asm!("tilerelease", options(nostack, nomem)) };
-    };
-    bf16_blocks::forward(w, n, [k, m], x, out, bias, epilogue, BLOCK, blocks);
+    }
 }
 
 /// An AMX tile configuration (palette 1): all eight tiles 16 rows x 64 bytes.

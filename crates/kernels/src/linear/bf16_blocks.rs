@@ -21,22 +21,32 @@ const TASK_ROWS: usize = 128;
 #[cfg(target_arch = "x86_64")]
 const TASK_BLOCKS: usize = 8;
 
-/// `out = epilogue(x W + b)` with the inputs rounded to bf16: `blocks(a, b, c)` fills `c`
-/// (`[a.len() / kp][32]`, row-major) with the sums of the bf16 rows `a` (whole blocks of
-/// `row_block` rows of `kp` values) against `b`, one 32-column block of VNNI weights.
+/// A many-row bf16 micro-kernel over whole blocks of [`Blocks::ROWS`] input rows.
+#[cfg(target_arch = "x86_64")]
+pub(super) trait Blocks: Sync {
+    /// Input rows per micro-kernel call.
+    const ROWS: usize;
+
+    /// Fills `c` (`[a.len() / kp][32]`, row-major) with the sums of the bf16 rows `a` (whole
+    /// blocks of [`Blocks::ROWS`] rows of `kp` values) against `b`, one 32-column block of VNNI
+    /// weights.
+    fn blocks(&self, a: &[u16], b: &[u16], kp: usize, c: &mut [f32]);
+}
+
+/// `out = epilogue(x W + b)` with the inputs rounded to bf16, on `kernel`.
 #[cfg(target_arch = "x86_64")]
 #[allow(clippy::too_many_arguments)]
-pub(super) fn forward(
+pub(super) fn forward<B: Blocks>(
+    kernel: &B,
     w: &Vnni,
-    n: usize,
-    [k, m]: [usize; 2],
+    [k, n]: [usize; 2],
     x: &[f32],
+    m: usize,
     out: &mut [f32],
     bias: Option<&[f32]>,
     epilogue: Epilogue,
-    row_block: usize,
-    blocks: impl Fn(&[u16], &[u16], &mut [f32]) + Sync,
 ) {
+    let row_block = B::ROWS;
     let kp = w.k_pad;
     let m_blocks = m.div_ceil(row_block);
     let n_blocks = n.div_ceil(COLUMNS);
@@ -67,7 +77,7 @@ pub(super) fn forward(
         for nb in nt * nc..((nt + 1) * nc).min(n_blocks) {
             let j0 = nb * COLUMNS;
             let cols = (n - j0).min(COLUMNS);
-            blocks(a_rows, w.blocks(nb * 2, 2), &mut c);
+            kernel.blocks(a_rows, w.blocks(nb * 2, 2), kp, &mut c);
             for (i, c_row) in c.chunks_exact_mut(COLUMNS).take(m - i0).enumerate() {
                 // SAFETY: tasks own disjoint rectangles of (row, column) blocks.
                 let out_row = unsafe { out.segment(i0 + i, j0, cols) };

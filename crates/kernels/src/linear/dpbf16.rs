@@ -7,34 +7,23 @@
 //! in 24 zmm registers over all of K.
 
 #[cfg(target_arch = "x86_64")]
-use {
-    super::pack::{VNNI_COLUMNS, Vnni},
-    super::{Epilogue, bf16_blocks},
-    std::arch::x86_64::*,
-    std::mem::transmute,
-};
+use {super::bf16_blocks, super::pack::VNNI_COLUMNS, std::arch::x86_64::*, std::mem::transmute};
 
 /// Input rows per micro-kernel call: 24 accumulators, two weight vectors and a broadcast input
 /// pair fit the 32 zmm registers.
 #[cfg(target_arch = "x86_64")]
 const ROWS: usize = 12;
 
-/// `out = epilogue(x W + b)` with bf16 `x` and `W` on `vdpbf16ps`. The caller checked the CPU
-/// has AVX512-BF16 (`cpu::has_avx512_bf16`).
+/// The `vdpbf16ps` micro-kernel: 12 rows x 32 columns. Used only where the caller checked the
+/// CPU has AVX512-BF16 (`cpu::has_avx512_bf16`).
 #[cfg(target_arch = "x86_64")]
-#[allow(clippy::too_many_arguments)]
-pub(super) fn forward(
-    w: &Vnni,
-    k: usize,
-    n: usize,
-    x: &[f32],
-    m: usize,
-    out: &mut [f32],
-    bias: Option<&[f32]>,
-    epilogue: Epilogue,
-) {
-    let kp = w.k_pad;
-    let blocks = |a: &[u16], b: &[u16], c: &mut [f32]| {
+pub(super) struct Dots;
+
+#[cfg(target_arch = "x86_64")]
+impl bf16_blocks::Blocks for Dots {
+    const ROWS: usize = ROWS;
+
+    fn blocks(&self, a: &[u16], b: &[u16], kp: usize, c: &mut [f32]) {
         for (a_block, c_block) in a
             .chunks_exact(ROWS * kp)
             .zip(c.chunks_exact_mut(ROWS * bf16_blocks::COLUMNS))
@@ -42,8 +31,7 @@ pub(super) fn forward(
             // SAFETY: the caller checked AVX512-BF16; `micro` asserts the operands' lengths.
             unsafe { micro(a_block, b, kp, c_block) };
         }
-    };
-    bf16_blocks::forward(w, n, [k, m], x, out, bias, epilogue, ROWS, blocks);
+    }
 }
 
 /// `c [12][32] = a . b` over all of K: `a` is 12 bf16 input rows of `kp`, `b` two VNNI blocks
