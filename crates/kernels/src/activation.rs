@@ -261,7 +261,7 @@ pub(crate) mod avx2 {
 }
 
 #[cfg(target_arch = "x86_64")]
-mod avx512 {
+pub(crate) mod avx512 {
     //! The AVX-512 GELU.
 
     use super::{ERF_CLAMP, ERF_DENOMINATOR, ERF_NUMERATOR, ERF_ONE};

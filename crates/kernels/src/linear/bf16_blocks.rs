@@ -5,7 +5,7 @@
 #[cfg(target_arch = "x86_64")]
 use {
     super::pack::{Vnni, bf16_bits, pad_rows},
-    super::{Epilogue, OutRows, store},
+    super::{Epilogue, OutRows},
     rayon::prelude::*,
 };
 
@@ -78,17 +78,97 @@ pub(super) fn forward<B: Blocks>(
             let j0 = nb * COLUMNS;
             let cols = (n - j0).min(COLUMNS);
             kernel.blocks(a_rows, w.blocks(nb * 2, 2), kp, &mut c);
-            for (i, c_row) in c.chunks_exact_mut(COLUMNS).take(m - i0).enumerate() {
-                // SAFETY: tasks own disjoint rectangles of (row, column) blocks.
-                let out_row = unsafe { out.segment(i0 + i, j0, cols) };
-                store(
-                    out_row,
-                    &mut c_row[..cols],
-                    bias.map(|b| &b[j0..j0 + cols]),
+            let valid = rows.min(m - i0);
+            // SAFETY: the Blocks kernels run only where the CPU has AVX-512F (AMX and
+            // AVX512-BF16 both need it); tasks own disjoint rectangles of (row, column) blocks,
+            // and `OutRows::block` asserts this one lies in `out`.
+            unsafe {
+                let block = out.block(i0, valid, j0, cols);
+                avx512::store(
+                    &c,
+                    block,
+                    n,
+                    [valid, cols],
+                    bias.map(|b| &b[j0..]),
                     epilogue,
                 );
             }
         }
     };
     (0..m_tasks * n_tasks).into_par_iter().for_each(run);
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    //! The block store: bias, epilogue and the write to the output in one pass, 16 columns a step.
+
+    use super::{COLUMNS, Epilogue};
+    use crate::activation::avx512::gelu16;
+    use core::arch::x86_64::*;
+
+    /// `out[r][j] (=|+=) epilogue(c[r][j] + bias[j])` for `r < rows`, `j < cols` (`c`'s rows are
+    /// [`COLUMNS`] long, `out`'s `stride`).
+    ///
+    /// # Safety
+    /// AVX-512F must be available; `out` must point at `rows` rows of `cols` writable values at
+    /// stride `stride` that nothing else accesses; `bias`, when given, holds `cols` values or more.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn store(
+        c: &[f32],
+        out: *mut f32,
+        stride: usize,
+        [rows, cols]: [usize; 2],
+        bias: Option<&[f32]>,
+        epilogue: Epilogue,
+    ) {
+        assert!(
+            cols <= COLUMNS && c.len() >= rows * COLUMNS,
+            "bf16 block store"
+        );
+        let masks = [
+            crate::lanes::mask(cols),
+            crate::lanes::mask(cols.saturating_sub(16)),
+        ];
+        let mut bias_lanes = [_mm512_setzero_ps(); 2];
+        if let Some(b) = bias {
+            for (half, lanes) in bias_lanes.iter_mut().enumerate() {
+                if masks[half] != 0 {
+                    // SAFETY: masked to the bias's first `cols` values.
+                    *lanes =
+                        unsafe { _mm512_maskz_loadu_ps(masks[half], b.as_ptr().add(half * 16)) };
+                }
+            }
+        }
+        let (lo, hi) = match epilogue {
+            Epilogue::Relu => (0.0, f32::INFINITY),
+            Epilogue::Clamp { min, max } => (min, max),
+            _ => (f32::NEG_INFINITY, f32::INFINITY),
+        };
+        let (lo, hi) = (_mm512_set1_ps(lo), _mm512_set1_ps(hi));
+        for r in 0..rows {
+            for half in 0..2 {
+                let mask = masks[half];
+                if mask == 0 {
+                    continue;
+                }
+                // SAFETY: masked to the `cols` columns of row `r` of the caller's block; `c`'s
+                // row holds COLUMNS values.
+                unsafe {
+                    let at = out.add(r * stride + half * 16);
+                    let sums = _mm512_loadu_ps(c.as_ptr().add(r * COLUMNS + half * 16));
+                    let v = _mm512_add_ps(sums, bias_lanes[half]);
+                    let v = match epilogue {
+                        Epilogue::None => v,
+                        // The value second: NaN stays NaN.
+                        Epilogue::Relu | Epilogue::Clamp { .. } => {
+                            _mm512_min_ps(hi, _mm512_max_ps(lo, v))
+                        }
+                        Epilogue::Gelu => gelu16(v),
+                        Epilogue::Accumulate => _mm512_add_ps(_mm512_maskz_loadu_ps(mask, at), v),
+                    };
+                    _mm512_mask_storeu_ps(at, mask, v);
+                }
+            }
+        }
+    }
 }
