@@ -313,7 +313,7 @@ fn heads_section() {
                 })
             })
             .collect();
-        for m in [1, 4, 16] {
+        for m in [1, 2, 4, 16] {
             let x = random(rng, m * 1024);
             let (mut hidden, mut out) = (vec![0.0f32; m * 5120], vec![0.0f32; m * 5120]);
             let mut zeros = 0;

@@ -20,6 +20,8 @@ mod dpbf16;
 mod finish;
 mod gemv;
 mod pack;
+#[cfg(target_arch = "x86_64")]
+mod skip_pairs;
 mod skip_zeros;
 mod tiles;
 mod weights;
@@ -44,6 +46,12 @@ pub const F32_GEMV_MAX_ROWS: usize = 16;
 /// AVX512-BF16), from this many rows on, GEMV below.
 pub const BF16_AMX_MIN_ROWS: usize = 8;
 
+/// bf16 layers of [`Rows::FewSparse`] on CPUs with bf16 units read only the weight rows of
+/// nonzero inputs up to this many rows, the VNNI blocks above: the zero-skipping GEMV runs row by
+/// row, so after a ReLU (half the inputs zero) two rows read as many bytes as the dense GEMV reads
+/// once for both (`cargo bench -p egopat3d-kernels --bench kernels -- heads`).
+pub const BF16_SKIP_ZEROS_MAX_ROWS: usize = 1;
+
 /// The rows a layer's calls have, which decides the one layout its f32 weights are kept in (a
 /// call of any other row count still runs, through `gemm`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,7 +69,8 @@ pub enum Rows {
     /// MLPs and heads): f32 `W [K, N]` as given, with no copy, which [`Kernel::SkipZerosAvx2`]
     /// reads only at the rows of nonzero inputs (and `gemm` past [`F32_GEMV_MAX_ROWS`]); bf16
     /// the same in bf16 bits on CPUs with AVX2 but neither AVX-512 nor bf16 units, as rounded
-    /// f32 on other CPUs without bf16 units, and the layout of [`Rows::Few`] on CPUs with them.
+    /// f32 on other CPUs without bf16 units, and on CPUs with them both the layout of
+    /// [`Rows::Few`] and bf16 `W [K, N]` (read up to [`BF16_SKIP_ZEROS_MAX_ROWS`] rows).
     FewSparse,
 }
 
@@ -74,6 +83,11 @@ const TILES_MIN_K: usize = 16;
 /// AVX-512, where `gemm`'s AVX-512 path is the faster).
 fn tiles_cpu() -> bool {
     cpu::has_avx2_fma() && !cpu::has_avx512()
+}
+
+/// `weight` in bf16 bits, the same layout.
+fn bf16_rows(weight: &[f32]) -> Vec<u16> {
+    weight.iter().map(|&w| pack::bf16_bits(w)).collect()
 }
 
 impl Rows {
@@ -185,6 +199,10 @@ pub enum Kernel {
     SkipZerosAvx2,
     /// The same in plain Rust (any CPU).
     SkipZerosPortable,
+    /// The zero-skipping GEMV over the bf16 `W [K, N]` that a bf16 layer of [`Rows::FewSparse`]
+    /// keeps beside its VNNI blocks on CPUs with bf16 units, one row at a time, AVX-512 F: the
+    /// sums of [`Kernel::GemvAvx512`] over the blocks, bit for bit.
+    SkipZerosAvx512,
 }
 
 /// The packed weights, per precision.
@@ -208,8 +226,15 @@ enum Weights {
     Bf16ByInput(Vec<u16>),
     /// f32 `W` in 16-column panels with the bias, for [`Kernel::TilesAvx2`] ([`Rows::Many`]).
     Tiles(Panels),
-    /// bf16 VNNI blocks of 16 columns, padded to 32 K values and 32 columns (AMX tiles).
-    Bf16(Vnni),
+    /// bf16 VNNI blocks of 16 columns, padded to 32 K values and 32 columns (AMX tiles), and for
+    /// a layer of [`Rows::FewSparse`] bf16 `W [K, N]` row-major too, for the zero-skipping GEMV
+    /// at one stream.
+    Bf16 {
+        /// The blocks.
+        blocks: Vnni,
+        /// `W [K, N]` in bf16 bits.
+        by_input: Option<Vec<u16>>,
+    },
     /// bf16 `W^T` for the AVX2 GEMV: a bf16 layer of [`Rows::Few`] on a CPU with AVX2 but
     /// neither AVX-512 nor bf16 units (half the weight bytes of the f32 kernels).
     Bf16Transposed(Transposed<Vec<u16>>),
@@ -257,15 +282,16 @@ impl Linear {
         check_layer(what, &weight, bias, k, n)?;
         let weights = match precision {
             Precision::F32 => Weights::f32(weight, bias, k, n, rows),
-            Precision::Bf16 if cpu::bf16_units().is_some() => {
-                Weights::Bf16(Vnni::new(&weight, k, n))
-            }
+            Precision::Bf16 if cpu::bf16_units().is_some() => Weights::Bf16 {
+                blocks: Vnni::new(&weight, k, n),
+                by_input: (rows == Rows::FewSparse).then(|| bf16_rows(&weight)),
+            },
             // Few rows on AVX2 alone: bf16 W^T, widened in the GEMV's registers.
             Precision::Bf16 if rows == Rows::Few && tiles_cpu() => {
                 Weights::Bf16Transposed(Transposed::bf16(&weight, k, n))
             }
             Precision::Bf16 if rows == Rows::FewSparse && tiles_cpu() => {
-                Weights::Bf16ByInput(weight.iter().map(|&w| pack::bf16_bits(w)).collect())
+                Weights::Bf16ByInput(bf16_rows(&weight))
             }
             // Otherwise, without bf16 units: the f32 kernels on the bf16-rounded weights (the
             // zero-skipping one too, so that bf16 never reads more than f32).
@@ -300,7 +326,10 @@ impl Linear {
             k,
             n,
             precision: Precision::Bf16,
-            weights: Weights::Bf16(Vnni::new(weight, k, n)),
+            weights: Weights::Bf16 {
+                blocks: Vnni::new(weight, k, n),
+                by_input: None,
+            },
             bias: bias.map(<[f32]>::to_vec),
         })
     }
@@ -310,7 +339,7 @@ impl Linear {
     fn f32_weights(&self) -> bool {
         !matches!(
             self.weights,
-            Weights::Bf16(_) | Weights::Bf16Transposed(_) | Weights::Bf16ByInput(_)
+            Weights::Bf16 { .. } | Weights::Bf16Transposed(_) | Weights::Bf16ByInput(_)
         )
     }
 
@@ -338,6 +367,15 @@ impl Linear {
             ),
             Kernel::SkipZerosAvx2 => self.by_input() && cpu::has_avx2_fma(),
             Kernel::SkipZerosPortable => self.by_input(),
+            Kernel::SkipZerosAvx512 => {
+                matches!(
+                    self.weights,
+                    Weights::Bf16 {
+                        by_input: Some(_),
+                        ..
+                    }
+                ) && cpu::has_avx512()
+            }
             Kernel::TilesAvx2 => matches!(self.weights, Weights::Tiles(_)) && cpu::has_avx2_fma(),
             // The GEMV kernels stream W^T or the VNNI blocks.
             Kernel::GemvAvx512 => self.gemv_weights() && cpu::has_avx512(),
@@ -351,7 +389,7 @@ impl Linear {
             Kernel::Direct => self.direct_panels().is_some(),
             Kernel::Amx => !self.f32_weights() && cpu::has_amx(),
             Kernel::Bf16Avx512 => {
-                matches!(self.weights, Weights::Bf16(_)) && cpu::has_avx512_bf16()
+                matches!(self.weights, Weights::Bf16 { .. }) && cpu::has_avx512_bf16()
             }
         }
     }
@@ -366,7 +404,7 @@ impl Linear {
     fn gemv_weights(&self) -> bool {
         matches!(
             self.weights,
-            Weights::Transposed(_) | Weights::Bf16Transposed(_) | Weights::Bf16(_)
+            Weights::Transposed(_) | Weights::Bf16Transposed(_) | Weights::Bf16 { .. }
         )
     }
 
@@ -404,6 +442,9 @@ impl Linear {
             Weights::ByInput(_) if m > F32_GEMV_MAX_ROWS => return Kernel::Gemm,
             Weights::ByInput(_) if cpu::has_avx2_fma() => return Kernel::SkipZerosAvx2,
             Weights::ByInput(_) => return Kernel::SkipZerosPortable,
+            Weights::Bf16 {
+                by_input: Some(_), ..
+            } if m <= BF16_SKIP_ZEROS_MAX_ROWS => return Kernel::SkipZerosAvx512,
             _ => {}
         }
         if !self.f32_weights() {
@@ -551,14 +592,25 @@ impl Linear {
                 skip_zeros::forward(weight, [k, n], x, m, out, bias, epilogue, skip_avx2)
             }
             #[cfg(target_arch = "x86_64")]
-            (Weights::Bf16(w), Kernel::Amx) => {
+            (
+                Weights::Bf16 {
+                    by_input: Some(weight),
+                    ..
+                },
+                Kernel::SkipZerosAvx512,
+            ) => {
+                // SAFETY: `supports` checked AVX-512 F.
+                unsafe { skip_pairs::forward(weight, [k, n], x, m, out, bias, epilogue) }
+            }
+            #[cfg(target_arch = "x86_64")]
+            (Weights::Bf16 { blocks: w, .. }, Kernel::Amx) => {
                 bf16_blocks::forward(&amx::Tiles, w, [k, n], x, m, out, bias, epilogue)
             }
             #[cfg(target_arch = "x86_64")]
-            (Weights::Bf16(w), Kernel::Bf16Avx512) => {
+            (Weights::Bf16 { blocks: w, .. }, Kernel::Bf16Avx512) => {
                 bf16_blocks::forward(&dpbf16::Dots, w, [k, n], x, m, out, bias, epilogue)
             }
-            (Weights::Bf16(w), _) => {
+            (Weights::Bf16 { blocks: w, .. }, _) => {
                 let x_pad = pad_rows(x, m, k, w.k_pad, m, |v| v);
                 gemv::forward(
                     n,

@@ -8,7 +8,7 @@ use egopat3d_kernels::{Epilogue, Fused, KernelError, Linear, Precision, Rows};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const KERNELS: [Kernel; 10] = [
+const KERNELS: [Kernel; 11] = [
     Kernel::Gemm,
     Kernel::Direct,
     Kernel::GemvAvx512,
@@ -19,6 +19,7 @@ const KERNELS: [Kernel; 10] = [
     Kernel::TilesAvx2,
     Kernel::SkipZerosAvx2,
     Kernel::SkipZerosPortable,
+    Kernel::SkipZerosAvx512,
 ];
 
 const EPILOGUES: [Epilogue; 5] = [
@@ -279,6 +280,10 @@ fn every_kernel_matches_the_f64_reference() {
     if cpu_flag("avx512f") && cpu_flag("avx512_bf16") {
         expected.extend(["Bf16/Bf16Avx512", "Bf16 packed/Bf16Avx512"]);
     }
+    if cpu_flag("avx512f") && bf16_units {
+        // A bf16 layer of mostly zero inputs keeps bf16 W [K, N] beside its VNNI blocks.
+        expected.push("Bf16/SkipZerosAvx512");
+    }
     for path in expected {
         assert!(ran.contains(path), "{path} did not run (ran {ran:?})");
     }
@@ -405,15 +410,48 @@ fn zero_skipping_layer(k: usize, n: usize) {
             }
         }
     }
-    // bf16 layers skip zeros too wherever the CPU has no bf16 units: in bf16 W [K, N] on AVX2
+    // bf16 layers skip zeros too: wherever the CPU has no bf16 units in bf16 W [K, N] on AVX2
     // alone (at any row count: there is no other kernel for it), else in rounded f32 W [K, N];
-    // with bf16 units they keep the few-row layout.
+    // with bf16 units in bf16 W [K, N] at one row, kept beside the few-row layout that takes
+    // more rows, with the same bits as the GEMV on that layout.
     let bf16 = layer(&w, Some(&b), k, n, Precision::Bf16, Rows::FewSparse);
     let bf16_few = layer(&w, Some(&b), k, n, Precision::Bf16, Rows::Few);
     let bf16_units = cpu_flag("avx512_bf16") || (cpu_flag("amx_tile") && cpu_flag("amx_bf16"));
     if bf16_units {
-        assert_eq!(bf16.kernel_for(1), bf16_few.kernel_for(1));
+        assert_eq!(bf16.kernel_for(1), Kernel::SkipZerosAvx512);
+        assert_eq!(bf16.kernel_for(2), bf16_few.kernel_for(2));
         assert!(!bf16.supports(skip));
+        let m = 5;
+        let mut x = random(&mut rng, m * k);
+        for (r, row) in x.chunks_exact_mut(k).enumerate() {
+            match r % 3 {
+                0 => row.iter_mut().for_each(|v| *v = v.max(0.0)),
+                1 => row.iter_mut().skip(1).for_each(|v| *v = 0.0),
+                _ => row.fill(0.0),
+            }
+        }
+        let out0 = random(&mut rng, m * n);
+        for epilogue in [Epilogue::Relu, Epilogue::Accumulate] {
+            let mut batched = out0.clone();
+            bf16.forward(&x, m, &mut batched, epilogue);
+            assert_eq!(bf16.kernel_for(m), Kernel::GemvAvx512);
+            let mut gemv = out0.clone();
+            bf16_few.forward(&x, m, &mut gemv, epilogue);
+            assert_eq!(batched, gemv, "{epilogue:?}: the two layouts' GEMVs");
+            let (want, scale) = reference(&x, &self::bf16(&w), &b, &out0, m, k, n, epilogue);
+            assert_close(
+                &batched,
+                &want,
+                &scale,
+                2e-6,
+                &format!("bf16 m{m} {epilogue:?}"),
+            );
+            for (r, row) in x.chunks_exact(k).enumerate() {
+                let mut alone = out0[r * n..][..n].to_vec();
+                bf16.forward(row, 1, &mut alone, epilogue);
+                assert_eq!(alone, batched[r * n..][..n], "bf16 row {r} {epilogue:?}");
+            }
+        }
     } else {
         assert_eq!(bf16.kernel_for(1), skip);
         let avx2_only = avx2 && !cpu_flag("avx512f");
