@@ -611,7 +611,7 @@ impl Linear {
                 bf16_blocks::forward(&dpbf16::Dots, w, [k, n], x, m, out, bias, epilogue)
             }
             (Weights::Bf16 { blocks: w, .. }, _) => {
-                let x_pad = pad_rows(x, m, k, w.k_pad, m, |v| v);
+                let x_pad = pad_rows(x, m, k, w.k_pad, m, |s, d| d.copy_from_slice(s));
                 gemv::forward(
                     n,
                     m,

@@ -4,7 +4,7 @@
 
 #[cfg(target_arch = "x86_64")]
 use {
-    super::pack::{Vnni, bf16_bits, pad_rows},
+    super::pack::{Vnni, bf16_row, pad_rows},
     super::{Epilogue, OutRows},
     rayon::prelude::*,
 };
@@ -50,7 +50,7 @@ pub(super) fn forward<B: Blocks>(
     let kp = w.k_pad;
     let m_blocks = m.div_ceil(row_block);
     let n_blocks = n.div_ceil(COLUMNS);
-    let a = pad_rows(x, m, k, kp, m_blocks * row_block, bf16_bits);
+    let a = pad_rows(x, m, k, kp, m_blocks * row_block, bf16_row);
 
     // Rectangles of up to TASK_ROWS rows x TASK_BLOCKS column blocks, split until every thread
     // has several.

@@ -151,24 +151,22 @@ pub(super) fn round_up(value: usize, step: usize) -> usize {
     value.div_ceil(step).max(1) * step
 }
 
-/// `x [m, k]` copied into rows of `k_pad` values (zero padded) and `rows >= m` rows, converted by
-/// `convert` (the GEMV's f32 copy, AMX's bf16 rows); in parallel for large inputs.
+/// `x [m, k]` copied into rows of `k_pad` values (zero padded) and `rows >= m` rows, each row's
+/// `k` values converted by `convert_row(source, destination)` (the GEMV's f32 copy, the bf16
+/// kernels' [`bf16_row`]); in parallel for large inputs.
 pub(super) fn pad_rows<T: Copy + Default + Send>(
     x: &[f32],
     m: usize,
     k: usize,
     k_pad: usize,
     rows: usize,
-    convert: impl Fn(f32) -> T + Sync,
+    convert_row: impl Fn(&[f32], &mut [T]) + Sync,
 ) -> Vec<T> {
     const CHUNK_ROWS: usize = 64;
     let mut padded = vec![T::default(); rows * k_pad];
     let copy = |(dst, src): (&mut [T], &[f32])| {
         for (d_row, s_row) in dst.chunks_exact_mut(k_pad).zip(src.chunks_exact(k.max(1))) {
-            d_row
-                .iter_mut()
-                .zip(s_row)
-                .for_each(|(d, &s)| *d = convert(s));
+            convert_row(s_row, &mut d_row[..k]);
         }
     };
     let src = &x[..m * k];
@@ -192,8 +190,93 @@ pub(super) fn bf16_bits(x: f32) -> u16 {
     if x.is_nan() { 0x7fc0 } else { rounded as u16 }
 }
 
+/// `dst = bf16_bits(src)` value by value, 16 at a time on AVX-512 (the same bits). Panics on
+/// unequal lengths.
+pub(super) fn bf16_row(src: &[f32], dst: &mut [u16]) {
+    assert_eq!(src.len(), dst.len(), "bf16 row");
+    #[cfg(target_arch = "x86_64")]
+    if super::cpu::has_avx512() {
+        // SAFETY: AVX-512 F is present; the lengths are equal (asserted).
+        unsafe { avx512::bf16_row(src, dst) };
+        return;
+    }
+    dst.iter_mut()
+        .zip(src)
+        .for_each(|(d, &s)| *d = bf16_bits(s));
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    //! f32 -> bf16 bits, 16 values a step.
+
+    use core::arch::x86_64::*;
+
+    /// [`super::bf16_row`] on AVX-512: [`super::bf16_bits`]'s integer rounding in 32-bit lanes,
+    /// NaN lanes set to the quiet NaN, narrowed to 16 bits; the tail in plain Rust.
+    ///
+    /// # Safety
+    /// AVX-512 F; `src` and `dst` of equal length.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn bf16_row(src: &[f32], dst: &mut [u16]) {
+        let full = src.len() / 16 * 16;
+        let (one, half) = (_mm512_set1_epi32(1), _mm512_set1_epi32(0x7fff));
+        let nan = _mm512_set1_epi32(0x7fc0);
+        for i in (0..full).step_by(16) {
+            // SAFETY: values i .. i + 16 lie in both slices.
+            unsafe {
+                let x = _mm512_loadu_ps(src.as_ptr().add(i));
+                let bits = _mm512_castps_si512(x);
+                let lsb = _mm512_and_si512(_mm512_srli_epi32::<16>(bits), one);
+                let rounded =
+                    _mm512_srli_epi32::<16>(_mm512_add_epi32(bits, _mm512_add_epi32(half, lsb)));
+                let is_nan = _mm512_cmp_ps_mask::<_CMP_UNORD_Q>(x, x);
+                let lanes = _mm512_mask_mov_epi32(rounded, is_nan, nan);
+                _mm256_storeu_si256(dst.as_mut_ptr().add(i).cast(), _mm512_cvtepi32_epi16(lanes));
+            }
+        }
+        for (d, &s) in dst[full..].iter_mut().zip(&src[full..]) {
+            *d = super::bf16_bits(s);
+        }
+    }
+}
+
 /// bf16 bits -> f32 (exact).
 #[inline(always)]
 pub(super) fn bf16_value(bits: u16) -> f32 {
     f32::from_bits(u32::from(bits) << 16)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bf16_row_rounds_as_bf16_bits_on_every_path() {
+        // Ties to even both ways, the largest finite value (rounds to inf), infinities, NaNs of
+        // both signs, zeros, subnormals; then a sweep of bit patterns; 16 at a time and a tail.
+        let mut values = vec![
+            f32::from_bits(0x3f80_8000),
+            f32::from_bits(0x3f81_8000),
+            f32::from_bits(0x3f80_7fff),
+            f32::MAX,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            -f32::NAN,
+            0.0,
+            -0.0,
+            f32::from_bits(1),
+            f32::from_bits(0x8000_8000),
+        ];
+        values.extend((0..4099u32).map(|i| f32::from_bits(i.wrapping_mul(0x9e37_79b9))));
+        let mut got = vec![0u16; values.len()];
+        bf16_row(&values, &mut got);
+        for (i, (&v, &g)) in values.iter().zip(&got).enumerate() {
+            assert_eq!(g, bf16_bits(v), "value {i}: {v:e} ({:#010x})", v.to_bits());
+        }
+        assert_eq!(bf16_bits(f32::from_bits(0x3f80_8000)), 0x3f80);
+        assert_eq!(bf16_bits(f32::from_bits(0x3f81_8000)), 0x3f82);
+        assert_eq!(bf16_bits(f32::MAX), 0x7f80);
+        assert_eq!(bf16_bits(-f32::NAN), 0x7fc0);
+    }
 }
