@@ -290,7 +290,7 @@ fn linear_section() {
     }
 }
 
-/// Three heads of 1024 -> 5120 -> 5120 (ReLU between), at 1, 4 and 16 rows (streams), f32 and
+/// Three heads of 1024 -> 5120 -> 5120 (ReLU between), at 1, 2, 4 and 16 rows (streams), f32 and
 /// bf16 weights: the second layers streamed whole (`Rows::Few`) and reading only the rows of
 /// nonzero inputs (`Rows::FewSparse`, what the predictor runs).
 fn heads_section() {
