@@ -258,6 +258,32 @@ impl Weights {
     }
 }
 
+/// A layer's output as bf16 bits in the rows the next bf16 layer's many-row kernel reads (rounded
+/// once, padded to its row block and K step): handed on without an f32 copy
+/// ([`Linear::forward_into_bf16`], then [`Linear::forward_bf16`]).
+#[derive(Debug, Clone, Default)]
+pub struct Bf16Rows {
+    bits: Vec<u16>,
+    /// Rows (padded), the stride (the next layer's padded K) and the values written per row.
+    shape: [usize; 3],
+}
+
+impl Bf16Rows {
+    /// Rows of `shape`. Padding columns (a stride past the values written) must read zero: they
+    /// are zeroed when the shape changes and never written. Padding rows need not (their
+    /// products are never stored), so without padding columns the old values stay.
+    fn reshape(&mut self, shape: [usize; 3]) {
+        let [rows, stride, used] = shape;
+        if self.shape != shape {
+            if stride > used {
+                self.bits.clear();
+            }
+            self.bits.resize(rows * stride, 0);
+            self.shape = shape;
+        }
+    }
+}
+
 /// A Linear layer with packed weights.
 #[derive(Debug, Clone)]
 pub struct Linear {
@@ -356,6 +382,125 @@ impl Linear {
     /// The precision the weights are kept in.
     pub fn precision(&self) -> Precision {
         self.precision
+    }
+
+    /// The many-row bf16 kernel (AMX or `vdpbf16ps`) this layer runs for `m` rows, if it runs one.
+    fn blocks_kernel(&self, m: usize) -> Option<Kernel> {
+        let kernel = self.kernel_for(m);
+        matches!(kernel, Kernel::Amx | Kernel::Bf16Avx512).then_some(kernel)
+    }
+
+    /// Whether this layer can hand `next` its output of `m` rows as [`Bf16Rows`]: both run the
+    /// same many-row bf16 kernel at `m` rows and `next` takes this layer's outputs.
+    pub fn chains_bf16(&self, next: &Linear, m: usize) -> bool {
+        self.blocks_kernel(m).is_some()
+            && self.blocks_kernel(m) == next.blocks_kernel(m)
+            && next.k == self.n
+    }
+
+    /// `out = bf16(epilogue(x W + b))` for `m` rows, laid out as `next`'s many-row kernel reads
+    /// its inputs: the bits `next.forward` would round `epilogue(x W + b)` to. Panics unless
+    /// [`Linear::chains_bf16`] holds and `x` is `m * K` long (caller bugs).
+    pub fn forward_into_bf16(
+        &self,
+        x: &[f32],
+        m: usize,
+        epilogue: Epilogue,
+        next: &Linear,
+        out: &mut Bf16Rows,
+    ) {
+        assert!(
+            self.chains_bf16(next, m),
+            "forward_into_bf16: the layers do not chain"
+        );
+        assert_eq!(x.len(), m * self.k, "Linear input length");
+        #[cfg(target_arch = "x86_64")]
+        if let (Weights::Bf16 { blocks: w, .. }, Weights::Bf16 { blocks: ahead, .. }) =
+            (&self.weights, &next.weights)
+        {
+            let stride = ahead.k_pad;
+            match self.kernel_for(m) {
+                Kernel::Amx => self.rows_for_next(&amx::Tiles, w, stride, x, m, epilogue, out),
+                _ => self.rows_for_next(&dpbf16::Dots, w, stride, x, m, epilogue, out),
+            }
+            return;
+        }
+        unreachable!("a many-row bf16 kernel runs on VNNI blocks, on x86-64");
+    }
+
+    /// [`Linear::forward_into_bf16`] on `kernel`.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    fn rows_for_next<B: bf16_blocks::Blocks>(
+        &self,
+        kernel: &B,
+        w: &Vnni,
+        stride: usize,
+        x: &[f32],
+        m: usize,
+        epilogue: Epilogue,
+        out: &mut Bf16Rows,
+    ) {
+        let rows = bf16_blocks::padded_rows::<B>(m);
+        out.reshape([rows, stride, self.n]);
+        let a = pad_rows(x, m, self.k, w.k_pad, rows, pack::bf16_row);
+        let sink = OutRows::new(&mut out.bits, rows, stride);
+        bf16_blocks::forward_rows(
+            kernel,
+            w,
+            self.n,
+            &a,
+            m,
+            &sink,
+            self.bias.as_deref(),
+            epilogue,
+        );
+    }
+
+    /// `out[m, N] (=|+=) epilogue(a W + b)` from the rows [`Linear::forward_into_bf16`] laid out
+    /// for this layer. Panics if `a` was laid out for another layer or row count, or `out` is
+    /// not `m * N` long (caller bugs).
+    pub fn forward_bf16(&self, a: &Bf16Rows, m: usize, out: &mut [f32], epilogue: Epilogue) {
+        #[cfg(target_arch = "x86_64")]
+        if let (Weights::Bf16 { blocks: w, .. }, Some(kernel)) =
+            (&self.weights, self.blocks_kernel(m))
+        {
+            let rows = match kernel {
+                Kernel::Amx => bf16_blocks::padded_rows::<amx::Tiles>(m),
+                _ => bf16_blocks::padded_rows::<dpbf16::Dots>(m),
+            };
+            assert_eq!(
+                a.shape,
+                [rows, w.k_pad, self.k],
+                "forward_bf16: rows laid out for another layer"
+            );
+            let (bias, out) = (self.bias.as_deref(), OutRows::new(out, m, self.n));
+            match kernel {
+                Kernel::Amx => bf16_blocks::forward_rows(
+                    &amx::Tiles,
+                    w,
+                    self.n,
+                    &a.bits,
+                    m,
+                    &out,
+                    bias,
+                    epilogue,
+                ),
+                _ => bf16_blocks::forward_rows(
+                    &dpbf16::Dots,
+                    w,
+                    self.n,
+                    &a.bits,
+                    m,
+                    &out,
+                    bias,
+                    epilogue,
+                ),
+            }
+            return;
+        }
+        let _ = (a, out, epilogue);
+        panic!("forward_bf16: the layer runs no many-row bf16 kernel at {m} rows");
     }
 
     /// Whether [`Linear::forward_with`] can run `kernel` for this layer on this CPU.
@@ -749,21 +894,22 @@ impl GatherPanels<'_> {
     }
 }
 
-/// `out [rows, n]` shared by parallel tasks that each write a disjoint set of row segments.
-struct OutRows<'a> {
-    ptr: *mut f32,
+/// `out [rows, n]` (f32, or the bf16 bits of [`Bf16Rows`]) shared by parallel tasks that each
+/// write a disjoint set of row segments.
+struct OutRows<'a, T = f32> {
+    ptr: *mut T,
     rows: usize,
     n: usize,
-    _out: PhantomData<&'a mut [f32]>,
+    _out: PhantomData<&'a mut [T]>,
 }
 
 // SAFETY: `OutRows` only hands out segments through `segment`, whose callers guarantee that
 // concurrently live segments are disjoint; the buffer stays mutably borrowed for `'a`.
-unsafe impl Sync for OutRows<'_> {}
+unsafe impl<T: Send> Sync for OutRows<'_, T> {}
 
-impl<'a> OutRows<'a> {
+impl<'a, T> OutRows<'a, T> {
     /// Wraps `out`, `rows * n` long.
-    fn new(out: &'a mut [f32], rows: usize, n: usize) -> Self {
+    fn new(out: &'a mut [T], rows: usize, n: usize) -> Self {
         assert_eq!(out.len(), rows * n, "output rows");
         Self {
             ptr: out.as_mut_ptr(),
@@ -778,7 +924,7 @@ impl<'a> OutRows<'a> {
     ///
     /// # Safety
     /// No other live access may overlap the block.
-    unsafe fn block(&self, r: usize, rows: usize, j0: usize, len: usize) -> *mut f32 {
+    unsafe fn block(&self, r: usize, rows: usize, j0: usize, len: usize) -> *mut T {
         assert!(r + rows <= self.rows && j0 + len <= self.n, "output block");
         // SAFETY: in bounds (asserted).
         unsafe { self.ptr.add(r * self.n + j0) }
@@ -789,7 +935,7 @@ impl<'a> OutRows<'a> {
     /// # Safety
     /// No other live segment may overlap this one.
     #[allow(clippy::mut_from_ref)]
-    unsafe fn segment(&self, r: usize, j0: usize, len: usize) -> &mut [f32] {
+    unsafe fn segment(&self, r: usize, j0: usize, len: usize) -> &mut [T] {
         assert!(r < self.rows && j0 + len <= self.n, "output segment");
         // SAFETY: in bounds (asserted); exclusivity is the caller's guarantee.
         unsafe { std::slice::from_raw_parts_mut(self.ptr.add(r * self.n + j0), len) }

@@ -10,7 +10,7 @@ use super::weights::{BlockWeights, ConvNeXtWeights, ConvWeights, NormWeights};
 use crate::conv::Conv2d;
 use crate::depthwise::DepthwiseConv2d;
 use crate::error::{KernelError, check_weights};
-use crate::linear::{Epilogue, Linear, LinearWeights, Rows};
+use crate::linear::{Bf16Rows, Epilogue, Linear, LinearWeights, Rows};
 use crate::norm::LayerNorm;
 use crate::precision::Precision;
 use std::cell::Cell;
@@ -60,10 +60,18 @@ pub struct Scratch {
     x: Vec<f32>,
     /// Block branch / downsample output `[tokens, C]`.
     branch: Vec<f32>,
-    /// Block hidden layer `[tokens, 4C]`.
-    hidden: Vec<f32>,
+    /// Block hidden layer `[tokens, 4C]`: f32, or bf16 rows where the two pointwise layers chain
+    /// ([`Linear::chains_bf16`]).
+    hidden: Hidden,
     /// im2col rows of the stem and downsampling convolutions.
     cols: Vec<f32>,
+}
+
+/// A block's hidden layer, in whichever form its pointwise layers hand it over.
+#[derive(Debug, Default)]
+struct Hidden {
+    f32: Vec<f32>,
+    bf16: Bf16Rows,
 }
 
 /// Wall-clock time a forward pass spent per part (summed over calls).
@@ -275,24 +283,35 @@ impl Block {
     }
 
     /// `x += Linear2(GELU(Linear1(LayerNorm(branch))))` over `[tokens, C]` (`branch` is the
-    /// depthwise output, normalized in place; `hidden` holds the `[tokens, 4C]` activations).
+    /// depthwise output, normalized in place; `hidden` holds the `[tokens, 4C]` activations, in
+    /// bf16 rows where the two layers chain).
     fn mlp(
         &self,
         branch: &mut [f32],
         x: &mut [f32],
         tokens: usize,
-        hidden: &mut Vec<f32>,
+        hidden: &mut Hidden,
         timings: &mut Timings,
     ) {
         timed(&mut timings.norm, || self.norm.forward_inplace(branch));
+        let (p1, p2) = (&self.pwconv1, &self.pwconv2);
+        if p1.chains_bf16(p2, tokens) {
+            timed(&mut timings.pwconv1, || {
+                p1.forward_into_bf16(branch, tokens, Epilogue::Gelu, p2, &mut hidden.bf16)
+            });
+            timed(&mut timings.pwconv2, || {
+                p2.forward_bf16(&hidden.bf16, tokens, x, Epilogue::Accumulate)
+            });
+            return;
+        }
+        let hidden = &mut hidden.f32;
         timed(&mut timings.pwconv1, || {
             // Every value is overwritten by the product: no need to clear.
-            hidden.resize(tokens * self.pwconv1.outputs(), 0.0);
-            self.pwconv1.forward(branch, tokens, hidden, Epilogue::Gelu);
+            hidden.resize(tokens * p1.outputs(), 0.0);
+            p1.forward(branch, tokens, hidden, Epilogue::Gelu);
         });
         timed(&mut timings.pwconv2, || {
-            self.pwconv2
-                .forward(hidden, tokens, x, Epilogue::Accumulate)
+            p2.forward(hidden, tokens, x, Epilogue::Accumulate)
         });
     }
 }

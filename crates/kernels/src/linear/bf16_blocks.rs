@@ -46,11 +46,36 @@ pub(super) fn forward<B: Blocks>(
     bias: Option<&[f32]>,
     epilogue: Epilogue,
 ) {
+    let a = pad_rows(x, m, k, w.k_pad, padded_rows::<B>(m), bf16_row);
+    let out = OutRows::new(out, m, n);
+    forward_rows(kernel, w, n, &a, m, &out, bias, epilogue);
+}
+
+/// Rows of `m` rounded up to whole micro-kernel blocks.
+#[cfg(target_arch = "x86_64")]
+pub(super) fn padded_rows<B: Blocks>(m: usize) -> usize {
+    m.div_ceil(B::ROWS) * B::ROWS
+}
+
+/// `out = epilogue(a W + b)` over bf16 input rows `a` ([`padded_rows`] of `m`, `w.k_pad` each),
+/// on `kernel`; `out`'s rows are f32, or bf16 bits rounded after the epilogue.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn forward_rows<B: Blocks, T: avx512::Lanes>(
+    kernel: &B,
+    w: &Vnni,
+    n: usize,
+    a: &[u16],
+    m: usize,
+    out: &OutRows<T>,
+    bias: Option<&[f32]>,
+    epilogue: Epilogue,
+) {
     let row_block = B::ROWS;
     let kp = w.k_pad;
     let m_blocks = m.div_ceil(row_block);
     let n_blocks = n.div_ceil(COLUMNS);
-    let a = pad_rows(x, m, k, kp, m_blocks * row_block, bf16_row);
+    assert!(a.len() == m_blocks * row_block * kp && out.rows >= m && out.n >= n);
 
     // Rectangles of up to TASK_ROWS rows x TASK_BLOCKS column blocks, split until every thread
     // has several.
@@ -67,7 +92,6 @@ pub(super) fn forward<B: Blocks>(
         }
     }
     let (m_tasks, n_tasks) = (m_blocks.div_ceil(mc), n_blocks.div_ceil(nc));
-    let out = OutRows::new(out, m, n);
     let run = |task: usize| {
         let (mt, nt) = (task / n_tasks, task % n_tasks);
         let mbs = mt * mc..((mt + 1) * mc).min(m_blocks);
@@ -87,7 +111,7 @@ pub(super) fn forward<B: Blocks>(
                 avx512::store(
                     &c,
                     block,
-                    n,
+                    out.n,
                     [valid, cols],
                     bias.map(|b| &b[j0..]),
                     epilogue,
@@ -104,7 +128,66 @@ mod avx512 {
 
     use super::{COLUMNS, Epilogue};
     use crate::activation::avx512::gelu16;
+    use crate::linear::pack::avx512::bf16_lanes;
     use core::arch::x86_64::*;
+
+    /// An output element the store writes 16 lanes of: f32, or bf16 bits (rounded).
+    pub(in crate::linear) trait Lanes: Copy + Send {
+        /// The lanes of `mask` (a prefix) from `p`, as f32 (zero elsewhere).
+        ///
+        /// # Safety
+        /// AVX-512 F; `p` readable for the mask's lanes.
+        unsafe fn load(p: *const Self, mask: __mmask16) -> __m512;
+
+        /// Writes the lanes of `mask` (a prefix) of `v` to `p`.
+        ///
+        /// # Safety
+        /// AVX-512 F; `p` writable for the mask's lanes.
+        unsafe fn put(p: *mut Self, mask: __mmask16, v: __m512);
+    }
+
+    impl Lanes for f32 {
+        #[inline]
+        unsafe fn load(p: *const f32, mask: __mmask16) -> __m512 {
+            // SAFETY: the caller's guarantee.
+            unsafe { _mm512_maskz_loadu_ps(mask, p) }
+        }
+
+        #[inline]
+        unsafe fn put(p: *mut f32, mask: __mmask16, v: __m512) {
+            // SAFETY: the caller's guarantee.
+            unsafe { _mm512_mask_storeu_ps(p, mask, v) }
+        }
+    }
+
+    impl Lanes for u16 {
+        #[inline]
+        unsafe fn load(p: *const u16, mask: __mmask16) -> __m512 {
+            let mut lanes = [0u16; 16];
+            // SAFETY: the caller's guarantee for the mask's lanes; a 16-lane array.
+            unsafe {
+                std::ptr::copy_nonoverlapping(p, lanes.as_mut_ptr(), mask.count_ones() as usize);
+                let wide = _mm512_cvtepu16_epi32(_mm256_loadu_si256(lanes.as_ptr().cast()));
+                _mm512_castsi512_ps(_mm512_slli_epi32::<16>(wide))
+            }
+        }
+
+        #[inline]
+        unsafe fn put(p: *mut u16, mask: __mmask16, v: __m512) {
+            // SAFETY: AVX-512 F (the caller's guarantee); `p` writable for the mask's lanes, and
+            // the array for 16.
+            unsafe {
+                let bits = bf16_lanes(v);
+                if mask == u16::MAX {
+                    _mm256_storeu_si256(p.cast(), bits);
+                } else {
+                    let mut lanes = [0u16; 16];
+                    _mm256_storeu_si256(lanes.as_mut_ptr().cast(), bits);
+                    std::ptr::copy_nonoverlapping(lanes.as_ptr(), p, mask.count_ones() as usize);
+                }
+            }
+        }
+    }
 
     /// `out[r][j] (=|+=) epilogue(c[r][j] + bias[j])` for `r < rows`, `j < cols` (`c`'s rows are
     /// [`COLUMNS`] long, `out`'s `stride`).
@@ -113,9 +196,9 @@ mod avx512 {
     /// AVX-512F must be available; `out` must point at `rows` rows of `cols` writable values at
     /// stride `stride` that nothing else accesses; `bias`, when given, holds `cols` values or more.
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn store(
+    pub(super) unsafe fn store<T: Lanes>(
         c: &[f32],
-        out: *mut f32,
+        out: *mut T,
         stride: usize,
         [rows, cols]: [usize; 2],
         bias: Option<&[f32]>,
@@ -164,9 +247,9 @@ mod avx512 {
                             _mm512_min_ps(hi, _mm512_max_ps(lo, v))
                         }
                         Epilogue::Gelu => gelu16(v),
-                        Epilogue::Accumulate => _mm512_add_ps(_mm512_maskz_loadu_ps(mask, at), v),
+                        Epilogue::Accumulate => _mm512_add_ps(T::load(at, mask), v),
                     };
-                    _mm512_mask_storeu_ps(at, mask, v);
+                    T::put(at, mask, v);
                 }
             }
         }

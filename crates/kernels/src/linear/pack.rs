@@ -206,7 +206,7 @@ pub(super) fn bf16_row(src: &[f32], dst: &mut [u16]) {
 }
 
 #[cfg(target_arch = "x86_64")]
-mod avx512 {
+pub(super) mod avx512 {
     //! f32 -> bf16 bits, 16 values a step.
 
     use core::arch::x86_64::*;
@@ -219,24 +219,29 @@ mod avx512 {
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn bf16_row(src: &[f32], dst: &mut [u16]) {
         let full = src.len() / 16 * 16;
-        let (one, half) = (_mm512_set1_epi32(1), _mm512_set1_epi32(0x7fff));
-        let nan = _mm512_set1_epi32(0x7fc0);
         for i in (0..full).step_by(16) {
             // SAFETY: values i .. i + 16 lie in both slices.
             unsafe {
                 let x = _mm512_loadu_ps(src.as_ptr().add(i));
-                let bits = _mm512_castps_si512(x);
-                let lsb = _mm512_and_si512(_mm512_srli_epi32::<16>(bits), one);
-                let rounded =
-                    _mm512_srli_epi32::<16>(_mm512_add_epi32(bits, _mm512_add_epi32(half, lsb)));
-                let is_nan = _mm512_cmp_ps_mask::<_CMP_UNORD_Q>(x, x);
-                let lanes = _mm512_mask_mov_epi32(rounded, is_nan, nan);
-                _mm256_storeu_si256(dst.as_mut_ptr().add(i).cast(), _mm512_cvtepi32_epi16(lanes));
+                _mm256_storeu_si256(dst.as_mut_ptr().add(i).cast(), bf16_lanes(x));
             }
         }
         for (d, &s) in dst[full..].iter_mut().zip(&src[full..]) {
             *d = super::bf16_bits(s);
         }
+    }
+
+    /// [`super::bf16_bits`] of 16 lanes.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub(in crate::linear) fn bf16_lanes(x: __m512) -> __m256i {
+        let bits = _mm512_castps_si512(x);
+        let lsb = _mm512_and_si512(_mm512_srli_epi32::<16>(bits), _mm512_set1_epi32(1));
+        let half = _mm512_add_epi32(_mm512_set1_epi32(0x7fff), lsb);
+        let rounded = _mm512_srli_epi32::<16>(_mm512_add_epi32(bits, half));
+        let is_nan = _mm512_cmp_ps_mask::<_CMP_UNORD_Q>(x, x);
+        let lanes = _mm512_mask_mov_epi32(rounded, is_nan, _mm512_set1_epi32(0x7fc0));
+        _mm512_cvtepi32_epi16(lanes)
     }
 }
 

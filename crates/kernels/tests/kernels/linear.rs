@@ -588,3 +588,44 @@ fn bad_weights_are_errors() {
         other => panic!("infinite bias accepted: {other:?}"),
     }
 }
+
+#[test]
+fn a_bf16_layer_hands_the_next_its_rows_with_the_bits_of_the_f32_round_trip() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    // ConvNeXt's pointwise pair in miniature, and a hidden width off the K step (the next
+    // layer's rows padded past it).
+    for (c, hidden) in [(40, 96), (24, 50)] {
+        let w1 = random(&mut rng, c * hidden);
+        let b1 = random(&mut rng, hidden);
+        let w2 = random(&mut rng, hidden * c);
+        let b2 = random(&mut rng, c);
+        let first = layer(&w1, Some(&b1), c, hidden, Precision::Bf16, Rows::Many);
+        let second = layer(&w2, Some(&b2), hidden, c, Precision::Bf16, Rows::Many);
+        let bf16_units = cpu_flag("avx512_bf16") || (cpu_flag("amx_tile") && cpu_flag("amx_bf16"));
+        assert_eq!(
+            first.chains_bf16(&second, 50),
+            bf16_units && cpu_flag("avx512f")
+        );
+        assert!(!first.chains_bf16(&second, BF16_AMX_MIN_ROWS - 1));
+        assert!(!first.chains_bf16(&first, 50) || c == hidden);
+        let f32_layer = layer(&w2, Some(&b2), hidden, c, Precision::F32, Rows::Many);
+        assert!(!first.chains_bf16(&f32_layer, 50));
+        if !first.chains_bf16(&second, 50) {
+            continue;
+        }
+        let mut rows = egopat3d_kernels::linear::Bf16Rows::default();
+        // Twice through the same rows: their padding stays zero across calls.
+        for m in [50, 37, 50] {
+            let x = random(&mut rng, m * c);
+            let residual = random(&mut rng, m * c);
+            let mut hidden_f32 = vec![0.0; m * hidden];
+            first.forward(&x, m, &mut hidden_f32, Epilogue::Gelu);
+            let mut want = residual.clone();
+            second.forward(&hidden_f32, m, &mut want, Epilogue::Accumulate);
+            first.forward_into_bf16(&x, m, Epilogue::Gelu, &second, &mut rows);
+            let mut got = residual.clone();
+            second.forward_bf16(&rows, m, &mut got, Epilogue::Accumulate);
+            assert_eq!(got, want, "c {c} hidden {hidden} m {m}");
+        }
+    }
+}
