@@ -87,7 +87,9 @@ fn tiles_cpu() -> bool {
 
 /// `weight` in bf16 bits, the same layout.
 fn bf16_rows(weight: &[f32]) -> Vec<u16> {
-    weight.iter().map(|&w| pack::bf16_bits(w)).collect()
+    let mut rows = vec![0; weight.len()];
+    pack::bf16_row(weight, &mut rows);
+    rows
 }
 
 impl Rows {
@@ -393,9 +395,8 @@ impl Linear {
     /// Whether this layer can hand `next` its output of `m` rows as [`Bf16Rows`]: both run the
     /// same many-row bf16 kernel at `m` rows and `next` takes this layer's outputs.
     pub fn chains_bf16(&self, next: &Linear, m: usize) -> bool {
-        self.blocks_kernel(m).is_some()
-            && self.blocks_kernel(m) == next.blocks_kernel(m)
-            && next.k == self.n
+        let kernel = self.blocks_kernel(m);
+        kernel.is_some() && kernel == next.blocks_kernel(m) && next.k == self.n
     }
 
     /// `out = bf16(epilogue(x W + b))` for `m` rows, laid out as `next`'s many-row kernel reads
@@ -465,42 +466,35 @@ impl Linear {
         if let (Weights::Bf16 { blocks: w, .. }, Some(kernel)) =
             (&self.weights, self.blocks_kernel(m))
         {
-            let rows = match kernel {
-                Kernel::Amx => bf16_blocks::padded_rows::<amx::Tiles>(m),
-                _ => bf16_blocks::padded_rows::<dpbf16::Dots>(m),
-            };
-            assert_eq!(
-                a.shape,
-                [rows, w.k_pad, self.k],
-                "forward_bf16: rows laid out for another layer"
-            );
-            let (bias, out) = (self.bias.as_deref(), OutRows::new(out, m, self.n));
             match kernel {
-                Kernel::Amx => bf16_blocks::forward_rows(
-                    &amx::Tiles,
-                    w,
-                    self.n,
-                    &a.bits,
-                    m,
-                    &out,
-                    bias,
-                    epilogue,
-                ),
-                _ => bf16_blocks::forward_rows(
-                    &dpbf16::Dots,
-                    w,
-                    self.n,
-                    &a.bits,
-                    m,
-                    &out,
-                    bias,
-                    epilogue,
-                ),
+                Kernel::Amx => self.rows_from_previous(&amx::Tiles, w, a, m, out, epilogue),
+                _ => self.rows_from_previous(&dpbf16::Dots, w, a, m, out, epilogue),
             }
             return;
         }
         let _ = (a, out, epilogue);
         panic!("forward_bf16: the layer runs no many-row bf16 kernel at {m} rows");
+    }
+
+    /// [`Linear::forward_bf16`] on `kernel`.
+    #[cfg(target_arch = "x86_64")]
+    fn rows_from_previous<B: bf16_blocks::Blocks>(
+        &self,
+        kernel: &B,
+        w: &Vnni,
+        a: &Bf16Rows,
+        m: usize,
+        out: &mut [f32],
+        epilogue: Epilogue,
+    ) {
+        let shape = [bf16_blocks::padded_rows::<B>(m), w.k_pad, self.k];
+        assert_eq!(
+            a.shape, shape,
+            "forward_bf16: rows laid out for another layer"
+        );
+        let out = OutRows::new(out, m, self.n);
+        let bias = self.bias.as_deref();
+        bf16_blocks::forward_rows(kernel, w, self.n, &a.bits, m, &out, bias, epilogue);
     }
 
     /// Whether [`Linear::forward_with`] can run `kernel` for this layer on this CPU.

@@ -37,14 +37,14 @@ pub(super) unsafe fn forward(
     if n == 0 {
         return;
     }
+    // One column range per thread: each weight row's segment as long a stream as can be.
+    let unit = n
+        .div_ceil(rayon::current_num_threads())
+        .next_multiple_of(COLUMNS);
     for (r, out) in out.chunks_exact_mut(n).enumerate() {
         let x = &x[r * k..][..k];
         let nonzero: Vec<usize> = (0..k).filter(|&kk| x[kk] != 0.0).collect();
         let macs = nonzero.len() * n;
-        // One column range per thread: each weight row's segment as long a stream as can be.
-        let unit = n
-            .div_ceil(rayon::current_num_threads())
-            .next_multiple_of(COLUMNS);
         gemv::forward(n, 1, macs, unit, out, bias, epilogue, |j0, width, acc| {
             let cols = width.min(n - j0);
             // SAFETY: AVX-512 F (the caller's guarantee); columns j0 .. j0 + cols lie in every
